@@ -1,0 +1,30 @@
+# rayso: the two commands a newcomer needs are `make sweep` (the main job) and `make test`.
+VENV    ?= .venv
+PYTHON  ?= python3
+PROFILE ?= quick
+BIN     := $(VENV)/bin
+
+.PHONY: install test sweep bench clean
+
+install: $(VENV)/.installed
+
+# Re-install whenever the package metadata changes. torch first, pinned to the CPU
+# build that lies on local disk, so that no multi-GB CUDA build is ever pulled.
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q torch==2.13.0
+	$(BIN)/pip install -q -e '.[test]'
+	touch $@
+
+test: install
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests
+
+sweep: install
+	$(BIN)/rayso sweep --profile $(PROFILE)
+
+bench: install
+	$(BIN)/python bench/env_throughput.py
+
+clean:
+	rm -rf $(VENV) results

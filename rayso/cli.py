@@ -1,0 +1,124 @@
+"""The ``rayso`` command: one subcommand per pipeline stage.
+
+Every stage refuses bad input with one line naming the culprit and a non-zero exit.
+Heavy imports (ray, torch) happen inside the subcommand, so ``rayso --help`` is instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _env_check(args: argparse.Namespace) -> None:
+    from rayso.env.check import main as env_check
+
+    env_check(args)
+
+
+def _train_workers(args: argparse.Namespace) -> None:
+    from rayso.tier1 import main as train_workers
+
+    train_workers(args)
+
+
+def _train_manager(args: argparse.Namespace) -> None:
+    from rayso.tier2 import main as train_manager
+
+    train_manager(args)
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from rayso.evaluate import main as evaluate
+
+    evaluate(args)
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    from rayso.sweep import main as sweep
+
+    sweep(args)
+
+
+def _figures(args: argparse.Namespace) -> None:
+    from analysis.figures import main as figures
+
+    figures(args)
+
+
+def _heuristics(args: argparse.Namespace) -> None:
+    from rayso.heuristics import main as heuristics
+
+    heuristics(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rayso",
+        description="Two-tier RL for dynamic resource allocation in systems-of-systems.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("env-check", help="run the SoS environment once and print a summary")
+    p.add_argument("--num-agents", type=int, default=3)
+    p.add_argument("--num-landmarks", type=int, default=3)
+    p.add_argument("--resource", default="both")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_env_check)
+
+    p = sub.add_parser("train-workers", help="Tier I: train independent DDPG workers")
+    p.add_argument("--profile", default="quick", help="profile in tune_configs/tier1.yaml")
+    p.add_argument("--config", default=None, help="alternative tier1 YAML")
+    p.add_argument("--out", default=None, help="checkpoint folder (default checkpoints/<profile>/tier1)")
+    p.set_defaults(func=_train_workers)
+
+    p = sub.add_parser("train-manager", help="Tier II: train the DQN resource manager")
+    p.add_argument("--profile", default="quick", help="profile in tune_configs/tier2.yaml")
+    p.add_argument("--config", default=None, help="alternative tier2 YAML")
+    p.add_argument("--workers", default=None, help="Tier I checkpoint (default checkpoints/<profile>/tier1)")
+    p.add_argument("--out", default=None, help="checkpoint folder (default checkpoints/<profile>/tier2)")
+    p.set_defaults(func=_train_manager)
+
+    p = sub.add_parser("evaluate", help="play held-out games with each manager, write tidy CSVs")
+    p.add_argument("--profile", default="quick")
+    p.add_argument("--workers", default=None, help="Tier I checkpoint")
+    p.add_argument("--manager", default=None, help="Tier II checkpoint (for the learned manager)")
+    p.add_argument("--managers", default=None, help="comma-separated manager names")
+    p.add_argument("--games", type=int, default=None, help="number of games (default from config)")
+    p.add_argument("--run", default=None, help="results/<run>/ folder name")
+    p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("sweep", help="the whole study: Tier I, Tune grids, evaluation, figures")
+    p.add_argument("--profile", default="quick")
+    p.add_argument("--address", default=None, help="existing Ray cluster (default: $RAY_ADDRESS or local)")
+    p.add_argument("--storage-path", default=None, help="Tune storage path (shared FS or URI)")
+    p.add_argument("--grids", default=None, help="comma-separated subset of grids")
+    p.set_defaults(func=_sweep)
+
+    p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")
+    p.add_argument("--results", required=True, help="results folder holding the CSVs")
+    p.set_defaults(func=_figures)
+
+    p = sub.add_parser("heuristics", help="static/dynamic heuristics, rule manager, report")
+    p.add_argument("--profile", default="quick")
+    p.add_argument("--results", default=None)
+    p.set_defaults(func=_heuristics)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, FileNotFoundError) as err:
+        # One line naming the culprit; earlier artifacts are untouched because every
+        # stage validates before it writes and writes atomically.
+        print(f"rayso {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,30 @@
+"""Names shared by every stage: resource options, CSV columns and metric names, defined once.
+
+Score convention: every table books *losses* (lower is better). ``regret`` is the sum over
+steps and agents of the worker regret, ``cost`` the sum over steps of the unweighted resource
+cost c(option), and ``score = regret + w * cost``; the manager's reward is ``-score`` per step.
+"""
+
+OPTIONS = ("none", "vision", "comm", "both")  # index = manager action
+
+# results/<run>/games.csv: one row per (manager, game)
+GAME_COLUMNS = ("manager", "game", "seed", "regret", "cost", "score")
+# results/<run>/steps.csv: one row per (manager, game, step)
+STEP_COLUMNS = ("manager", "game", "t", "option", "regret", "cost")
+# results/<profile>/summary.csv: one row per (sweep trial, manager)
+SUMMARY_COLUMNS = (
+    "grid", "trial", "w", "vision_cost", "comm_cost", "seed", "manager",
+    "score", "score_sd", "regret", "cost", "share_none", "share_vision", "share_comm",
+    "share_both", "iterations",
+)
+
+# Managers the evaluator knows by name; "learned" is the trained DQN, "tree" the distilled rules.
+STATIC_MANAGERS = {f"always_{name}": i for i, name in enumerate(OPTIONS)}
+MANAGERS = ("learned", *STATIC_MANAGERS, "random", "tree")
+
+# Tune / report metric names.
+EVAL_SCORE = "eval/score"
+EVAL_REGRET = "eval/regret"
+EVAL_COST = "eval/cost"
+EVAL_SHARE = "eval/share_{}"  # .format(option)
+RANDOM_SCORE = "eval/random_score"
