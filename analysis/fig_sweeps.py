@@ -1,0 +1,196 @@
+"""Figures 5-8: the two sweeps of ``summary.csv``, learned manager vs the random baseline.
+
+``aggregate_settings`` is the one process step: it collapses the sweep trials of one grid to one
+row per (setting, manager) with the mean over seeds and an error bar. Its rule for the error bar,
+written into the ``err_kind`` column and the figure legends:
+
+* two or more seeds at a setting: the sd over seeds of the per-seed mean score;
+* one seed: that trial's ``score_sd`` (the sd over its evaluation games).
+
+Every score is a loss, ``regret + w * cost``: lower is better.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker as ticker  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from analysis.fig_managers import OPTION_COLORS, OPTION_LABELS  # noqa: E402
+from rayso.schema import OPTIONS  # noqa: E402
+
+WEIGHT_GRID = "weight_ratio"
+COSTS_GRID = "costs"
+SETTING_KEYS = ("w", "vision_cost", "comm_cost")
+SHARE_COLUMNS = tuple(f"share_{o}" for o in OPTIONS)
+RESOURCE_OPTIONS = tuple(o for o in OPTIONS if o != "none")
+# SPEC §4, Fig 7: the cost pairs (c_v, c_c) in the order the paper plots them. It is the order
+# of decreasing c_v / c_c, which is also how pairs outside this list are placed.
+COST_PAIRS = (
+    (10.0, 0.1), (0.5, 0.1), (0.4, 0.1), (0.3, 0.1), (0.2, 0.1), (0.1, 0.1),
+    (0.1, 0.2), (0.1, 0.3), (0.1, 0.4), (0.1, 0.5), (0.1, 10.0),
+)
+LEARNED_STYLE = dict(color="#1f77b4", marker="o", ms=6, lw=1.5, capsize=3)
+RANDOM_STYLE = dict(color="#d62728", marker="*", ms=11, lw=0, elinewidth=1, capsize=3)
+
+
+def cost_pair_label(vision_cost: float, comm_cost: float) -> str:
+    return f"c_v={vision_cost:g}, c_c={comm_cost:g}"
+
+
+def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
+    """One row per (setting, manager) of ``grid``: means over seeds, ``score_err`` and
+    ``err_kind`` (see the module docstring), ``seeds`` (how many trials were averaged).
+    Rows are in plotting order: increasing w, or the cost pairs in ``COST_PAIRS`` order."""
+    rows = summary[summary["grid"] == grid]
+    out = []
+    for (w, cv, cc, manager), g in rows.groupby([*SETTING_KEYS, "manager"], sort=False):
+        n = len(g)
+        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager,
+               "seeds": n}
+        for col in ("score", "regret", "cost", *SHARE_COLUMNS, "iterations"):
+            row[col] = float(g[col].mean())
+        if n > 1:
+            row["score_err"], row["err_kind"] = float(g["score"].std(ddof=1)), "sd over seeds"
+        else:
+            row["score_err"], row["err_kind"] = float(g["score_sd"].iloc[0]), "sd over games"
+        row["label"] = cost_pair_label(cv, cc) if grid == COSTS_GRID else f"w={w:.3g}"
+        out.append(row)
+    columns = ["grid", *SETTING_KEYS, "manager", "seeds", "score", "score_err", "err_kind",
+               "regret", "cost", *SHARE_COLUMNS, "iterations", "label"]
+    return order_settings(pd.DataFrame(out, columns=columns), grid)
+
+
+def order_settings(frame: pd.DataFrame, grid: str) -> pd.DataFrame:
+    """Rows of one grid in plotting order: increasing w, or the cost pairs in ``COST_PAIRS``
+    order (decreasing c_v / c_c); then by manager if there is such a column."""
+    if frame.empty:
+        return frame.reset_index(drop=True)
+    then = ["manager"] if "manager" in frame.columns else []
+    if grid == COSTS_GRID:
+        ratio = -np.log(frame["vision_cost"] / frame["comm_cost"])
+        total = frame["vision_cost"] + frame["comm_cost"]
+        frame = frame.assign(_k0=ratio, _k1=total).sort_values(["_k0", "_k1", *then], kind="stable")
+        frame = frame.drop(columns=["_k0", "_k1"])
+    else:
+        frame = frame.sort_values(["w", "vision_cost", "comm_cost", *then], kind="stable")
+    return frame.reset_index(drop=True)
+
+
+def resource_shares(table: pd.DataFrame) -> pd.DataFrame:
+    """Shares of vision / comm / both among the steps that used any resource ("none" excluded,
+    the rest renormalised to sum to 1); NaN where no resource was used at all."""
+    used = table[[f"share_{o}" for o in RESOURCE_OPTIONS]].sum(axis=1)
+    out = pd.DataFrame(index=table.index)
+    for o in RESOURCE_OPTIONS:
+        out[o] = table[f"share_{o}"].where(used > 0) / used.where(used > 0)
+    return out
+
+
+def _err_note(rows: pd.DataFrame) -> str:
+    seeds = sorted(set(rows["seeds"]))
+    kinds = " / ".join(sorted(set(rows["err_kind"])))
+    return f"mean ± {kinds}; seeds per setting: {', '.join(map(str, seeds))}"
+
+
+def _loss_axis(ax, scores) -> None:
+    # Scores of the two managers span orders of magnitude across a sweep (random pays w·cost
+    # at every step), so a log axis when every score is positive, symlog otherwise.
+    scores = np.asarray(scores, float)
+    if len(scores) and np.all(scores > 0):
+        ax.set_yscale("log")
+        ax.yaxis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+    else:
+        ax.set_yscale("symlog", linthresh=1.0)
+
+
+def _manager_rows(agg: pd.DataFrame, manager: str) -> pd.DataFrame:
+    return agg[agg["manager"] == manager].reset_index(drop=True)
+
+
+def plot_score_vs_w(agg: pd.DataFrame) -> plt.Figure:
+    """Fig 5: mean score vs weight ratio w (log axis), learned vs random."""
+    fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
+    learned, random = _manager_rows(agg, "learned"), _manager_rows(agg, "random")
+    if len(learned):
+        ax.errorbar(learned["w"], learned["score"], yerr=learned["score_err"],
+                    label=f"learned manager ({_err_note(learned)})", **LEARNED_STYLE)
+    if len(random):
+        ax.errorbar(random["w"], random["score"], yerr=random["score_err"],
+                    label=f"random manager ({_err_note(random)})", **RANDOM_STYLE)
+    ax.set_xscale("log")
+    _loss_axis(ax, agg["score"])
+    ax.set_xlabel("weight ratio w (loss = regret + w·cost)")
+    ax.set_ylabel("mean loss per game (lower is better)")
+    ax.set_title("Fig 5 — score vs weight ratio w: learned vs random manager\nlower is better")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return fig
+
+
+def _stacked_share_bars(ax, labels, shares: dict[str, np.ndarray]) -> None:
+    x = np.arange(len(labels))
+    bottom = np.zeros(len(labels))
+    for o, values in shares.items():
+        values = np.nan_to_num(np.asarray(values, float))
+        ax.bar(x, values, bottom=bottom, color=OPTION_COLORS[o], label=OPTION_LABELS[o], width=0.75)
+        bottom += values
+    ax.set_xticks(x, labels, rotation=35, ha="right")
+    ax.set_ylim(0, 1)
+    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="option")
+
+
+def plot_shares_vs_w(agg: pd.DataFrame) -> plt.Figure:
+    """Fig 6: the learned manager's option shares at each w (stacked, mean over seeds)."""
+    learned = _manager_rows(agg, "learned")
+    fig, ax = plt.subplots(figsize=(8.5, 4.8), layout="constrained")
+    _stacked_share_bars(ax, [f"{w:.3g}" for w in learned["w"]],
+                        {o: learned[f"share_{o}"].to_numpy() for o in OPTIONS})
+    ax.set_xlabel("weight ratio w (loss = regret + w·cost)")
+    ax.set_ylabel("share of steps (mean over seeds)")
+    ax.set_title("Fig 6 — learned manager's option usage vs weight ratio w")
+    return fig
+
+
+def plot_score_vs_costs(agg: pd.DataFrame) -> plt.Figure:
+    """Fig 7: mean score per cost pair (categorical axis), learned vs random."""
+    labels = list(dict.fromkeys(agg["label"]))
+    pos = {label: i for i, label in enumerate(labels)}
+    fig, ax = plt.subplots(figsize=(9.0, 5.0), layout="constrained")
+    for manager, style, name in (("learned", LEARNED_STYLE, "learned manager"),
+                                 ("random", RANDOM_STYLE, "random manager")):
+        rows = _manager_rows(agg, manager)
+        if len(rows):
+            ax.errorbar([pos[label] for label in rows["label"]], rows["score"],
+                        yerr=rows["score_err"], label=f"{name} ({_err_note(rows)})", **style)
+    ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right")
+    _loss_axis(ax, agg["score"])
+    ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")
+    ax.set_ylabel("mean loss per game (lower is better)")
+    ax.set_title("Fig 7 — score vs resource cost pair: learned vs random manager\nlower is better")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+    return fig
+
+
+def plot_shares_vs_costs(agg: pd.DataFrame) -> plt.Figure:
+    """Fig 8: the learned manager's resource shares per cost pair, "none" excluded."""
+    learned = _manager_rows(agg, "learned")
+    shares = resource_shares(learned)
+    fig, ax = plt.subplots(figsize=(9.0, 5.0), layout="constrained")
+    _stacked_share_bars(ax, list(learned["label"]), {o: shares[o].to_numpy() for o in RESOURCE_OPTIONS})
+    for i, total in enumerate(shares.sum(axis=1, min_count=1)):
+        if np.isnan(total):
+            ax.annotate("no resource\nused", (i, 0.5), ha="center", fontsize=7)
+    ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")
+    ax.set_ylabel("share among steps that used a resource\n(mean over seeds)")
+    ax.set_title("Fig 8 — learned manager's resource usage vs cost pair\n"
+                 "(\"none\" excluded, the other options renormalised to sum to 1)")
+    return fig

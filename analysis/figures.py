@@ -1,0 +1,133 @@
+"""CSV -> figures: the entry point of ``rayso figures --results DIR``.
+
+Load (``load_results``: every CSV present, columns checked) -> process and plot (one module per
+figure family: ``fig_managers`` for Figs 3-4, ``fig_sweeps`` for Figs 5-8) -> save
+(``save_figure``: PNG and PDF, each written atomically). Whatever the CSVs allow is drawn; a
+figure whose data is absent is skipped, a CSV with a missing column is an error naming both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from analysis import fig_managers, fig_sweeps  # noqa: E402
+from rayso.io import atomic_write  # noqa: E402
+from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS  # noqa: E402
+
+# results/<profile>/option_by_step.csv: per sweep trial, manager and step, how many evaluation
+# games chose each option. The trial keys are those of summary.csv.
+OPTION_BY_STEP_COLUMNS = (*SUMMARY_COLUMNS[:SUMMARY_COLUMNS.index("manager") + 1], "t", "option", "count")
+TABLES = {
+    "games": ("games.csv", GAME_COLUMNS),
+    "steps": ("steps.csv", STEP_COLUMNS),
+    "summary": ("summary.csv", SUMMARY_COLUMNS),
+    "option_by_step": ("option_by_step.csv", OPTION_BY_STEP_COLUMNS),
+}
+FIGURES = (
+    "fig3_scores", "fig4_option_by_step", "fig5_score_vs_w", "fig6_shares_vs_w",
+    "fig7_score_vs_costs", "fig8_shares_vs_costs",
+)
+FORMATS = ("png", "pdf")
+DPI = 150
+
+
+def read_table(path: str | os.PathLike, columns) -> pd.DataFrame:
+    """Read one results CSV; ``ValueError`` naming the file and column if a column is missing
+    or an ``option`` is not one of ``OPTIONS`` (integer options are mapped to their names)."""
+    path = Path(path)
+    frame = pd.read_csv(path)
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ValueError(f"`{path}` is missing column(s) {', '.join(f'`{c}`' for c in missing)} "
+                         f"(expected {', '.join(columns)})")
+    if "option" in frame.columns:
+        if pd.api.types.is_numeric_dtype(frame["option"]):
+            frame["option"] = frame["option"].map(dict(enumerate(OPTIONS)))
+        bad = sorted(set(frame["option"].dropna()) - set(OPTIONS)) + (
+            ["<empty>"] if frame["option"].isna().any() else [])
+        if bad:
+            raise ValueError(f"`{path}` column `option` holds {bad[:3]}, not one of {OPTIONS}")
+    return frame
+
+
+def load_results(results: str | os.PathLike) -> dict[str, pd.DataFrame]:
+    """Every table of ``TABLES`` whose CSV exists in ``results``, keyed by table name."""
+    results = Path(results)
+    if not results.is_dir():
+        raise FileNotFoundError(f"results folder `{results}` does not exist")
+    return {name: read_table(results / file, columns)
+            for name, (file, columns) in TABLES.items() if (results / file).is_file()}
+
+
+def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
+    """Write ``fig`` as ``<stem>.png`` and ``<stem>.pdf`` atomically and close it."""
+    stem = Path(stem)
+    try:
+        return [atomic_write(stem.with_suffix(f".{fmt}"),
+                             lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=DPI))
+                for fmt in FORMATS]
+    finally:
+        plt.close(fig)
+
+
+def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
+    """The figures the tables allow, keyed by the names of ``FIGURES``."""
+    figs: dict[str, plt.Figure] = {}
+    games = tables.get("games")
+    if games is not None and len(games):
+        figs["fig3_scores"] = fig_managers.plot_scores(
+            fig_managers.score_table(games), w=fig_managers.infer_weight(games))
+    steps = tables.get("steps")
+    if steps is not None and (steps["manager"] == "learned").any():
+        learned = steps[steps["manager"] == "learned"]
+        figs["fig4_option_by_step"] = fig_managers.plot_option_by_step(
+            fig_managers.option_shares_by_step(steps), games=learned["game"].nunique())
+    summary = tables.get("summary")
+    if summary is not None:
+        weights = fig_sweeps.aggregate_settings(summary, fig_sweeps.WEIGHT_GRID)
+        if len(weights):
+            figs["fig5_score_vs_w"] = fig_sweeps.plot_score_vs_w(weights)
+            if (weights["manager"] == "learned").any():
+                figs["fig6_shares_vs_w"] = fig_sweeps.plot_shares_vs_w(weights)
+        costs = fig_sweeps.aggregate_settings(summary, fig_sweeps.COSTS_GRID)
+        if len(costs):
+            figs["fig7_score_vs_costs"] = fig_sweeps.plot_score_vs_costs(costs)
+            if (costs["manager"] == "learned").any():
+                figs["fig8_shares_vs_costs"] = fig_sweeps.plot_shares_vs_costs(costs)
+    return figs
+
+
+def draw_figures(results: str | os.PathLike,
+                 tables: dict[str, pd.DataFrame] | None = None) -> list[Path]:
+    """Draw every figure the CSVs in ``results`` allow into ``results/figures/``; the paths."""
+    results = Path(results)
+    tables = load_results(results) if tables is None else tables
+    written: list[Path] = []
+    # Build all figures before writing any, so a failure leaves the old figures in place.
+    for name, fig in build_figures(tables).items():
+        written += save_figure(fig, results / "figures" / name)
+    return written
+
+
+def main(args: argparse.Namespace) -> list[Path]:
+    written = draw_figures(args.results)
+    if not written:
+        print(f"no figures: `{args.results}` holds none of {', '.join(f for f, _ in TABLES.values())}")
+    for path in written:
+        print(path)
+    return written
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", required=True)
+    main(parser.parse_args())
