@@ -1,0 +1,297 @@
+"""The interpretation report: ``<results>/report.md`` and ``<results>/heuristics.json``.
+
+Both files carry the same content, built once by ``build_report`` from whatever the results
+folder holds: the CSVs (read through ``analysis.figures.load_results``, so columns are checked the
+same way as for the figures) and, optionally, ``decisions.npz`` (the learned manager's decisions
+with its full observations) for the rule tree. Every section whose data is absent says so
+instead of disappearing. All writes are atomic.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis import figures as figs
+from analysis.fig_managers import MANAGER_LABELS, score_table
+from analysis.fig_sweeps import COSTS_GRID, RESOURCE_OPTIONS, cost_pair_label
+from rayso.heuristics import claims as claims_mod
+from rayso.heuristics import phases as phases_mod
+from rayso.heuristics.static import shares_by_manager, shares_by_setting
+from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
+from rayso.io import atomic_write, write_json, write_text
+from rayso.schema import OPTIONS
+
+DECISIONS_FILE = "decisions.npz"
+DECISION_ARRAYS = ("full_obs", "t", "option", "game")
+DECISION_SCALARS = ("num_agents", "num_landmarks", "base_vision")
+TREE_FILE = "tree_manager.pkl"
+REPORT_FILE = "report.md"
+JSON_FILE = "heuristics.json"
+FIGURE_TITLES = {
+    "fig3_scores": "Fig 3 — score split into regret and weighted cost, per manager",
+    "fig4_option_by_step": "Fig 4 — learned manager's option ratio at each step",
+    "fig5_score_vs_w": "Fig 5 — score vs weight ratio w",
+    "fig6_shares_vs_w": "Fig 6 — option shares vs weight ratio w",
+    "fig7_score_vs_costs": "Fig 7 — score vs cost pair",
+    "fig8_shares_vs_costs": "Fig 8 — resource shares vs cost pair (none excluded)",
+}
+
+
+# ---------------------------------------------------------------- inputs
+
+
+def load_decisions(path: str | os.PathLike) -> dict[str, Any]:
+    """``decisions.npz``: arrays full_obs (M, N*D), t, option, game (M,) and the scalars
+    num_agents, num_landmarks, base_vision. ``ValueError`` naming the file and key if not."""
+    path = Path(path)
+    with np.load(path, allow_pickle=False) as data:
+        missing = [k for k in (*DECISION_ARRAYS, *DECISION_SCALARS) if k not in data.files]
+        if missing:
+            raise ValueError(f"`{path}` is missing array(s) {', '.join(f'`{k}`' for k in missing)}")
+        out = {k: data[k] for k in DECISION_ARRAYS}
+        out.update(num_agents=int(data["num_agents"]), num_landmarks=int(data["num_landmarks"]),
+                   base_vision=float(data["base_vision"]))
+    m = len(out["full_obs"])
+    for k in DECISION_ARRAYS[1:]:
+        if len(out[k]) != m:
+            raise ValueError(f"`{path}`: `{k}` has {len(out[k])} rows, `full_obs` has {m}")
+    return out
+
+
+# ---------------------------------------------------------------- content
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-ready: numpy scalars to Python, NaN/inf to None, tuples to lists."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_clean(v) for v in obj.tolist()]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return None if not math.isfinite(obj) else float(obj)
+    return obj
+
+
+def _records(frame: pd.DataFrame) -> list[dict]:
+    return _clean(frame.to_dict("records"))
+
+
+def _setting_label(grid: str, w: float, vision_cost: float, comm_cost: float) -> str:
+    return cost_pair_label(vision_cost, comm_cost) if grid == COSTS_GRID else f"w={w:g}"
+
+
+def _tree_section(results: Path, decisions: dict | None, seed: int) -> dict:
+    if decisions is None:
+        return {"skipped": f"no `{DECISIONS_FILE}` in the results folder: the rule tree needs the "
+                           "learned manager's decisions with full observations"}
+    features = state_features(decisions["full_obs"], decisions["t"], decisions["num_agents"],
+                              decisions["num_landmarks"], decisions["base_vision"])
+    fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed)
+    manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"],
+                                   decisions["base_vision"])
+    atomic_write(results / TREE_FILE, lambda tmp: Path(tmp).write_bytes(pickle.dumps(manager)))
+    return {**fit.to_dict(), "tree_manager": TREE_FILE,
+            "num_agents": decisions["num_agents"], "num_landmarks": decisions["num_landmarks"],
+            "base_vision": decisions["base_vision"]}
+
+
+def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
+                 decisions: dict | None = None, figure_paths=(), seed: int = 0) -> dict:
+    """The report's content as one JSON-ready dict (the markdown renders exactly this)."""
+    results = Path(results)
+    content: dict[str, Any] = {
+        "results": str(results),
+        "sources": sorted(figs.TABLES[name][0] for name in tables)
+        + ([DECISIONS_FILE] if decisions is not None else []),
+        "score_convention": "every number is a loss: score = regret + w * cost, lower is better",
+        "figures": {Path(p).stem: os.path.relpath(p, results) for p in figure_paths
+                    if Path(p).suffix == ".png"},
+    }
+    games, steps = tables.get("games"), tables.get("steps")
+    summary, option_by_step = tables.get("summary"), tables.get("option_by_step")
+
+    content["managers"] = _records(score_table(games)) if games is not None else None
+    content["static"] = {
+        "by_manager": _records(shares_by_manager(steps)) if steps is not None else None,
+        **{grid: _records(t) for grid, t in shares_by_setting(summary, option_by_step).items()},
+    }
+    main = None
+    if steps is not None and (steps["manager"] == "learned").any():
+        main = phases_mod.segment_phases(phases_mod.counts_from_steps(steps)).to_dict()
+    settings = []
+    if option_by_step is not None:
+        for item in phases_mod.phases_per_setting(option_by_step):
+            split = item.pop("split")
+            settings.append({**item, "label": _setting_label(item["grid"], item["w"], item["vision_cost"],
+                                                             item["comm_cost"]),
+                             **split.to_dict()})
+    content["phases"] = {"criterion": phases_mod.CRITERION, "main": _clean(main),
+                         "settings": _clean(settings)}
+    content["tree"] = _clean(_tree_section(results, decisions, seed))
+    content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
+    content["thresholds"] = {
+        "claims": claims_mod.THRESHOLDS,
+        "phases": {"MAX_PHASES": phases_mod.MAX_PHASES, "MIN_SHIFT": phases_mod.MIN_SHIFT,
+                   "MIN_PHASE_STEPS": phases_mod.MIN_PHASE_STEPS,
+                   "DOMINANT_MIN_SHARE": phases_mod.DOMINANT_MIN_SHARE},
+        "tree": {"depth_rule": DEPTH_RULE},
+    }
+    return _clean(content)
+
+
+# ---------------------------------------------------------------- markdown
+
+
+def fmt(value: Any) -> str:
+    """How every number appears in report.md: 4 significant digits; missing as "–"."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "–"
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, (int, np.integer)):
+        return str(value)
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return str(value).replace("|", "\\|")
+
+
+def md_table(records: list[dict], columns: list[str], headers: list[str] | None = None) -> str:
+    headers = headers or columns
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(fmt(r.get(c)) for c in columns) + " |" for r in records]
+    return "\n".join(lines)
+
+
+def _figure(content: dict, name: str) -> list[str]:
+    path = content["figures"].get(name)
+    if path is None:
+        return [f"*{FIGURE_TITLES[name]}: not drawn (its CSV is absent).*", ""]
+    return [f"![{FIGURE_TITLES[name]}]({path})", ""]
+
+
+SHARES = [f"share_{o}" for o in OPTIONS]
+RESOURCE = [f"resource_{o}" for o in RESOURCE_OPTIONS]
+
+
+def render_markdown(content: dict) -> str:
+    out = [f"# rayso heuristics report: `{content['results']}`", "",
+           f"Read: {', '.join(content['sources']) or 'nothing'}. "
+           f"Score convention: {content['score_convention']}.", ""]
+
+    out += ["## Claims of the paper (SPEC §6)", "",
+            "`not run` means the data that decides the claim is absent; it is never a pass. "
+            "Thresholds are the `CLAIM*` constants of `rayso/heuristics/claims.py` (listed at the end).", ""]
+    out += [md_table(content["claims"], ["id", "status", "text", "numbers"],
+                     ["claim", "result", "claim text", "deciding numbers"]), ""]
+
+    out += ["## Managers (Fig 3)", ""]
+    out += _figure(content, "fig3_scores")
+    if content["managers"] is None:
+        out += ["*games.csv absent.*", ""]
+    else:
+        rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"])} for r in content["managers"]]
+        out += ["Means over games; CI = half-width of the 95% confidence interval of the mean "
+                "(1.96 sd / sqrt(games)). `tree` is the distilled rule manager when games.csv has it.", ""]
+        out += [md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95"],
+                         ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI"]), ""]
+
+    out += ["## Static heuristics: option shares", ""]
+    static = content["static"]
+    if static.get("by_manager"):
+        out += ["Share of all steps of `steps.csv`, per manager:", "",
+                md_table(static["by_manager"], ["manager", *SHARES]), ""]
+    for grid, fig_score, fig_share in (("weight_ratio", "fig5_score_vs_w", "fig6_shares_vs_w"),
+                                       ("costs", "fig7_score_vs_costs", "fig8_shares_vs_costs")):
+        out += [f"### Grid `{grid}`", ""]
+        out += _figure(content, fig_score) + _figure(content, fig_share)
+        table = static.get(grid)
+        if not table:
+            out += [f"*no `{grid}` settings in summary.csv / option_by_step.csv.*", ""]
+            continue
+        out += [f"Learned manager, mean over seeds (source: {table[0]['source']}); `resource_*` = "
+                "share among the steps that used any resource.", "",
+                md_table(table, ["w", "vision_cost", "comm_cost", "seeds", *SHARES, *RESOURCE]), ""]
+
+    phases = content["phases"]
+    out += ["## Dynamic heuristics: phases of the mission", "",
+            f"Criterion: {phases['criterion']}.", ""]
+    out += _figure(content, "fig4_option_by_step")
+    main = phases["main"]
+    if main is None:
+        out += ["*Main run: no learned-manager steps in steps.csv.*", ""]
+    else:
+        out += [f"**Main run (steps.csv):** {main['rule']}", "",
+                f"beta = {fmt(main['penalty'])}; C(K) for K = 1..{len(main['cost_by_phases'])}: "
+                + ", ".join(fmt(c) for c in main["cost_by_phases"]), ""]
+        rows = [{"start": p["start"], "end": p["end"], **{f"share_{o}": p["shares"][o] for o in OPTIONS},
+                 "dominant": ", ".join(p["dominant"])} for p in main["phases"]]
+        out += [md_table(rows, ["start", "end", *SHARES, "dominant"],
+                         ["first step", "last step", *SHARES, "dominant"]), ""]
+    if phases["settings"]:
+        out += ["**Per sweep setting (option_by_step.csv, seeds pooled):**", "",
+                md_table([{**s, "n": len(s["phases"])} for s in phases["settings"]],
+                         ["grid", "label", "seeds", "n", "rule"], ["grid", "setting", "seeds", "phases", "rule"]), ""]
+    else:
+        out += ["*Per setting: option_by_step.csv absent.*", ""]
+
+    tree = content["tree"]
+    out += ["## Rule tree distilled from the learned manager", ""]
+    if "skipped" in tree:
+        out += [f"*Skipped: {tree['skipped']}.*", ""]
+    else:
+        out += [f"{tree['decisions']} decisions; fidelity = agreement with the learned manager on "
+                f"{tree['holdout_games']} held-out games (split by game; {tree['train_games']} games fit). "
+                f"Depth rule: {tree['depth_rule']}. Chosen depth: **{tree['depth']}**. Majority-option "
+                f"baseline: {fmt(tree['majority_fidelity'])}. Pickled as `{tree['tree_manager']}` "
+                "(a `TreeManager`; evaluate it as manager `tree`).", ""]
+        rows = [{"depth": int(d), "holdout": f, "train": tree["train_fidelity_by_depth"][d]}
+                for d, f in tree["fidelity_by_depth"].items()]
+        out += [md_table(rows, ["depth", "holdout", "train"], ["depth", "held-out fidelity", "train fidelity"]), ""]
+        out += ["```", tree["rules"].rstrip(), "```", ""]
+        if content["managers"] and any(r["manager"] == "tree" for r in content["managers"]):
+            out += ["The rule tree's score is in the managers table above (row `tree`).", ""]
+        else:
+            out += ["games.csv has no `tree` manager yet: evaluate the pickled tree to compare its score.", ""]
+
+    out += ["## Thresholds", "", "```", *(f"{k} = {v}" for k, v in content["thresholds"]["claims"].items()),
+            *(f"{k} = {v}" for k, v in content["thresholds"]["phases"].items()),
+            f"tree depth rule: {content['thresholds']['tree']['depth_rule']}", "```", ""]
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------- files
+
+
+def write_report(results_dir: str | os.PathLike, *, draw_figures: bool = True,
+                 decisions_path: str | os.PathLike | None = None, seed: int = 0) -> tuple[Path, Path]:
+    """Build the report from whatever ``results_dir`` holds and write report.md and
+    heuristics.json (and tree_manager.pkl when decisions are there); returns the two paths."""
+    results = Path(results_dir)
+    tables = figs.load_results(results)
+    decisions_path = results / DECISIONS_FILE if decisions_path is None else Path(decisions_path)
+    decisions = load_decisions(decisions_path) if decisions_path.is_file() else None
+    if not tables and decisions is None:
+        names = ", ".join(f for f, _ in figs.TABLES.values())
+        raise ValueError(f"`{results}` holds none of {names}, {DECISIONS_FILE}")
+    if draw_figures:
+        figure_paths = figs.draw_figures(results, tables)
+    else:
+        figure_paths = [p for name in figs.FIGURES
+                        if (p := results / "figures" / f"{name}.png").is_file()]
+    content = build_report(results, tables, decisions, figure_paths, seed)
+    report = write_text(results / REPORT_FILE, render_markdown(content))
+    data = write_json(results / JSON_FILE, content)
+    return report, data
