@@ -1,0 +1,383 @@
+"""rayso.heuristics: planted phases, a planted rule, planted claims and the report's numbers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+
+import numpy as np
+import pandas as pd
+import pytest
+import ruptures as rpt
+
+from analysis.fig_sweeps import COST_PAIRS
+from rayso.heuristics import (check_claims, counts_from_option_by_step, fit_rule_tree, main,
+                              phases_per_setting, segment_phases, shares_by_setting, state_features,
+                              tree_rules_text, TreeManager)
+from rayso.heuristics.report import fmt
+from rayso.io import write_csv
+from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
+
+T, GAMES = 50, 1000
+# option probabilities (none, vision, comm, both) of each planted phase
+BOTH, VISION, NONE = [0.06, 0.1, 0.04, 0.8], [0.1, 0.75, 0.1, 0.05], [0.78, 0.03, 0.16, 0.03]
+PLANT = [(0, 7, BOTH), (8, 21, VISION), (22, 49, NONE)]
+
+
+def _planted_counts(plant, games=GAMES, seed=0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.array([rng.multinomial(games, p) for start, end, p in plant for _ in range(start, end + 1)])
+
+
+# ---------------------------------------------------------------- phases
+
+
+def test_planted_phases_are_recovered():
+    split = segment_phases(_planted_counts(PLANT))
+    assert len(split.phases) == 3  # the criterion picks the planted number of phases
+    for phase, (start, end, p) in zip(split.phases, PLANT):
+        assert abs(phase.start - start) <= 1 and abs(phase.end - end) <= 1
+        for o, share in zip(OPTIONS, p):
+            assert abs(phase.shares[o] - share) <= 0.05
+    assert [p.dominant[0] for p in split.phases] == ["both", "vision", "none"]
+    assert split.phases[0].start == 0 and split.phases[-1].end == T - 1
+    assert split.rule.startswith("steps 0–7: both resources (8")
+    # options from DOMINANT_MIN_SHARE (15%) on are named; vision (3%) and both (3%) are not
+    assert split.phases[2].rule == "steps 22–49: no resource (78%), communication only (16%)"
+    assert split.phases[1].dominant == ("vision",)
+    # C(K) falls steeply up to the planted K and is flat after it.
+    costs = split.cost_by_phases
+    assert costs[1] - costs[2] > 10 * split.penalty > 10 * (costs[2] - costs[3])
+
+
+def test_split_is_the_penalised_l2_optimum_ruptures_finds():
+    counts = _planted_counts(PLANT, seed=3)
+    split = segment_phases(counts)
+    shares = counts / counts.sum(axis=1, keepdims=True)
+    ends = rpt.Pelt(model="l2", min_size=1, jump=1).fit(shares).predict(pen=split.penalty)
+    assert [p.end + 1 for p in split.phases] == ends
+
+
+def test_single_phase_plant_gives_one_phase():
+    for games in (1000, 50):
+        split = segment_phases(_planted_counts([(0, 49, VISION)], games=games, seed=games))
+        assert len(split.phases) == 1, (games, split.rule)
+        assert split.phases[0].dominant[0] == "vision"
+
+
+def test_a_short_strong_phase_is_kept_and_a_small_drift_is_not():
+    strong = _planted_counts([(0, 2, BOTH), (3, 49, NONE)], seed=4)
+    assert [(p.start, p.end) for p in segment_phases(strong).phases] == [(0, 2), (3, 49)]
+    drift = [0.72, 0.08, 0.1, 0.1], [0.68, 0.12, 0.1, 0.1]  # 4 points move: below MIN_SHIFT
+    assert len(segment_phases(_planted_counts([(0, 24, drift[0]), (25, 49, drift[1])], seed=5)).phases) == 1
+
+
+def test_phases_per_setting_from_option_by_step():
+    rows = []
+    for trial, (w, plant) in enumerate([(0.1, PLANT), (100.0, [(0, 49, NONE)])]):
+        for seed in range(2):
+            counts = _planted_counts(plant, games=500, seed=10 * trial + seed)
+            for t in range(T):
+                for o, n in zip(OPTIONS, counts[t]):
+                    rows.append(("weight_ratio", trial, w, 0.2, 0.1, seed, "learned", t, o, n))
+    frame = pd.DataFrame(rows, columns=["grid", "trial", "w", "vision_cost", "comm_cost", "seed",
+                                        "manager", "t", "option", "count"])
+    out = phases_per_setting(frame)
+    assert [(s["w"], s["seeds"], len(s["split"].phases)) for s in out] == [(0.1, 2, 3), (100.0, 2, 1)]
+    assert counts_from_option_by_step(frame[frame["w"] == 0.1]).to_numpy().sum() == 2 * 500 * T
+
+
+# ---------------------------------------------------------------- tree
+
+N, L, VISION_RANGE = 3, 3, 0.8
+
+
+def _observations(games: int, seed: int):
+    """Random worlds laid out as the manager sees them: (games*T, N*D), t, game."""
+    rng = np.random.default_rng(seed)
+    M = games * T
+    pos = rng.uniform(-1, 1, (M, N, 2))
+    vel = rng.normal(0, 0.3, (M, N, 2))
+    landmarks = rng.uniform(-1, 1, (M, L, 2))
+    blocks = []
+    for i in range(N):
+        others = [pos[:, j] - pos[:, i] for j in range(N) if j != i]
+        blocks.append(np.concatenate([vel[:, i], pos[:, i], (landmarks - pos[:, i:i + 1]).reshape(M, -1),
+                                      *others], axis=1))
+    t = np.tile(np.arange(T), games)
+    return np.concatenate(blocks, axis=1), t, np.repeat(np.arange(games), T)
+
+
+def _planted_rule(features: pd.DataFrame) -> np.ndarray:
+    # both early; then vision while some agent sees no landmark; else none
+    return np.where(features["t"] < 8, 3, np.where(features["seen_min"] < 1, 1, 0))
+
+
+def test_state_features_by_hand():
+    # agent 0 at (0, 0), agent 1 at (0.5, 0), one landmark at (0.7, 0); no velocity
+    obs = np.array([[0, 0, 0, 0, 0.7, 0, 0.5, 0, 0, 0, 0.5, 0, 0.2, 0, -0.5, 0]])
+    f = state_features(obs, 7, num_agents=2, num_landmarks=1, base_vision=0.6).iloc[0]
+    assert (f["t"], f["seen_0"], f["seen_1"], f["blind_agents"], f["unseen_landmarks"]) == (7, 0, 1, 1, 0)
+    assert f["nearest_0"] == pytest.approx(0.7) and f["nearest_max"] == pytest.approx(0.7)
+    assert f["closest_pair"] == pytest.approx(0.5) and f["coverage"] == pytest.approx(0.2)
+    assert f["comm_gain"] == 1  # agent 0 sees agent 1, which sees the landmark agent 0 misses
+    f = state_features(obs, 7, num_agents=2, num_landmarks=1, base_vision=0.3).iloc[0]
+    assert f["comm_gain"] == 0 and f["seen_1"] == 1  # agent 1 is now out of agent 0's range
+    with pytest.raises(ValueError, match="full_obs"):
+        state_features(obs[:, :-1], 7, num_agents=2, num_landmarks=1, base_vision=0.6)
+
+
+def test_state_features_match_a_brute_force_count():
+    obs, t, _ = _observations(2, seed=0)
+    f = state_features(obs, t, N, L, VISION_RANGE)
+    blocks = obs.reshape(len(obs), N, -1)
+    pos = blocks[:, :, 2:4]
+    landmarks = blocks[:, :, 4:4 + 2 * L].reshape(len(obs), N, L, 2) + pos[:, :, None]
+    for m in range(0, len(obs), 7):
+        sees = [[np.linalg.norm(landmarks[m, i, k] - pos[m, i]) <= VISION_RANGE for k in range(L)]
+                for i in range(N)]
+        near = lambda i, j: i != j and np.linalg.norm(pos[m, i] - pos[m, j]) <= VISION_RANGE  # noqa: E731
+        gain = sum(not sees[i][k] and any(near(i, j) and sees[j][k] for j in range(N))
+                   for i in range(N) for k in range(L))
+        pair = min(np.linalg.norm(pos[m, i] - pos[m, j]) for i in range(N) for j in range(i + 1, N))
+        assert f["comm_gain"].iloc[m] == gain and f["closest_pair"].iloc[m] == pytest.approx(pair)
+        assert f["seen_min"].iloc[m] == min(sum(s) for s in sees)
+
+
+def test_tree_recovers_a_planted_rule_and_plays_it():
+    obs, t, game = _observations(120, seed=0)
+    features = state_features(obs, t, N, L, VISION_RANGE)
+    options = np.array(OPTIONS)[_planted_rule(features)]  # option names, as in the CSVs
+    fit = fit_rule_tree(features.assign(game=game), options, holdout_fraction=0.25, seed=0)
+    assert fit.fidelity[fit.depth] >= 0.99
+    assert fit.depth == 2  # two splits express the rule; deeper trees add < 1 point
+    assert fit.fidelity[1] < 0.9 and fit.majority_fidelity < 0.7
+    assert set(fit.holdout_games).isdisjoint(fit.train_games) and len(fit.holdout_games) == 30
+    rules = tree_rules_text(fit.tree, fit.feature_names)
+    # "some agent sees no landmark" is seen_min < 1, or equivalently nearest_max > base vision
+    assert "t <= 7.5" in rules and "option: both" in rules
+    assert "seen_min <= 0.5" in rules or "nearest_max <= 0.8" in rules
+
+    manager = TreeManager.from_fit(fit, N, L, VISION_RANGE)
+    restored = pickle.loads(pickle.dumps(manager))
+    fresh, t_new, _ = _observations(10, seed=1)
+    actions = restored(fresh, t_new)
+    assert actions.shape == (len(fresh),) and actions.dtype == np.int64
+    assert np.array_equal(actions, manager(fresh, t_new))
+    assert np.array_equal(actions, manager(fresh.reshape(len(fresh), N, -1), t_new))  # env's (B, N, D)
+    expected = _planted_rule(state_features(fresh, t_new, N, L, VISION_RANGE))
+    assert np.mean(actions == expected) >= 0.98
+
+
+# ---------------------------------------------------------------- claims
+
+W_GRID = np.logspace(-2, 2, 11)
+
+
+def _games(learned=(40.0, 10.0), w=1.0, games=50, seed=0) -> pd.DataFrame:
+    means = {"learned": learned, "always_none": (70, 0), "always_vision": (50, 30),
+             "always_comm": (60, 15), "always_both": (38, 50), "random": (55, 25)}
+    rng = np.random.default_rng(seed)
+    rows = []
+    for m, (regret, cost) in means.items():
+        r = regret + rng.normal(0, 1, games)
+        c = np.full(games, float(cost))
+        rows += [(m, g, 10_000 + g, r[g], c[g], r[g] + w * c[g]) for g in range(games)]
+    return pd.DataFrame(rows, columns=GAME_COLUMNS)
+
+
+def _steps(early=BOTH, late=NONE, games=200, seed=0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for t in range(T):
+        p = early if t < 10 else (VISION if t < 25 else late)
+        for g, o in enumerate(rng.choice(4, size=games, p=p)):
+            rows.append(("learned", g, t, OPTIONS[o], 1.0, 0.1))
+    return pd.DataFrame(rows, columns=STEP_COLUMNS)
+
+
+def _summary(none_at_max=0.95, lose_at_w=None, balanced_margin=0.1, cheap_share=0.95, seeds=3) -> pd.DataFrame:
+    rows, trial = [], 0
+    for i, w in enumerate(W_GRID):
+        none = 0.1 + (none_at_max - 0.1) * i / (len(W_GRID) - 1)
+        rest = (1 - none) / 3
+        for seed in range(seeds):
+            learned = 40 + 5 * i + seed
+            random = learned * (0.9 if i == lose_at_w else 1.3)
+            rows.append(("weight_ratio", trial, w, 0.2, 0.1, seed, "learned", learned, 3.0, 35, 5,
+                         none, rest, rest, rest, 100))
+            rows.append(("weight_ratio", trial, w, 0.2, 0.1, seed, "random", random, 3.0, 45, 25,
+                         .25, .25, .25, .25, 100))
+            trial += 1
+    for cv, cc in COST_PAIRS:
+        extreme = max(cv, cc) / min(cv, cc) >= 100
+        margin = 0.5 if extreme else (balanced_margin if cv == cc else 0.2)
+        cheap = "comm" if cv > cc else "vision"
+        shares = dict(none=0.5, vision=0.2, comm=0.2, both=0.1)
+        if extreme:
+            other = "vision" if cheap == "comm" else "comm"
+            shares.update({cheap: 0.5 * cheap_share, other: 0.5 * (1 - cheap_share) / 2,
+                           "both": 0.5 * (1 - cheap_share) / 2})
+        for seed in range(seeds):
+            learned = 50.0 + seed
+            rows.append(("costs", trial, 1.0, cv, cc, seed, "learned", learned, 3.0, 40, 10,
+                         *[shares[o] for o in OPTIONS], 100))
+            rows.append(("costs", trial, 1.0, cv, cc, seed, "random", learned / (1 - margin), 3.0, 45, 25,
+                         .25, .25, .25, .25, 100))
+            trial += 1
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _statuses(tables) -> dict[int, str]:
+    return {c.claim_id: c.status for c in check_claims(tables)}
+
+
+def test_claims_pass_on_data_built_to_pass():
+    results = check_claims({"games": _games(), "steps": _steps(), "summary": _summary()})
+    assert [c.status for c in results] == ["pass"] * 6, [c.numbers for c in results]
+    assert all(c.passed is True and c.numbers for c in results)
+    assert "+15%" in results[1].numbers and "Spearman" in results[3].numbers
+
+
+@pytest.mark.parametrize("tables, failing", [
+    ({"games": _games(learned=(72.0, 10.0))}, {1: "fail", 2: "fail"}),  # beaten by always_none, high regret
+    ({"games": _games(learned=(40.0, 31.0), w=0.5)}, {1: "pass", 2: "fail"}),  # cost 62% of always_both
+    ({"steps": _steps(early=NONE, late=BOTH)}, {3: "fail"}),
+    ({"steps": _steps(early=VISION, late=VISION)}, {3: "fail"}),  # no change over the mission
+    ({"summary": _summary(none_at_max=0.6)}, {4: "fail", 5: "pass", 6: "pass"}),
+    ({"summary": _summary(lose_at_w=4)}, {4: "pass", 5: "fail"}),
+    ({"summary": _summary(balanced_margin=0.6)}, {5: "fail"}),  # margin does not grow
+    ({"summary": _summary(cheap_share=0.8)}, {5: "pass", 6: "fail"}),
+])
+def test_claims_fail_on_data_built_to_fail(tables, failing):
+    statuses = _statuses(tables)
+    for claim_id, status in failing.items():
+        assert statuses[claim_id] == status, (claim_id, [c.numbers for c in check_claims(tables)])
+
+
+def test_claims_without_their_data_are_not_run():
+    assert set(_statuses({}).values()) == {"not run"}
+    assert all(c.passed is None for c in check_claims({}))
+    games = _games()
+    statuses = _statuses({"games": games[games["manager"] != "always_comm"]})
+    assert statuses[1] == "not run" and statuses[2] == "pass"
+    summary = _summary()
+    statuses = _statuses({"summary": summary[summary["grid"] == "weight_ratio"]})
+    assert statuses[4] == "pass" and statuses[5] == statuses[6] == "not run"
+
+
+# ---------------------------------------------------------------- report
+
+
+def _option_by_step(summary: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    keys = summary[summary["manager"] == "learned"][["grid", "trial", "w", "vision_cost", "comm_cost", "seed"]]
+    for k in keys.itertuples(index=False):
+        plant = PLANT if k.w < 1 else [(0, 49, NONE)]
+        counts = _planted_counts(plant, games=100, seed=k.trial)
+        for t in range(T):
+            rows += [(*k, "learned", t, o, n) for o, n in zip(OPTIONS, counts[t])]
+    return pd.DataFrame(rows, columns=[*keys.columns, "manager", "t", "option", "count"])
+
+
+def _write_results(folder, with_tree=True):
+    games, steps, summary = _games(), _steps(games=60), _summary()
+    summary = summary[summary["w"].isin(W_GRID[[0, 5, 10]]) | (summary["grid"] == "costs")]
+    if with_tree:
+        tree_games = games[games["manager"] == "learned"].assign(manager="tree", regret=45.0, score=55.0)
+        games = pd.concat([games, tree_games])
+    write_csv(folder / "games.csv", games)
+    write_csv(folder / "steps.csv", steps)
+    write_csv(folder / "summary.csv", summary)
+    write_csv(folder / "option_by_step.csv", _option_by_step(summary))
+    if with_tree:
+        obs, t, game = _observations(40, seed=2)
+        option = _planted_rule(state_features(obs, t, N, L, VISION_RANGE))
+        np.savez(folder / "decisions.npz", full_obs=obs, t=t, option=option, game=game,
+                 num_agents=N, num_landmarks=L, base_vision=VISION_RANGE)
+    return games, steps, summary
+
+
+def _md_row(md: str, first_cell: str) -> list[str]:
+    line = next(x for x in md.splitlines() if x.startswith(f"| {first_cell} |"))
+    return [c.strip() for c in line.strip("|").split("|")]
+
+
+def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
+    games, steps, summary = _write_results(tmp_path)
+    report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    assert (report, data) == (tmp_path / "report.md", tmp_path / "heuristics.json")
+    assert str(report) in capsys.readouterr().out
+    md, content = report.read_text(), json.loads(data.read_text())
+
+    means = games.groupby("manager")[["regret", "cost", "score"]].mean()
+    managers = {r["manager"]: r for r in content["managers"]}
+    assert list(managers) == ["learned", "always_none", "always_vision", "always_comm", "always_both",
+                              "random", "tree"]
+    for m, row in managers.items():
+        assert row["score"] == pytest.approx(means.loc[m, "score"])
+        assert row["regret"] == pytest.approx(means.loc[m, "regret"])
+        cells = _md_row(md, m)
+        assert cells[2] == fmt(means.loc[m, "regret"]) and cells[5] == fmt(means.loc[m, "score"])
+
+    learned = summary[summary["manager"] == "learned"]
+    for grid in ("weight_ratio", "costs"):
+        table = content["static"][grid]
+        expected = learned[learned["grid"] == grid].groupby(["w", "vision_cost", "comm_cost"])["share_none"].mean()
+        assert len(table) == len(expected)
+        for row in table:
+            assert row["share_none"] == pytest.approx(expected.loc[(row["w"], row["vision_cost"], row["comm_cost"])])
+    assert content["static"]["costs"][0]["vision_cost"] == 10.0  # SPEC order
+
+    assert content["phases"]["main"]["phases"][0]["start"] == 0
+    settings = content["phases"]["settings"]
+    assert len(settings) == 3 + len(COST_PAIRS)
+    assert {len(s["phases"]) for s in settings if s["grid"] == "weight_ratio" and s["w"] < 1} == {3}
+    assert settings[0]["rule"] in md
+
+    expected_claims = {c.claim_id: c.status for c in check_claims(
+        {"games": games, "steps": steps, "summary": summary})}
+    assert {c["id"]: c["status"] for c in content["claims"]} == expected_claims
+    for c in content["claims"]:
+        assert _md_row(md, str(c["id"]))[1] == c["status"]
+
+    tree = content["tree"]
+    assert tree["depth"] <= 3 and tree["fidelity_by_depth"][str(tree["depth"])] >= 0.97
+    assert tree["rules"].strip().splitlines()[0] in md and "held-out fidelity" in md
+    manager = pickle.loads((tmp_path / "tree_manager.pkl").read_bytes())
+    assert manager(*_observations(1, seed=9)[:2]).shape == (T,)
+
+    for name in ("fig3_scores", "fig4_option_by_step", "fig8_shares_vs_costs"):
+        assert f"](figures/{name}.png)" in md and (tmp_path / "figures" / f"{name}.png").is_file()
+    assert content["figures"]["fig5_score_vs_w"] == "figures/fig5_score_vs_w.png"
+
+
+def test_report_from_games_only(tmp_path):
+    write_csv(tmp_path / "games.csv", _games())
+    report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    content = json.loads(data.read_text())
+    assert "skipped" in content["tree"] and "decisions.npz" in report.read_text()
+    assert [c["status"] for c in content["claims"]] == ["pass", "pass"] + ["not run"] * 4
+    assert content["phases"]["main"] is None and content["static"]["by_manager"] is None
+    assert "not drawn" in report.read_text() and not (tmp_path / "tree_manager.pkl").exists()
+
+
+def test_report_refuses_an_empty_folder_and_a_bad_csv(tmp_path):
+    with pytest.raises(ValueError, match="holds none of"):
+        main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    _games().drop(columns=["cost"]).to_csv(tmp_path / "games.csv", index=False)
+    with pytest.raises(ValueError, match=r"games\.csv.*`cost`"):
+        main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    assert not (tmp_path / "report.md").exists()
+
+
+def test_static_shares_fall_back_to_option_by_step():
+    summary = _summary(seeds=2)
+    obs = _option_by_step(summary)
+    from_counts = shares_by_setting(None, obs)["weight_ratio"]
+    assert from_counts["source"].iloc[0] == "option_by_step.csv" and len(from_counts) == len(W_GRID)
+    # w < 1 plants spend steps 22-49 on NONE: share of none ~ (28*0.8 + ...) / 50
+    expected = (8 * BOTH[0] + 14 * VISION[0] + 28 * NONE[0]) / 50
+    assert from_counts["share_none"].iloc[0] == pytest.approx(expected, abs=0.02)
+    assert np.allclose(from_counts[["resource_vision", "resource_comm", "resource_both"]].sum(axis=1), 1)
