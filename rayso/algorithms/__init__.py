@@ -1,0 +1,1 @@
+"""RLlib algorithms that RLlib itself no longer ships."""

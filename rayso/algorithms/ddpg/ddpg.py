@@ -1,0 +1,213 @@
+"""DDPG: Deep Deterministic Policy Gradient (Lillicrap et al., 2016, arXiv:1509.02971).
+
+DDPG extends SAC the way RLlib's own TQC does: it reuses SAC's (and DQN's) off-policy
+machinery -- episode replay buffers, ``training_step``, the next-observation learner
+connector, the Polyak target update in ``DQNLearner.after_gradient_based_update`` -- and
+replaces only what differs:
+
+- the RLModule: a deterministic tanh actor ``mu(o)`` and one Q critic ``Q(o, a)``, each with
+  a target copy; exploration adds Gaussian (or Ornstein-Uhlenbeck) noise whose scale decays
+  linearly with the env steps sampled; inference is greedy (``mu(o)``);
+- the Learner: critic to ``r + gamma^n (1 - done) Q'(o', mu'(o'))`` (MSE), actor ascends
+  ``Q(o, mu(o))``; no entropy term.
+
+Example:
+    >>> from rayso.algorithms.ddpg import DDPGConfig
+    >>> config = DDPGConfig().environment("Pendulum-v1").training(actor_lr=1e-4)
+    >>> algo = config.build()  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence, Type, Union
+
+from ray.rllib.algorithms.algorithm import Algorithm
+from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
+from ray.rllib.algorithms.sac.sac import SAC, SACConfig
+from ray.rllib.core.learner import Learner
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.utils.annotations import override
+from ray.rllib.utils.typing import RLModuleSpecType
+
+NOISE_TYPES = ("gaussian", "ou")
+
+
+class DDPGConfig(SACConfig):
+    """Configuration for :class:`DDPG`.
+
+    Defaults follow Chen & Heydari (2022) for what the paper fixes (actor 256x128, critic
+    512x512x256, Adam with actor lr 1e-4 and critic lr 1e-3) and MADDPG's MPE settings
+    (Lowe et al., 2017) for what it leaves open (gamma 0.95, tau 0.01).
+    """
+
+    def __init__(self, algo_class=None):
+        super().__init__(algo_class=algo_class or DDPG)
+
+        # Networks (paper): fully connected, ReLU; the actor ends in tanh so actions stay
+        # in [-1, 1], which RLlib's action normalisation maps onto the env's Box bounds.
+        self.actor_hiddens = [256, 128]
+        self.critic_hiddens = [512, 512, 256]
+        self.activation = "relu"
+        self.actor_lr = 1e-4
+        self.critic_lr = 1e-3
+        self.lr = None  # DDPG uses `actor_lr` / `critic_lr` only (SAC's rule).
+
+        # Off-policy learning.
+        self.gamma = 0.95
+        self.tau = 0.01
+        self.twin_q = False  # one critic: this is DDPG, not TD3
+        self.train_batch_size_per_learner = 256
+        self.replay_buffer_config = {"type": "EpisodeReplayBuffer", "capacity": int(1e6)}
+        self.num_steps_sampled_before_learning_starts = 1000
+        # Gradient updates per sampled env step; None keeps RLlib's native ratio (one update
+        # per `training_step`). Translated into RLlib's `training_intensity`.
+        self.updates_per_step: Optional[float] = None
+
+        # Exploration: std of the noise added to mu(o) in normalised action units, decayed
+        # linearly from `exploration_noise` to `final_exploration_noise` over
+        # `exploration_noise_steps` env steps; uniform random actions for the first
+        # `initial_random_steps` env steps.
+        self.noise_type = "gaussian"
+        self.exploration_noise = 0.3
+        self.final_exploration_noise = 0.05
+        self.exploration_noise_steps = 100_000
+        self.ou_theta = 0.15
+        self.initial_random_steps = 1000
+
+    @override(SACConfig)
+    def training(
+        self,
+        *,
+        actor_hiddens: Optional[Sequence[int]] = NotProvided,
+        critic_hiddens: Optional[Sequence[int]] = NotProvided,
+        activation: Optional[str] = NotProvided,
+        updates_per_step: Optional[float] = NotProvided,
+        noise_type: Optional[str] = NotProvided,
+        exploration_noise: Optional[float] = NotProvided,
+        final_exploration_noise: Optional[float] = NotProvided,
+        exploration_noise_steps: Optional[int] = NotProvided,
+        ou_theta: Optional[float] = NotProvided,
+        initial_random_steps: Optional[int] = NotProvided,
+        **kwargs,
+    ) -> "DDPGConfig":
+        """Sets the training-related configuration.
+
+        Args:
+            actor_hiddens: Hidden layer sizes of the actor mu(o).
+            critic_hiddens: Hidden layer sizes of the critic Q(o, a).
+            activation: Hidden activation ("relu", "tanh", "elu", "silu").
+            updates_per_step: Gradient updates per sampled env step (e.g. 1.0: one update
+                per step; 1/50: one update per 50-step game). None: RLlib's native ratio.
+            noise_type: "gaussian" (independent per step) or "ou" (Ornstein-Uhlenbeck).
+            exploration_noise: Initial noise std, in normalised action units.
+            final_exploration_noise: Noise std after `exploration_noise_steps`.
+            exploration_noise_steps: Env steps over which the std decays linearly.
+            ou_theta: Mean-reversion rate of the OU process.
+            initial_random_steps: Env steps of uniform random actions at the start.
+            **kwargs: Passed on to `SACConfig.training()` (gamma, tau, actor_lr, ...).
+        """
+        super().training(**kwargs)
+        for name, value in (
+            ("actor_hiddens", actor_hiddens),
+            ("critic_hiddens", critic_hiddens),
+            ("activation", activation),
+            ("updates_per_step", updates_per_step),
+            ("noise_type", noise_type),
+            ("exploration_noise", exploration_noise),
+            ("final_exploration_noise", final_exploration_noise),
+            ("exploration_noise_steps", exploration_noise_steps),
+            ("ou_theta", ou_theta),
+            ("initial_random_steps", initial_random_steps),
+        ):
+            if value is not NotProvided:
+                setattr(self, name, list(value) if name.endswith("hiddens") else value)
+        return self
+
+    @property
+    def noise_schedule(self) -> list[list[float]]:
+        """The noise std as an RLlib piecewise-linear schedule over env steps."""
+        return [
+            [0, self.exploration_noise],
+            [max(int(self.exploration_noise_steps), 1), self.final_exploration_noise],
+        ]
+
+    @override(AlgorithmConfig)
+    def validate(self) -> None:
+        # RLlib's `training_intensity` is derived, so set it before the parent checks run.
+        if self.updates_per_step is not None:
+            if not self.updates_per_step > 0:
+                raise ValueError(f"`updates_per_step` must be > 0, got {self.updates_per_step}")
+            self.training_intensity = self.updates_per_step * self.total_train_batch_size
+        super().validate()
+
+        for name in ("actor_hiddens", "critic_hiddens"):
+            sizes = getattr(self, name)
+            if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
+                raise ValueError(f"`{name}` must be a non-empty list of positive ints, got {sizes}")
+        if self.activation not in ("relu", "tanh", "elu", "silu"):
+            raise ValueError(f"`activation` must be relu, tanh, elu or silu, got {self.activation!r}")
+        for name in ("actor_lr", "critic_lr"):
+            value = getattr(self, name)
+            if not callable(value) and not isinstance(value, (list, tuple)) and not value > 0:
+                raise ValueError(f"`{name}` must be > 0, got {value}")
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"`gamma` must be in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"`tau` must be in (0, 1], got {self.tau}")
+        if self.twin_q:
+            raise ValueError("`twin_q` must be False: DDPG has a single critic")
+        if self.noise_type not in NOISE_TYPES:
+            raise ValueError(f"`noise_type` must be one of {NOISE_TYPES}, got {self.noise_type!r}")
+        for name in ("exploration_noise", "final_exploration_noise"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"`{name}` must be >= 0, got {getattr(self, name)}")
+        if self.exploration_noise_steps < 0:
+            raise ValueError(f"`exploration_noise_steps` must be >= 0, got {self.exploration_noise_steps}")
+        if not 0.0 < self.ou_theta <= 1.0:
+            raise ValueError(f"`ou_theta` must be in (0, 1], got {self.ou_theta}")
+        if self.initial_random_steps < 0:
+            raise ValueError(f"`initial_random_steps` must be >= 0, got {self.initial_random_steps}")
+        if self.train_batch_size_per_learner < 1:
+            raise ValueError(
+                f"`train_batch_size_per_learner` must be >= 1, got {self.train_batch_size_per_learner}"
+            )
+
+    @override(SACConfig)
+    def get_default_rl_module_spec(self) -> RLModuleSpecType:
+        if self.framework_str != "torch":
+            raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
+        from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
+            DefaultDDPGTorchRLModule,
+        )
+
+        return RLModuleSpec(module_class=DefaultDDPGTorchRLModule)
+
+    @override(SACConfig)
+    def get_default_learner_class(self) -> Union[Type["Learner"], str]:
+        if self.framework_str != "torch":
+            raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
+        from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
+
+        return DDPGTorchLearner
+
+    @property
+    @override(SACConfig)
+    def _model_config_auto_includes(self):
+        return super()._model_config_auto_includes | {
+            "actor_hiddens": list(self.actor_hiddens),
+            "critic_hiddens": list(self.critic_hiddens),
+            "activation": self.activation,
+            "noise_type": self.noise_type,
+            "noise_schedule": self.noise_schedule,
+            "ou_theta": self.ou_theta,
+            "initial_random_steps": self.initial_random_steps,
+        }
+
+
+class DDPG(SAC):
+    """DDPG: SAC's training loop with a deterministic actor and a single critic."""
+
+    @classmethod
+    @override(Algorithm)
+    def get_default_config(cls) -> DDPGConfig:
+        return DDPGConfig()

@@ -1,0 +1,101 @@
+"""Frozen Tier I workers: the trained DDPG actors as one batched, numpy-in numpy-out policy.
+
+A Tier I run writes ``<out>/workers.json`` beside RLlib's own algorithm checkpoint::
+
+    {"env": {...EnvConfig...}, "policy_mapping": {"agent_0": "worker_0", ...},
+     "modules": {"worker_0": "<path of the RLModule checkpoint, relative to <out>>", ...}}
+
+``load_workers(out)`` restores each module alone with ``RLModule.from_checkpoint`` (actor
+only, no critic) and maps agents to modules by the same policy mapping as in Tier I. The
+workers are then part of the manager's environment: one forward per module per step over
+all B worlds, never trained again.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+import torch
+
+from rayso.env.config import EnvConfig
+
+MANIFEST = "workers.json"
+
+
+class FrozenWorkers:
+    """``workers(obs)``: obs (B, N, D) -> greedy actions (B, N, 2) in [-1, 1]."""
+
+    def __init__(self, modules: Mapping[str, "torch.nn.Module"], policy_mapping: Mapping[str, str], env: EnvConfig):
+        self.env = env
+        self.modules = dict(modules)
+        self.policy_mapping = dict(policy_mapping)
+        agents = [f"agent_{i}" for i in range(env.num_agents)]
+        missing = [a for a in agents if self.policy_mapping.get(a) not in self.modules]
+        if missing:
+            raise ValueError(f"no worker module for `{missing[0]}` in the policy mapping")
+        # Agents that share a module are stacked into one forward pass.
+        self._groups: list[tuple[object, list[int]]] = []
+        for mid, module in self.modules.items():
+            idx = [i for i, a in enumerate(agents) if self.policy_mapping[a] == mid]
+            if idx:
+                module.eval()
+                self._groups.append((module, idx))
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        B, N, D = obs.shape
+        actions = np.empty((B, N, 2), dtype=np.float32)
+        x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+        for module, idx in self._groups:
+            # (B, k, D) -> (B*k, D) -> actor -> (B, k, 2)
+            a = module.actor(x[:, idx].reshape(-1, D))
+            actions[:, idx] = a.reshape(B, len(idx), -1).numpy()
+        return actions
+
+    @classmethod
+    def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> "FrozenWorkers":
+        """Untrained actors with the Tier I architecture (for tests and smoke runs)."""
+        from rayso.tier1 import worker_module_spec
+
+        torch.manual_seed(seed)
+        mids = ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
+        modules = {mid: worker_module_spec(env).build() for mid in mids}
+        mapping = {f"agent_{i}": mids[0 if shared else i] for i in range(env.num_agents)}
+        return cls(modules, mapping, env)
+
+
+def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str], modules: Mapping[str, Path]) -> Path:
+    from rayso.config import to_dict
+    from rayso.io import write_json
+
+    out = Path(out)
+    return write_json(
+        out / MANIFEST,
+        {
+            "env": to_dict(env),
+            "policy_mapping": dict(policy_mapping),
+            "modules": {mid: str(Path(p).resolve().relative_to(out.resolve())) for mid, p in modules.items()},
+        },
+    )
+
+
+def load_workers(path: str | Path) -> FrozenWorkers:
+    """Restore the frozen workers of a Tier I run folder (or fail naming what is wrong)."""
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    path = Path(path)
+    manifest = path / MANIFEST
+    if not manifest.is_file():
+        raise ValueError(f"Tier I checkpoint `{path}` has no {MANIFEST} (missing or not a Tier I run)")
+    try:
+        data = json.loads(manifest.read_text())
+        env = EnvConfig.from_dict(data["env"])
+        modules = {}
+        for mid, rel in data["modules"].items():
+            modules[mid] = RLModule.from_checkpoint(str(path / rel))
+    except (KeyError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
+        raise ValueError(f"Tier I checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
+    return FrozenWorkers(modules, data["policy_mapping"], env)
