@@ -93,6 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="existing Ray cluster (default: $RAY_ADDRESS or local)")
     p.add_argument("--storage-path", default=None, help="Tune storage path (shared FS or URI)")
     p.add_argument("--grids", default=None, help="comma-separated subset of grids")
+    p.add_argument("--config", default=None,
+                   help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it")
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")

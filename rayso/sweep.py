@@ -1,0 +1,393 @@
+"""The whole study on Ray Tune: ``rayso sweep`` / ``make sweep``.
+
+    plan (tune_configs/sweep.yaml + one YAML per grid, validated; trial count printed)
+      -> Ray: a local one with the dashboard on 127.0.0.1 (URL printed), or the cluster named by
+         --address / RAY_ADDRESS (checked for reachability first)
+      -> Tier I, once, if its checkpoint is missing
+      -> one Tune experiment per grid (``rayso.sweep_trial.run_trial`` per point); a rerun of the
+         same config restores it (``Tuner.can_restore`` / ``Tuner.restore``): finished trials are
+         kept, unfinished and errored ones run again
+      -> Figs 3-4: all six managers at the default setting, reusing that setting's trial
+      -> results/<profile>/summary.csv, option_by_step.csv (+ games.csv, steps.csv, decisions.npz)
+      -> analysis.figures (Figs 3-8) -> rayso.heuristics report
+
+Every input is validated before Ray starts; every table is written atomically and only after
+all trials of all grids were collected, deduplicated on (grid, trial, manager).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from rayso.io import write_csv, write_json
+from rayso.schema import SUMMARY_COLUMNS
+from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan
+from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, run_trial,
+                               train_and_evaluate)
+
+DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
+
+
+class SweepError(RuntimeError):
+    """Trials that stayed errored after Tune's retries (the summary of the others is written)."""
+
+
+# ---------------------------------------------------------------- Ray
+
+
+def _address_source(args: argparse.Namespace) -> tuple[str | None, str]:
+    if getattr(args, "address", None):
+        return args.address, "--address"
+    if os.environ.get("RAY_ADDRESS"):
+        return os.environ["RAY_ADDRESS"], "RAY_ADDRESS"
+    return None, ""
+
+
+def check_reachable(address: str, source: str, timeout: float) -> None:
+    """``ValueError`` naming the address unless a TCP connection to it opens within ``timeout``
+    (``auto`` is left to ``ray.init``, which fails fast on its own)."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1].rstrip("/")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"Ray address `{address}` (from {source}) is not host:port")
+    try:
+        socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout).close()
+    except OSError as err:
+        raise ValueError(f"Ray cluster `{address}` (from {source}) is unreachable: {err}") from None
+
+
+def _free_port(host: str, preferred: int) -> int:
+    """``preferred`` if nothing listens there, else a free port the OS picks."""
+    for port in (preferred, 0):
+        with socket.socket() as s:
+            try:
+                s.bind((host, port))
+                return s.getsockname()[1]
+            except OSError:
+                continue
+    return preferred
+
+
+def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
+    """Connect to ``address`` or start a local Ray with the dashboard on loopback; the URL."""
+    import ray
+
+    settings = p.config.ray
+    if ray.is_initialized():
+        ray.shutdown()
+    if address:
+        check_reachable(address, source, settings.connect_timeout_s)
+        try:
+            ctx = ray.init(address=address, log_to_driver=False)
+        except (ConnectionError, RuntimeError) as err:
+            raise ValueError(f"Ray cluster `{address}` (from {source}) refused the connection: "
+                             f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+        print(f"Ray: connected to the cluster at {address} (from {source})", flush=True)
+    else:
+        port = _free_port(settings.dashboard_host, settings.dashboard_port)
+        ctx = ray.init(address="local", num_cpus=settings.num_cpus, include_dashboard=True,
+                       dashboard_host=settings.dashboard_host, dashboard_port=port, log_to_driver=False)
+    url = getattr(ctx, "dashboard_url", None)
+    url = f"http://{url}" if url and not url.startswith("http") else url
+    print(f"Ray dashboard: {url or '(not running)'}", flush=True)
+    return url
+
+
+# ---------------------------------------------------------------- validation and Tier I
+
+
+def validate(p: SweepPlan) -> None:
+    """Every Tier II config a trial will build, and the Tier I config if it must be trained."""
+    from rayso.sweep_trial import tier2_overrides
+    from rayso.tier2 import Tier2Config
+
+    for grid, points in p.points.items():
+        for point in points:
+            Tier2Config.load(p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid)))
+    if not (p.workers / "workers.json").is_file():
+        from rayso.tier1 import Tier1Config
+
+        Tier1Config.load(p.config.tier1.profile)
+
+
+def ensure_tier1(p: SweepPlan) -> Path:
+    """The shared Tier I checkpoint, trained once if it is missing."""
+    if (p.workers / "workers.json").is_file():
+        print(f"Tier I: reusing {p.workers}", flush=True)
+        return p.workers
+    from rayso import tier1
+
+    cfg = tier1.Tier1Config.load(p.config.tier1.profile)
+    print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)",
+          flush=True)
+    t0 = time.time()
+    out = tier1.train(cfg, p.workers)
+    print(f"Tier I: trained in {time.time() - t0:.0f} s -> {out}", flush=True)
+    return Path(out)
+
+
+# ---------------------------------------------------------------- Tune
+
+
+def trial_dirname(trial) -> str:
+    return TrialPoint(**trial.config["point"]).dirname
+
+
+def trial_name(trial) -> str:
+    return trial.config["point"]["trial"]
+
+
+def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
+    from ray import tune
+
+    return {
+        "point": tune.grid_search([dataclasses.asdict(pt) for pt in p.points[grid]]),
+        "tier2_profile": p.config.tier2.profile,
+        "tier2_overrides": p.tier2_overrides(grid),
+        "workers": str(p.workers),
+        "eval_games": p.config.eval.games,
+        "eval_seed": p.config.eval.seed,
+        "fail_attempts": dict(p.config.tune.fail_attempts),
+        "cpus": p.config.tune.cpus_per_trial,
+    }
+
+
+def run_grid(p: SweepPlan, grid: str):
+    """Fit (or resume) the grid's Tune experiment; its ``ResultGrid``."""
+    from ray import tune
+
+    t = p.config.tune
+    name = p.experiment_name(grid)
+    path = f"{p.storage_path.rstrip('/')}/{name}"
+    trainable = tune.with_resources(run_trial, {"cpu": t.cpus_per_trial})
+    if tune.Tuner.can_restore(path):
+        print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
+        tuner = tune.Tuner.restore(path, trainable=trainable, resume_unfinished=True, resume_errored=True)
+    else:
+        print(f"{grid}: {len(p.points[grid])} trials -> {path}", flush=True)
+        tuner = tune.Tuner(
+            trainable,
+            param_space=param_space(p, grid),
+            tune_config=tune.TuneConfig(max_concurrent_trials=t.max_concurrent_trials,
+                                        trial_name_creator=trial_name, trial_dirname_creator=trial_dirname),
+            run_config=tune.RunConfig(
+                name=name, storage_path=p.storage_path, verbose=t.verbose,
+                failure_config=tune.FailureConfig(max_failures=t.max_failures),
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+            ),
+        )
+    return tuner.fit()
+
+
+def _trial_checkpoint(result):
+    """The finished checkpoint of a result: Tune's, or the trial folder's newest one that holds
+    ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint)."""
+    import pyarrow.fs as pafs
+    from ray import tune
+
+    fs = result.filesystem if hasattr(result, "filesystem") else result._storage_filesystem
+    candidates = [result.checkpoint] if result.checkpoint is not None else []
+    if result.path:
+        infos = fs.get_file_info(pafs.FileSelector(result.path, allow_not_found=True))
+        candidates += [tune.Checkpoint(i.path, filesystem=fs) for i in sorted(infos, key=lambda i: i.path, reverse=True)
+                       if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")]
+    for c in candidates:
+        if c.filesystem.get_file_info(f"{c.path}/{TRIAL_FILE}").type == pafs.FileType.File:
+            return c
+    return None
+
+
+@dataclasses.dataclass
+class TrialOutput:
+    point: TrialPoint
+    checkpoint: Any  # tune.Checkpoint
+    summary: pd.DataFrame
+    option_by_step: pd.DataFrame
+
+
+def collect(results) -> tuple[list[TrialOutput], list[tuple[str, str]]]:
+    """Finished trials' tables, and (trial, error) for those without a finished checkpoint."""
+    done, errors = [], []
+    for result in results:
+        point = TrialPoint(**result.config["point"])
+        ckpt = _trial_checkpoint(result)
+        if ckpt is None:
+            err = result.error
+            errors.append((point.trial, f"{type(err).__name__}: {str(err).strip().splitlines()[-1]}"
+                           if err else "no finished checkpoint"))
+            continue
+        with ckpt.as_directory() as d:
+            done.append(TrialOutput(point, ckpt, pd.read_csv(Path(d) / "summary.csv"),
+                                    pd.read_csv(Path(d) / "option_by_step.csv")))
+    return done, errors
+
+
+# ---------------------------------------------------------------- aggregation
+
+
+def aggregate(outputs: list[TrialOutput], previous: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """summary and option_by_step over all trials: one row per (grid, trial, manager), rows of
+    grids not run this time kept from ``previous`` (an earlier results folder)."""
+    summary = pd.concat([o.summary for o in outputs], ignore_index=True) if outputs else \
+        pd.DataFrame(columns=list(SUMMARY_COLUMNS))
+    obs = pd.concat([o.option_by_step for o in outputs], ignore_index=True) if outputs else \
+        pd.DataFrame(columns=list(OPTION_BY_STEP_COLUMNS))
+    grids = set(summary["grid"])
+    if previous is not None:
+        for name, frame in (("summary", summary), ("option_by_step", obs)):
+            old_path = previous / f"{name}.csv"
+            if old_path.is_file():
+                old = pd.read_csv(old_path)
+                old = old[~old["grid"].isin(grids)]
+                frame = pd.concat([old, frame], ignore_index=True) if len(old) else frame
+            if name == "summary":
+                summary = frame
+            else:
+                obs = frame
+    summary = summary.drop_duplicates(["grid", "trial", "manager"], keep="last")
+    obs = obs.drop_duplicates(["grid", "trial", "manager", "t", "option"], keep="last")
+    summary = summary.sort_values(["grid", "trial", "manager"], kind="stable").reset_index(drop=True)
+    obs = obs.sort_values(["grid", "trial", "manager", "t", "option"], kind="stable").reset_index(drop=True)
+    return summary[list(SUMMARY_COLUMNS)], obs[list(OPTION_BY_STEP_COLUMNS)]
+
+
+# ---------------------------------------------------------------- Figs 3-4
+
+
+def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any, str]:
+    """(manager folder, env of the default setting, where it came from): the default-setting
+    trial of ``eval.default_grid`` (then any grid), else a dedicated run trained once."""
+    from rayso.tier2 import Tier2Config
+
+    grid = p.config.eval.default_grid
+    base = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
+    env = base.env
+    seed0 = base.tier2.seed
+
+    def matches(o: TrialOutput) -> bool:
+        pt = o.point
+        return (pt.w, pt.vision_cost, pt.comm_cost) == (env.weight, env.vision_cost, env.comm_cost)
+
+    ranked = sorted((o for o in outputs if matches(o)),
+                    key=lambda o: (o.point.grid != grid, o.point.seed != seed0, o.point.seed, o.point.trial))
+    if ranked:
+        o = ranked[0]
+        local = Path(o.checkpoint.to_directory()) if "://" in str(o.checkpoint.path) else Path(o.checkpoint.path)
+        return local / MANAGER_DIR, env, f"trial {o.point.trial} ({o.point.dirname})"
+    out = Path(p.config.checkpoints).resolve() / p.profile / DEFAULT_TRIAL_DIR
+    if not (out / TRIAL_FILE).is_file():
+        point = TrialPoint("default", "default_00", env.weight, env.vision_cost, env.comm_cost, seed0)
+        print(f"Figs 3-4: no trial at the default setting; training a manager for it -> {out}", flush=True)
+        train_and_evaluate(point, p.config.tier2.profile, p.config.tier2.overrides, str(p.workers),
+                           p.config.eval.games, p.config.eval.seed, out)
+    return out / MANAGER_DIR, env, f"dedicated run {out}"
+
+
+def evaluate_default(p: SweepPlan, outputs: list[TrialOutput]) -> pd.DataFrame:
+    """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
+    from rayso.evaluate import build_manifest, evaluate, summarize, write_results
+    from rayso.manager_env import resolve_workers
+    from rayso.managers import make_manager
+    from rayso.tier2 import Tier2Config
+
+    manager_path, env, source = default_manager(p, outputs)
+    cfg = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
+    seed = p.config.eval.seed if p.config.eval.seed is not None else cfg.eval.seed
+    workers = resolve_workers(str(p.workers), env)
+    names = list(p.config.eval.managers)
+    managers = {n: make_manager(n, checkpoint=manager_path, seed=seed) for n in names}
+    t0 = time.time()
+    games_df, steps_df = evaluate(managers, workers, env, p.config.eval.games, seed)
+    manifest = build_manifest(profile=p.profile, env=dataclasses.asdict(env), games=p.config.eval.games,
+                              seed=seed, managers=names, workers_checkpoint=str(p.workers),
+                              manager_checkpoint=str(manager_path), manager_source=source,
+                              wall_s=round(time.time() - t0, 2))
+    write_results(p.results, games_df, steps_df, manifest, env=env)
+    print(f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
+          f"c_v={env.vision_cost:g}, c_c={env.comm_cost:g}; learned manager from {source}", flush=True)
+    return summarize(games_df)
+
+
+# ---------------------------------------------------------------- the command
+
+
+def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str, Any]:
+    """Everything after planning; the run's record (also written to results/<profile>/sweep.json)."""
+    import ray
+
+    t0 = time.time()
+    url = start_ray(p, address, source)
+    try:
+        ensure_tier1(p)
+        outputs: list[TrialOutput] = []
+        errors: list[tuple[str, str]] = []
+        grid_wall = {}
+        for grid in p.points:
+            tg = time.time()
+            done, failed = collect(run_grid(p, grid))
+            grid_wall[grid] = round(time.time() - tg, 1)
+            outputs += done
+            errors += failed
+            print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s", flush=True)
+        summary, option_by_step = aggregate(outputs, previous=p.results)
+        write_csv(p.results / "summary.csv", summary)
+        write_csv(p.results / "option_by_step.csv", option_by_step)
+        fig3 = None
+        if outputs or p.config.eval.default_grid not in p.points:
+            fig3 = evaluate_default(p, outputs)
+    finally:
+        ray.shutdown()
+
+    from analysis.figures import draw_figures
+
+    figures = draw_figures(p.results)
+    report = None
+    try:
+        from rayso.heuristics import write_report
+
+        report, _ = write_report(p.results)
+    except ImportError:  # pragma: no cover - the heuristics issue ships it
+        pass
+    record = {"profile": p.profile, "trials": p.num_trials, "finished": len(outputs),
+              "errored": [{"trial": t, "error": e} for t, e in errors], "grid_wall_s": grid_wall,
+              "wall_s": round(time.time() - t0, 1), "dashboard": url, "storage_path": p.storage_path,
+              "experiments": {g: p.experiment_name(g) for g in p.points}, "workers": str(p.workers),
+              "figures": [str(f) for f in figures], "report": str(report) if report else None}
+    write_json(p.results / "sweep.json", record)
+    print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")
+    if fig3 is not None:
+        print(fig3.round(2).to_string())
+    for f in figures:
+        print(f"wrote {f}")
+    if report:
+        print(f"wrote {report}")
+    print(f"sweep done in {record['wall_s']:.0f} s", flush=True)
+    if errors:
+        raise SweepError("; ".join(f"trial `{t}` failed: {e}" for t, e in errors))
+    return record
+
+
+def main(args: argparse.Namespace) -> dict[str, Any]:
+    p = plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
+             getattr(args, "storage_path", None))
+    print(describe(p), flush=True)
+    address, source = _address_source(args)
+    if address:
+        check_reachable(address, source, p.config.ray.connect_timeout_s)
+    validate(p)
+    try:
+        return run(p, address, source)
+    except SweepError as err:
+        print(f"rayso sweep: error: {err}", file=sys.stderr)
+        raise SystemExit(1) from None

@@ -1,0 +1,281 @@
+"""The sweep as data: ``tune_configs/sweep.yaml`` plus one YAML per grid, expanded mechanically.
+
+A grid file (``weight_ratio.yaml``, ``costs.yaml``) declares three axes; its trials are their
+product, in a fixed order::
+
+    w            weight ratios (or ``w_logspace: [start, stop, num]``, log-spaced, inclusive)
+    cost_pairs   (c_v, c_c) pairs
+    seeds        Tier II training seeds
+
+Each trial is one ``TrialPoint``. Everything is validated here, before Ray starts, so a bad
+grid costs nothing: ``ValueError`` naming the file and the key (``costs.yaml: cost_pairs[2][0]
+= -0.1 must be >= 0``).
+
+The experiment name of a grid carries a hash of everything that changes what its trials compute
+(the points, the Tier II settings, the evaluation, the Tier I checkpoint), so a rerun with the
+same config resumes the same Tune experiment and a changed config starts a new one instead of
+silently mixing old and new trials.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
+from rayso.schema import MANAGERS
+
+SWEEP_FILE = "sweep.yaml"
+
+
+# ---------------------------------------------------------------- the grids
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """One grid file, after its profile is merged over its defaults."""
+
+    w: tuple[float, ...] | None = None
+    # Fixed-length entries are checked in __post_init__ (typed as variadic tuples on purpose).
+    w_logspace: tuple[float, ...] | None = None
+    cost_pairs: tuple[tuple[float, ...], ...] = ((0.2, 0.1),)
+    seeds: tuple[int, ...] = (0,)
+    tier2: dict[str, Any] = field(default_factory=dict)
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        require((self.w is None) != (self.w_logspace is None), "w",
+                "or `w_logspace` must be given, not both and not neither")
+        if self.w_logspace is not None:
+            require(len(self.w_logspace) == 3, "w_logspace", f"= {list(self.w_logspace)} must be [start, stop, num]")
+            start, stop, num = self.w_logspace
+            require(float(num).is_integer(), "w_logspace[2]", f"= {num} must be an integer")
+            require(start > 0, "w_logspace[0]", f"= {start} must be > 0")
+            require(stop >= start, "w_logspace[1]", f"= {stop} must be >= w_logspace[0] ({start})")
+            require(num >= 1, "w_logspace[2]", f"= {num} must be >= 1")
+        for i, w in enumerate(self.w or ()):
+            require(math.isfinite(w) and w > 0, f"w[{i}]", f"= {w} must be > 0 and finite")
+        require(len(self.weights) >= 1, "w", "must hold at least one value")
+        require(len(self.cost_pairs) >= 1, "cost_pairs", "must hold at least one pair")
+        for i, pair in enumerate(self.cost_pairs):
+            require(len(pair) == 2, f"cost_pairs[{i}]", f"= {list(pair)} must be a pair [c_v, c_c]")
+            for j, c in enumerate(pair):
+                require(math.isfinite(c) and c >= 0, f"cost_pairs[{i}][{j}]", f"= {c} must be >= 0 and finite")
+        require(len(self.seeds) >= 1, "seeds", "must hold at least one seed")
+        for i, s in enumerate(self.seeds):
+            require(s >= 0, f"seeds[{i}]", f"= {s} must be >= 0")
+        require(len(set(self.seeds)) == len(self.seeds), "seeds", f"= {list(self.seeds)} has duplicates")
+
+    @property
+    def weights(self) -> tuple[float, ...]:
+        if self.w is not None:
+            return tuple(self.w)
+        start, stop, num = self.w_logspace
+        num = int(num)
+        if num == 1:
+            return (float(start),)
+        lo, hi = math.log10(start), math.log10(stop)
+        # Rounded so that 10**0 is exactly 1.0 (the default setting) and names are stable.
+        return tuple(float(f"{10 ** (lo + (hi - lo) * k / (num - 1)):.6g}") for k in range(num))
+
+
+@dataclass(frozen=True)
+class TrialPoint:
+    """One Tune trial: a setting of the environment and a Tier II training seed."""
+
+    grid: str
+    trial: str  # stable id, ``<grid>_<index>``: the ``trial`` column of summary.csv
+    w: float
+    vision_cost: float
+    comm_cost: float
+    seed: int
+
+    @property
+    def dirname(self) -> str:
+        return f"{self.trial}_w={self.w:g}_cv={self.vision_cost:g}_cc={self.comm_cost:g}_seed={self.seed}"
+
+
+def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
+    """The trials of a grid: the product w x cost_pairs x seeds, in that nesting order."""
+    points = []
+    for w in grid.weights:
+        for cv, cc in grid.cost_pairs:
+            for seed in grid.seeds:
+                i = len(points)
+                points.append(TrialPoint(name, f"{name}_{i:02d}", float(w), float(cv), float(cc), int(seed)))
+    return points
+
+
+def load_grid(name: str, profile: str, config_dir: str | os.PathLike = CONFIG_DIR) -> GridConfig:
+    path = Path(config_dir) / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(f"unknown grid `{name}`: no `{path}`")
+    try:
+        return build(GridConfig, load_profile(path, profile))
+    except ValueError as err:
+        raise ValueError(f"{path.name}: {err}") from None
+
+
+# ---------------------------------------------------------------- the sweep
+
+
+@dataclass(frozen=True)
+class Tier1Settings:
+    profile: str = "quick"
+    workers: str | None = None
+
+    def __post_init__(self) -> None:
+        require(bool(self.profile), "tier1.profile", "must not be empty")
+
+
+@dataclass(frozen=True)
+class Tier2Settings:
+    profile: str = "quick"
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    games: int = 1000
+    seed: int | None = None
+    managers: tuple[str, ...] = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
+    default_grid: str = "weight_ratio"
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "eval.games", f"= {self.games} must be >= 1")
+        require(self.seed is None or self.seed >= 0, "eval.seed", f"= {self.seed} must be >= 0")
+        for i, m in enumerate(self.managers):
+            require(m in MANAGERS, f"eval.managers[{i}]", f"= {m!r} is not one of {', '.join(MANAGERS)}")
+
+
+@dataclass(frozen=True)
+class RaySettings:
+    num_cpus: int | None = 2
+    dashboard_host: str = "127.0.0.1"
+    dashboard_port: int = 8265
+    connect_timeout_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        require(self.num_cpus is None or self.num_cpus >= 1, "ray.num_cpus", f"= {self.num_cpus} must be >= 1")
+        require(0 < self.dashboard_port < 65536, "ray.dashboard_port", f"= {self.dashboard_port} is not a port")
+        require(self.connect_timeout_s > 0, "ray.connect_timeout_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class TuneSettings:
+    storage_path: str | None = None
+    name: str | None = None
+    cpus_per_trial: float = 1.0
+    max_concurrent_trials: int | None = 1
+    max_failures: int = 2
+    verbose: int = 1
+    fail_attempts: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        require(self.cpus_per_trial > 0, "tune.cpus_per_trial", f"= {self.cpus_per_trial} must be > 0")
+        require(self.max_concurrent_trials is None or self.max_concurrent_trials >= 1,
+                "tune.max_concurrent_trials", f"= {self.max_concurrent_trials} must be >= 1")
+        require(self.max_failures >= -1, "tune.max_failures", f"= {self.max_failures} must be >= -1")
+        for trial, n in self.fail_attempts.items():
+            require(isinstance(n, int) and n >= 0, f"tune.fail_attempts.{trial}", f"= {n!r} must be an integer >= 0")
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    grids: tuple[str, ...] = ("weight_ratio", "costs")
+    results: str = "results"
+    checkpoints: str = "checkpoints"
+    tier1: Tier1Settings = field(default_factory=Tier1Settings)
+    tier2: Tier2Settings = field(default_factory=Tier2Settings)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    ray: RaySettings = field(default_factory=RaySettings)
+    tune: TuneSettings = field(default_factory=TuneSettings)
+
+    def __post_init__(self) -> None:
+        require(len(self.grids) >= 1, "grids", "must name at least one grid")
+        require(len(set(self.grids)) == len(self.grids), "grids", f"= {list(self.grids)} has duplicates")
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """Everything the sweep will do, resolved and validated before Ray starts."""
+
+    profile: str
+    config: SweepConfig
+    config_dir: Path
+    grids: dict[str, GridConfig]
+    points: dict[str, list[TrialPoint]]
+    results: Path
+    storage_path: str
+    workers: Path
+
+    @property
+    def num_trials(self) -> int:
+        return sum(len(p) for p in self.points.values())
+
+    def tier2_overrides(self, grid: str) -> dict[str, Any]:
+        return deep_merge(self.config.tier2.overrides, self.grids[grid].tier2)
+
+    def experiment_name(self, grid: str) -> str:
+        """``<name or profile>_<grid>_<hash>``: resuming is keyed on what the trials compute."""
+        key = {
+            "points": [dataclasses.asdict(p) for p in self.points[grid]],
+            "tier2": {"profile": self.config.tier2.profile, "overrides": self.tier2_overrides(grid)},
+            "eval": {"games": self.config.eval.games, "seed": self.config.eval.seed},
+            "workers": str(self.workers),
+        }
+        digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:8]
+        return f"{self.config.tune.name or self.profile}_{grid}_{digest}"
+
+
+def _is_uri(path: str) -> bool:
+    return "://" in path
+
+
+def plan(profile: str, config: str | os.PathLike | None = None, grids: str | None = None,
+         storage_path: str | None = None) -> SweepPlan:
+    """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
+    profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset."""
+    path = Path(config) if config else CONFIG_DIR / SWEEP_FILE
+    cfg = build(SweepConfig, load_profile(path, profile))
+    names = list(cfg.grids)
+    if grids:
+        wanted = [g.strip() for g in grids.split(",") if g.strip()]
+        unknown = [g for g in wanted if g not in names]
+        if unknown:
+            raise ValueError(f"unknown grid `{unknown[0]}` in --grids (this profile has: {', '.join(names)})")
+        names = wanted
+    config_dir = path.parent
+    loaded = {name: load_grid(name, profile, config_dir) for name in names}
+    points = {name: expand(name, g) for name, g in loaded.items()}
+    storage = storage_path or cfg.tune.storage_path or str(Path(cfg.checkpoints) / profile / "sweep")
+    if not _is_uri(storage):
+        storage = str(Path(storage).resolve())  # Tune wants an absolute local path
+    workers = Path(cfg.tier1.workers or Path(cfg.checkpoints) / profile / "tier1").resolve()
+    return SweepPlan(profile, cfg, config_dir, loaded, points, Path(cfg.results).resolve() / profile,
+                     storage, workers)
+
+
+def describe(p: SweepPlan) -> str:
+    """The lines printed before anything starts."""
+    lines = [f"rayso sweep ({p.profile}): {p.num_trials} trials in {len(p.points)} grid(s)"]
+    for name, pts in p.points.items():
+        g = p.grids[name]
+        lines.append(
+            f"  {name}: {len(g.weights)} w x {len(g.cost_pairs)} cost pair(s) x {len(g.seeds)} seed(s) "
+            f"= {len(pts)} trials{f'  ({g.note})' if g.note else ''}"
+        )
+    lines.append(f"  Tier I checkpoint: {p.workers}")
+    lines.append(f"  Tune storage: {p.storage_path}")
+    lines.append(f"  results: {p.results}")
+    return "\n".join(lines)
+
+
+__all__ = ["GridConfig", "SweepConfig", "SweepPlan", "TrialPoint", "describe", "expand", "load_grid",
+           "plan", "to_dict"]

@@ -1,0 +1,246 @@
+"""One sweep trial, as a Tune function trainable, and the tidy rows it contributes.
+
+``run_trial(config)``: Tier II training at the trial's setting over the shared Tier I checkpoint
+(one ``tune.report`` per training iteration, no checkpoint: a trial cut off mid-training starts
+again), then the learned and the random manager on the held-out games, then one final
+``tune.report`` with the evaluation metrics and a ``tune.Checkpoint`` holding everything the
+trial made::
+
+    checkpoint_<k>/
+      manager/             the Tier II checkpoint (rayso.tier2.load_manager reads it)
+      games.csv steps.csv  per game / per step, learned and random (schema GAME/STEP_COLUMNS)
+      summary.csv          this trial's rows of results/<profile>/summary.csv
+      option_by_step.csv   this trial's rows of results/<profile>/option_by_step.csv
+      trial.json           the point, the final metrics, iterations, wall time
+
+A trial whose checkpoint already holds ``trial.json`` is finished: restarted (a driver killed
+before Tune saved the trial as terminated), it re-reports that checkpoint and trains nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from rayso.io import write_csv, write_json
+from rayso.schema import (EVAL_COST, EVAL_REGRET, EVAL_SCORE, EVAL_SHARE, OPTIONS, RANDOM_SCORE,
+                          SUMMARY_COLUMNS)
+from rayso.sweep_config import TrialPoint
+
+TRIAL_FILE = "trial.json"
+MANAGER_DIR = "manager"
+TRIAL_MANAGERS = ("learned", "random")
+TRIAL_KEYS = SUMMARY_COLUMNS[:SUMMARY_COLUMNS.index("manager")]  # grid, trial, w, costs, seed
+OPTION_BY_STEP_COLUMNS = (*TRIAL_KEYS, "manager", "t", "option", "count")
+ATTEMPTS_FILE = ".rayso_attempts"
+
+
+class InjectedFailure(RuntimeError):
+    """Raised by a trial named in ``tune.fail_attempts`` (tests of Tune's retries)."""
+
+
+# ---------------------------------------------------------------- tidy rows
+
+
+def option_names(options: pd.Series) -> pd.Series:
+    """Options as names (``none``...), whether the evaluator wrote indices or names."""
+    if pd.api.types.is_numeric_dtype(options):
+        return options.map(dict(enumerate(OPTIONS)))
+    return options
+
+
+def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int) -> pd.DataFrame:
+    """One row per manager: mean score / regret / cost over games, sd of the score over games,
+    the share of steps spent on each option."""
+    keys = {k: getattr(point, k) for k in TRIAL_KEYS}
+    options = option_names(steps["option"])
+    rows = []
+    for manager in dict.fromkeys(games["manager"]):
+        g = games[games["manager"] == manager]
+        opts = options[steps["manager"] == manager]
+        shares = opts.value_counts(normalize=True)
+        rows.append({
+            **keys, "manager": manager,
+            "score": float(g["score"].mean()),
+            "score_sd": float(g["score"].std(ddof=1)) if len(g) > 1 else 0.0,
+            "regret": float(g["regret"].mean()),
+            "cost": float(g["cost"].mean()),
+            **{f"share_{o}": float(shares.get(o, 0.0)) for o in OPTIONS},
+            "iterations": int(iterations),
+        })
+    return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+
+
+def option_by_step_rows(point: TrialPoint, steps: pd.DataFrame) -> pd.DataFrame:
+    """Per manager, step and option: how many games chose it (every option listed, 0 included)."""
+    frame = steps.assign(option=option_names(steps["option"]))
+    counts = frame.groupby(["manager", "t", "option"]).size()
+    managers = list(dict.fromkeys(frame["manager"]))
+    full = pd.MultiIndex.from_product([managers, sorted(frame["t"].unique()), list(OPTIONS)],
+                                      names=["manager", "t", "option"])
+    counts = counts.reindex(full, fill_value=0).rename("count").reset_index()
+    for k in reversed(TRIAL_KEYS):
+        counts.insert(0, k, getattr(point, k))
+    return counts[list(OPTION_BY_STEP_COLUMNS)]
+
+
+def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
+    """The Tune metrics of a finished trial (schema names), from its summary rows."""
+    learned = summary[summary["manager"] == "learned"].iloc[0]
+    metrics = {EVAL_SCORE: learned["score"], EVAL_REGRET: learned["regret"], EVAL_COST: learned["cost"],
+               **{EVAL_SHARE.format(o): learned[f"share_{o}"] for o in OPTIONS}}
+    random = summary[summary["manager"] == "random"]
+    if len(random):
+        metrics[RANDOM_SCORE] = random["score"].iloc[0]
+    return {k: float(v) for k, v in metrics.items()}
+
+
+# ---------------------------------------------------------------- Tier II glue
+
+
+def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The trial's setting on top of the sweep's Tier II overrides."""
+    from rayso.config import deep_merge
+
+    setting = {"env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
+               "tier2": {"seed": point.seed}}
+    return deep_merge(dict(overrides), setting)
+
+
+def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping[str, Any], workers_path: str,
+                       games: int, eval_seed: int | None, out: Path, on_result=None) -> dict[str, Any]:
+    """Train a manager at ``point`` into ``out/manager``, evaluate learned + random, write the
+    trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too."""
+    from rayso import tier2
+    from rayso.evaluate import evaluate
+    from rayso.manager_env import resolve_workers
+    from rayso.managers import make_manager
+
+    t0 = time.time()
+    cfg = tier2.Tier2Config.load(tier2_profile, overrides=tier2_overrides(point, overrides))
+    iterations = 0
+
+    def _on_result(metrics: Mapping[str, Any]) -> None:
+        nonlocal iterations
+        iterations += 1
+        if on_result is not None:
+            on_result(iterations, metrics)
+
+    manager_path = tier2.train(cfg, workers_path, out / MANAGER_DIR, progress=False, on_result=_on_result)
+    train_s = time.time() - t0
+    env = cfg.env
+    workers = resolve_workers(str(workers_path), env)
+    seed = eval_seed if eval_seed is not None else cfg.eval.seed
+    # The random manager draws from the evaluation seed, like `rayso evaluate`'s.
+    managers = {"learned": make_manager("learned", checkpoint=manager_path),
+                "random": make_manager("random", seed=seed)}
+    games_df, steps_df = evaluate(managers, workers, env, games, seed)
+    summary = summary_rows(point, games_df, steps_df, iterations)
+    write_csv(out / "games.csv", games_df)
+    write_csv(out / "steps.csv", steps_df)
+    write_csv(out / "summary.csv", summary)
+    write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps_df))
+    info = {"point": point.__dict__, "metrics": trial_metrics(summary), "iterations": iterations,
+            "train_s": round(train_s, 2), "wall_s": round(time.time() - t0, 2), "eval_games": games,
+            "eval_seed": seed, "manager": MANAGER_DIR, "pid": os.getpid(), "finished_at": time.time()}
+    write_json(out / TRIAL_FILE, info)
+    return info
+
+
+# ---------------------------------------------------------------- the trainable
+
+
+def _finished_checkpoint():
+    """The trial's checkpoint that holds ``trial.json``, if any: Tune's own, or (when the driver
+    died before Tune recorded it) the newest ``checkpoint_*`` folder in the trial's storage."""
+    from ray import tune
+
+    ckpt = tune.get_checkpoint()
+    candidates = [ckpt] if ckpt is not None else []
+    storage = tune.get_context().get_storage()
+    if storage is not None:
+        import pyarrow.fs as pafs
+
+        fs = storage.storage_filesystem
+        try:
+            infos = fs.get_file_info(pafs.FileSelector(storage.trial_fs_path, allow_not_found=True))
+        except OSError:
+            infos = []
+        dirs = sorted((i.path for i in infos if i.type == pafs.FileType.Directory
+                       and Path(i.path).name.startswith("checkpoint_")), reverse=True)
+        candidates += [tune.Checkpoint(path, filesystem=fs) for path in dirs]
+    for candidate in candidates:
+        fs, path = candidate.filesystem, candidate.path
+        import pyarrow.fs as pafs
+
+        if fs.get_file_info(f"{path}/{TRIAL_FILE}").type == pafs.FileType.File:
+            return candidate
+    return None
+
+
+def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:
+    """Fault injection: the first ``fail_attempts[trial]`` attempts of a trial raise."""
+    n = int(fail_attempts.get(point.trial, 0))
+    if n <= 0:
+        return
+    from ray import tune
+
+    # Attempts are counted in the trial's own storage folder, which survives Tune's retries.
+    marker = Path(tune.get_context().get_trial_dir()) / ATTEMPTS_FILE
+    done = int(marker.read_text()) if marker.is_file() else 0
+    marker.write_text(str(done + 1))
+    if done < n:
+        raise InjectedFailure(f"injected failure of trial `{point.trial}` (attempt {done + 1} of {n} that fail)")
+
+
+def run_trial(config: dict[str, Any]) -> None:
+    """The Tune function trainable of every sweep trial (see the module docstring)."""
+    from ray import tune
+
+    point = TrialPoint(**config["point"])
+    finished = _finished_checkpoint()
+    if finished is not None:
+        with finished.as_directory() as d:
+            info = json.loads((Path(d) / TRIAL_FILE).read_text())
+        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 1},
+                    checkpoint=finished)
+        return
+    _maybe_fail(point, config.get("fail_attempts") or {})
+
+    try:
+        import torch
+
+        torch.set_num_threads(max(1, int(config.get("cpus", 1))))
+    except ImportError:  # pragma: no cover
+        pass
+
+    def on_result(iteration: int, metrics: Mapping[str, Any]) -> None:
+        numbers = {f"train/{k}": float(v) for k, v in _flat(metrics).items()
+                   if isinstance(v, (int, float, np.number)) and not isinstance(v, bool)}
+        tune.report({**numbers, "train/iterations": iteration})
+
+    with tempfile.TemporaryDirectory(prefix="rayso_trial_") as tmp:
+        out = Path(tmp)
+        info = train_and_evaluate(point, config["tier2_profile"], config.get("tier2_overrides") or {},
+                                  config["workers"], int(config["eval_games"]), config.get("eval_seed"),
+                                  out, on_result=on_result)
+        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
+                    checkpoint=tune.Checkpoint.from_directory(str(out)))
+
+
+def _flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flat(v, f"{key}/"))
+        else:
+            out[key] = v
+    return out

@@ -1,0 +1,36 @@
+# Fig 7-8: performance and resource usage vs the cost pair (c_v, c_c) (SPEC §4).
+# One Tune trial per (w, cost pair, seed); the trials are the product of the three lists below.
+# Loaded by `rayso sweep` at the same profile as tune_configs/sweep.yaml.
+defaults:
+  # The weight ratio stays at its default along the cost axis.
+  w: [1.0]
+  # The paper's 11 pairs (vision cost c_v, communication cost c_c), from a 100x dearer vision
+  # to a 100x dearer communication; every cost >= 0.
+  cost_pairs:
+    - [10.0, 0.1]
+    - [0.5, 0.1]
+    - [0.4, 0.1]
+    - [0.3, 0.1]
+    - [0.2, 0.1]
+    - [0.1, 0.1]
+    - [0.1, 0.2]
+    - [0.1, 0.3]
+    - [0.1, 0.4]
+    - [0.1, 0.5]
+    - [0.1, 10.0]
+  # Tier II training seeds: the paper's 3 training runs per pair (Fig 7's mean +- sd).
+  seeds: [0, 1, 2]
+  # Tier II overrides for this grid only, deep-merged over sweep.yaml's tier2.overrides.
+  tier2: {}
+  # Printed beside the trial count.
+  note: "11 pairs x 3 seeds, as in the paper"
+
+profiles:
+  # The quick study uses ONE training seed per pair (11 trials instead of 33) so that
+  # `make sweep` fits in 45 minutes on 2 cores; Fig 7's error bars are then the sd over the
+  # 1,000 evaluation games, not over seeds (the figure's legend says which).
+  quick:
+    seeds: [0]
+    note: "quick: 1 seed per pair instead of the paper's 3"
+  # The paper's study: 3 seeds per pair, 33 trials.
+  paper: {}

@@ -1,0 +1,80 @@
+# `rayso sweep` / `make sweep`: the whole study (SPEC §4).
+#   Tier I (once, if its checkpoint is missing) -> one Tune experiment per grid (one trial per
+#   setting and seed: Tier II training + held-out evaluation) -> the Fig 3-4 evaluation of all
+#   six managers at the default setting -> results/<profile>/{summary,option_by_step,games,steps}.csv
+#   -> figures (Figs 3-8) -> heuristics report.
+# The grids live in tune_configs/<grid>.yaml and are loaded at the same profile as this file.
+defaults:
+  # Grids to run, in order: tune_configs/<name>.yaml. `--grids` picks a subset.
+  grids: [weight_ratio, costs]
+  # Aggregated CSVs, figures and the report go to <results>/<profile>/.
+  results: results
+  # Tier I checkpoints and Tune's experiments go under <checkpoints>/<profile>/.
+  checkpoints: checkpoints
+
+  tier1:
+    # Profile of tune_configs/tier1.yaml trained when the Tier I checkpoint is missing.
+    profile: quick
+    # Tier I checkpoint folder (holding workers.json); null = <checkpoints>/<profile>/tier1.
+    # Every trial of every grid uses this one checkpoint: Tier I is trained once, not per trial.
+    workers: null
+
+  tier2:
+    # Profile of tune_configs/tier2.yaml that every trial trains with; the trial's w, costs and
+    # seed are set on top of it.
+    profile: quick
+    # Deep-merged over that profile (same keys as tier2.yaml), e.g. smaller budgets for a test.
+    overrides: {}
+
+  eval:
+    # Held-out games per manager, in every trial and in the Fig 3-4 evaluation (SPEC §4: 1,000).
+    games: 1000
+    # First held-out game seed; null = the held-out seed of the Tier II config.
+    seed: null
+    # Managers of the Fig 3-4 evaluation at the default setting (the trials evaluate learned and
+    # random only).
+    managers: [learned, always_none, always_vision, always_comm, always_both, random]
+    # Figs 3-4 reuse the learned manager of this grid's trial at the default setting (w and
+    # costs of the Tier II config, first seed); without such a trial a dedicated manager is
+    # trained for them.
+    default_grid: weight_ratio
+
+  ray:
+    # CPUs of the local Ray the sweep starts (ignored on an existing cluster). 2 = this machine.
+    num_cpus: 2
+    # The dashboard listens on loopback only; its URL is printed first thing.
+    dashboard_host: 127.0.0.1
+    dashboard_port: 8265
+    # Seconds to wait for an existing cluster (RAY_ADDRESS / --address) before giving up.
+    connect_timeout_s: 5.0
+
+  tune:
+    # Where Tune keeps its experiments (a shared filesystem or a URI such as s3://bucket/path on
+    # a cluster); null = <checkpoints>/<profile>/sweep. `--storage-path` overrides it.
+    storage_path: null
+    # Experiment name prefix; null = the profile. The full name adds the grid and a hash of what
+    # the trials compute, so a rerun of the same config resumes and a changed one starts afresh.
+    name: null
+    # CPUs requested by each trial (its Tier II training runs inside the trial). With 1, trials
+    # fit a 2-CPU machine and spread one per CPU over a cluster.
+    cpus_per_trial: 1
+    # Trials run at the same time; 1 here because the 2 cores are shared. null = as many as
+    # the cluster's CPUs allow.
+    max_concurrent_trials: 1
+    # Tune retries a failed trial this many times (FailureConfig.max_failures) before it is
+    # marked errored; the sweep still aggregates every other trial.
+    max_failures: 2
+    # Tune's console output: 0 silent, 1 a status table, 2 every result.
+    verbose: 1
+    # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
+    fail_attempts: {}
+
+profiles:
+  # ~45 minutes on 2 cores: quick Tier I and Tier II budgets, one seed per cost pair.
+  quick: {}
+  # The paper: paper-scale Tier I and Tier II, 3 seeds per cost pair.
+  paper:
+    tier1: {profile: paper}
+    tier2: {profile: paper}
+    ray: {num_cpus: null}
+    tune: {max_concurrent_trials: null}
