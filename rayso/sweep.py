@@ -31,7 +31,7 @@ import pandas as pd
 from rayso.io import write_csv, write_json
 from rayso.schema import SUMMARY_COLUMNS
 from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan
-from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, run_trial,
+from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, is_finished, run_trial,
                                train_and_evaluate)
 
 DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
@@ -101,6 +101,10 @@ def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
     url = getattr(ctx, "dashboard_url", None)
     url = f"http://{url}" if url and not url.startswith("http") else url
     print(f"Ray dashboard: {url or '(not running)'}", flush=True)
+    if url and not address:
+        # Ray 2.60 starts local clusters with token authentication: API clients send the token.
+        print(f"  API check: curl -H \"Authorization: Bearer $(ray get-auth-token)\" {url}/api/version",
+              flush=True)
     return url
 
 
@@ -203,7 +207,7 @@ def _trial_checkpoint(result):
         candidates += [tune.Checkpoint(i.path, filesystem=fs) for i in sorted(infos, key=lambda i: i.path, reverse=True)
                        if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")]
     for c in candidates:
-        if c.filesystem.get_file_info(f"{c.path}/{TRIAL_FILE}").type == pafs.FileType.File:
+        if is_finished(c):
             return c
     return None
 
@@ -379,6 +383,8 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
+    # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     p = plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
              getattr(args, "storage_path", None))
     print(describe(p), flush=True)

@@ -40,6 +40,9 @@ TRIAL_MANAGERS = ("learned", "random")
 TRIAL_KEYS = SUMMARY_COLUMNS[:SUMMARY_COLUMNS.index("manager")]  # grid, trial, w, costs, seed
 OPTION_BY_STEP_COLUMNS = (*TRIAL_KEYS, "manager", "t", "option", "count")
 ATTEMPTS_FILE = ".rayso_attempts"
+TABLES = ("games.csv", "steps.csv", "summary.csv", "option_by_step.csv")
+# trial.json is written last, but Tune may persist the folder's files in any order.
+FINISHED_FILES = (TRIAL_FILE, *TABLES, MANAGER_DIR)
 
 
 class InjectedFailure(RuntimeError):
@@ -177,12 +180,19 @@ def _finished_checkpoint():
                        and Path(i.path).name.startswith("checkpoint_")), reverse=True)
         candidates += [tune.Checkpoint(path, filesystem=fs) for path in dirs]
     for candidate in candidates:
-        fs, path = candidate.filesystem, candidate.path
-        import pyarrow.fs as pafs
-
-        if fs.get_file_info(f"{path}/{TRIAL_FILE}").type == pafs.FileType.File:
+        if is_finished(candidate):
             return candidate
     return None
+
+
+def is_finished(checkpoint) -> bool:
+    """Whether a checkpoint holds every file a finished trial writes (a driver killed while Tune
+    was persisting it leaves a partial one: that trial is not finished and runs again)."""
+    import pyarrow.fs as pafs
+
+    fs, path = checkpoint.filesystem, checkpoint.path
+    infos = fs.get_file_info([f"{path}/{name}" for name in FINISHED_FILES])
+    return all(i.type != pafs.FileType.NotFound for i in infos)
 
 
 def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:

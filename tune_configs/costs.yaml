@@ -30,7 +30,7 @@ profiles:
   # `make sweep` fits in 45 minutes on 2 cores; Fig 7's error bars are then the sd over the
   # 1,000 evaluation games, not over seeds (the figure's legend says which).
   quick:
-    seeds: [0]
-    note: "quick: 1 seed per pair instead of the paper's 3"
+    seeds: [0]             # one training run per pair (the paper: 3)
+    note: "quick: 1 seed per pair instead of the paper's 3"   # printed with the trial count
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}

@@ -12,21 +12,21 @@ defaults:
   # Tier I checkpoints and Tune's experiments go under <checkpoints>/<profile>/.
   checkpoints: checkpoints
 
-  tier1:
+  tier1:                 # the workers, shared by every trial
     # Profile of tune_configs/tier1.yaml trained when the Tier I checkpoint is missing.
     profile: quick
     # Tier I checkpoint folder (holding workers.json); null = <checkpoints>/<profile>/tier1.
     # Every trial of every grid uses this one checkpoint: Tier I is trained once, not per trial.
     workers: null
 
-  tier2:
+  tier2:                 # the manager each trial trains
     # Profile of tune_configs/tier2.yaml that every trial trains with; the trial's w, costs and
     # seed are set on top of it.
     profile: quick
     # Deep-merged over that profile (same keys as tier2.yaml), e.g. smaller budgets for a test.
     overrides: {}
 
-  eval:
+  eval:                  # held-out evaluation (trials and Figs 3-4)
     # Held-out games per manager, in every trial and in the Fig 3-4 evaluation (SPEC §4: 1,000).
     games: 1000
     # First held-out game seed; null = the held-out seed of the Tier II config.
@@ -39,16 +39,16 @@ defaults:
     # trained for them.
     default_grid: weight_ratio
 
-  ray:
+  ray:                   # the local Ray the sweep starts, or the cluster it joins
     # CPUs of the local Ray the sweep starts (ignored on an existing cluster). 2 = this machine.
     num_cpus: 2
     # The dashboard listens on loopback only; its URL is printed first thing.
     dashboard_host: 127.0.0.1
-    dashboard_port: 8265
+    dashboard_port: 8265   # taken already (another Ray)? the OS picks a free one; the URL says which
     # Seconds to wait for an existing cluster (RAY_ADDRESS / --address) before giving up.
     connect_timeout_s: 5.0
 
-  tune:
+  tune:                  # Tune's experiment per grid: storage, resources, retries
     # Where Tune keeps its experiments (a shared filesystem or a URI such as s3://bucket/path on
     # a cluster); null = <checkpoints>/<profile>/sweep. `--storage-path` overrides it.
     storage_path: null
@@ -74,7 +74,7 @@ profiles:
   quick: {}
   # The paper: paper-scale Tier I and Tier II, 3 seeds per cost pair.
   paper:
-    tier1: {profile: paper}
-    tier2: {profile: paper}
-    ray: {num_cpus: null}
-    tune: {max_concurrent_trials: null}
+    tier1: {profile: paper}          # paper-scale workers (30,000 games)
+    tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
+    ray: {num_cpus: null}            # every CPU of the machine
+    tune: {max_concurrent_trials: null}  # as many trials at once as CPUs allow

@@ -1,0 +1,202 @@
+"""The sweep's data and its refusals: grids expand to the paper's trials, bad input is refused
+with one line before Ray starts, and the tidy rows a trial contributes are right. No Ray here."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from analysis.fig_sweeps import COST_PAIRS
+from rayso import cli
+from rayso.config import CONFIG_DIR
+from rayso.schema import OPTIONS, SUMMARY_COLUMNS
+from rayso.sweep import TrialOutput, aggregate
+from rayso.sweep_config import expand, load_grid, plan
+from rayso.sweep_trial import OPTION_BY_STEP_COLUMNS, option_by_step_rows, summary_rows, trial_metrics
+
+from test_sweep_helpers import free_port, write_tiny_config
+
+
+# ---------------------------------------------------------------- the grids
+
+
+def test_quick_and_paper_trial_counts():
+    quick, paper = plan("quick"), plan("paper")
+    assert {g: len(p) for g, p in quick.points.items()} == {"weight_ratio": 11, "costs": 11}
+    assert {g: len(p) for g, p in paper.points.items()} == {"weight_ratio": 11, "costs": 33}
+    assert quick.num_trials == 22 and paper.num_trials == 44
+
+
+def test_weight_grid_is_log_spaced_from_001_to_100_through_1():
+    w = np.array(plan("quick").grids["weight_ratio"].weights)
+    assert len(w) == 11 and w[0] == 0.01 and w[-1] == 100.0 and 1.0 in w
+    assert np.allclose(np.diff(np.log10(w)), 0.4, atol=1e-5)
+
+
+def test_cost_grid_is_the_papers_pairs_and_seeds():
+    quick, paper = plan("quick").grids["costs"], plan("paper").grids["costs"]
+    assert tuple(map(tuple, paper.cost_pairs)) == COST_PAIRS
+    assert paper.seeds == (0, 1, 2) and quick.seeds == (0,)
+    points = expand("costs", paper)
+    assert len({(p.vision_cost, p.comm_cost, p.seed) for p in points}) == 33
+    assert len({p.trial for p in points}) == 33
+
+
+def test_every_yaml_key_is_commented():
+    for name in ("sweep", "weight_ratio", "costs"):
+        lines = (CONFIG_DIR / f"{name}.yaml").read_text().splitlines()
+        for i, line in enumerate(lines):
+            m = re.match(r"^(\s*)([A-Za-z_][\w]*):", line)
+            if not m or m.group(2) in ("defaults", "profiles"):
+                continue
+            above = lines[i - 1].strip() if i else ""
+            assert "#" in line or above.startswith("#"), f"{name}.yaml:{i + 1} `{m.group(2)}` has no comment"
+
+
+def test_experiment_name_is_stable_and_follows_the_grid(tmp_path):
+    a = plan("quick")
+    assert a.experiment_name("costs") == plan("quick").experiment_name("costs")
+    assert a.experiment_name("costs") != plan("paper").experiment_name("costs")
+    assert a.experiment_name("costs").startswith("quick_costs_")
+
+
+def _grid_file(tmp_path, body: dict) -> str:
+    (tmp_path / "g.yaml").write_text(yaml.safe_dump({"defaults": body, "profiles": {"p": {}}}))
+    return "g"
+
+
+@pytest.mark.parametrize("body, key", [
+    ({"w": [1.0, -2.0]}, "w[1]"),
+    ({"w": [0.0]}, "w[0]"),
+    ({"w_logspace": [0.0, 100.0, 11]}, "w_logspace[0]"),
+    ({"w": [1.0], "cost_pairs": [[0.2, 0.1], [-0.1, 0.1]]}, "cost_pairs[1][0]"),
+    ({"w": [1.0], "cost_pairs": [[0.2, -1.0]]}, "cost_pairs[0][1]"),
+    ({"w": [1.0], "seeds": [0, 0]}, "seeds"),
+    ({"w": [1.0], "speed": 3}, "speed"),
+])
+def test_bad_grid_names_file_and_key(tmp_path, body, key):
+    name = _grid_file(tmp_path, body)
+    with pytest.raises(ValueError) as err:
+        load_grid(name, "p", tmp_path)
+    assert "g.yaml" in str(err.value) and f"`{key}`" in str(err.value)
+
+
+# ---------------------------------------------------------------- refused before any trial
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    workers = tmp_path / "tier1"  # never read: every case below is refused before Tier I
+    return tmp_path, write_tiny_config(tmp_path, workers)
+
+
+def _refused(capsys, argv, tmp_path, needle):
+    import ray
+
+    rc = cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0
+    assert len(err) == 1 and needle in err[0], err
+    assert not ray.is_initialized()
+    assert not (tmp_path / "checkpoints").exists() and not (tmp_path / "results").exists()
+    return err[0]
+
+
+def test_unknown_profile_is_refused(tiny, capsys):
+    tmp_path, config = tiny
+    _refused(capsys, ["sweep", "--profile", "nope", "--config", str(config)], tmp_path, "`nope`")
+    _refused(capsys, ["sweep", "--profile", "nope"], tmp_path, "`nope`")
+
+
+@pytest.mark.parametrize("grid, body, key", [
+    ("costs", {"w": [1.0], "cost_pairs": [[-0.5, 0.1]]}, "cost_pairs[0][0]"),
+    ("weight_ratio", {"w": [1.0, 0.0]}, "w[1]"),
+])
+def test_bad_grid_is_refused(tiny, capsys, grid, body, key):
+    tmp_path, config = tiny
+    (config.parent / f"{grid}.yaml").write_text(yaml.safe_dump({"defaults": body, "profiles": {"tiny": {}}}))
+    line = _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config)], tmp_path, f"`{key}`")
+    assert f"{grid}.yaml" in line
+
+
+@pytest.mark.parametrize("via", ["env", "flag"])
+def test_unreachable_ray_address_is_refused(tiny, capsys, monkeypatch, via):
+    tmp_path, config = tiny
+    address = f"127.0.0.1:{free_port()}"  # nothing listens there
+    argv = ["sweep", "--profile", "tiny", "--config", str(config)]
+    if via == "env":
+        monkeypatch.setenv("RAY_ADDRESS", address)
+    else:
+        argv += ["--address", address]
+    line = _refused(capsys, argv, tmp_path, f"`{address}`")
+    assert ("RAY_ADDRESS" if via == "env" else "--address") in line and "unreachable" in line
+
+
+def test_unknown_grid_subset_is_refused(tiny, capsys):
+    tmp_path, config = tiny
+    _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config), "--grids", "costs,speed"],
+             tmp_path, "`speed`")
+
+
+# ---------------------------------------------------------------- a trial's rows
+
+
+def _frames(games=4, T=3):
+    """Two managers: learned always picks `vision` at t=0 then `none`; random cycles."""
+    from rayso.sweep_config import TrialPoint
+
+    point = TrialPoint("costs", "costs_03", 1.0, 0.3, 0.1, 2)
+    g = pd.DataFrame({"manager": ["learned"] * games + ["random"] * games,
+                      "game": list(range(games)) * 2, "seed": list(range(games)) * 2,
+                      "regret": np.arange(2 * games, dtype=float), "cost": 1.0,
+                      "score": np.arange(2 * games, dtype=float) + 1.0})
+    rows = []
+    for m in ("learned", "random"):
+        for game in range(games):
+            for t in range(T):
+                opt = (1 if t == 0 else 0) if m == "learned" else (game + t) % 4
+                rows.append({"manager": m, "game": game, "t": t, "option": OPTIONS[opt], "regret": 1.0, "cost": 0.1})
+    return point, g, pd.DataFrame(rows)
+
+
+def test_summary_rows_are_per_manager_means_and_shares():
+    point, games, steps = _frames()
+    s = summary_rows(point, games, steps, iterations=7)
+    assert list(s.columns) == list(SUMMARY_COLUMNS) and list(s["manager"]) == ["learned", "random"]
+    learned = s.iloc[0]
+    assert learned["score"] == pytest.approx(2.5) and learned["score_sd"] == pytest.approx(np.std([1, 2, 3, 4], ddof=1))
+    assert learned["share_vision"] == pytest.approx(1 / 3) and learned["share_none"] == pytest.approx(2 / 3)
+    assert learned["share_both"] == 0 and learned["iterations"] == 7
+    assert (learned[["grid", "trial", "w", "vision_cost", "comm_cost", "seed"]].tolist()
+            == ["costs", "costs_03", 1.0, 0.3, 0.1, 2])
+    assert np.allclose(s[[f"share_{o}" for o in OPTIONS]].sum(axis=1), 1.0)
+    m = trial_metrics(s)
+    assert m["eval/score"] == pytest.approx(2.5) and m["eval/random_score"] == pytest.approx(6.5)
+    assert m["eval/share_vision"] == pytest.approx(1 / 3)
+
+
+def test_option_by_step_counts_every_option_and_game():
+    point, games, steps = _frames(games=4, T=3)
+    obs = option_by_step_rows(point, steps)
+    assert list(obs.columns) == list(OPTION_BY_STEP_COLUMNS)
+    assert len(obs) == 2 * 3 * 4  # managers x steps x options, zeros included
+    assert (obs.groupby(["manager", "t"])["count"].sum() == 4).all()
+    first = obs[(obs.manager == "learned") & (obs.t == 0)].set_index("option")["count"]
+    assert first["vision"] == 4 and first["none"] == 0
+
+
+def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
+    point, games, steps = _frames()
+    out = TrialOutput(point, None, summary_rows(point, games, steps, 3), option_by_step_rows(point, steps))
+    old = summary_rows(point, games, steps, 3).assign(grid="weight_ratio", trial="weight_ratio_00")
+    old.to_csv(tmp_path / "summary.csv", index=False)
+    summary, obs = aggregate([out, out], previous=tmp_path)
+    assert len(summary) == 4 and not summary.duplicated(["grid", "trial", "manager"]).any()
+    assert set(summary["trial"]) == {"costs_03", "weight_ratio_00"}
+    assert not obs.duplicated(["grid", "trial", "manager", "t", "option"]).any()
+    assert math.isclose(summary[summary.trial == "costs_03"]["iterations"].iloc[0], 3)
