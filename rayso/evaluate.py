@@ -1,0 +1,241 @@
+"""Games -> tidy CSVs: every manager plays the same held-out games with the same frozen workers.
+
+``evaluate`` plays all games of one manager as one batch (B = games worlds, 50 steps, one
+worker forward and one manager call per step) and returns two frames:
+
+    games  (GAME_COLUMNS)  one row per (manager, game): regret and cost summed over the game,
+                           score = regret + w * cost (lower is better)
+    steps  (STEP_COLUMNS)  one row per (manager, game, t): the option and that step's regret, cost
+
+Every manager sees the same world seeds (``seed + game``), so differences between managers are
+paired. Seeds start at ``EVAL_SEED_BASE`` = 10**9 by default, above every training seed.
+
+``write_results`` writes games.csv, steps.csv, manifest.json and decisions.npz (the learned
+manager's decisions with the full observations, for ``rayso.heuristics``), each atomically, and
+only after everything was computed: a failed run leaves an earlier one untouched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib.metadata
+import io
+import platform
+import subprocess
+import time
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from rayso.env.config import EnvConfig
+from rayso.env.vector import SoSVectorEnv
+from rayso.io import atomic_write, write_csv, write_json
+from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
+
+DEFAULT_MANAGERS = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
+DECISIONS_FILE = "decisions.npz"
+PACKAGES = ("rayso", "ray", "torch", "gymnasium", "numpy", "pandas", "pettingzoo")
+
+
+@dataclasses.dataclass
+class Decisions:
+    """One manager's decisions: full_obs (M, N*D), t, option, game (M,), M = games * steps."""
+
+    full_obs: np.ndarray
+    t: np.ndarray
+    option: np.ndarray
+    game: np.ndarray
+
+
+def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """All ``games`` games of one manager as one batch.
+
+    Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32."""
+    from rayso.manager_env import single_thread_torch
+
+    single_thread_torch()
+    env = dataclasses.replace(env, resource="none")  # every option comes from the manager
+    worlds = SoSVectorEnv(env, num_worlds=games)
+    worlds.reset(np.arange(seed, seed + games, dtype=np.int64))
+    T = env.max_steps
+    options = np.empty((T, games), dtype=np.int64)
+    regret = np.empty((T, games))
+    cost = np.empty((T, games))
+    full = np.empty((T, games, env.manager_obs_dim), dtype=np.float32)
+    if hasattr(manager, "reset"):
+        manager.reset()
+    for t in range(T):
+        full[t] = worlds.manager_obs()  # (G, N, D) -> (G, N*D)
+        chosen = np.asarray(manager(full[t], np.full(games, t, dtype=np.int64)))
+        obs = worlds.set_options(chosen)  # validates shape and range
+        _, _, _, _, info = worlds.step(workers(obs))
+        options[t] = info["option"]
+        regret[t] = info["regret"].sum(axis=1)  # (G, N) -> (G,)
+        cost[t] = info["cost"]
+    return options, regret, cost, full
+
+
+def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
+             games: int, seed: int, *, keep_decisions: str | None = "learned"):
+    """Play ``games`` held-out games with each manager -> (games_df, steps_df).
+
+    ``managers``: name -> manager callable, evaluated in the mapping's order. With
+    ``keep_decisions`` = a manager's name, its decisions are also returned in
+    ``games_df.attrs["decisions"]`` (a ``Decisions``) for ``write_results``."""
+    env = env_config if isinstance(env_config, EnvConfig) else EnvConfig.from_dict(env_config)
+    if isinstance(games, bool) or not isinstance(games, (int, np.integer)) or games < 1:
+        raise ValueError(f"`games` must be a positive integer, got {games!r}")
+    if seed < 0:
+        raise ValueError(f"`seed` must be >= 0, got {seed}")
+    if not managers:
+        raise ValueError("no manager to evaluate")
+    T, G = env.max_steps, int(games)
+    w = env.weight
+    game_frames, step_frames = [], []
+    decisions = None
+    for name, manager in managers.items():
+        options, regret, cost, full = play(manager, workers, env, G, seed)
+        g_regret, g_cost = regret.sum(axis=0), cost.sum(axis=0)
+        game_frames.append(pd.DataFrame({
+            "manager": name, "game": np.arange(G), "seed": np.arange(seed, seed + G),
+            "regret": g_regret, "cost": g_cost, "score": g_regret + w * g_cost,
+        }))
+        # (T, G) -> game-major rows: game 0 steps 0..T-1, game 1 ...
+        step_frames.append(pd.DataFrame({
+            "manager": name, "game": np.repeat(np.arange(G), T), "t": np.tile(np.arange(T), G),
+            "option": np.asarray(OPTIONS)[options.T.ravel()],
+            "regret": regret.T.ravel(), "cost": cost.T.ravel(),
+        }))
+        if name == keep_decisions:
+            decisions = Decisions(
+                full_obs=full.transpose(1, 0, 2).reshape(G * T, -1),  # (T, G, K) -> (G*T, K)
+                t=np.tile(np.arange(T), G), option=options.T.ravel(), game=np.repeat(np.arange(G), T),
+            )
+    games_df = pd.concat(game_frames, ignore_index=True)[list(GAME_COLUMNS)]
+    steps_df = pd.concat(step_frames, ignore_index=True)[list(STEP_COLUMNS)]
+    games_df.attrs["decisions"] = decisions
+    return games_df, steps_df
+
+
+def summarize(games_df: pd.DataFrame) -> pd.DataFrame:
+    """The Fig 3 table: per manager mean and sd of regret, cost, score (in evaluation order)."""
+    order = list(dict.fromkeys(games_df["manager"]))
+    table = games_df.groupby("manager", sort=False)[["regret", "cost", "score"]].agg(["mean", "std"])
+    table.columns = [f"{a}_{b}".replace("_std", "_sd").replace("_mean", "") for a, b in table.columns]
+    return table.loc[order]
+
+
+# --------------------------------------------------------------------- provenance and writing
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def package_versions() -> dict[str, str | None]:
+    versions: dict[str, str | None] = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def build_manifest(**fields: Any) -> dict[str, Any]:
+    """Provenance: the caller's fields (configs, checkpoints, seeds) + package versions + commit."""
+    return {**fields, "packages": package_versions(), "git_commit": git_commit()}
+
+
+def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.DataFrame,
+                  manifest: Mapping[str, Any], env: EnvConfig | None = None) -> list[Path]:
+    """games.csv, steps.csv, manifest.json (+ decisions.npz if ``games_df`` carries decisions),
+    each written atomically. Returns the paths."""
+    out = Path(out_dir)
+    # Serialise everything first, so nothing is written unless all of it can be.
+    games_csv = games_df.to_csv(index=False, float_format="%.6g")
+    steps_csv = steps_df.to_csv(index=False, float_format="%.6g")
+    decisions = games_df.attrs.get("decisions")
+    npz = None
+    if decisions is not None:
+        env = env or EnvConfig.from_dict(manifest.get("env", {}))
+        buf = io.BytesIO()
+        np.savez_compressed(buf, full_obs=decisions.full_obs, t=decisions.t, option=decisions.option,
+                            game=decisions.game, num_agents=env.num_agents,
+                            num_landmarks=env.num_landmarks, base_vision=env.base_vision)
+        npz = buf.getvalue()
+
+    def _put(name: str, text: str) -> Path:
+        def _w(tmp: str) -> None:
+            with open(tmp, "w") as f:
+                f.write(text)
+        return atomic_write(out / name, _w)
+
+    paths = [_put("games.csv", games_csv), _put("steps.csv", steps_csv)]
+    if npz is not None:
+        def _wb(tmp: str) -> None:
+            with open(tmp, "wb") as f:
+                f.write(npz)
+        paths.append(atomic_write(out / DECISIONS_FILE, _wb))
+    paths.append(write_json(out / "manifest.json", dict(manifest)))
+    return paths
+
+
+def format_table(table: pd.DataFrame) -> str:
+    lines = [f"{'manager':<14} {'regret':>16} {'cost':>14} {'score':>16}"]
+    for name, r in table.iterrows():
+        lines.append(f"{name:<14} {r.regret:8.2f} ± {r.regret_sd:5.2f} {r.cost:7.2f} ± {r.cost_sd:4.2f} "
+                     f"{r.score:8.2f} ± {r.score_sd:5.2f}")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------- the `rayso evaluate` command
+def main(args: argparse.Namespace) -> Path:
+    """``rayso evaluate``: validate every input, play, then write results/<run>/ and the figures."""
+    from rayso.managers import make_manager, parse_names
+    from rayso.manager_env import resolve_workers
+    from rayso.tier2 import Tier2Config, default_paths, read_run_info
+
+    cfg = Tier2Config.load(args.profile)
+    games = cfg.eval.games if args.games is None else args.games
+    if games < 1:
+        raise ValueError(f"`--games` must be a positive integer, got {games}")
+    names = parse_names(args.managers, DEFAULT_MANAGERS)
+    workers_path, manager_path = default_paths(args.profile)
+    workers_path = Path(args.workers) if args.workers else workers_path
+    manager_path = Path(args.manager) if args.manager else manager_path
+    env = cfg.env
+    if "learned" in names:
+        info = read_run_info(manager_path)  # the env the manager was trained in (w, costs)
+        env = EnvConfig.from_dict(info["config"]["env"])
+    workers = resolve_workers(str(workers_path), env)
+    managers = {n: make_manager(n, checkpoint=manager_path, seed=cfg.eval.seed,
+                                tree=Path("results") / (args.run or args.profile) / "tree_manager.pkl")
+                for n in names}
+    out = Path("results") / (args.run or args.profile)
+    print(f"evaluate: {len(names)} managers x {games} games (seeds {cfg.eval.seed}..{cfg.eval.seed + games - 1})")
+    t0 = time.perf_counter()
+    games_df, steps_df = evaluate(managers, workers, env, games, cfg.eval.seed)
+    wall = time.perf_counter() - t0
+    manifest = build_manifest(
+        profile=args.profile, env=dataclasses.asdict(env), tier2=cfg.to_dict(), games=games,
+        seed=cfg.eval.seed, managers=names, workers_checkpoint=str(workers_path.resolve()),
+        manager_checkpoint=str(manager_path.resolve()) if "learned" in names else None,
+        wall_s=round(wall, 2),
+    )
+    for p in write_results(out, games_df, steps_df, manifest, env=env):
+        print(f"wrote {p}")
+    print(format_table(summarize(games_df)))
+    from analysis.figures import draw_figures
+
+    for p in draw_figures(out):
+        print(f"wrote {p}")
+    return out

@@ -1,0 +1,236 @@
+"""The manager's world: B SoS worlds with the frozen Tier I workers inside, as a Gymnasium env.
+
+The manager (Tier II) sees every worker's unmasked observation, concatenated (Box(N * D),
+42 dims for N = L = 3), picks one of four resource options for all workers (Discrete(4):
+none, vision, comm, both), and is paid ``-(sum_i regret_i + w * c(option))`` per step
+(SPEC section 1). One manager step is one world step, in the SPEC's order:
+
+    option a_t from the full state -> workers' observation under a_t -> workers act (one
+    batched forward over all B worlds) -> world steps -> regret and cost are booked.
+
+``ManagerWorlds`` is that step over a batch; ``ManagerVectorEnv`` (a ``gymnasium.vector.VectorEnv``,
+what RLlib's single-agent EnvRunner samples through ``vector_entry_point``) and ``ManagerEnv``
+(one world, a ``gymnasium.Env``) are thin shells around it, so both run the same code.
+
+Workers come in through the env config (``workers``): a Tier I run folder (``workers.json``),
+or ``"random_init"`` (untrained actors seeded by ``workers_seed``; tests and smoke runs).
+
+Seeds. ``reset(seed=s)`` seeds a generator from which every episode of that env (or sub-env)
+draws its world seed in ``[0, TRAIN_SEED_LIMIT)``; evaluation plays worlds from
+``EVAL_SEED_BASE = 10**9`` up, so training never sees an evaluation game. A vector env seeded
+with ``s`` plays exactly like single envs seeded with ``s, s + 1, ..., s + B - 1``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+
+from rayso.env.config import EnvConfig
+from rayso.env.vector import SoSVectorEnv
+from rayso.schema import OPTIONS
+
+ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
+GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
+TRAIN_SEED_LIMIT = 10**9  # training worlds draw seeds below this ...
+EVAL_SEED_BASE = 10**9  # ... evaluation worlds start here
+RANDOM_INIT = "random_init"
+# Keys of the env config that are not EnvConfig fields.
+_EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
+
+
+def split_env_config(env_config: Mapping[str, Any] | None) -> tuple[EnvConfig, Any, int]:
+    """``env_config`` -> (EnvConfig, workers spec, workers seed). ``w`` is accepted for ``weight``."""
+    data = dict(env_config or {})
+    workers = data.pop("workers", RANDOM_INIT)
+    seed = int(data.pop("workers_seed", 0))
+    data.pop("num_envs", None)
+    if "w" in data:
+        data["weight"] = data.pop("w")
+    return EnvConfig.from_dict(data), workers, seed
+
+
+def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
+    """A ``FrozenWorkers`` from a spec: an instance, ``"random_init"``, or a Tier I run folder.
+
+    The workers' world (agents, landmarks, vision, reward) must be the manager's world; only the
+    costs and the weight ratio may differ (they are Tier II's knobs)."""
+    from rayso.workers import FrozenWorkers, load_workers
+
+    if isinstance(spec, FrozenWorkers):
+        workers = spec
+    elif spec == RANDOM_INIT:
+        return FrozenWorkers.random_init(env, seed=seed)
+    else:
+        workers = load_workers(spec)
+    for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
+        mine, theirs = getattr(env, key), getattr(workers.env, key)
+        if mine != theirs:
+            raise ValueError(f"`env.{key}` = {mine!r} differs from the Tier I workers' {theirs!r}")
+    return workers
+
+
+def single_thread_torch() -> None:
+    """One intra-op thread for torch in this process.
+
+    The worker and Q networks are tiny (batches of 64-3000 rows through 256x128 layers): on a
+    shared 2-core machine torch's default thread pool spins against the other processes and a
+    14x256 linear on 64 rows takes ~6 ms instead of ~12 us. One thread is never slower here."""
+    import torch
+
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+class ManagerWorlds:
+    """B worlds with the workers inside: ``step(options (B,))`` plays one manager step."""
+
+    def __init__(self, env: EnvConfig, workers, num_worlds: int):
+        single_thread_torch()
+        # The vector env's own resource is irrelevant: every step's option comes from set_options.
+        self.env = dataclasses.replace(env, resource="none")
+        self.workers = workers
+        self.worlds = SoSVectorEnv(self.env, num_worlds)
+        self.num_worlds = num_worlds
+        self._cost = self.env.cost_table * self.env.weight  # (4,) weighted cost per option
+
+    def reset(self, world_seeds: np.ndarray) -> np.ndarray:
+        self.worlds.reset(world_seeds)
+        return self.observation()
+
+    def observation(self) -> np.ndarray:
+        """(B, N * D) float32: the manager's omniscient view."""
+        return self.worlds.manager_obs().astype(np.float32)
+
+    def step(self, options: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """options (B,) -> obs (B, N*D), reward (B,), truncated (B,), regret (B,), cost (B,)."""
+        obs = self.worlds.set_options(options)  # (B, N, D) the workers' view under the options
+        actions = self.workers(obs)  # (B, N, 2), one batched forward
+        _, _, _, truncated, info = self.worlds.step(actions)
+        regret = info["regret"].sum(axis=1)  # (B, N) -> (B,)
+        cost = info["cost"]  # (B,) unweighted
+        reward = -(regret + self._cost[info["option"]])
+        return self.observation(), reward, truncated, regret, cost
+
+
+def _spaces(env: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
+    obs = gym.spaces.Box(-np.inf, np.inf, (env.manager_obs_dim,), np.float32)
+    return obs, gym.spaces.Discrete(len(OPTIONS))
+
+
+def _world_seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(0, TRAIN_SEED_LIMIT))
+
+
+class ManagerEnv(gym.Env):
+    """One world: the manager's gymnasium env (one episode = one 50-step game)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: Mapping[str, Any] | None = None, *, workers=None):
+        env, spec, wseed = split_env_config(config)
+        self.config = env
+        self.workers = resolve_workers(workers if workers is not None else spec, env, wseed)
+        self.observation_space, self.action_space = _spaces(env)
+        self._worlds = ManagerWorlds(env, self.workers, 1)
+        self._running = False
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)  # seeds self.np_random from `seed` (or fresh entropy)
+        obs = self._worlds.reset(np.array([_world_seed(self.np_random)]))
+        self._running = True
+        return obs[0], {}
+
+    def step(self, action):
+        if not self._running:
+            raise ValueError("call reset() before step(): the episode ended or never started")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not in {self.action_space}")
+        obs, reward, truncated, regret, cost = self._worlds.step(np.array([int(action)]))
+        self._running = not bool(truncated[0])
+        info = {"regret": float(regret[0]), "cost": float(cost[0]), "option": int(action)}
+        return obs[0], float(reward[0]), False, bool(truncated[0]), info
+
+
+class ManagerVectorEnv(gym.vector.VectorEnv):
+    """B worlds stepped together: one physics step and one batched worker forward per call.
+
+    Every world plays 50-step games in lockstep, so all sub-envs end together; autoreset is
+    gymnasium's NEXT_STEP mode (what RLlib's EnvRunner expects): the call after the last step
+    ignores the actions and returns the first observation of new games, reward 0.
+    """
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, config: Mapping[str, Any] | None = None, num_envs: int | None = None, *, workers=None):
+        config = dict(config or {})
+        num_envs = int(num_envs if num_envs is not None else config.get("num_envs", 1))
+        env, spec, wseed = split_env_config(config)
+        self.config = env
+        self.num_envs = num_envs
+        self.workers = resolve_workers(workers if workers is not None else spec, env, wseed)
+        self.single_observation_space, self.single_action_space = _spaces(env)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
+        self._worlds = ManagerWorlds(env, self.workers, num_envs)
+        self._rngs: list[np.random.Generator] | None = None
+        self._needs_reset = True
+        self._running = False
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"`seed` must hold {self.num_envs} seeds, got {len(seeds)}")
+        if self._rngs is None:
+            self._rngs = [None] * self.num_envs  # type: ignore[list-item]
+        for i, s in enumerate(seeds):
+            # Same generator as gym.Env.reset(seed=s) makes, so sub-env i == ManagerEnv seeded s.
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = gym.utils.seeding.np_random(s)
+        return self._new_games(), {}
+
+    def _new_games(self) -> np.ndarray:
+        world_seeds = np.array([_world_seed(rng) for rng in self._rngs])
+        self._running = True
+        return self._worlds.reset(world_seeds)
+
+    def step(self, actions):
+        n = self.num_envs
+        if self._rngs is None:
+            raise ValueError("call reset() before step()")
+        if not self._running:  # NEXT_STEP autoreset: this call starts new games
+            obs = self._new_games()
+            return obs, np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), {}
+        options = np.asarray(actions).reshape(n)
+        obs, reward, truncated, regret, cost = self._worlds.step(options)
+        self._running = not bool(truncated[0])  # lockstep: all worlds end together
+        return obs, reward, np.zeros(n, dtype=bool), truncated.copy(), {}
+
+    def close_extras(self, **kwargs) -> None:
+        pass
+
+
+def make_manager_env(env_config: Mapping[str, Any] | None = None):
+    """Tune/RLlib env creator: the vector form when RLlib passes ``num_envs``, else one world."""
+    if env_config is not None and "num_envs" in env_config:
+        return ManagerVectorEnv(dict(env_config))
+    return ManagerEnv(dict(env_config or {}))
+
+
+def register_manager_env() -> None:
+    """Register ``rayso_manager`` with Tune (RLlib's EnvRunner wraps it in ``gym.register(...,
+    vector_entry_point=...)``) and ``rayso/Manager-v0`` with gymnasium."""
+    from ray.tune.registry import register_env
+
+    register_env(ENV_NAME, make_manager_env)
+    if GYM_ID not in gym.registry:
+        gym.register(GYM_ID, entry_point=ManagerEnv, vector_entry_point=ManagerVectorEnv,
+                     max_episode_steps=None, disable_env_checker=True)

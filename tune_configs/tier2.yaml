@@ -1,0 +1,52 @@
+# Tier II: the DQN resource manager over the frozen Tier I workers (SPEC §1, §3, §4).
+# `defaults` is the full config; each profile deep-merges over it. Loaded by
+# rayso.tier2.Tier2Config.load(profile, path, overrides); unknown keys are errors.
+defaults:
+  env:
+    num_agents: 3          # workers N (must match the Tier I checkpoint)
+    num_landmarks: 3       # landmarks L (must match the Tier I checkpoint)
+    max_steps: 50          # steps per game, no early termination
+    base_vision: 0.8       # vision range without the vision resource
+    boosted_vision: 1.2    # vision range while vision is granted
+    vision_cost: 0.2       # c_v: cost per step of granting vision
+    comm_cost: 0.1         # c_c: cost per step of granting communication
+    weight: 1.0            # w: manager reward = -(sum regret + w * cost)
+    reward: nearest        # worker regret: nearest landmark distance + collisions (paper)
+    resource: none         # unused in Tier II: the manager sets every step's option
+  tier2:
+    games: 30000           # training budget in 50-step games (the paper's 30,000 epochs)
+    num_envs: 64           # worlds stepped together by the vector env (one batched worker forward)
+    seed: 0                # RLlib / env seed; training worlds draw seeds below 10**9
+    workers_seed: 0        # only for workers = random_init (tests, smoke runs)
+  dqn:
+    hiddens: [256, 128]    # Q network (paper), ReLU, linear output per option
+    lr: 1.0e-4             # Adam learning rate (paper)
+    gamma: 0.95            # discount; a 50-step game, ~20-step horizon
+    epsilon_start: 1.0     # epsilon-greedy start (paper)
+    epsilon_floor: 0.02    # epsilon floor after the decay
+    epsilon_games: 10000   # games over which epsilon decays linearly to the floor
+    target_update_steps: 2000  # sampled env steps between target-network updates
+    tau: 1.0               # 1.0 = hard target copy
+    buffer_size: 100000    # replay capacity in transitions
+    batch_size: 256        # transitions per gradient step
+    learning_starts: 3200  # transitions sampled before the first update
+    training_intensity: 8.0  # transitions replayed per transition sampled
+    double_q: true         # double DQN target
+    dueling: false         # dueling heads
+    n_step: 1              # n-step returns
+    grad_clip: 10.0        # gradient-norm clip
+  eval:
+    games: 1000            # held-out games per manager (SPEC §4)
+    seed: 1000000000       # first evaluation world seed; games use seed .. seed + games - 1
+profiles:
+  quick:                   # ~1 minute on 2 cores; what the sweeps run per trial
+    tier2:
+      games: 3000
+    dqn:
+      lr: 5.0e-4
+      epsilon_games: 1500
+      target_update_steps: 1000
+      buffer_size: 50000
+  paper:                   # the paper's scale
+    tier2:
+      games: 30000
