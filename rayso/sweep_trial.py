@@ -14,7 +14,8 @@ trial made::
       trial.json           the point, the final metrics, iterations, wall time
 
 A trial whose checkpoint already holds ``trial.json`` is finished: restarted (a driver killed
-before Tune saved the trial as terminated), it re-reports that checkpoint and trains nothing.
+before Tune saved the trial as terminated), it re-reports its metrics, trains nothing and leaves
+the checkpoint as it is (the driver finds it in the trial folder).
 """
 
 from __future__ import annotations
@@ -219,8 +220,8 @@ def run_trial(config: dict[str, Any]) -> None:
     if finished is not None:
         with finished.as_directory() as d:
             info = json.loads((Path(d) / TRIAL_FILE).read_text())
-        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 1},
-                    checkpoint=finished)
+        # No checkpoint in this report: Tune would copy the folder anew and drop the original.
+        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 1})
         return
     _maybe_fail(point, config.get("fail_attempts") or {})
 

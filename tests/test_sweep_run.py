@@ -1,0 +1,236 @@
+"""A tiny sweep end to end through Tune, in a subprocess, killed and resumed.
+
+One module-scoped run serves every test here (it is the expensive part):
+
+1. ``rayso sweep`` on a tiny config: 3 trials over a random-init Tier I checkpoint, Tier II at a
+   one-iteration budget, 40 evaluation games. ``weight_ratio_01`` raises on every attempt (it
+   ends errored), ``costs_00`` raises once (Tune retries it). While it runs, the dashboard is
+   fetched on loopback; once ``weight_ratio_00`` has finished, the driver is SIGKILLed.
+2. The same command again: it must resume both Tune experiments, keep ``weight_ratio_00``
+   untouched, run the rest, and write the summary, the tables, Figs 3-8 and the report even
+   though one trial stayed errored (exit status 1, one line naming it).
+
+Budget: about 3 minutes on 2 cores (two Ray start-ups with the dashboard, 3 short trials).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import signal
+import subprocess
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rayso.schema import GAME_COLUMNS, SUMMARY_COLUMNS
+from rayso.sweep_trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE
+
+from test_sweep_helpers import (REPO, TINY_EVAL_GAMES, free_port, make_tiny_workers, sweep_command, sweep_env,
+                                write_tiny_config)
+
+pytestmark = pytest.mark.slow
+
+FIGURES = ("fig3_scores", "fig4_option_by_step", "fig5_score_vs_w", "fig6_shares_vs_w",
+           "fig7_score_vs_costs", "fig8_shares_vs_costs")
+FINISHED = ("weight_ratio_00", "costs_00")
+ALWAYS_FAILS = "weight_ratio_01"
+RUN_TIMEOUT_S = 420
+
+
+def _fetch(url: str, token: str | None = None) -> tuple[int, bytes]:
+    request = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"} if token else {})
+    try:
+        with urllib.request.urlopen(request, timeout=3) as response:
+            return response.status, response.read()
+    except urllib.error.HTTPError as err:
+        return err.code, b""
+    except (urllib.error.URLError, OSError):  # not listening yet
+        return 0, b""
+
+
+def _finished_checkpoint(storage: Path, trial: str) -> Path | None:
+    for ckpt in sorted(storage.glob(f"*/{trial}_*/checkpoint_*")):
+        if all((ckpt / name).exists() for name in FINISHED_FILES):
+            return ckpt
+    return None
+
+
+def _snapshot(ckpt: Path) -> dict[str, float]:
+    return {str(p.relative_to(ckpt)): p.stat().st_mtime_ns for p in sorted(ckpt.rglob("*")) if p.is_file()}
+
+
+def _kill_tree(proc: subprocess.Popen) -> None:
+    """SIGKILL the driver (the interruption under test), then whatever of its session survived
+    (the local Ray it started), so no orphan outlives the test."""
+    try:
+        os.kill(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait(timeout=30)
+    time.sleep(2)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    workers = make_tiny_workers(root / "tier1")
+    port = free_port()
+    config = write_tiny_config(root, workers, weights=(1.0, 10.0), cost_pairs=((0.5, 0.1),),
+                               fail_attempts={ALWAYS_FAILS: 99, "costs_00": 1}, max_failures=1,
+                               dashboard_port=port)
+    # Ray 2.60 protects a local cluster's dashboard with a token; the test brings its own.
+    token = secrets.token_hex(32)
+    env = {**sweep_env(), "RAY_AUTH_TOKEN": token}
+    storage = root / "checkpoints" / "tiny" / "sweep"
+
+    log1 = root / "run1.log"
+    with log1.open("w") as out:
+        proc = subprocess.Popen(sweep_command(config), cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    dashboard: dict[str, object] = {}
+    finished = None
+    t0 = time.time()
+    try:
+        while time.time() - t0 < RUN_TIMEOUT_S and proc.poll() is None:
+            if "version" not in dashboard:
+                status, body = _fetch(f"http://127.0.0.1:{port}/api/version", token)
+                if status == 200:
+                    dashboard["version"] = json.loads(body)
+                    dashboard["without_token"] = _fetch(f"http://127.0.0.1:{port}/api/version")[0]
+            finished = _finished_checkpoint(storage, "weight_ratio_00")
+            if finished is not None and "version" in dashboard:
+                break
+            time.sleep(0.5)
+        first_exit = proc.poll()
+    finally:
+        _kill_tree(proc)
+    assert first_exit is None, f"the first run ended by itself ({first_exit}):\n{log1.read_text()[-3000:]}"
+    assert finished is not None, f"no finished trial within {RUN_TIMEOUT_S} s:\n{log1.read_text()[-3000:]}"
+    before = {"trial.json": (finished / TRIAL_FILE).read_text(), "files": _snapshot(finished), "path": finished}
+
+    t1 = time.time()
+    run2 = subprocess.run(sweep_command(config), cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=RUN_TIMEOUT_S, start_new_session=True)
+    return SimpleNamespace(root=root, storage=storage, results=root / "results" / "tiny", port=port,
+                           dashboard=dashboard, log1=log1.read_text(), before=before, run2=run2,
+                           wall=(t1 - t0, time.time() - t1))
+
+
+def test_trial_count_then_dashboard_url_come_first(sweep):
+    lines = [line for line in sweep.log1.splitlines() if not line[:4].isdigit()]  # drop Ray's log lines
+    assert lines[0] == "rayso sweep (tiny): 3 trials in 2 grid(s)"
+    dash = next(i for i, line in enumerate(lines) if line.startswith("Ray dashboard:"))
+    assert lines[dash] == f"Ray dashboard: http://127.0.0.1:{sweep.port}"
+    assert dash < next(i for i, line in enumerate(lines) if line.startswith("Tier I"))
+
+
+def test_dashboard_answers_on_loopback(sweep):
+    import ray
+
+    assert sweep.dashboard.get("version", {}).get("ray_version") == ray.__version__
+    assert sweep.dashboard["without_token"] == 401  # loopback only, and still behind the token
+
+
+def test_resume_keeps_finished_trial_and_completes(sweep):
+    out = sweep.run2.stdout
+    assert "weight_ratio: resuming the Tune experiment" in out, out[-3000:]
+    ckpt = _finished_checkpoint(sweep.storage, "weight_ratio_00")
+    assert ckpt == sweep.before["path"]
+    # Not retrained: the checkpoint's files (manager, tables, trial.json) are the very same.
+    assert (ckpt / TRIAL_FILE).read_text() == sweep.before["trial.json"]
+    assert _snapshot(ckpt) == sweep.before["files"]
+    assert len(list(ckpt.parent.glob("checkpoint_*"))) == 1
+    summary = pd.read_csv(sweep.results / "summary.csv")
+    assert not summary.duplicated(["grid", "trial", "manager"]).any()
+    assert sorted(set(summary["trial"])) == sorted(FINISHED)
+    info = json.loads(sweep.before["trial.json"])
+    kept = summary[(summary.trial == "weight_ratio_00") & (summary.manager == "learned")].iloc[0]
+    assert kept["score"] == pytest.approx(info["metrics"]["eval/score"], rel=1e-5)
+    assert kept["iterations"] == info["iterations"]
+
+
+def test_failing_trials_are_retried_and_reported(sweep):
+    run2 = sweep.run2
+    assert run2.returncode == 1
+    err = [line for line in run2.stderr.splitlines() if line.startswith("rayso sweep: error:")]
+    assert len(err) == 1 and f"`{ALWAYS_FAILS}`" in err[0] and "InjectedFailure" in err[0]
+    record = json.loads((sweep.results / "sweep.json").read_text())
+    assert [e["trial"] for e in record["errored"]] == [ALWAYS_FAILS]
+    assert record["finished"] == 2
+    # costs_00 failed once, Tune retried it (FailureConfig.max_failures = 1) and it finished.
+    trial_dir = next(sweep.storage.glob("*/costs_00_*"))
+    assert (trial_dir / ".rayso_attempts").read_text() == "2"
+    assert "InjectedFailure" in (trial_dir / "error.txt").read_text()
+    assert _finished_checkpoint(sweep.storage, "costs_00") is not None
+    # The trial that always fails got 1 + max_failures attempts per run, over two runs.
+    always = next(sweep.storage.glob(f"*/{ALWAYS_FAILS}_*"))
+    assert int((always / ".rayso_attempts").read_text()) >= 2
+
+
+def test_summary_rows_and_columns(sweep):
+    summary = pd.read_csv(sweep.results / "summary.csv")
+    assert list(summary.columns) == list(SUMMARY_COLUMNS)
+    assert len(summary) == 4  # 2 finished trials x (learned, random)
+    assert set(map(tuple, summary[["trial", "manager"]].values)) == {
+        (t, m) for t in FINISHED for m in ("learned", "random")}
+    by_trial = summary.set_index(["trial", "manager"])
+    assert by_trial.loc[("weight_ratio_00", "learned"), ["grid", "w", "vision_cost", "comm_cost"]].tolist() == [
+        "weight_ratio", 1.0, 0.2, 0.1]
+    assert by_trial.loc[("costs_00", "random"), ["grid", "vision_cost", "comm_cost"]].tolist() == ["costs", 0.5, 0.1]
+    shares = summary[[c for c in SUMMARY_COLUMNS if c.startswith("share_")]].sum(axis=1)
+    assert np.allclose(shares, 1.0, atol=1e-6)
+    assert (summary["iterations"] >= 1).all() and (summary["score"] > 0).all()
+    # score = regret + w * cost, averaged over games
+    assert np.allclose(summary["score"], summary["regret"] + summary["w"] * summary["cost"], rtol=1e-4)
+
+    obs = pd.read_csv(sweep.results / "option_by_step.csv")
+    assert list(obs.columns) == list(OPTION_BY_STEP_COLUMNS)
+    assert (obs.groupby(["trial", "manager", "t"])["count"].sum() == TINY_EVAL_GAMES).all()
+    assert obs["t"].nunique() == 50
+
+
+def test_trial_folders_hold_their_tables(sweep):
+    for trial in FINISHED:
+        ckpt = _finished_checkpoint(sweep.storage, trial)
+        games = pd.read_csv(ckpt / "games.csv")
+        assert list(games.columns) == list(GAME_COLUMNS)
+        assert sorted(games["manager"].unique()) == ["learned", "random"]
+        assert len(games) == 2 * TINY_EVAL_GAMES
+        assert len(pd.read_csv(ckpt / "steps.csv")) == 2 * TINY_EVAL_GAMES * 50
+
+
+def test_fig3_4_tables_cover_all_six_managers(sweep):
+    games = pd.read_csv(sweep.results / "games.csv")
+    assert sorted(games["manager"].unique()) == sorted(
+        ["learned", "always_none", "always_vision", "always_comm", "always_both", "random"])
+    assert (games.groupby("manager").size() == TINY_EVAL_GAMES).all()
+    assert (sweep.results / "decisions.npz").is_file()
+    manifest = json.loads((sweep.results / "manifest.json").read_text())
+    assert "weight_ratio_00" in manifest["manager_source"]
+
+
+def test_every_figure_is_a_readable_image_with_data(sweep):
+    import matplotlib.image as mpimg
+
+    for name in FIGURES:
+        png = sweep.results / "figures" / f"{name}.png"
+        image = mpimg.imread(png)
+        assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 200, name
+        # not a blank canvas: many distinct colours, a good share of non-white pixels
+        rgb = image[..., :3].reshape(-1, 3)
+        assert len(np.unique(rgb, axis=0)) > 20, name
+        assert (rgb.min(axis=1) < 0.9).mean() > 0.02, name
+        assert (sweep.results / "figures" / f"{name}.pdf").read_bytes()[:4] == b"%PDF"
+    assert (sweep.results / "report.md").is_file()
