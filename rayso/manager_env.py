@@ -116,7 +116,7 @@ class ManagerWorlds:
         return self.observation(), reward, truncated, regret, cost
 
 
-def _spaces(env: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
+def manager_spaces(env: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
     obs = gym.spaces.Box(-np.inf, np.inf, (env.manager_obs_dim,), np.float32)
     return obs, gym.spaces.Discrete(len(OPTIONS))
 
@@ -134,7 +134,7 @@ class ManagerEnv(gym.Env):
         env, spec, wseed = split_env_config(config)
         self.config = env
         self.workers = resolve_workers(workers if workers is not None else spec, env, wseed)
-        self.observation_space, self.action_space = _spaces(env)
+        self.observation_space, self.action_space = manager_spaces(env)
         self._worlds = ManagerWorlds(env, self.workers, 1)
         self._running = False
 
@@ -172,7 +172,7 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         self.config = env
         self.num_envs = num_envs
         self.workers = resolve_workers(workers if workers is not None else spec, env, wseed)
-        self.single_observation_space, self.single_action_space = _spaces(env)
+        self.single_observation_space, self.single_action_space = manager_spaces(env)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
         self._worlds = ManagerWorlds(env, self.workers, num_envs)
@@ -198,9 +198,9 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         return self._new_games(), {}
 
     def _new_games(self) -> np.ndarray:
-        world_seeds = np.array([_world_seed(rng) for rng in self._rngs])
+        self.world_seeds = np.array([_world_seed(rng) for rng in self._rngs])  # (B,) this game's worlds
         self._running = True
-        return self._worlds.reset(world_seeds)
+        return self._worlds.reset(self.world_seeds)
 
     def step(self, actions):
         n = self.num_envs

@@ -198,6 +198,17 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     )
 
 
+def manager_module_spec(cfg: Tier2Config, inference_only: bool = True):
+    """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), without an env."""
+    from ray.rllib.core import DEFAULT_MODULE_ID
+
+    from rayso.manager_env import manager_spaces
+
+    spaces = manager_spaces(cfg.env)
+    return build_dqn_config(cfg, RANDOM_INIT).get_rl_module_spec(
+        spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only)
+
+
 # -- the algorithm: RLlib's DQN with a flat transition replay -----------------------------------
 class TransitionReplay:
     """Uniform replay of n-step transitions in flat NumPy arrays (a ring buffer).
