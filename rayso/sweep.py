@@ -144,19 +144,26 @@ def ensure_tier1(p: SweepPlan) -> Path:
 # ---------------------------------------------------------------- Tune
 
 
+def trial_point(config: dict[str, Any]) -> TrialPoint:
+    return TrialPoint(**config["points"][config["trial"]])
+
+
 def trial_dirname(trial) -> str:
-    return TrialPoint(**trial.config["point"]).dirname
+    return trial_point(trial.config).dirname
 
 
 def trial_name(trial) -> str:
-    return trial.config["point"]["trial"]
+    return trial.config["trial"]
 
 
 def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
+    """Tune searches over the trial ids only (so its status table reads ``weight_ratio_03``);
+    each id's setting is looked up in ``points``."""
     from ray import tune
 
     return {
-        "point": tune.grid_search([dataclasses.asdict(pt) for pt in p.points[grid]]),
+        "trial": tune.grid_search([pt.trial for pt in p.points[grid]]),
+        "points": {pt.trial: dataclasses.asdict(pt) for pt in p.points[grid]},
         "tier2_profile": p.config.tier2.profile,
         "tier2_overrides": p.tier2_overrides(grid),
         "workers": str(p.workers),
@@ -224,7 +231,7 @@ def collect(results) -> tuple[list[TrialOutput], list[tuple[str, str]]]:
     """Finished trials' tables, and (trial, error) for those without a finished checkpoint."""
     done, errors = [], []
     for result in results:
-        point = TrialPoint(**result.config["point"])
+        point = trial_point(result.config)
         ckpt = _trial_checkpoint(result)
         if ckpt is None:
             err = result.error

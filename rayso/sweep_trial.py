@@ -215,7 +215,7 @@ def run_trial(config: dict[str, Any]) -> None:
     """The Tune function trainable of every sweep trial (see the module docstring)."""
     from ray import tune
 
-    point = TrialPoint(**config["point"])
+    point = TrialPoint(**config["points"][config["trial"]])
     finished = _finished_checkpoint()
     if finished is not None:
         with finished.as_directory() as d:

@@ -70,7 +70,9 @@ defaults:
     fail_attempts: {}
 
 profiles:
-  # ~45 minutes on 2 cores: quick Tier I and Tier II budgets, one seed per cost pair.
+  # ~45 minutes on 2 cores: the `quick` profiles of tier1.yaml and tier2.yaml (Tier II: 3,000
+  # training games per trial instead of the paper's 30,000) and one seed per cost pair
+  # (costs.yaml); 22 trials, 1,000 held-out games each, as in the paper.
   quick: {}
   # The paper: paper-scale Tier I and Tier II, 3 seeds per cost pair.
   paper:
