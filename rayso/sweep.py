@@ -247,14 +247,16 @@ def collect(results) -> tuple[list[TrialOutput], list[tuple[str, str]]]:
 # ---------------------------------------------------------------- aggregation
 
 
-def aggregate(outputs: list[TrialOutput], previous: Path | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """summary and option_by_step over all trials: one row per (grid, trial, manager), rows of
-    grids not run this time kept from ``previous`` (an earlier results folder)."""
+def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
+              grids: set[str] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """summary and option_by_step over all trials: one row per (grid, trial, manager). Rows of
+    other grids than ``grids`` (those run this time; default: those in ``outputs``) are kept
+    from ``previous`` (an earlier results folder), so ``--grids costs`` keeps the w sweep."""
     summary = pd.concat([o.summary for o in outputs], ignore_index=True) if outputs else \
         pd.DataFrame(columns=list(SUMMARY_COLUMNS))
     obs = pd.concat([o.option_by_step for o in outputs], ignore_index=True) if outputs else \
         pd.DataFrame(columns=list(OPTION_BY_STEP_COLUMNS))
-    grids = set(summary["grid"])
+    grids = set(summary["grid"]) if grids is None else set(grids)
     if previous is not None:
         for name, frame in (("summary", summary), ("option_by_step", obs)):
             old_path = previous / f"{name}.csv"
@@ -351,7 +353,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
             outputs += done
             errors += failed
             print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s", flush=True)
-        summary, option_by_step = aggregate(outputs, previous=p.results)
+        summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
         fig3 = None
