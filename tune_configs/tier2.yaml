@@ -41,12 +41,12 @@ defaults:
 profiles:
   quick:                   # ~1 minute on 2 cores; what the sweeps run per trial
     tier2:
-      games: 3000
+      games: 3000          # a tenth of the paper's budget
     dqn:
-      lr: 5.0e-4
-      epsilon_games: 1500
-      target_update_steps: 1000
-      buffer_size: 50000
+      lr: 5.0e-4           # faster than the paper's 1e-4 for the short budget
+      epsilon_games: 1500  # explore over the first half
+      target_update_steps: 1000  # more frequent target copies for the short budget
+      buffer_size: 50000   # ~1000 games of replay
   paper:                   # the paper's scale
     tier2:
-      games: 30000
+      games: 30000         # the paper's 30,000 one-game epochs
