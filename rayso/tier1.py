@@ -1,17 +1,137 @@
-"""Tier I: independent DDPG workers on the SoS world (placeholder; filled in below)."""
+"""Tier I: train independent DDPG workers on the SoS world, then freeze them.
+
+config (tune_configs/tier1.yaml) -> RLlib multi-agent DDPGConfig (one module per agent,
+``agent_i -> worker_i``, each critic on its own observation and action: DTDE) -> Tune run
+(progress table, TensorBoard logs, checkpoint) -> ``<out>/workers.json`` + one RLModule
+checkpoint per worker -> a greedy evaluation against the random floor and the scripted
+full-information reference, written to ``<out>/tier1_eval.json``.
+"""
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Literal
+
+import numpy as np
+
+from rayso.config import CONFIG_DIR, build, load_profile, require, to_dict
 from rayso.env.config import EnvConfig
 
+ENV_NAME = "rayso_sos"
 ACTOR_HIDDENS = [256, 128]
 CRITIC_HIDDENS = [512, 512, 256]
+# Held-out Tier I evaluation games use seeds from here on; RLlib seeds training envs from
+# the (small) run seed, so the two never meet.
+EVAL_SEED_BASE = 500_000_000
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    resources: Literal["both", "random"] = "both"
+    shared: bool = False
+    games: int = 30_000
+    num_envs: int = 8
+    num_env_runners: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "tier1.games", f"must be >= 1, got {self.games}")
+        require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
+        require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
+
+
+@dataclass(frozen=True)
+class DDPGSettings:
+    actor_hiddens: tuple[int, ...] = tuple(ACTOR_HIDDENS)
+    critic_hiddens: tuple[int, ...] = tuple(CRITIC_HIDDENS)
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.95
+    tau: float = 0.01
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    updates_per_step: float = 1.0
+    learning_starts: int = 2_500
+    initial_random_steps: int = 2_500
+    noise_type: Literal["gaussian", "ou"] = "gaussian"
+    exploration_noise: float = 0.3
+    final_exploration_noise: float = 0.05
+    exploration_noise_steps: int = 1_000_000
+
+    def __post_init__(self) -> None:
+        require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
+        require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
+        require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
+        require(self.learning_starts >= 0, "ddpg.learning_starts", f"must be >= 0, got {self.learning_starts}")
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    games: int = 200
+    seed: int = EVAL_SEED_BASE
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
+        require(self.seed >= EVAL_SEED_BASE, "eval.seed", f"must be >= {EVAL_SEED_BASE} (held-out range)")
+
+
+@dataclass(frozen=True)
+class Tier1Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    tier1: RunSettings = field(default_factory=RunSettings)
+    ddpg: DDPGSettings = field(default_factory=DDPGSettings)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+
+    @classmethod
+    def load(cls, profile: str = "quick", path: str | Path | None = None) -> "Tier1Config":
+        return build(cls, load_profile(path or CONFIG_DIR / "tier1.yaml", profile))
+
+    @property
+    def train_env(self) -> EnvConfig:
+        """The env the workers train in: free resources (SPEC §2), `both` or `random`."""
+        return dataclasses.replace(self.env, resource=self.tier1.resources)
+
+
+# -- the RLlib side -------------------------------------------------------------------------
+def module_ids(env: EnvConfig, shared: bool) -> list[str]:
+    return ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
+
+
+def policy_mapping(env: EnvConfig, shared: bool) -> dict[str, str]:
+    mids = module_ids(env, shared)
+    return {f"agent_{i}": mids[0 if shared else i] for i in range(env.num_agents)}
+
+
+def _map_agent_to_worker(agent_id: str, episode=None, **kwargs) -> str:
+    return "worker_" + agent_id.rsplit("_", 1)[1]
+
+
+def _map_all_to_worker(agent_id: str, episode=None, **kwargs) -> str:
+    return "worker"
+
+
+def _make_env(env_config: dict[str, Any]):
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    from rayso.env import parallel_env
+
+    return ParallelPettingZooEnv(parallel_env(**env_config))
+
+
+def register_env() -> None:
+    from ray.tune.registry import register_env as _register
+
+    _register(ENV_NAME, _make_env)
 
 
 def worker_module_spec(env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hiddens=CRITIC_HIDDENS, inference_only: bool = True):
     """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,))."""
     import gymnasium as gym
-    import numpy as np
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
     from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import DefaultDDPGTorchRLModule
@@ -23,3 +143,181 @@ def worker_module_spec(env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hidde
         inference_only=inference_only,
         model_config={"actor_hiddens": list(actor_hiddens), "critic_hiddens": list(critic_hiddens), "activation": "relu"},
     )
+
+
+def build_ddpg_config(cfg: Tier1Config):
+    """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE."""
+    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+
+    from rayso.algorithms.ddpg import DDPGConfig
+
+    register_env()
+    env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
+    mids = module_ids(env, run.shared)
+    return (
+        DDPGConfig()
+        .environment(ENV_NAME, env_config=to_dict(env))
+        .env_runners(
+            num_env_runners=run.num_env_runners,
+            num_envs_per_env_runner=run.num_envs,
+            # One whole game per env per sampling round: episodes enter the buffer complete.
+            rollout_fragment_length=env.max_steps,
+            num_cpus_per_env_runner=1,
+        )
+        .multi_agent(
+            policies=set(mids),
+            policy_mapping_fn=_map_all_to_worker if run.shared else _map_agent_to_worker,
+        )
+        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={mid: RLModuleSpec() for mid in mids}))
+        .training(
+            actor_hiddens=list(d.actor_hiddens),
+            critic_hiddens=list(d.critic_hiddens),
+            actor_lr=d.actor_lr,
+            critic_lr=d.critic_lr,
+            gamma=d.gamma,
+            tau=d.tau,
+            train_batch_size_per_learner=d.batch_size,
+            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
+            updates_per_step=d.updates_per_step,
+            num_steps_sampled_before_learning_starts=d.learning_starts,
+            initial_random_steps=d.initial_random_steps,
+            noise_type=d.noise_type,
+            exploration_noise=d.exploration_noise,
+            final_exploration_noise=d.final_exploration_noise,
+            exploration_noise_steps=d.exploration_noise_steps,
+        )
+        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=env.max_steps * run.num_envs * 10)
+        # NaN/inf gradients cannot arise from these losses; skipping RLlib's per-tensor
+        # finiteness scan saves ~10% of every update on the CPU.
+        .framework("torch", torch_skip_nan_gradients=True)
+        .debugging(seed=run.seed, log_level="ERROR")
+    )
+
+
+# -- export and evaluation -----------------------------------------------------------------
+def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
+    """Save the full algorithm checkpoint and the workers' manifest under ``out``."""
+    from rayso.workers import write_manifest
+
+    out = Path(out)
+    algo_dir = out / "algorithm"
+    if algo_dir.exists():
+        shutil.rmtree(algo_dir)
+    algo.save_to_path(str(algo_dir.resolve()))
+    module_root = algo_dir / "learner_group" / "learner" / "rl_module"
+    mids = module_ids(cfg.env, cfg.tier1.shared)
+    write_manifest(out, cfg.env, policy_mapping(cfg.env, cfg.tier1.shared), {m: module_root / m for m in mids})
+    return out
+
+
+def rollout_regret(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int) -> np.ndarray:
+    """Per-game episode regret (summed over steps and agents) of a batched policy.
+
+    ``policy(obs (B,N,D), full_obs (B,N,D)) -> actions (B,N,2)``; learned workers read only the
+    masked ``obs``, the scripted reference reads ``full_obs``. All games run as one batch.
+    """
+    from rayso.env.vector import SoSVectorEnv
+
+    venv = SoSVectorEnv(env, num_worlds=games)
+    obs, _ = venv.reset(np.arange(seed, seed + games))
+    total = np.zeros(games)
+    for _ in range(env.max_steps):
+        obs, _, _, _, info = venv.step(policy(obs, venv.full_obs()))
+        total += info["regret"].sum(axis=1)
+    return total
+
+
+def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str, float]:
+    """Mean episode regret of random, learned (under `both` and `none`) and reference."""
+    from rayso.policies import random_actions, reference_actions
+
+    rng = np.random.default_rng(seed)
+    both = dataclasses.replace(env, resource="both")
+    return {
+        "random": float(rollout_regret(lambda o, f: random_actions(rng, o.shape[0], o.shape[1]), both, games, seed).mean()),
+        "learned_both": float(rollout_regret(lambda o, f: workers(o), both, games, seed).mean()),
+        "learned_none": float(rollout_regret(lambda o, f: workers(o), dataclasses.replace(env, resource="none"), games, seed).mean()),
+        "reference": float(rollout_regret(lambda o, f: reference_actions(f, env), both, games, seed).mean()),
+    }
+
+
+def progress_fraction(scores: dict[str, float]) -> float:
+    """How far the learned workers (with `both`) got from random (0) to the reference (1)."""
+    return (scores["random"] - scores["learned_both"]) / (scores["random"] - scores["reference"])
+
+
+# -- the run -------------------------------------------------------------------------------
+def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1) -> Path:
+    """Train the workers through Tune (progress + TensorBoard), export them to ``out``."""
+    import ray
+    from ray import tune
+
+    from rayso.algorithms.ddpg import DDPG
+    from rayso.io import write_json
+    from rayso.workers import load_workers
+
+    out = Path(out).resolve()
+    config = build_ddpg_config(cfg)
+    steps = cfg.tier1.games * cfg.env.max_steps
+    storage = Path(storage_path or out.parent / "tune").resolve()
+    if not ray.is_initialized():
+        ray.init(include_dashboard=False, log_to_driver=verbose > 1)
+    t0 = time.time()
+    tuner = tune.Tuner(
+        DDPG,
+        param_space=config,
+        run_config=tune.RunConfig(
+            name=f"tier1_{out.parent.name}",
+            storage_path=str(storage),
+            stop={"num_env_steps_sampled_lifetime": steps},
+            checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True, num_to_keep=1),
+            verbose=verbose,
+        ),
+    )
+    result = tuner.fit()[0]
+    if result.error:
+        raise RuntimeError(f"Tier I training failed: {result.error}")
+    # Rebuild the algorithm from Tune's final checkpoint and export the worker modules.
+    algo = DDPG.from_checkpoint(result.checkpoint.path)
+    export_workers(algo, cfg, out)
+    algo.stop()
+    wall = time.time() - t0
+
+    workers = load_workers(out)
+    scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
+    report = {
+        "config": to_dict(cfg),
+        "games_trained": cfg.tier1.games,
+        "env_steps": steps,
+        "wall_s": round(wall, 1),
+        "eval_games": cfg.eval.games,
+        "eval_seed": cfg.eval.seed,
+        "mean_episode_regret": scores,
+        "progress_random_to_reference": progress_fraction(scores),
+        "tune_checkpoint": result.checkpoint.path,
+    }
+    write_json(out / "tier1_eval.json", report)
+    return out
+
+
+def main(args: argparse.Namespace) -> None:
+    cfg = Tier1Config.load(args.profile, args.config)
+    out = Path(args.out or Path("checkpoints") / args.profile / "tier1")
+    print(
+        f"Tier I ({args.profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "
+        f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
+        f"{'shared' if cfg.tier1.shared else 'independent'} DDPG"
+    )
+    train(cfg, out)
+    import json
+
+    report = json.loads((out / "tier1_eval.json").read_text())
+    s = report["mean_episode_regret"]
+    print(
+        f"held-out mean episode regret over {report['eval_games']} games: random {s['random']:.2f}, "
+        f"learned (both) {s['learned_both']:.2f}, learned (none) {s['learned_none']:.2f}, "
+        f"reference {s['reference']:.2f}; progress {report['progress_random_to_reference']:.0%}; "
+        f"trained in {report['wall_s']:.0f} s"
+    )
+    print(f"workers checkpoint: {out.resolve()}")

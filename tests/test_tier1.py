@@ -1,0 +1,118 @@
+"""Tier I: the multi-agent DDPG config (one module per agent, DTDE), export of frozen workers,
+restoring a worker from its checkpoint alone, the evaluation, and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from ray.rllib.core.columns import Columns
+
+from rayso.cli import main as cli
+from rayso.env.config import EnvConfig
+from rayso.tier1 import (Tier1Config, build_ddpg_config, evaluate_workers, export_workers, module_ids,
+                         policy_mapping, progress_fraction)
+from rayso.workers import FrozenWorkers, load_workers
+
+
+def tiny(cfg: Tier1Config, **run) -> Tier1Config:
+    return dataclasses.replace(
+        cfg,
+        tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4, **run),
+        ddpg=dataclasses.replace(cfg.ddpg, actor_hiddens=(16,), critic_hiddens=(16,), batch_size=32,
+                                 learning_starts=100, initial_random_steps=50, updates_per_step=0.05),
+    )
+
+
+def test_profiles_load_and_differ():
+    quick, paper = Tier1Config.load("quick"), Tier1Config.load("paper")
+    assert paper.tier1.games == 30_000 and quick.tier1.games < paper.tier1.games
+    assert paper.ddpg.actor_hiddens == (256, 128) and paper.ddpg.critic_hiddens == (512, 512, 256)
+    assert (paper.ddpg.actor_lr, paper.ddpg.critic_lr) == (1e-4, 1e-3)
+    assert paper.tier1.resources == "both" and paper.train_env.resource == "both"
+
+
+def test_policy_mapping_is_one_module_per_agent_or_shared():
+    env = EnvConfig()
+    assert policy_mapping(env, False) == {"agent_0": "worker_0", "agent_1": "worker_1", "agent_2": "worker_2"}
+    assert set(policy_mapping(env, True).values()) == {"worker"}
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_multi_agent_config_builds_decentralised_critics(ray_local, shared):
+    cfg = tiny(Tier1Config.load("quick"), shared=shared)
+    algo = build_ddpg_config(cfg).build_algo()
+    try:
+        multi = algo.learner_group._learner.module
+        assert sorted(multi.keys()) == sorted(module_ids(cfg.env, shared))
+        for mid in multi.keys():
+            m = multi[mid].unwrapped()
+            # DTDE: each critic reads its own observation and action only.
+            assert m.qf[0].in_features == cfg.env.obs_dim + 2
+            assert m.pi[0].in_features == cfg.env.obs_dim
+    finally:
+        algo.stop()
+
+
+def test_trained_workers_restore_alone_with_identical_actions(ray_local, tmp_path):
+    cfg = tiny(Tier1Config.load("quick"))
+    algo = build_ddpg_config(cfg).build_algo()
+    try:
+        result = algo.train()
+        assert result["env_runners"]["num_env_steps_sampled_lifetime"] >= 1000
+        trained = result["learners"]["worker_0"]["num_module_steps_trained_lifetime"]
+        assert trained > 0, "no gradient update happened"
+        export_workers(algo, cfg, tmp_path)
+        workers = load_workers(tmp_path)
+        obs = np.random.default_rng(0).normal(size=(64, cfg.env.num_agents, cfg.env.obs_dim)).astype(np.float32)
+        got = workers(obs)
+        modules = algo.learner_group._learner.module
+        for i in range(cfg.env.num_agents):
+            with torch.no_grad():
+                want = modules[f"worker_{i}"].forward_inference({Columns.OBS: torch.from_numpy(obs[:, i])})[Columns.ACTIONS]
+            np.testing.assert_array_equal(got[:, i], want.numpy())
+        # The workers differ: independent modules, not one copy.
+        assert not np.allclose(got[:, 0], got[:, 1])
+    finally:
+        algo.stop()
+
+
+def test_evaluation_orders_random_learned_reference():
+    env = EnvConfig()
+    scores = evaluate_workers(FrozenWorkers.random_init(env, seed=0), env, games=64, seed=500_000_000)
+    assert scores["reference"] < scores["random"] * 0.5
+    assert set(scores) == {"random", "learned_both", "learned_none", "reference"}
+    p = progress_fraction({"random": 100.0, "learned_both": 60.0, "reference": 0.0})
+    assert p == pytest.approx(0.4)
+
+
+def test_missing_or_corrupt_workers_checkpoint_is_named(tmp_path):
+    with pytest.raises(ValueError, match="no workers.json"):
+        load_workers(tmp_path)
+    (tmp_path / "workers.json").write_text("{not json")
+    with pytest.raises(ValueError, match="corrupt"):
+        load_workers(tmp_path)
+
+
+@pytest.mark.parametrize(
+    "args, culprit",
+    [(["--profile", "nope"], "nope"), (["--config", "/nonexistent.yaml"], "nonexistent")],
+)
+def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys, args, culprit):
+    code = cli(["train-workers", *args, "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code != 0 and len(err.splitlines()) == 1 and culprit in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_config_rejects_unknown_and_bad_keys(tmp_path):
+    p = tmp_path / "t.yaml"
+    p.write_text("defaults:\n  ddpg: {tua: 0.1}\nprofiles: {quick: {}}\n")
+    with pytest.raises(ValueError, match="tua"):
+        Tier1Config.load("quick", p)
+    p.write_text("defaults:\n  tier1: {games: 0}\nprofiles: {quick: {}}\n")
+    with pytest.raises(ValueError, match="tier1.games"):
+        Tier1Config.load("quick", p)

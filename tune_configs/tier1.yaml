@@ -1,0 +1,51 @@
+# Tier I: independent DDPG workers (SPEC §2), trained with RLlib's multi-agent API and then frozen.
+# `defaults` is the full config; each profile below is deep-merged over it.
+# Run: `rayso train-workers --profile quick` (or `paper`); output: checkpoints/<profile>/tier1/.
+defaults:
+  env:                      # the SoS cooperative-navigation world (SPEC §1; rayso/env/config.py)
+    num_agents: 3           # workers N
+    num_landmarks: 3        # landmarks L
+    max_steps: 50           # steps per game, no early termination
+    base_vision: 0.8        # vision range without the vision resource
+    boosted_vision: 1.2     # vision range while the vision resource is granted
+    vision_cost: 0.2        # c_v per step (only the manager pays it; Tier I resources are free)
+    comm_cost: 0.1          # c_c per step
+    weight: 1.0             # w in regret + w * cost (unused in Tier I)
+    reward: nearest         # worker regret: `nearest` (paper) or `coverage` (MPE's form)
+    resource: both          # overridden by tier1.resources while training
+  tier1:
+    resources: both         # resources while training: `both` (paper, free) or `random` per step
+    shared: false           # true: all agents share one DDPG module (for large N); false: DTDE
+    games: 30000            # training games of max_steps steps each (paper: 30,000 epochs)
+    num_envs: 8             # envs per env runner, stepped in lockstep
+    num_env_runners: 0      # 0: sample in the learner's process (best on 2 cores)
+    seed: 0                 # training seed (evaluation seeds are disjoint, see eval.seed)
+  ddpg:                     # rayso/algorithms/ddpg/ddpg.py documents each
+    actor_hiddens: [256, 128]          # paper
+    critic_hiddens: [512, 512, 256]    # paper
+    actor_lr: 1.0e-4                   # paper
+    critic_lr: 1.0e-3                  # paper
+    gamma: 0.95                        # MADDPG's MPE value
+    tau: 0.01                          # Polyak rate of the target networks
+    batch_size: 256                    # transitions per module per update
+    buffer_size: 1000000               # replay capacity (env steps)
+    updates_per_step: 0.02             # gradient updates per sampled env step (1/50: one update per
+                                       # 50-step game, i.e. "30,000 epochs of one game")
+    learning_starts: 2500              # env steps before the first update
+    initial_random_steps: 2500         # env steps of uniform random actions first
+    noise_type: gaussian               # `gaussian` or `ou` (Ornstein-Uhlenbeck)
+    exploration_noise: 0.3             # initial noise std (action units, actions in [-1, 1])
+    final_exploration_noise: 0.05      # noise std after exploration_noise_steps
+    exploration_noise_steps: 1000000   # env steps of linear noise decay
+  eval:
+    games: 200              # held-out greedy games for the Tier I report
+    seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
+profiles:
+  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 1,500 updates per worker
+    tier1: {games: 1000}
+    ddpg:
+      updates_per_step: 0.03           # 1.5 updates per game (update cost dominates on 2 cores)
+      actor_lr: 3.0e-4                 # a faster actor for the short budget (paper: 1e-4)
+      exploration_noise_steps: 40000   # decay over the first 800 games
+  paper:                    # paper scale: 30,000 games
+    tier1: {games: 30000}
