@@ -38,6 +38,7 @@ GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
 TRAIN_SEED_LIMIT = 10**9  # training worlds draw seeds below this ...
 EVAL_SEED_BASE = 10**9  # ... evaluation worlds start here
 RANDOM_INIT = "random_init"
+GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
 
@@ -60,10 +61,12 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
     costs and the weight ratio may differ (they are Tier II's knobs)."""
     from rayso.workers import FrozenWorkers, load_workers
 
-    if isinstance(spec, FrozenWorkers):
+    if isinstance(spec, (FrozenWorkers, GreedyWorkers)):
         workers = spec
     elif spec == RANDOM_INIT:
         return FrozenWorkers.random_init(env, seed=seed)
+    elif spec == GREEDY:
+        return GreedyWorkers(env)
     else:
         workers = load_workers(spec)
     for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
@@ -83,6 +86,30 @@ def single_thread_torch() -> None:
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+
+
+class GreedyWorkers:
+    """Scripted workers on their MASKED observation: each steers (PD law) to the nearest landmark
+    it can see, or toward the centre while it sees none. Vision and communication change what
+    they see, so unlike untrained actors they make the manager's choice matter; a stand-in for
+    trained workers in tests and smoke runs."""
+
+    K_P, K_D = 4.0, 1.0
+
+    def __init__(self, env: EnvConfig):
+        self.env = env
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        L = self.env.num_landmarks
+        vel, pos = obs[..., 0:2], obs[..., 2:4]
+        rel = obs[..., 4:4 + 2 * L].reshape(*obs.shape[:2], L, 2)  # (B, N, D) -> (B, N, L, 2)
+        dist = np.linalg.norm(rel, axis=-1)
+        dist[(rel == 0).all(axis=-1)] = np.inf  # masked landmark: zeros
+        near = dist.argmin(axis=-1)  # (B, N)
+        target = np.take_along_axis(rel, near[..., None, None], axis=2)[..., 0, :]
+        seen = np.isfinite(dist.min(axis=-1))[..., None]
+        target = np.where(seen, target, -pos)
+        return np.clip(self.K_P * target - self.K_D * vel, -1.0, 1.0).astype(np.float32)
 
 
 class ManagerWorlds:

@@ -27,7 +27,7 @@ import numpy as np
 
 from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
 from rayso.env.config import EnvConfig
-from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, RANDOM_INIT, register_manager_env, resolve_workers
+from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, GREEDY, RANDOM_INIT, register_manager_env, resolve_workers
 from rayso.managers import MODULE_DIR
 
 RUN_INFO = "tier2.json"
@@ -147,10 +147,14 @@ def default_paths(profile: str) -> tuple[Path, Path]:
     return root / "tier1", root / "tier2"
 
 
+def workers_spec(workers: str | os.PathLike) -> str:
+    """A Tier I folder as an absolute path (env runners may run elsewhere), or a scripted name."""
+    return str(workers) if str(workers) in (RANDOM_INIT, GREEDY) else str(Path(workers).resolve())
+
+
 def env_config(cfg: Tier2Config, workers: str | os.PathLike) -> dict[str, Any]:
     """The RLlib env_config of the manager env: the world, the costs and w, and the workers."""
-    spec = RANDOM_INIT if str(workers) == RANDOM_INIT else str(Path(workers).resolve())
-    return {**to_dict(cfg.env), "workers": spec, "workers_seed": cfg.tier2.workers_seed}
+    return {**to_dict(cfg.env), "workers": workers_spec(workers), "workers_seed": cfg.tier2.workers_seed}
 
 
 def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
@@ -354,8 +358,8 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
     from rayso.manager_env import single_thread_torch
 
     out = Path(out_dir)
-    resolve_workers(RANDOM_INIT if str(workers_path) == RANDOM_INIT else workers_path, cfg.env,
-                    cfg.tier2.workers_seed)  # fail now, naming the checkpoint, not in RLlib
+    # Fail now, naming the checkpoint, not later inside RLlib.
+    resolve_workers(workers_spec(workers_path), cfg.env, cfg.tier2.workers_seed)
     single_thread_torch()
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -386,7 +390,7 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
         algo.stop()
     write_json(out / RUN_INFO, {
         "config": cfg.to_dict(),
-        "workers_checkpoint": RANDOM_INIT if str(workers_path) == RANDOM_INIT else str(Path(workers_path).resolve()),
+        "workers_checkpoint": workers_spec(workers_path),
         "module": MODULE_DIR,
         "rllib_module_id": "default_policy",
         "games_trained": curve[-1]["games"] if curve else 0,
