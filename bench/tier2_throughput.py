@@ -21,6 +21,44 @@ from rayso.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
 from rayso.tier2 import Tier2Config, build_dqn_config
 
 MA_ENV = "rayso_manager_ma"
+NULL_ENV = "rayso_null_vector"
+
+
+class NullVectorEnv:
+    """Same spaces and 50-step games as the manager env, no physics and no workers: the rate
+    RLlib's single-agent runner itself allows (the ceiling for the manager env)."""
+
+    def __new__(cls, config):
+        import gymnasium as gym
+
+        from rayso.env.config import EnvConfig
+        from rayso.manager_env import manager_spaces
+
+        obs_space, act_space = manager_spaces(EnvConfig())
+        n = int(config["num_envs"])
+
+        class _Null(gym.vector.VectorEnv):
+            metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+            def __init__(self):
+                self.num_envs = n
+                self.single_observation_space, self.single_action_space = obs_space, act_space
+                self.observation_space = gym.vector.utils.batch_space(obs_space, n)
+                self.action_space = gym.vector.utils.batch_space(act_space, n)
+                self.t = 0
+
+            def reset(self, *, seed=None, options=None):
+                self.t = 0
+                return np.zeros((n, obs_space.shape[0]), np.float32), {}
+
+            def step(self, actions):
+                if self.t >= 50:
+                    return self.reset()[0], np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), {}
+                self.t += 1
+                return (np.zeros((n, obs_space.shape[0]), np.float32), np.zeros(n), np.zeros(n, bool),
+                        np.full(n, self.t >= 50), {})
+
+        return _Null()
 
 
 def _ma_env_class():
@@ -80,6 +118,15 @@ def multi_agent_runner(cfg: Tier2Config, workers: str, num_envs: int):
     return MultiAgentEnvRunner(config=config)
 
 
+def null_runner(cfg: Tier2Config, num_envs: int):
+    from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
+    from ray.tune.registry import register_env
+
+    register_env(NULL_ENV, lambda c: NullVectorEnv(c))
+    config = build_dqn_config(cfg, RANDOM_INIT).environment(NULL_ENV).env_runners(num_envs_per_env_runner=num_envs)
+    return SingleAgentEnvRunner(config=config)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", default=None, help="Tier I checkpoint (default: checkpoints/quick/tier1 if present, else random_init)")
@@ -91,7 +138,8 @@ def main() -> None:
     workers = args.workers or (str(default) if (default / "workers.json").is_file() else RANDOM_INIT)
     cfg = Tier2Config.load("quick")
     print(f"Tier II sampling throughput (env steps/s, exploring DQN module; workers: {workers})")
-    print(f"{'worlds':>6}  {'multi-agent runner (baseline)':>30}  {'single-agent + vector env':>26}  {'ratio':>6}")
+    print(f"{'worlds':>6}  {'multi-agent runner (baseline)':>30}  {'single-agent + vector env':>26}  {'ratio':>6}"
+          f"  {'RLlib ceiling (null vector env)':>32}")
     for num_envs in (1, 64):
         steps = args.steps if num_envs > 1 else max(args.steps // 16, 500)
         ma = multi_agent_runner(cfg, workers, num_envs)
@@ -100,8 +148,15 @@ def main() -> None:
         sa = single_agent_runner(cfg, workers, num_envs)
         sa_rate = rate(sa, steps)
         sa.stop()
-        print(f"{num_envs:>6}  {ma_rate:>30,.0f}  {sa_rate:>26,.0f}  {sa_rate / ma_rate:>5.1f}x", flush=True)
-    print("target: >= 20,000 env steps/s at 64 worlds (single-agent + vector env)")
+        null = null_runner(cfg, num_envs)
+        null_rate = rate(null, steps)
+        null.stop()
+        print(f"{num_envs:>6}  {ma_rate:>30,.0f}  {sa_rate:>26,.0f}  {sa_rate / ma_rate:>5.1f}x"
+              f"  {null_rate:>32,.0f}", flush=True)
+    import os
+
+    print("target: >= 20,000 env steps/s at 64 worlds (single-agent + vector env); "
+          f"load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
     from rayso.evaluate import DEFAULT_MANAGERS, evaluate
     from rayso.manager_env import resolve_workers

@@ -202,7 +202,7 @@ def main(args: argparse.Namespace) -> Path:
     """``rayso evaluate``: validate every input, play, then write results/<run>/ and the figures."""
     from rayso.managers import make_manager, parse_names
     from rayso.manager_env import resolve_workers
-    from rayso.tier2 import Tier2Config, default_paths, read_run_info
+    from rayso.tier2 import Tier2Config, default_paths, read_run_info, workers_spec
 
     cfg = Tier2Config.load(args.profile)
     games = cfg.eval.games if args.games is None else args.games
@@ -216,7 +216,7 @@ def main(args: argparse.Namespace) -> Path:
     if "learned" in names:
         info = read_run_info(manager_path)  # the env the manager was trained in (w, costs)
         env = EnvConfig.from_dict(info["config"]["env"])
-    workers = resolve_workers(str(workers_path), env)
+    workers = resolve_workers(workers_spec(workers_path), env)
     managers = {n: make_manager(n, checkpoint=manager_path, seed=cfg.eval.seed,
                                 tree=Path("results") / (args.run or args.profile) / "tree_manager.pkl")
                 for n in names}
@@ -227,7 +227,7 @@ def main(args: argparse.Namespace) -> Path:
     wall = time.perf_counter() - t0
     manifest = build_manifest(
         profile=args.profile, env=dataclasses.asdict(env), tier2=cfg.to_dict(), games=games,
-        seed=cfg.eval.seed, managers=names, workers_checkpoint=str(workers_path.resolve()),
+        seed=cfg.eval.seed, managers=names, workers_checkpoint=workers_spec(workers_path),
         manager_checkpoint=str(manager_path.resolve()) if "learned" in names else None,
         wall_s=round(wall, 2),
     )
