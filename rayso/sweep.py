@@ -91,8 +91,11 @@ def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
         try:
             ctx = ray.init(address=address, log_to_driver=False)
         except (ConnectionError, RuntimeError) as err:
+            hint = "" if os.environ.get("RAY_AUTH_MODE") == "token" else (
+                " (a cluster with token authentication needs RAY_AUTH_MODE=token and its token in "
+                "RAY_AUTH_TOKEN or ~/.ray/auth_token)")
             raise ValueError(f"Ray cluster `{address}` (from {source}) refused the connection: "
-                             f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+                             f"{str(err).splitlines()[0] if str(err) else type(err).__name__}{hint}") from None
         print(f"Ray: connected to the cluster at {address} (from {source})", flush=True)
     else:
         port = _free_port(settings.dashboard_host, settings.dashboard_port)
