@@ -10,7 +10,8 @@ worker forward and one manager call per step) and returns two frames:
 Every manager sees the same world seeds (``seed + game``), so differences between managers are
 paired. Seeds start at ``EVAL_SEED_BASE`` = 10**9 by default, above every training seed.
 
-``write_results`` writes games.csv, steps.csv, manifest.json and decisions.npz (the learned
+``evaluate_with_decisions`` also returns the learned manager's decisions with the full
+observations; ``write_results`` writes games.csv, steps.csv, manifest.json and decisions.npz (the learned
 manager's decisions with the full observations, for ``rayso.heuristics``), each atomically, and
 only after everything was computed: a failed run leaves an earlier one untouched.
 """
@@ -40,7 +41,7 @@ DECISIONS_FILE = "decisions.npz"
 PACKAGES = ("rayso", "ray", "torch", "gymnasium", "numpy", "pandas", "pettingzoo")
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(eq=False)
 class Decisions:
     """One manager's decisions: full_obs (M, N*D), t, option, game (M,), M = games * steps."""
 
@@ -79,12 +80,17 @@ def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.nd
 
 
 def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
-             games: int, seed: int, *, keep_decisions: str | None = "learned"):
-    """Play ``games`` held-out games with each manager -> (games_df, steps_df).
+             games: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Play ``games`` held-out games (world seeds ``seed .. seed + games - 1``) with each manager
+    of ``managers`` (name -> callable, in the mapping's order) -> (games_df, steps_df)."""
+    games_df, steps_df, _ = evaluate_with_decisions(managers, workers, env_config, games, seed, keep=None)
+    return games_df, steps_df
 
-    ``managers``: name -> manager callable, evaluated in the mapping's order. With
-    ``keep_decisions`` = a manager's name, its decisions are also returned in
-    ``games_df.attrs["decisions"]`` (a ``Decisions``) for ``write_results``."""
+
+def evaluate_with_decisions(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
+                            games: int, seed: int, keep: str | None = "learned"):
+    """``evaluate`` plus the decisions of manager ``keep`` (a ``Decisions``, or None if ``keep``
+    is not among ``managers``) for ``write_results``' decisions.npz."""
     env = env_config if isinstance(env_config, EnvConfig) else EnvConfig.from_dict(env_config)
     if isinstance(games, bool) or not isinstance(games, (int, np.integer)) or games < 1:
         raise ValueError(f"`games` must be a positive integer, got {games!r}")
@@ -109,15 +115,14 @@ def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mappi
             "option": np.asarray(OPTIONS)[options.T.ravel()],
             "regret": regret.T.ravel(), "cost": cost.T.ravel(),
         }))
-        if name == keep_decisions:
+        if name == keep:
             decisions = Decisions(
                 full_obs=full.transpose(1, 0, 2).reshape(G * T, -1),  # (T, G, K) -> (G*T, K)
                 t=np.tile(np.arange(T), G), option=options.T.ravel(), game=np.repeat(np.arange(G), T),
             )
     games_df = pd.concat(game_frames, ignore_index=True)[list(GAME_COLUMNS)]
     steps_df = pd.concat(step_frames, ignore_index=True)[list(STEP_COLUMNS)]
-    games_df.attrs["decisions"] = decisions
-    return games_df, steps_df
+    return games_df, steps_df, decisions
 
 
 def summarize(games_df: pd.DataFrame) -> pd.DataFrame:
@@ -156,14 +161,14 @@ def build_manifest(**fields: Any) -> dict[str, Any]:
 
 
 def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.DataFrame,
-                  manifest: Mapping[str, Any], env: EnvConfig | None = None) -> list[Path]:
-    """games.csv, steps.csv, manifest.json (+ decisions.npz if ``games_df`` carries decisions),
-    each written atomically. Returns the paths."""
+                  manifest: Mapping[str, Any], decisions: Decisions | None = None,
+                  env: EnvConfig | None = None) -> list[Path]:
+    """games.csv, steps.csv, manifest.json (+ decisions.npz with ``decisions``; ``env`` or
+    ``manifest["env"]`` gives its world scalars), each written atomically. Returns the paths."""
     out = Path(out_dir)
     # Serialise everything first, so nothing is written unless all of it can be.
     games_csv = games_df.to_csv(index=False, float_format="%.6g")
     steps_csv = steps_df.to_csv(index=False, float_format="%.6g")
-    decisions = games_df.attrs.get("decisions")
     npz = None
     if decisions is not None:
         env = env or EnvConfig.from_dict(manifest.get("env", {}))
@@ -223,7 +228,7 @@ def main(args: argparse.Namespace) -> Path:
     out = Path("results") / (args.run or args.profile)
     print(f"evaluate: {len(names)} managers x {games} games (seeds {cfg.eval.seed}..{cfg.eval.seed + games - 1})")
     t0 = time.perf_counter()
-    games_df, steps_df = evaluate(managers, workers, env, games, cfg.eval.seed)
+    games_df, steps_df, decisions = evaluate_with_decisions(managers, workers, env, games, cfg.eval.seed)
     wall = time.perf_counter() - t0
     manifest = build_manifest(
         profile=args.profile, env=dataclasses.asdict(env), tier2=cfg.to_dict(), games=games,
@@ -231,7 +236,7 @@ def main(args: argparse.Namespace) -> Path:
         manager_checkpoint=str(manager_path.resolve()) if "learned" in names else None,
         wall_s=round(wall, 2),
     )
-    for p in write_results(out, games_df, steps_df, manifest, env=env):
+    for p in write_results(out, games_df, steps_df, manifest, decisions=decisions, env=env):
         print(f"wrote {p}")
     print(format_table(summarize(games_df)))
     from analysis.figures import draw_figures

@@ -11,7 +11,8 @@ import pytest
 
 from rayso.cli import main as cli
 from rayso.env.config import EnvConfig
-from rayso.evaluate import DEFAULT_MANAGERS, build_manifest, evaluate, summarize, write_results
+from rayso.evaluate import (DEFAULT_MANAGERS, build_manifest, evaluate, evaluate_with_decisions, summarize,
+                            write_results)
 from rayso.managers import RandomManager, StaticManager, make_manager, parse_names
 from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
 from rayso.workers import FrozenWorkers, write_manifest
@@ -76,8 +77,8 @@ def test_evaluation_is_byte_identical(tmp_path, workers, checkpoints):
     _, tier2 = checkpoints
     outs = []
     for run in ("a", "b"):
-        games, steps = evaluate(_managers(tier2), workers, ENV, GAMES, SEED)
-        write_results(tmp_path / run, games, steps, build_manifest(seed=SEED), env=ENV)
+        games, steps, decisions = evaluate_with_decisions(_managers(tier2), workers, ENV, GAMES, SEED)
+        write_results(tmp_path / run, games, steps, build_manifest(seed=SEED), decisions=decisions, env=ENV)
         outs.append(tmp_path / run)
     for name in ("games.csv", "steps.csv", "decisions.npz"):
         assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
@@ -91,8 +92,8 @@ def test_decisions_file_feeds_the_heuristics(tmp_path, workers, checkpoints):
     from rayso.heuristics import load_decisions
 
     _, tier2 = checkpoints
-    games, steps = evaluate(_managers(tier2), workers, ENV, GAMES, SEED)
-    write_results(tmp_path, games, steps, {"seed": SEED}, env=ENV)
+    games, steps, decisions = evaluate_with_decisions(_managers(tier2), workers, ENV, GAMES, SEED)
+    write_results(tmp_path, games, steps, {"seed": SEED}, decisions=decisions, env=ENV)
     d = load_decisions(tmp_path / "decisions.npz")
     assert d["full_obs"].shape == (GAMES * 50, 42)
     assert d["num_agents"] == 3 and d["base_vision"] == pytest.approx(0.8)
