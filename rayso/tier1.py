@@ -27,7 +27,7 @@ ACTOR_HIDDENS = [256, 128]
 CRITIC_HIDDENS = [512, 512, 256]
 # Held-out Tier I evaluation games use seeds from here on; RLlib seeds training envs from
 # the (small) run seed, so the two never meet.
-EVAL_SEED_BASE = 500_000_000
+from rayso.env_runner import EVAL_SEED_BASE  # noqa: E402  (500,000,000)
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,7 @@ class RunSettings:
     games: int = 30_000
     num_envs: int = 8
     num_env_runners: int = 0
+    fast_runner: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -151,6 +152,7 @@ def build_ddpg_config(cfg: Tier1Config):
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
     from rayso.algorithms.ddpg import DDPGConfig
+    from rayso.env_runner import SoSEnvRunner
 
     register_env()
     env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
@@ -164,6 +166,8 @@ def build_ddpg_config(cfg: Tier1Config):
             # One whole game per env per sampling round: episodes enter the buffer complete.
             rollout_fragment_length=env.max_steps,
             num_cpus_per_env_runner=1,
+            # The batched SoS runner (rayso/env_runner.py) or RLlib's stock multi-agent one.
+            env_runner_cls=SoSEnvRunner if run.fast_runner else None,
         )
         .multi_agent(
             policies=set(mids),

@@ -1,0 +1,158 @@
+"""A batched multi-agent EnvRunner for Tier I: all envs of the runner step as one SoSVectorEnv.
+
+RLlib's ``MultiAgentEnvRunner`` steps each PettingZoo env on its own and runs the connector
+pipelines per step, which caps sampling near 800 env steps/s here. The SoS world is one array
+program over B worlds, and every worker is a deterministic actor plus noise, so this runner
+
+* plays whole games in lockstep: ``SoSVectorEnv(B = num_envs_per_env_runner)``, one
+  ``forward_exploration`` (or ``forward_inference``) per module per step over all B worlds
+  (obs (B, k, D) -> (B*k, D) for the k agents a module drives);
+* books the result into ordinary ``MultiAgentEpisode`` objects (``add_env_reset`` /
+  ``add_env_step``, truncated after ``max_steps``), so the replay buffer, the learner
+  connectors, the metrics and checkpoints are RLlib's own and unchanged.
+
+Game seeds are drawn from the runner's seeded generator below the held-out range
+(``EVAL_SEED_BASE``), so training never plays an evaluation game. Everything else (weights,
+state, metrics) is inherited. Select it with ``config.env_runners(env_runner_cls=SoSEnvRunner)``
+(``tier1.fast_runner: true``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, Optional
+
+import numpy as np
+import torch
+
+from ray.rllib.core.columns import Columns
+from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+from ray.rllib.utils.annotations import override
+from ray.rllib.utils.metrics import (
+    NUM_AGENT_STEPS_SAMPLED,
+    NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+    NUM_ENV_STEPS_SAMPLED,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    NUM_EPISODES,
+    NUM_EPISODES_LIFETIME,
+    NUM_MODULE_STEPS_SAMPLED,
+    NUM_MODULE_STEPS_SAMPLED_LIFETIME,
+    WEIGHTS_SEQ_NO,
+)
+
+from rayso.env.config import EnvConfig
+from rayso.env.vector import SoSVectorEnv
+
+# Training games use seeds below this; held-out evaluations use seeds from here on.
+EVAL_SEED_BASE = 500_000_000
+
+
+class SoSEnvRunner(MultiAgentEnvRunner):
+    @override(MultiAgentEnvRunner)
+    def __init__(self, config, **kwargs):
+        super().__init__(config=config, **kwargs)
+        self._world = EnvConfig.from_dict(dict(config.env_config))
+        self._venv = SoSVectorEnv(self._world, num_worlds=self.num_envs)
+        self._agents = list(self._venv.agents)
+        seed = 0 if config.seed is None else int(config.seed)
+        self._seeds = np.random.default_rng([seed, int(self.worker_index or 0)])
+
+    def _groups(self) -> list[tuple[str, list[int]]]:
+        """(module id, agent indices) for every module that drives at least one agent."""
+        mapping = self.config.policy_mapping_fn
+        by_module: dict[str, list[int]] = {}
+        for i, agent in enumerate(self._agents):
+            by_module.setdefault(mapping(agent, None), []).append(i)
+        return list(by_module.items())
+
+    def _log_steps(self, n: int, groups, episodes_done: int) -> None:
+        """The counters of ``_increase_sampled_metrics`` for n env steps at once (one per world)."""
+        m = self.metrics
+        m.log_value(NUM_ENV_STEPS_SAMPLED, n, reduce="sum")
+        m.log_value(NUM_ENV_STEPS_SAMPLED_LIFETIME, n, reduce="lifetime_sum", with_throughput=True)
+        if episodes_done:
+            m.log_value(NUM_EPISODES, episodes_done, reduce="sum")
+            m.log_value(NUM_EPISODES_LIFETIME, episodes_done, reduce="lifetime_sum")
+        for mid, idx in groups:
+            for i in idx:
+                m.log_value((NUM_AGENT_STEPS_SAMPLED, self._agents[i]), n, reduce="sum")
+                m.log_value((NUM_AGENT_STEPS_SAMPLED_LIFETIME, self._agents[i]), n, reduce="lifetime_sum")
+            m.log_value((NUM_MODULE_STEPS_SAMPLED, mid), n * len(idx), reduce="sum")
+            m.log_value((NUM_MODULE_STEPS_SAMPLED_LIFETIME, mid), n * len(idx), reduce="lifetime_sum")
+
+    @override(MultiAgentEnvRunner)
+    def _sample(
+        self,
+        *,
+        num_timesteps: Optional[int] = None,
+        num_episodes: Optional[int] = None,
+        explore: bool,
+        random_actions: bool = False,
+        force_reset: bool = False,
+    ) -> List[MultiAgentEpisode]:
+        B, T = self.num_envs, self._world.max_steps
+        rounds = math.ceil(num_episodes / B) if num_episodes is not None else max(1, math.ceil((num_timesteps or 0) / (B * T)))
+        episodes: List[MultiAgentEpisode] = []
+        for _ in range(rounds):
+            episodes += self._play(explore, random_actions)
+        self._done_episodes_for_metrics.extend(episodes)
+        return episodes
+
+    def _play(self, explore: bool, random_actions: bool) -> List[MultiAgentEpisode]:
+        """B complete games in lockstep, returned as numpy'd MultiAgentEpisodes."""
+        B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
+        groups = self._groups()
+        agents = self._agents
+        seeds = self._seeds.integers(0, EVAL_SEED_BASE, size=B)
+        obs, _ = self._venv.reset(seeds)
+        episodes = []
+        for b in range(B):
+            self._new_episode(b)
+            ep = self._ongoing_episodes[b]
+            # The game's seed rides in the reset infos: any episode can be replayed exactly.
+            ep.add_env_reset(observations={a: obs[b, i] for i, a in enumerate(agents)},
+                             infos={a: {"seed": int(seeds[b])} for a in agents})
+            episodes.append(ep)
+
+        actions = np.empty((B, N, 2), dtype=np.float32)
+        not_done = {a: False for a in agents} | {"__all__": False}
+        for t in range(T):
+            steps_so_far = (self.num_env_steps_sampled_lifetime // (self.config.num_env_runners or 1) + t * B) \
+                * (self.config.num_env_runners or 1)
+            if random_actions:
+                actions[:] = np.random.uniform(-1.0, 1.0, size=actions.shape)
+            else:
+                x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
+                with torch.no_grad():
+                    for mid, idx in groups:
+                        module = self.module[mid]
+                        batch = {Columns.OBS: x[:, idx].reshape(B * len(idx), -1)}  # (B, k, D) -> (B*k, D)
+                        out = module.forward_exploration(batch, t=steps_so_far) if explore else module.forward_inference(batch)
+                        actions[:, idx] = out[Columns.ACTIONS].reshape(B, len(idx), -1).numpy()
+            obs, rewards, _, _, _ = self._venv.step(actions)
+            last = t == T - 1
+            truncated = {a: last for a in agents} | {"__all__": last}
+            extra = {a: {WEIGHTS_SEQ_NO: self._weights_seq_no} for a in agents}
+            for b, ep in enumerate(episodes):
+                ep.add_env_step(
+                    observations={a: obs[b, i] for i, a in enumerate(agents)},
+                    actions={a: actions[b, i].copy() for i, a in enumerate(agents)},
+                    rewards={a: float(rewards[b, i]) for i, a in enumerate(agents)},
+                    infos={a: {} for a in agents},
+                    terminateds=not_done,
+                    truncateds=truncated,
+                    extra_model_outputs=extra,
+                )
+            self._log_steps(B, groups, episodes_done=B if last else 0)
+        for b, ep in enumerate(episodes):
+            # RLlib's MultiAgentEpisode declares an episode (and every agent in it) terminated
+            # once all agents are done, even when all were truncated. The SoS games end on a
+            # time limit: undo that, so the replay buffer bootstraps Q at the last step.
+            ep.is_terminated = False
+            for e in ep.agent_episodes.values():
+                e.is_terminated = False
+            self._ongoing_episodes[b] = None
+            if self.episodes_to_numpy:
+                ep.to_numpy()
+        return episodes
