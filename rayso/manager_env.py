@@ -61,7 +61,7 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
     costs and the weight ratio may differ (they are Tier II's knobs)."""
     from rayso.workers import FrozenWorkers, load_workers
 
-    if isinstance(spec, (FrozenWorkers, GreedyWorkers)):
+    if isinstance(spec, (FrozenWorkers, GreedyWorkers, StackedWorkers)):
         workers = spec
     elif spec == RANDOM_INIT:
         return FrozenWorkers.random_init(env, seed=seed)
@@ -86,6 +86,61 @@ def single_thread_torch() -> None:
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
+
+
+class StackedWorkers:
+    """The frozen actors of all N agents as one stacked network: ``baddbmm`` per layer over
+    (N, B, ·) instead of one small forward per module (18 torch calls -> 6 per step).
+
+    Same function as ``FrozenWorkers.__call__`` (up to float32 rounding); built only when every
+    actor is a plain ``Sequential`` of Linear / ReLU / Tanh layers followed by DDPG's tanh."""
+
+    ACTIVATIONS = ("ReLU", "Tanh")
+
+    def __init__(self, weights, biases, activations, env: EnvConfig):
+        self.weights, self.biases, self.activations, self.env = weights, biases, activations, env
+
+    @classmethod
+    def from_frozen(cls, workers):
+        """A ``StackedWorkers`` for ``workers``, or ``workers`` itself if its actors do not fit."""
+        import torch
+
+        env = workers.env
+        nets = []
+        for i in range(env.num_agents):
+            module = workers.modules[workers.policy_mapping[f"agent_{i}"]]
+            net = getattr(module, "pi", None)
+            if not isinstance(net, torch.nn.Sequential):
+                return workers
+            nets.append(list(net))
+        layouts = {tuple(type(layer).__name__ for layer in net) for net in nets}
+        if len(layouts) != 1:
+            return workers
+        layout = layouts.pop()
+        if layout[0] != "Linear" or any(n not in ("Linear", *cls.ACTIVATIONS) for n in layout):
+            return workers
+        weights, biases, activations = [], [], []
+        with torch.no_grad():
+            for k, name in enumerate(layout):
+                if name == "Linear":
+                    # (N, in, out) and (N, 1, out): agent i's layer k, transposed for x @ W
+                    weights.append(torch.stack([net[k].weight.T for net in nets]).contiguous().clone())
+                    biases.append(torch.stack([net[k].bias[None] for net in nets]).contiguous().clone())
+                    activations.append(None)
+                else:
+                    activations[-1] = torch.relu if name == "ReLU" else torch.tanh
+        return cls(weights, biases, activations, env)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.no_grad():
+            x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).transpose(0, 1)  # (B,N,D) -> (N,B,D)
+            for w, b, act in zip(self.weights, self.biases, self.activations):
+                x = torch.baddbmm(b, x, w)
+                if act is not None:
+                    x = act(x)
+            return torch.tanh(x).transpose(0, 1).numpy()  # (N, B, 2) -> (B, N, 2), DDPG's squash
 
 
 class GreedyWorkers:
@@ -119,7 +174,7 @@ class ManagerWorlds:
         single_thread_torch()
         # The vector env's own resource is irrelevant: every step's option comes from set_options.
         self.env = dataclasses.replace(env, resource="none")
-        self.workers = workers
+        self.workers = StackedWorkers.from_frozen(workers) if hasattr(workers, "modules") else workers
         self.worlds = SoSVectorEnv(self.env, num_worlds)
         self.num_worlds = num_worlds
         self._cost = self.env.cost_table * self.env.weight  # (4,) weighted cost per option

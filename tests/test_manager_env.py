@@ -127,3 +127,17 @@ def test_rllib_single_agent_runner_uses_the_vector_env():
 def test_env_creator_picks_the_form():
     assert isinstance(make_manager_env(dict(CONFIG)), ManagerEnv)
     assert make_manager_env({**CONFIG, "num_envs": 4}).num_envs == 4
+
+
+def test_stacked_workers_compute_the_frozen_actors(workers):
+    from rayso.manager_env import StackedWorkers
+
+    stacked = StackedWorkers.from_frozen(workers)
+    assert isinstance(stacked, StackedWorkers)
+    obs = np.random.default_rng(0).normal(size=(33, 3, 14)).astype(np.float32)
+    out = stacked(obs)
+    assert out.shape == (33, 3, 2) and np.abs(out).max() <= 1.0
+    np.testing.assert_allclose(out, workers(obs), atol=1e-6)
+    # Agents have their own actors: the same observation gives different actions per agent.
+    same = np.repeat(obs[:, :1], 3, axis=1)
+    assert not np.allclose(stacked(same)[:, 0], stacked(same)[:, 1])
