@@ -50,6 +50,11 @@ class Decisions:
     option: np.ndarray
     game: np.ndarray
 
+    def __deepcopy__(self, memo) -> "Decisions":
+        # pandas deep-copies DataFrame.attrs into every derived frame; the arrays are never
+        # written after play(), so sharing them is safe and saves copying ~8 MB each time.
+        return self
+
 
 def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All ``games`` games of one manager as one batch.
@@ -82,8 +87,13 @@ def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.nd
 def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
              games: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Play ``games`` held-out games (world seeds ``seed .. seed + games - 1``) with each manager
-    of ``managers`` (name -> callable, in the mapping's order) -> (games_df, steps_df)."""
-    games_df, steps_df, _ = evaluate_with_decisions(managers, workers, env_config, games, seed, keep=None)
+    of ``managers`` (name -> callable, in the mapping's order) -> (games_df, steps_df).
+
+    The learned manager's decisions ride along in ``games_df.attrs["decisions"]`` (a
+    ``Decisions``, or None), so that ``write_results(out, games_df, steps_df, manifest)`` can
+    write decisions.npz; ``evaluate_with_decisions`` returns them explicitly."""
+    games_df, steps_df, decisions = evaluate_with_decisions(managers, workers, env_config, games, seed)
+    games_df.attrs["decisions"] = decisions
     return games_df, steps_df
 
 
@@ -163,8 +173,11 @@ def build_manifest(**fields: Any) -> dict[str, Any]:
 def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.DataFrame,
                   manifest: Mapping[str, Any], decisions: Decisions | None = None,
                   env: EnvConfig | None = None) -> list[Path]:
-    """games.csv, steps.csv, manifest.json (+ decisions.npz with ``decisions``; ``env`` or
-    ``manifest["env"]`` gives its world scalars), each written atomically. Returns the paths."""
+    """games.csv, steps.csv, manifest.json (+ decisions.npz from ``decisions``, else from
+    ``games_df.attrs["decisions"]``; ``env`` or ``manifest["env"]`` gives its world scalars),
+    each written atomically. Returns the paths."""
+    if decisions is None:
+        decisions = games_df.attrs.get("decisions")
     out = Path(out_dir)
     # Serialise everything first, so nothing is written unless all of it can be.
     games_csv = games_df.to_csv(index=False, float_format="%.6g")

@@ -92,8 +92,9 @@ def test_decisions_file_feeds_the_heuristics(tmp_path, workers, checkpoints):
     from rayso.heuristics import load_decisions
 
     _, tier2 = checkpoints
-    games, steps, decisions = evaluate_with_decisions(_managers(tier2), workers, ENV, GAMES, SEED)
-    write_results(tmp_path, games, steps, {"seed": SEED}, decisions=decisions, env=ENV)
+    games, steps = evaluate(_managers(tier2), workers, ENV, GAMES, SEED)  # decisions ride in attrs
+    pd.concat([games, games])  # attrs survive pandas operations without comparing arrays
+    write_results(tmp_path, games, steps, {"seed": SEED}, env=ENV)
     d = load_decisions(tmp_path / "decisions.npz")
     assert d["full_obs"].shape == (GAMES * 50, 42)
     assert d["num_agents"] == 3 and d["base_vision"] == pytest.approx(0.8)
