@@ -24,6 +24,7 @@ with ``s`` plays exactly like single envs seeded with ``s, s + 1, ..., s + B - 1
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any, Mapping
 
 import gymnasium as gym
@@ -68,7 +69,7 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
     elif spec == GREEDY:
         return GreedyWorkers(env)
     else:
-        workers = load_workers(spec)
+        workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
     for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
         mine, theirs = getattr(env, key), getattr(workers.env, key)
         if mine != theirs:
