@@ -200,3 +200,24 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
     assert set(summary["trial"]) == {"costs_03", "weight_ratio_00"}
     assert not obs.duplicated(["grid", "trial", "manager", "t", "option"]).any()
     assert math.isclose(summary[summary.trial == "costs_03"]["iterations"].iloc[0], 3)
+
+
+def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypatch):
+    from rayso import sweep as sweep_mod
+    from rayso import tier1
+
+    config = write_tiny_config(tmp_path, tmp_path / "tier1")
+    p = plan("tiny", config)
+    calls = []
+
+    def fake_train(cfg, out):  # stands in for minutes of DDPG: writes what a Tier I run leaves
+        calls.append((cfg, out))
+        (out / "workers.json").parent.mkdir(parents=True, exist_ok=True)
+        (out / "workers.json").write_text("{}")
+        return out
+
+    monkeypatch.setattr(tier1, "train", fake_train)
+    assert sweep_mod.ensure_tier1(p) == p.workers
+    assert sweep_mod.ensure_tier1(p) == p.workers  # present now: reused, not retrained
+    assert len(calls) == 1 and calls[0][1] == p.workers
+    assert calls[0][0] == tier1.Tier1Config.load(p.config.tier1.profile)
