@@ -13,6 +13,12 @@
 
 Every input is validated before Ray starts; every table is written atomically and only after
 all trials of all grids were collected, deduplicated on (grid, trial, manager).
+
+On a multi-node cluster: every node needs rayso installed (the same venv or image), the Tier I
+checkpoint (``tier1.workers``) on a path every node can read, and ``storage_path`` on a shared
+filesystem or a URI; each trial asks for ``tune.cpus_per_trial`` CPUs, so Tune spreads them
+over the nodes. Ray 2.60 clusters use token authentication: set ``RAY_AUTH_MODE=token`` and the
+cluster's token (``RAY_AUTH_TOKEN`` or ``~/.ray/auth_token``) before connecting.
 """
 
 from __future__ import annotations
