@@ -24,7 +24,7 @@ sweep: install
 	$(BIN)/rayso sweep --profile $(PROFILE)
 
 bench: install
-	$(BIN)/python bench/env_throughput.py
+	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:
 	rm -rf $(VENV) results

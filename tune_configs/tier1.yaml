@@ -41,10 +41,10 @@ defaults:
     games: 200              # held-out greedy games for the Tier I report
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
-  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 1,500 updates per worker
+  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 2,500 updates per worker
     tier1: {games: 1000}
     ddpg:
-      updates_per_step: 0.03           # 1.5 updates per game (update cost dominates on 2 cores)
+      updates_per_step: 0.05           # 2.5 updates per game (update cost dominates on 2 cores)
       actor_lr: 3.0e-4                 # a faster actor for the short budget (paper: 1e-4)
       exploration_noise_steps: 40000   # decay over the first 800 games
   paper:                    # paper scale: 30,000 games
