@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import gymnasium as gym
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -141,3 +143,11 @@ def test_stacked_workers_compute_the_frozen_actors(workers):
     # Agents have their own actors: the same observation gives different actions per agent.
     same = np.repeat(obs[:, :1], 3, axis=1)
     assert not np.allclose(stacked(same)[:, 0], stacked(same)[:, 1])
+
+
+def test_gymnasium_registry_makes_both_forms():
+    register_manager_env()
+    vec = gym.make_vec("rayso/Manager-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                       config={"workers": "random_init"})
+    assert isinstance(vec.unwrapped, ManagerVectorEnv) and vec.reset(seed=0)[0].shape == (4, 42)
+    assert gym.make("rayso/Manager-v0", config={"workers": "random_init"}).reset(seed=0)[0].shape == (42,)
