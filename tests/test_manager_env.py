@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import gymnasium as gym
-
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
