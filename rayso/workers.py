@@ -86,7 +86,7 @@ def load_workers(path: str | Path) -> FrozenWorkers:
     """Restore the frozen workers of a Tier I run folder (or fail naming what is wrong)."""
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    path = Path(path)
+    path = Path(path).resolve()  # RLlib restores modules from absolute paths only
     manifest = path / MANIFEST
     if not manifest.is_file():
         raise ValueError(f"Tier I checkpoint `{path}` has no {MANIFEST} (missing or not a Tier I run)")
