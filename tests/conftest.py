@@ -1,5 +1,5 @@
-"""Shared fixtures. `ray_local`: one small local Ray for the whole session (2 CPUs, no
-dashboard), started only by the tests that need it."""
+"""Shared fixtures. `ray_local`: a small local Ray (2 CPUs, no dashboard) for the tests of one
+module, shut down after it: other modules check that nothing started Ray, or start their own."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def pytest_configure(config):
     torch.set_num_threads(1)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ray_local():
     import ray
 
