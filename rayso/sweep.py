@@ -36,9 +36,9 @@ import pandas as pd
 
 from rayso.io import write_csv, write_json
 from rayso.schema import SUMMARY_COLUMNS
-from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan
-from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, is_finished, run_trial,
-                               train_and_evaluate)
+from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
+from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, check_workers, is_finished,
+                               run_trial, train_and_evaluate)
 
 DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
 
@@ -176,6 +176,7 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
         "tier2_profile": p.config.tier2.profile,
         "tier2_overrides": p.tier2_overrides(grid),
         "workers": str(p.workers),
+        "workers_fingerprint": workers_fingerprint(p.workers),
         "eval_games": p.config.eval.games,
         "eval_seed": p.config.eval.seed,
         "fail_attempts": dict(p.config.tune.fail_attempts),
@@ -312,11 +313,12 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
         point = TrialPoint("default", "default_00", env.weight, env.vision_cost, env.comm_cost, seed0)
         print(f"Figs 3-4: no trial at the default setting; training a manager for it -> {out}", flush=True)
         train_and_evaluate(point, p.config.tier2.profile, p.config.tier2.overrides, str(p.workers),
-                           p.config.eval.games, p.config.eval.seed, out)
+                           p.config.eval.games, p.config.eval.seed, out,
+                           workers_fingerprint=workers_fingerprint(p.workers))
     return out / MANAGER_DIR, env, f"dedicated run {out}"
 
 
-def evaluate_default(p: SweepPlan, outputs: list[TrialOutput]) -> pd.DataFrame:
+def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str | None) -> pd.DataFrame:
     """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
     from rayso.evaluate import build_manifest, evaluate, summarize, write_results
     from rayso.manager_env import resolve_workers
@@ -324,6 +326,7 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput]) -> pd.DataFrame:
     from rayso.tier2 import Tier2Config
 
     manager_path, env, source = default_manager(p, outputs)
+    check_workers(str(p.workers), fingerprint)
     cfg = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
     seed = p.config.eval.seed if p.config.eval.seed is not None else cfg.eval.seed
     workers = resolve_workers(str(p.workers), env)
@@ -352,6 +355,8 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
     url = start_ray(p, address, source)
     try:
         ensure_tier1(p)
+        fingerprint = workers_fingerprint(p.workers)
+        print(f"Tier I fingerprint: {fingerprint}", flush=True)
         outputs: list[TrialOutput] = []
         errors: list[tuple[str, str]] = []
         grid_wall = {}
@@ -367,7 +372,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
         write_csv(p.results / "option_by_step.csv", option_by_step)
         fig3 = None
         if outputs or p.config.eval.default_grid not in p.points:
-            fig3 = evaluate_default(p, outputs)
+            fig3 = evaluate_default(p, outputs, fingerprint)
     finally:
         ray.shutdown()
 
@@ -385,7 +390,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
               "errored": [{"trial": t, "error": e} for t, e in errors], "grid_wall_s": grid_wall,
               "wall_s": round(time.time() - t0, 1), "dashboard": url, "storage_path": p.storage_path,
               "experiments": {g: p.experiment_name(g) for g in p.points}, "workers": str(p.workers),
-              "figures": [str(f) for f in figures], "report": str(report) if report else None}
+              "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
     write_json(p.results / "sweep.json", record)
     print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")
     if fig3 is not None:

@@ -12,7 +12,7 @@ grid costs nothing: ``ValueError`` naming the file and the key (``costs.yaml: co
 = -0.1 must be >= 0``).
 
 The experiment name of a grid carries a hash of everything that changes what its trials compute
-(the points, the Tier II settings, the evaluation, the Tier I checkpoint), so a rerun with the
+(the points, the Tier II settings, the evaluation, the Tier I checkpoint's path and contents), so a rerun with the
 same config resumes the same Tune experiment and a changed config starts a new one instead of
 silently mixing old and new trials.
 """
@@ -229,9 +229,32 @@ class SweepPlan:
             "tier2": {"profile": self.config.tier2.profile, "overrides": self.tier2_overrides(grid)},
             "eval": {"games": self.config.eval.games, "seed": self.config.eval.seed},
             "workers": str(self.workers),
+            # Resume only over the same Tier I: a retrained checkpoint starts new experiments.
+            "workers_fingerprint": workers_fingerprint(self.workers),
         }
         digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:8]
         return f"{self.config.tune.name or self.profile}_{grid}_{digest}"
+
+
+def workers_fingerprint(path: str | os.PathLike) -> str | None:
+    """A hash of what the trials read from a Tier I checkpoint (``workers.json`` and the module
+    folders it names), or None while it does not exist. A retrained Tier I changes it."""
+    path = Path(path)
+    manifest = path / "workers.json"
+    if not manifest.is_file():
+        return None
+    h = hashlib.sha1(manifest.read_bytes())
+    try:
+        modules = json.loads(manifest.read_text()).get("modules", {})
+    except (json.JSONDecodeError, AttributeError):
+        modules = {}
+    for mid in sorted(modules):
+        root = path / str(modules[mid])
+        for f in sorted(root.rglob("*")) if root.is_dir() else ():
+            if f.is_file():
+                h.update(str(f.relative_to(path)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:12]
 
 
 def _is_uri(path: str) -> bool:
@@ -278,4 +301,4 @@ def describe(p: SweepPlan) -> str:
 
 
 __all__ = ["GridConfig", "SweepConfig", "SweepPlan", "TrialPoint", "describe", "expand", "load_grid",
-           "plan", "to_dict"]
+           "plan", "to_dict", "workers_fingerprint"]

@@ -118,10 +118,23 @@ def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str
     return deep_merge(dict(overrides), setting)
 
 
+def check_workers(workers_path: str, fingerprint: str | None) -> None:
+    """``ValueError`` if the Tier I checkpoint is no longer the one the sweep started with (it
+    was retrained under a running sweep: its trials would mix two sets of workers)."""
+    from rayso.sweep_config import workers_fingerprint
+
+    if fingerprint is not None and workers_fingerprint(workers_path) != fingerprint:
+        raise ValueError(f"Tier I checkpoint `{workers_path}` changed while the sweep ran "
+                         f"(fingerprint {fingerprint} -> {workers_fingerprint(workers_path)}); rerun the sweep")
+
+
 def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping[str, Any], workers_path: str,
-                       games: int, eval_seed: int | None, out: Path, on_result=None) -> dict[str, Any]:
+                       games: int, eval_seed: int | None, out: Path, on_result=None,
+                       workers_fingerprint: str | None = None) -> dict[str, Any]:
     """Train a manager at ``point`` into ``out/manager``, evaluate learned + random, write the
-    trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too."""
+    trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too.
+    With ``workers_fingerprint``, the Tier I checkpoint is checked before training and before
+    evaluation."""
     from rayso import tier2
     from rayso.evaluate import evaluate
     from rayso.manager_env import resolve_workers
@@ -137,8 +150,10 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
         if on_result is not None:
             on_result(iterations, metrics)
 
+    check_workers(workers_path, workers_fingerprint)
     manager_path = tier2.train(cfg, workers_path, out / MANAGER_DIR, progress=False, on_result=_on_result)
     train_s = time.time() - t0
+    check_workers(workers_path, workers_fingerprint)
     env = cfg.env
     workers = resolve_workers(str(workers_path), env)
     seed = eval_seed if eval_seed is not None else cfg.eval.seed
@@ -153,7 +168,8 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
     write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps_df))
     info = {"point": point.__dict__, "metrics": trial_metrics(summary), "iterations": iterations,
             "train_s": round(train_s, 2), "wall_s": round(time.time() - t0, 2), "eval_games": games,
-            "eval_seed": seed, "manager": MANAGER_DIR, "pid": os.getpid(), "finished_at": time.time()}
+            "eval_seed": seed, "manager": MANAGER_DIR, "workers": str(workers_path),
+            "workers_fingerprint": workers_fingerprint, "pid": os.getpid(), "finished_at": time.time()}
     write_json(out / TRIAL_FILE, info)
     return info
 
@@ -241,7 +257,7 @@ def run_trial(config: dict[str, Any]) -> None:
         out = Path(tmp)
         info = train_and_evaluate(point, config["tier2_profile"], config.get("tier2_overrides") or {},
                                   config["workers"], int(config["eval_games"]), config.get("eval_seed"),
-                                  out, on_result=on_result)
+                                  out, on_result=on_result, workers_fingerprint=config.get("workers_fingerprint"))
         tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
                     checkpoint=tune.Checkpoint.from_directory(str(out)))
 

@@ -221,3 +221,23 @@ def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypa
     assert sweep_mod.ensure_tier1(p) == p.workers  # present now: reused, not retrained
     assert len(calls) == 1 and calls[0][1] == p.workers
     assert calls[0][0] == tier1.Tier1Config.load(p.config.tier1.profile)
+
+
+def test_a_retrained_tier1_is_noticed(tmp_path):
+    """A Tier I checkpoint replaced under a sweep must neither be resumed over nor mixed in."""
+    from rayso.sweep_config import workers_fingerprint
+    from rayso.sweep_trial import check_workers
+
+    workers = tmp_path / "tier1"
+    module = workers / "modules" / "worker_0"
+    module.mkdir(parents=True)
+    (workers / "workers.json").write_text('{"modules": {"worker_0": "modules/worker_0"}}')
+    (module / "module_state.pt").write_bytes(b"weights v1")
+    config = write_tiny_config(tmp_path, workers)
+    name, fp = plan("tiny", config).experiment_name("costs"), workers_fingerprint(workers)
+    check_workers(str(workers), fp)  # unchanged: fine
+    (module / "module_state.pt").write_bytes(b"weights v2")
+    assert workers_fingerprint(workers) != fp
+    assert plan("tiny", config).experiment_name("costs") != name
+    with pytest.raises(ValueError, match="changed while the sweep ran"):
+        check_workers(str(workers), fp)
