@@ -91,7 +91,7 @@ def _check_type(value: Any, tp: Any, key: str) -> Any:
         if origin is tuple and args:
             if len(args) != len(value):
                 raise ValueError(f"`{key}` must have {len(args)} entries, got {len(value)}")
-            return tuple(_check_type(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(args, value)))
+            return tuple(_check_type(v, a, f"{key}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
         return list(value)
     if origin is dict:
         if not isinstance(value, Mapping):

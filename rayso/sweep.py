@@ -24,6 +24,7 @@ cluster's token (``RAY_AUTH_TOKEN`` or ``~/.ray/auth_token``) before connecting.
 from __future__ import annotations
 
 import argparse
+import json
 import dataclasses
 import os
 import socket
@@ -34,6 +35,7 @@ from typing import Any
 
 import pandas as pd
 
+from rayso.env.config import EnvConfig
 from rayso.io import write_csv, write_json
 from rayso.schema import SUMMARY_COLUMNS
 from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
@@ -344,6 +346,34 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     return summarize(games_df)
 
 
+def evaluate_tree(p: SweepPlan) -> pd.DataFrame | None:
+    """Play the distilled rule tree (``tree_manager.pkl``, written by the report) on the same
+    held-out games as the Figs 3-4 managers and add it to games.csv / steps.csv as manager
+    ``tree``, so it is scored side by side with them. None if there is no tree."""
+    from rayso.evaluate import evaluate, summarize
+    from rayso.heuristics.report import TREE_FILE
+    from rayso.manager_env import resolve_workers
+    from rayso.managers import make_manager
+
+    tree = p.results / TREE_FILE
+    manifest_path = p.results / "manifest.json"
+    if not tree.is_file() or not manifest_path.is_file():
+        return None
+    manifest = json.loads(manifest_path.read_text())
+    env = EnvConfig.from_dict(manifest["env"])
+    games, seed = int(manifest["games"]), int(manifest["seed"])
+    workers = resolve_workers(manifest["workers_checkpoint"], env)
+    games_df, steps_df = evaluate({"tree": make_manager("tree", tree=tree)}, workers, env, games, seed)
+    tables = {}
+    for name, new in (("games.csv", games_df), ("steps.csv", steps_df)):
+        old = pd.read_csv(p.results / name)
+        tables[name] = pd.concat([old[old["manager"] != "tree"], new], ignore_index=True)
+    for name, frame in tables.items():
+        write_csv(p.results / name, frame)
+    print(f"rule tree: {games} games on the Figs 3-4 seeds -> manager `tree` in games.csv", flush=True)
+    return summarize(games_df)
+
+
 # ---------------------------------------------------------------- the command
 
 
@@ -384,6 +414,14 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
         from rayso.heuristics import write_report
 
         report, _ = write_report(p.results)
+        # The report distils the learned manager into a rule tree; score it with the same
+        # evaluator, then redraw Fig 3 and rewrite the report with its score beside the others.
+        tree = evaluate_tree(p)
+        if tree is not None:
+            if fig3 is not None:
+                fig3 = pd.concat([fig3, tree])
+            figures = draw_figures(p.results)
+            report, _ = write_report(p.results)
     except ImportError:  # pragma: no cover - the heuristics issue ships it
         pass
     record = {"profile": p.profile, "trials": p.num_trials, "finished": len(outputs),

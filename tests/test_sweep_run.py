@@ -213,8 +213,9 @@ def test_trial_folders_hold_their_tables(sweep):
 
 def test_fig3_4_tables_cover_all_six_managers(sweep):
     games = pd.read_csv(sweep.results / "games.csv")
+    # The six of Fig 3, plus the rule tree distilled from the learned manager's decisions.
     assert sorted(games["manager"].unique()) == sorted(
-        ["learned", "always_none", "always_vision", "always_comm", "always_both", "random"])
+        ["learned", "always_none", "always_vision", "always_comm", "always_both", "random", "tree"])
     assert (games.groupby("manager").size() == TINY_EVAL_GAMES).all()
     assert (sweep.results / "decisions.npz").is_file()
     manifest = json.loads((sweep.results / "manifest.json").read_text())
@@ -234,3 +235,25 @@ def test_every_figure_is_a_readable_image_with_data(sweep):
         assert (rgb.min(axis=1) < 0.9).mean() > 0.02, name
         assert (sweep.results / "figures" / f"{name}.pdf").read_bytes()[:4] == b"%PDF"
     assert (sweep.results / "report.md").is_file()
+
+
+def test_report_agrees_with_the_csvs_and_claims_follow_from_them(sweep):
+    """Issue 6 on a tiny trained pipeline: the report's manager table is games.csv's means, the
+    rule tree is scored by the same evaluator on the same games, and claim 1's verdict is the
+    comparison of the numbers shown beside it."""
+    content = json.loads((sweep.results / "heuristics.json").read_text())
+    games = pd.read_csv(sweep.results / "games.csv")
+    means = games.groupby("manager")[["regret", "cost", "score"]].mean()
+    table = {row["manager"]: row for row in content["managers"]}
+    assert set(table) == set(means.index)
+    for manager, row in table.items():
+        np.testing.assert_allclose([row["regret"], row["cost"], row["score"]], means.loc[manager], rtol=1e-5)
+    tree_seeds = games[games["manager"] == "tree"]["seed"].to_numpy()
+    np.testing.assert_array_equal(tree_seeds, games[games["manager"] == "learned"]["seed"].to_numpy())
+
+    claim1 = next(c for c in content["claims"] if c["id"] == 1)
+    baselines = content["thresholds"]["claims"]["CLAIM1_BASELINES"]
+    assert claim1["passed"] == bool(means.loc["learned", "score"] < means.loc[baselines, "score"].min())
+    assert f"{means.loc['learned', 'score']:.4g}" in claim1["numbers"]
+    report = (sweep.results / "report.md").read_text()
+    assert "row `tree`" in report and f"{means.loc['tree', 'score']:.4g}" in report
