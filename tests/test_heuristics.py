@@ -170,6 +170,19 @@ def test_tree_recovers_a_planted_rule_and_plays_it():
     assert np.mean(actions == expected) >= 0.98
 
 
+def test_forest_ceiling_tells_state_driven_choice_from_noise():
+    obs, t, game = _observations(120, seed=0)
+    features = state_features(obs, t, N, L, VISION_RANGE)
+    raw = np.column_stack([obs.reshape(len(obs), -1), t])
+    planted = np.array(OPTIONS)[_planted_rule(features)]
+    fit = fit_rule_tree(features.assign(game=game), planted, holdout_fraction=0.25, seed=0, raw_state=raw)
+    assert fit.forest_fidelity >= 0.7 and fit.to_dict()["forest_fidelity"] == fit.forest_fidelity
+    noise = np.array(OPTIONS)[np.random.default_rng(5).integers(0, 4, len(t))]  # unrelated to the state
+    fit = fit_rule_tree(features.assign(game=game), noise, holdout_fraction=0.25, seed=0, raw_state=raw)
+    assert fit.forest_fidelity < 0.35
+    assert fit_rule_tree(features.assign(game=game), planted, seed=0).forest_fidelity is None
+
+
 # ---------------------------------------------------------------- claims
 
 W_GRID = np.logspace(-2, 2, 11)

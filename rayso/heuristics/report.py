@@ -99,7 +99,8 @@ def _tree_section(results: Path, decisions: dict | None, seed: int) -> dict:
                            "learned manager's decisions with full observations"}
     features = state_features(decisions["full_obs"], decisions["t"], decisions["num_agents"],
                               decisions["num_landmarks"], decisions["base_vision"])
-    fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed)
+    raw = np.column_stack([decisions["full_obs"], decisions["t"]])  # (M, N*D + 1)
+    fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed, raw_state=raw)
     manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"],
                                    decisions["base_vision"])
     atomic_write(results / TREE_FILE, lambda tmp: Path(tmp).write_bytes(pickle.dumps(manager)))
@@ -257,6 +258,11 @@ def render_markdown(content: dict) -> str:
                 f"Depth rule: {tree['depth_rule']}. Chosen depth: **{tree['depth']}**. Majority-option "
                 f"baseline: {fmt(tree['majority_fidelity'])}. Pickled as `{tree['tree_manager']}` "
                 "(a `TreeManager`; evaluate it as manager `tree`).", ""]
+        if tree.get("forest_fidelity") is not None:
+            out += [f"Ceiling: a random forest on the raw observation and t (not interpretable; same split) "
+                    f"reaches {fmt(tree['forest_fidelity'])} held-out fidelity. The gap between it and "
+                    "the tree is what the interpretable features and the depth limit cost; the gap "
+                    "above it is choice the state does not explain.", ""]
         rows = [{"depth": int(d), "holdout": f, "train": tree["train_fidelity_by_depth"][d]}
                 for d, f in tree["fidelity_by_depth"].items()]
         out += [md_table(rows, ["depth", "holdout", "train"], ["depth", "held-out fidelity", "train fidelity"]), ""]

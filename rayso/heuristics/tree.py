@@ -27,6 +27,7 @@ FIDELITY_TOLERANCE = 0.01
 DEPTHS = range(1, 6)
 HOLDOUT_FRACTION = 0.3
 MIN_SAMPLES_LEAF = 10  # no rule rests on fewer than 10 decisions
+FOREST_TREES = 50  # the fidelity ceiling: a random forest on the raw state (not interpretable)
 DEPTH_RULE = (f"smallest depth whose held-out fidelity is within {FIDELITY_TOLERANCE:.0%} "
               "(absolute) of the best held-out fidelity over the depths tried")
 
@@ -133,13 +134,17 @@ class RuleTreeFit:
     holdout_games: list = field(repr=False)
     decisions: int = 0
     depth_rule: str = DEPTH_RULE
+    # Held-out agreement of a random forest on the raw manager observation and t (same split):
+    # how much of the manager's choice the state explains at all, the ceiling a tree is read against.
+    forest_fidelity: float | None = None
 
     def to_dict(self) -> dict:
         return {
             "depth": self.depth, "depth_rule": self.depth_rule,
             "fidelity_by_depth": {int(d): f for d, f in self.fidelity.items()},
             "train_fidelity_by_depth": {int(d): f for d, f in self.train_fidelity.items()},
-            "majority_fidelity": self.majority_fidelity, "decisions": self.decisions,
+            "majority_fidelity": self.majority_fidelity, "forest_fidelity": self.forest_fidelity,
+            "decisions": self.decisions,
             "train_games": len(self.train_games), "holdout_games": len(self.holdout_games),
             "features": list(self.feature_names),
             "rules": tree_rules_text(self.tree, self.feature_names),
@@ -148,11 +153,13 @@ class RuleTreeFit:
 
 def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
                   holdout_fraction: float = HOLDOUT_FRACTION, seed: int = 0, games=None,
-                  min_samples_leaf: int = MIN_SAMPLES_LEAF) -> RuleTreeFit:
+                  min_samples_leaf: int = MIN_SAMPLES_LEAF, raw_state=None) -> RuleTreeFit:
     """Fit one tree per depth to (features -> option) and score it on held-out *games*.
 
     The split is by game (``games``, or a ``game`` column of ``features_df``): the steps of one
     game are strongly correlated, so a by-step split would measure memorisation of seen games.
+    ``raw_state`` (M, K), e.g. the full observation with t: also fit a random forest on it with
+    the same split, as the ceiling the tree's fidelity is read against.
     """
     if games is None:
         if "game" not in features_df.columns:
@@ -183,9 +190,19 @@ def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
         train_fidelity[depth] = float(np.mean(tree.predict(x[train]) == y[train]))
     majority = np.bincount(y[train], minlength=len(OPTIONS)).argmax()
     depth = choose_depth(fidelity)
+    forest = None
+    if raw_state is not None:
+        from sklearn.ensemble import RandomForestClassifier
+
+        raw_state = np.asarray(raw_state)
+        rf = RandomForestClassifier(n_estimators=FOREST_TREES, min_samples_leaf=min_samples_leaf,
+                                    random_state=seed, n_jobs=2)
+        rf.fit(raw_state[train], y[train])
+        forest = float(np.mean(rf.predict(raw_state[test]) == y[test]))
     return RuleTreeFit(trees[depth], list(x.columns), depth, fidelity, train_fidelity,
                        float(np.mean(y[test] == majority)),
-                       sorted(np.unique(games[train]).tolist()), sorted(holdout.tolist()), len(y))
+                       sorted(np.unique(games[train]).tolist()), sorted(holdout.tolist()), len(y),
+                       forest_fidelity=forest)
 
 
 def tree_rules_text(tree: DecisionTreeClassifier, feature_names) -> str:
