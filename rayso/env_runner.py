@@ -57,14 +57,12 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         self._agents = list(self._venv.agents)
         seed = 0 if config.seed is None else int(config.seed)
         self._seeds = np.random.default_rng([seed, int(self.worker_index or 0)])
-
-    def _groups(self) -> list[tuple[str, list[int]]]:
-        """(module id, agent indices) for every module that drives at least one agent."""
-        mapping = self.config.policy_mapping_fn
+        # (module id, agent indices) for every module that drives at least one agent; the
+        # policy mapping is fixed by the config, so this is computed once.
         by_module: dict[str, list[int]] = {}
         for i, agent in enumerate(self._agents):
-            by_module.setdefault(mapping(agent, None), []).append(i)
-        return list(by_module.items())
+            by_module.setdefault(config.policy_mapping_fn(agent, None), []).append(i)
+        self._groups = list(by_module.items())
 
     def _log_steps(self, n: int, groups, episodes_done: int) -> None:
         """The counters of ``_increase_sampled_metrics`` for n env steps at once (one per world)."""
@@ -102,7 +100,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
     def _play(self, explore: bool, random_actions: bool) -> List[MultiAgentEpisode]:
         """B complete games in lockstep, returned as numpy'd MultiAgentEpisodes."""
         B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
-        groups = self._groups()
+        groups = self._groups
         agents = self._agents
         seeds = self._seeds.integers(0, EVAL_SEED_BASE, size=B)
         obs, _ = self._venv.reset(seeds)
@@ -117,6 +115,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
 
         actions = np.empty((B, N, 2), dtype=np.float32)
         not_done = {a: False for a in agents} | {"__all__": False}
+        extra = {a: {WEIGHTS_SEQ_NO: self._weights_seq_no} for a in agents}  # weights fixed per game
         for t in range(T):
             steps_so_far = (self.num_env_steps_sampled_lifetime // (self.config.num_env_runners or 1) + t * B) \
                 * (self.config.num_env_runners or 1)
@@ -133,7 +132,6 @@ class SoSEnvRunner(MultiAgentEnvRunner):
             obs, rewards, _, _, _ = self._venv.step(actions)
             last = t == T - 1
             truncated = {a: last for a in agents} | {"__all__": last}
-            extra = {a: {WEIGHTS_SEQ_NO: self._weights_seq_no} for a in agents}
             for b, ep in enumerate(episodes):
                 ep.add_env_step(
                     observations={a: obs[b, i] for i, a in enumerate(agents)},

@@ -21,13 +21,13 @@ import numpy as np
 
 from rayso.config import CONFIG_DIR, build, load_profile, require, to_dict
 from rayso.env.config import EnvConfig
+# Held-out Tier I evaluation games use seeds from here on; the batched runner draws every
+# training game's seed below it, so the two never meet.
+from rayso.env_runner import EVAL_SEED_BASE
 
 ENV_NAME = "rayso_sos"
 ACTOR_HIDDENS = [256, 128]
 CRITIC_HIDDENS = [512, 512, 256]
-# Held-out Tier I evaluation games use seeds from here on; RLlib seeds training envs from
-# the (small) run seed, so the two never meet.
-from rayso.env_runner import EVAL_SEED_BASE  # noqa: E402  (500,000,000)
 
 
 @dataclass(frozen=True)

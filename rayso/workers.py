@@ -58,13 +58,11 @@ class FrozenWorkers:
     @classmethod
     def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> "FrozenWorkers":
         """Untrained actors with the Tier I architecture (for tests and smoke runs)."""
-        from rayso.tier1 import worker_module_spec
+        from rayso.tier1 import module_ids, policy_mapping, worker_module_spec
 
         torch.manual_seed(seed)
-        mids = ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
-        modules = {mid: worker_module_spec(env).build() for mid in mids}
-        mapping = {f"agent_{i}": mids[0 if shared else i] for i in range(env.num_agents)}
-        return cls(modules, mapping, env)
+        modules = {mid: worker_module_spec(env).build() for mid in module_ids(env, shared)}
+        return cls(modules, policy_mapping(env, shared), env)
 
 
 def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str], modules: Mapping[str, Path]) -> Path:
