@@ -40,6 +40,8 @@ TRAIN_SEED_LIMIT = 10**9  # training worlds draw seeds below this ...
 EVAL_SEED_BASE = 10**9  # ... evaluation worlds start here
 RANDOM_INIT = "random_init"
 GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
+COORDINATED = "coordinated"  # scripted masked coordinating workers (SPEC §7; rayso/policies.py)
+SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
 
@@ -62,12 +64,14 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
     costs and the weight ratio may differ (they are Tier II's knobs)."""
     from rayso.workers import FrozenWorkers, load_workers
 
-    if isinstance(spec, (FrozenWorkers, GreedyWorkers, StackedWorkers)):
+    if isinstance(spec, (FrozenWorkers, GreedyWorkers, CoordinatedWorkers, StackedWorkers)):
         workers = spec
     elif spec == RANDOM_INIT:
         return FrozenWorkers.random_init(env, seed=seed)
     elif spec == GREEDY:
         return GreedyWorkers(env)
+    elif spec == COORDINATED:
+        return CoordinatedWorkers(env)
     else:
         workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
     for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
@@ -166,6 +170,21 @@ class GreedyWorkers:
         seen = np.isfinite(dist.min(axis=-1))[..., None]
         target = np.where(seen, target, -pos)
         return np.clip(self.K_P * target - self.K_D * vel, -1.0, 1.0).astype(np.float32)
+
+
+class CoordinatedWorkers:
+    """Scripted workers on their MASKED observation that coordinate (SPEC §7): each solves the
+    landmark assignment among itself and the agents it sees over the landmarks it sees, and steers
+    (PD law) to its own landmark, or toward the centre while it sees none. The fair ceiling of a
+    learned worker: what vision and communication are worth to a worker that uses them."""
+
+    def __init__(self, env: EnvConfig):
+        self.env = env
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from rayso.policies import masked_coordination_actions
+
+        return masked_coordination_actions(obs, self.env).astype(np.float32)
 
 
 class ManagerWorlds:

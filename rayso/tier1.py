@@ -73,7 +73,7 @@ class DDPGSettings:
 
 @dataclass(frozen=True)
 class EvalSettings:
-    games: int = 200
+    games: int = 1000
     seed: int = EVAL_SEED_BASE
 
     def __post_init__(self) -> None:
@@ -246,6 +246,15 @@ def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str
     }
 
 
+def run_counters(metrics: dict) -> tuple[int, int]:
+    """(games, env steps) the run actually sampled, from RLlib's lifetime counters (a run stops
+    after the iteration that crosses its budget, so it trains a little more than configured)."""
+    runners = metrics.get("env_runners", {})
+    steps = metrics.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0))
+    games = runners.get("num_episodes_lifetime", metrics.get("num_episodes_lifetime", 0))
+    return int(games), int(steps)
+
+
 def progress_fraction(scores: dict[str, float]) -> float:
     """How far the learned workers (with `both`) got from random (0) to the reference (1)."""
     return (scores["random"] - scores["learned_both"]) / (scores["random"] - scores["reference"])
@@ -259,6 +268,7 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
 
     from rayso.algorithms.ddpg import DDPG
     from rayso.io import write_json
+    from rayso.resource_value import resource_table
     from rayso.workers import load_workers
 
     out = Path(out).resolve()
@@ -290,15 +300,17 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
 
     workers = load_workers(out)
     scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
+    games_trained, env_steps = run_counters(result.metrics)
     report = {
         "config": to_dict(cfg),
-        "games_trained": cfg.tier1.games,
-        "env_steps": steps,
+        "games_trained": games_trained,
+        "env_steps": env_steps,
         "wall_s": round(wall, 1),
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,
         "progress_random_to_reference": progress_fraction(scores),
+        "resource_value": resource_table(workers, cfg.env, cfg.eval.games, cfg.eval.seed),
         "tune_checkpoint": result.checkpoint.path,
     }
     write_json(out / "tier1_eval.json", report)
@@ -322,6 +334,11 @@ def main(args: argparse.Namespace) -> None:
         f"held-out mean episode regret over {report['eval_games']} games: random {s['random']:.2f}, "
         f"learned (both) {s['learned_both']:.2f}, learned (none) {s['learned_none']:.2f}, "
         f"reference {s['reference']:.2f}; progress {report['progress_random_to_reference']:.0%}; "
-        f"trained in {report['wall_s']:.0f} s"
+        f"trained {report['games_trained']} games ({report['env_steps']} env steps) in {report['wall_s']:.0f} s"
     )
+    from rayso.resource_value import format_table
+
+    rv = report["resource_value"]
+    print(f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): value = regret(none) - regret(option), price = max_steps x cost")
+    print(format_table(rv))
     print(f"workers checkpoint: {out.resolve()}")

@@ -27,7 +27,7 @@ import numpy as np
 
 from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
 from rayso.env.config import EnvConfig
-from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, GREEDY, RANDOM_INIT, register_manager_env, resolve_workers
+from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, RANDOM_INIT, SCRIPTED, register_manager_env, resolve_workers
 from rayso.managers import MODULE_DIR
 
 RUN_INFO = "tier2.json"
@@ -149,7 +149,7 @@ def default_paths(profile: str) -> tuple[Path, Path]:
 
 def workers_spec(workers: str | os.PathLike) -> str:
     """A Tier I folder as an absolute path (env runners may run elsewhere), or a scripted name."""
-    return str(workers) if str(workers) in (RANDOM_INIT, GREEDY) else str(Path(workers).resolve())
+    return str(workers) if str(workers) in (RANDOM_INIT, *SCRIPTED) else str(Path(workers).resolve())
 
 
 def env_config(cfg: Tier2Config, workers: str | os.PathLike) -> dict[str, Any]:

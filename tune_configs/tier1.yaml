@@ -38,7 +38,7 @@ defaults:
     final_exploration_noise: 0.05      # noise std after exploration_noise_steps
     exploration_noise_steps: 1000000   # env steps of linear noise decay
   eval:
-    games: 200              # held-out greedy games for the Tier I report
+    games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
   quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 2,500 updates per worker

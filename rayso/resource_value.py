@@ -1,0 +1,92 @@
+"""Resource value: what each static option is worth to a set of workers (SPEC §7).
+
+On the same held-out games, a policy plays every game once under each of the four static
+options (``rayso.schema.OPTIONS``). ``value(o) = regret(none) - regret(o)`` is what the resource
+saves; ``price(o) = max_steps * cost(o)`` is what the manager pays for it over a game. The paper
+calibrates the costs so that the two are about equal.
+
+Rows: the learned workers and two scripted references, ``reference`` (full information, a
+ceiling) and ``coordinated`` (the masked coordinating worker, ``rayso.policies``), all batched
+(one ``SoSVectorEnv`` of all games per option).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Mapping
+
+import numpy as np
+
+from rayso.env.config import EnvConfig
+from rayso.schema import OPTIONS
+
+GAMES = 1000  # held-out games of the Tier I resource-value table
+
+
+def option_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int,
+                   options: tuple[str, ...] = OPTIONS) -> dict[str, float]:
+    """Mean episode regret under each static option: ``policy(obs, full_obs) -> actions``."""
+    from rayso.tier1 import rollout_regret
+
+    return {o: float(rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed).mean()) for o in options}
+
+
+def prices(env: EnvConfig) -> dict[str, float]:
+    """``max_steps * cost`` of each option over one game."""
+    return {o: float(env.max_steps * c) for o, c in zip(OPTIONS, env.cost_table)}
+
+
+def values(regret: Mapping[str, float]) -> dict[str, float]:
+    return {o: float(regret["none"] - regret[o]) for o in OPTIONS}
+
+
+def reference_policies(env: EnvConfig) -> dict[str, Callable]:
+    from rayso.policies import masked_coordination_actions, reference_actions
+
+    return {
+        "reference": lambda o, f: reference_actions(f, env),
+        "coordinated": lambda o, f: masked_coordination_actions(o, env),
+    }
+
+
+def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvConfig, games: int = GAMES,
+                   seed: int = 10**9, references: bool = True) -> dict:
+    """``{"games", "seed", "price": {o}, "rows": {name: {"regret": {o}, "value": {o}}}}``."""
+    policies: dict[str, Callable] = {}
+    if workers is not None:
+        policies["learned"] = lambda o, f: workers(o)
+    if references:
+        policies.update(reference_policies(env))
+    rows = {}
+    for name, pol in policies.items():
+        if name == "reference":  # full information: the option changes nothing it sees, play once
+            r = dict.fromkeys(OPTIONS, option_regrets(pol, env, games, seed, options=("both",))["both"])
+        else:
+            r = option_regrets(pol, env, games, seed)
+        rows[name] = {"regret": r, "value": values(r)}
+    return {"games": games, "seed": seed, "price": prices(env), "rows": rows}
+
+
+def mean_regret(row: Mapping) -> float:
+    """The search objective: regret averaged over the four options."""
+    return float(np.mean([row["regret"][o] for o in OPTIONS]))
+
+
+def format_table(table: Mapping, markdown: bool = False) -> str:
+    """The table as aligned text (or a markdown table): regret per option, value beside price."""
+    head = ["workers", *[f"regret {o}" for o in OPTIONS], *[f"value {o}" for o in OPTIONS[1:]]]
+    price = table["price"]
+    lines = []
+    body = []
+    for name, row in table["rows"].items():
+        body.append([name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]])
+    body.append(["price", "", "", "", "", *[f"{price[o]:.1f}" for o in OPTIONS[1:]]])
+    if markdown:
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|" + "---|" * len(head))
+        lines += ["| " + " | ".join(r) + " |" for r in body]
+    else:
+        widths = [max(len(r[k]) for r in [head, *body]) for k in range(len(head))]
+        for r in [head, *body]:
+            lines.append("  ".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))))
+    return "\n".join(lines)
