@@ -4,7 +4,8 @@ PYTHON  ?= python3
 PROFILE ?= quick
 BIN     := $(VENV)/bin
 
-.PHONY: install test sweep bench clean
+.PHONY: install test sweep search bench clean
+SEARCH  ?= tier1
 
 install: $(VENV)/.installed
 
@@ -22,6 +23,9 @@ test: install
 
 sweep: install
 	$(BIN)/rayso sweep --profile $(PROFILE)
+
+search: install
+	$(BIN)/rayso search --config tune_configs/search/$(SEARCH).yaml
 
 bench: install
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -52,6 +52,12 @@ def _heuristics(args: argparse.Namespace) -> None:
     heuristics(args)
 
 
+def _search(args: argparse.Namespace) -> None:
+    from rayso.search.run import main as search
+
+    search(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rayso",
@@ -105,6 +111,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick")
     p.add_argument("--results", default=None)
     p.set_defaults(func=_heuristics)
+
+    p = sub.add_parser("search", help="a hyperparameter search on Ray Tune (ASHA, Optuna/random/grid)")
+    p.add_argument("--config", required=True, help="search YAML, e.g. tune_configs/search/tier1.yaml")
+    p.add_argument("--address", default=None, help="existing Ray cluster (default: $RAY_ADDRESS or local)")
+    p.add_argument("--report-only", action="store_true", help="write the report of the experiment as it stands")
+    p.add_argument("--time-budget-s", type=float, default=None, help="override the YAML's time_budget_s")
+    p.set_defaults(func=_search)
     return parser
 
 
