@@ -1,4 +1,8 @@
-"""Atomic file writes: a reader never sees a half-written artifact."""
+"""Atomic file writes: a reader never sees a half-written artifact.
+
+The file gets the mode ``open()`` would give it (0666 less the process umask), not the 0600 of
+the temporary file it is written to, so collaborators on a shared filesystem can read results
+and checkpoints."""
 
 from __future__ import annotations
 
@@ -9,14 +13,31 @@ from pathlib import Path
 from typing import Any, Callable
 
 
+def current_umask() -> int:
+    """The process umask, read without changing it where Linux says it (``/proc/self/status``);
+    elsewhere by the set-and-restore of ``os.umask``."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename the temporary file over ``path``."""
+    """Call ``write(tmp_path)`` then rename the temporary file over ``path``, with the mode a
+    plain ``open(path, "w")`` would give a new file (``mkstemp`` makes it 0600)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
     try:
         write(tmp)
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
