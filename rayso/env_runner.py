@@ -11,10 +11,10 @@ program over B worlds, and every worker is a deterministic actor plus noise, so 
   ``add_env_step``, truncated after ``max_steps``), so the replay buffer, the learner
   connectors, the metrics and checkpoints are RLlib's own and unchanged.
 
-Game seeds are drawn from the runner's seeded generator below the held-out range
-(``EVAL_SEED_BASE``), so training never plays an evaluation game. Everything else (weights,
-state, metrics) is inherited. Select it with ``config.env_runners(env_runner_cls=SoSEnvRunner)``
-(``tier1.fast_runner: true``).
+Game seeds are drawn below the held-out range (``EVAL_SEED_BASE``), so training never plays an
+evaluation game; each world of the runner draws from its own stream of the run seed
+(``rayso.seeding``). Everything else (weights, state, metrics) is inherited. Select it with
+``config.env_runners(env_runner_cls=SoSEnvRunner)`` (``tier1.fast_runner: true``).
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from ray.rllib.utils.metrics import (
 
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
+from rayso.seeding import spawn_generators
 
 # Training games use seeds below this; held-out evaluations use seeds from here on.
 EVAL_SEED_BASE = 500_000_000
@@ -56,7 +57,9 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         self._venv = SoSVectorEnv(self._world, num_worlds=self.num_envs)
         self._agents = list(self._venv.agents)
         seed = 0 if config.seed is None else int(config.seed)
-        self._seeds = np.random.default_rng([seed, int(self.worker_index or 0)])
+        # World b of this runner draws its games' seeds from its own stream (rayso.seeding):
+        # child b of SeedSequence([seed, worker index]), so no two runs, runners or worlds share one.
+        self._streams = spawn_generators([seed, int(self.worker_index or 0)], self.num_envs)
         # (module id, agent indices) for every module that drives at least one agent; the
         # policy mapping is fixed by the config, so this is computed once.
         by_module: dict[str, list[int]] = {}
@@ -102,7 +105,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
         groups = self._groups
         agents = self._agents
-        seeds = self._seeds.integers(0, EVAL_SEED_BASE, size=B)
+        seeds = np.array([g.integers(0, EVAL_SEED_BASE) for g in self._streams])  # (B,) below the held-out range
         obs, _ = self._venv.reset(seeds)
         episodes = []
         for b in range(B):

@@ -18,7 +18,9 @@ or ``"random_init"`` (untrained actors seeded by ``workers_seed``; tests and smo
 Seeds. ``reset(seed=s)`` seeds a generator from which every episode of that env (or sub-env)
 draws its world seed in ``[0, TRAIN_SEED_LIMIT)``; evaluation plays worlds from
 ``EVAL_SEED_BASE = 10**9`` up, so training never sees an evaluation game. A vector env seeded
-with ``s`` plays exactly like single envs seeded with ``s, s + 1, ..., s + B - 1``.
+with one int ``s`` (a run seed) gives sub-env i the generator ``SeedSequence(s).spawn(B)[i]``
+(``rayso.seeding``): no two runs or sub-envs share a stream. Seeded with a list
+``[s_0, ..., s_{B-1}]`` it plays exactly like single envs seeded with ``s_0, ..., s_{B-1}``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
 from rayso.schema import OPTIONS
+from rayso.seeding import spawn_generators
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
@@ -264,10 +267,13 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         self._running = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if isinstance(seed, (int, np.integer)):
+            # A run seed (what RLlib's EnvRunner passes): sub-env i draws its worlds from its own
+            # stream, SeedSequence(seed).spawn(B)[i], so runs seeded 0, 1, 2 share none.
+            self._rngs = spawn_generators(int(seed), self.num_envs)
+            return self._new_games(), {}
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
+from rayso.manager_env import EVAL_SEED_BASE
 from rayso.schema import MANAGERS
 
 SWEEP_FILE = "sweep.yaml"
@@ -69,7 +70,7 @@ class GridConfig:
                 require(math.isfinite(c) and c >= 0, f"cost_pairs[{i}][{j}]", f"= {c} must be >= 0 and finite")
         require(len(self.seeds) >= 1, "seeds", "must hold at least one seed")
         for i, s in enumerate(self.seeds):
-            require(s >= 0, f"seeds[{i}]", f"= {s} must be >= 0")
+            require(0 <= s < EVAL_SEED_BASE, f"seeds[{i}]", f"= {s} must lie in [0, {EVAL_SEED_BASE}) (as `tier2.seed`)")
         require(len(set(self.seeds)) == len(self.seeds), "seeds", f"= {list(self.seeds)} has duplicates")
 
     @property
@@ -149,7 +150,8 @@ class EvalSettings:
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "eval.games", f"= {self.games} must be >= 1")
-        require(self.seed is None or self.seed >= 0, "eval.seed", f"= {self.seed} must be >= 0")
+        require(self.seed is None or self.seed >= EVAL_SEED_BASE, "eval.seed",
+                f"= {self.seed} must be >= {EVAL_SEED_BASE} (training worlds use seeds below it) or null")
         for i, m in enumerate(self.managers):
             require(m in MANAGERS, f"eval.managers[{i}]", f"= {m!r} is not one of {', '.join(MANAGERS)}")
 

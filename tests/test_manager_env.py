@@ -10,8 +10,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from rayso.env.config import EnvConfig
-from rayso.manager_env import (EVAL_SEED_BASE, ManagerEnv, ManagerVectorEnv, make_manager_env,
+from rayso.manager_env import (EVAL_SEED_BASE, TRAIN_SEED_LIMIT, ManagerEnv, ManagerVectorEnv, make_manager_env,
                                register_manager_env, resolve_workers)
+from rayso.seeding import spawn_generators
 from rayso.workers import FrozenWorkers
 
 CONFIG = {"workers": "random_init", "workers_seed": 3, "weight": 2.0, "vision_cost": 0.2, "comm_cost": 0.1}
@@ -33,7 +34,7 @@ def test_vector_env_plays_like_single_envs(workers):
     B, seed = 5, 11
     vec = ManagerVectorEnv(CONFIG, num_envs=B, workers=workers)
     singles = [ManagerEnv(CONFIG, workers=workers) for _ in range(B)]
-    obs, _ = vec.reset(seed=seed)
+    obs, _ = vec.reset(seed=[seed + i for i in range(B)])
     single_obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(singles)])
     np.testing.assert_array_equal(obs, single_obs)
     rng = np.random.default_rng(0)
@@ -85,6 +86,28 @@ def test_next_step_autoreset_and_training_seeds(workers):
     assert (vec.world_seeds != first_seeds).all()
     # Training worlds never reach the evaluation range.
     assert (np.concatenate([first_seeds, vec.world_seeds]) < EVAL_SEED_BASE).all()
+
+
+def test_a_run_seed_gives_each_sub_env_its_own_stream(workers):
+    """reset(seed=s): sub-env i draws its worlds from SeedSequence(s).spawn(B)[i] (not s + i, which
+    made runs s and s + 1 share B - 1 streams); child i does not depend on B."""
+    def world_seeds(seed, B, games=3):
+        vec = ManagerVectorEnv(CONFIG, num_envs=B, workers=workers)
+        vec.reset(seed=seed)
+        out = [vec.world_seeds.copy()]
+        for _ in range(games - 1):
+            for _ in range(51):  # 50 steps, then the autoreset call
+                vec.step(np.zeros(B, dtype=np.int64))
+            out.append(vec.world_seeds.copy())
+        return np.stack(out, axis=1)  # (B, games)
+
+    streams = spawn_generators(7, 4)
+    want = np.array([[g.integers(0, TRAIN_SEED_LIMIT) for _ in range(3)] for g in streams])
+    np.testing.assert_array_equal(world_seeds(7, 4), want)
+    np.testing.assert_array_equal(world_seeds(7, 2), want[:2])
+    runs = [set(world_seeds(s, 4).ravel().tolist()) for s in (0, 1, 2)]
+    assert all(len(r) == 12 for r in runs)
+    assert not (runs[0] & runs[1] or runs[0] & runs[2] or runs[1] & runs[2])
 
 
 def test_step_before_reset_and_after_end_refused(workers):

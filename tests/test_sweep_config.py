@@ -77,6 +77,7 @@ def _grid_file(tmp_path, body: dict) -> str:
     ({"w": [1.0], "cost_pairs": [[0.2, 0.1], [-0.1, 0.1]]}, "cost_pairs[1][0]"),
     ({"w": [1.0], "cost_pairs": [[0.2, -1.0]]}, "cost_pairs[0][1]"),
     ({"w": [1.0], "seeds": [0, 0]}, "seeds"),
+    ({"w": [1.0], "seeds": [0, 10**9]}, "seeds[1]"),
     ({"w": [1.0], "speed": 3}, "speed"),
 ])
 def test_bad_grid_names_file_and_key(tmp_path, body, key):
@@ -135,6 +136,20 @@ def test_unreachable_ray_address_is_refused(tiny, capsys, monkeypatch, via):
         argv += ["--address", address]
     line = _refused(capsys, argv, tmp_path, f"`{address}`")
     assert ("RAY_ADDRESS" if via == "env" else "--address") in line and "unreachable" in line
+
+
+@pytest.mark.parametrize("seed", [0, 10**9 - 1])
+def test_eval_seed_below_the_held_out_base_is_refused(tiny, capsys, seed):
+    """The sweep's evaluation games must be held-out games, as tier2.yaml's `eval.seed` must."""
+    tmp_path, config = tiny
+    body = yaml.safe_load(config.read_text())
+    body["defaults"]["eval"]["seed"] = seed
+    config.write_text(yaml.safe_dump(body))
+    line = _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config)], tmp_path, "`eval.seed`")
+    assert str(seed) in line and "1000000000" in line
+    body["defaults"]["eval"]["seed"] = 10**9  # the base itself is held out
+    config.write_text(yaml.safe_dump(body))
+    assert plan("tiny", config).config.eval.seed == 10**9
 
 
 def test_unknown_grid_subset_is_refused(tiny, capsys):

@@ -29,7 +29,8 @@ defaults:
   eval:                  # held-out evaluation (trials and Figs 3-4)
     # Held-out games per manager, in every trial and in the Fig 3-4 evaluation (SPEC §4: 1,000).
     games: 1000
-    # First held-out game seed; null = the held-out seed of the Tier II config.
+    # First held-out game seed, >= 10**9 (training worlds draw seeds below it); null = the
+    # held-out seed of the Tier II config.
     seed: null
     # Managers of the Fig 3-4 evaluation at the default setting (the trials evaluate learned and
     # random only).

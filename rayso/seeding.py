@@ -1,0 +1,19 @@
+"""Independent world streams: one generator per (run seed, sub-env).
+
+Tier I's batched runner and Tier II's vector env draw every training game's world seed from a
+generator of their sub-env. Seeding sub-env i with ``seed + i`` makes runs ``seed`` and
+``seed + 1`` share all but one of their streams; instead sub-env i of a run seeded ``entropy``
+uses child i of ``numpy.random.SeedSequence(entropy)``, so distinct runs (and distinct sub-envs
+of one run) never share a stream. Child i does not depend on how many sub-envs there are.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+
+def spawn_generators(entropy: int | Sequence[int], n: int) -> list[np.random.Generator]:
+    """``n`` generators, the i-th from ``SeedSequence(entropy).spawn(n)[i]``."""
+    return [np.random.Generator(np.random.PCG64(child)) for child in np.random.SeedSequence(entropy).spawn(n)]
