@@ -44,11 +44,25 @@ def load_yaml(path: str | os.PathLike) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file `{path}` does not exist")
-    with path.open() as f:
-        data = yaml.safe_load(f) or {}
+    try:
+        with path.open() as f:
+            data = yaml.safe_load(f) or {}
+    except yaml.YAMLError as err:
+        raise ValueError(yaml_error_line(path, err)) from None
     if not isinstance(data, dict):
         raise ValueError(f"config file `{path}` must hold a mapping at top level")
     return data
+
+
+def yaml_error_line(path: str | os.PathLike, err: yaml.YAMLError) -> str:
+    """One line naming the file, the line and column (1-based) and PyYAML's complaint."""
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "somewhere"
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    context, cmark = getattr(err, "context", None), getattr(err, "context_mark", None)
+    opened = (f" ({context} at line {cmark.line + 1}, column {cmark.column + 1})"
+              if context and cmark is not None and cmark is not mark else "")
+    return f"config file `{path}` does not parse at {where}: {problem}{opened}"
 
 
 def load_profile(path: str | os.PathLike, profile: str) -> dict[str, Any]:

@@ -116,8 +116,9 @@ def load_grid(name: str, profile: str, config_dir: str | os.PathLike = CONFIG_DI
     path = Path(config_dir) / f"{name}.yaml"
     if not path.is_file():
         raise ValueError(f"unknown grid `{name}`: no `{path}`")
+    data = load_profile(path, profile)  # its errors name the file already
     try:
-        return build(GridConfig, load_profile(path, profile))
+        return build(GridConfig, data)
     except ValueError as err:
         raise ValueError(f"{path.name}: {err}") from None
 
