@@ -113,10 +113,13 @@ def draw(search: SearchConfig, frame: pd.DataFrame, path: Path) -> Path:
             xs = x.astype(str).map({c: i for i, c in enumerate(cats)}).astype(float)
             xs = xs + np.random.default_rng(0).uniform(-0.08, 0.08, len(xs))
             ax.set_xticks(range(len(cats)), cats, fontsize=7)
+        if frame[metric].notna().sum() == 0:
+            ax.set_xlabel(d.key, fontsize=8)
+            continue
         ax.scatter(xs[done], frame.loc[done, metric], color="C0", s=22, label="full budget")
         ax.scatter(xs[~done], frame.loc[~done, metric], facecolors="none", edgecolors="C3", s=22,
                    label="stopped early")
-        if numeric and d.log:
+        if numeric and d.log and (xs[frame[metric].notna()] > 0).all():
             ax.set_xscale("log")
         ax.set_xlabel(d.key, fontsize=8)
         ax.set_ylabel(metric, fontsize=8)

@@ -13,12 +13,13 @@ space:                      # dotted key -> {grid|choice: [values]} or {uniform|
   ddpg.critic_lr: {loguniform: [3.0e-4, 1.0e-2]}
   ddpg.gamma: {uniform: [0.85, 0.99]}
   ddpg.tau: {loguniform: [0.003, 0.05]}
-  ddpg.updates_per_step: {choice: [0.05, 0.1, 0.2]}  # 2.5 / 5 / 10 updates per game
+  ddpg.updates_per_step: {choice: [0.1, 0.2, 0.4]}   # 5 / 10 / 20 updates per game (quick: 2.5)
   ddpg.batch_size: {choice: [128, 256, 512]}
   ddpg.exploration_noise: {uniform: [0.1, 0.5]}
-  # Smaller networks make an update cheaper, so a quick budget can afford more of them.
-  ddpg.critic_hiddens: {choice: [[512, 512, 256], [256, 256], [128, 128]]}
-  ddpg.actor_hiddens: {choice: [[256, 128], [64, 64]]}
+  # Smaller networks make an update cheaper, so a quick budget can afford more of them; the
+  # paper's [512, 512, 256] critic at 10+ updates per game cannot fit 10 minutes on 2 cores.
+  ddpg.critic_hiddens: {choice: [[256, 256], [128, 128], [64, 64]]}
+  ddpg.actor_hiddens: {choice: [[128, 128], [64, 64]]}
 metric: mean_regret         # a trial's metrics: mean_regret, regret_<option>, value_<option>
 mode: min
 num_samples: 40             # trials (Optuna proposes each from those before it)
