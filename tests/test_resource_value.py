@@ -86,3 +86,24 @@ def test_run_counters_come_from_rllib_metrics():
 
     metrics = {"num_env_steps_sampled_lifetime": 52000, "env_runners": {"num_episodes_lifetime": 1040}}
     assert run_counters(metrics) == (1040, 52000)
+
+
+def test_heuristics_report_shows_the_table_from_tier1_eval(tmp_path):
+    import json
+
+    from rayso.heuristics import resource_value as section
+
+    cfg = EnvConfig()
+    table = resource_table(None, cfg, games=20, seed=10**9)
+    workers = tmp_path / "tier1"
+    workers.mkdir()
+    (workers / "tier1_eval.json").write_text(json.dumps({"resource_value": table}))
+    results = tmp_path / "results"
+    results.mkdir()
+    assert section.tier1_section(results) is None  # no manifest: no section
+    assert "absent" in "\n".join(section.render(None))
+    (results / "manifest.json").write_text(json.dumps({"workers_checkpoint": str(workers)}))
+    got = section.tier1_section(results)
+    text = "\n".join(section.render(got))
+    co = table["rows"]["coordinated"]
+    assert "| coordinated |" in text and f"{co['regret']['vision']:.1f}" in text and "| price |" in text

@@ -24,6 +24,7 @@ from analysis.fig_sweeps import COSTS_GRID, RESOURCE_OPTIONS, cost_pair_label
 from rayso.heuristics import claims as claims_mod
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
+from rayso.heuristics import resource_value  # the Tier I resource-value table
 from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
 from rayso.io import atomic_write, write_json, write_text
 from rayso.schema import OPTIONS
@@ -142,6 +143,7 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
     content["phases"] = {"criterion": phases_mod.CRITERION, "main": _clean(main),
                          "settings": _clean(settings)}
     content["tree"] = _clean(_tree_section(results, decisions, seed))
+    content["resource_value"] = _clean(resource_value.tier1_section(results))
     content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
@@ -208,6 +210,8 @@ def render_markdown(content: dict) -> str:
                 "(1.96 sd / sqrt(games)). `tree` is the distilled rule manager when games.csv has it.", ""]
         out += [md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95"],
                          ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI"]), ""]
+
+    out += resource_value.render(content.get("resource_value"))
 
     out += ["## Static heuristics: option shares", ""]
     static = content["static"]

@@ -1,0 +1,55 @@
+"""The report's Tier I section: what each resource is worth to the workers (SPEC §7).
+
+Reads ``tier1_eval.json`` of the workers the results were played with (``manifest.json``'s
+``workers_checkpoint``) and renders its resource-value table; absent or older files give None.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from rayso.schema import OPTIONS
+
+TIER1_EVAL = "tier1_eval.json"
+
+
+def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None = None) -> dict[str, Any] | None:
+    """``{"source", "games", "seed", "price", "rows"}`` or None (no manifest / no table)."""
+    results = Path(results)
+    if workers is None:
+        manifest = results / "manifest.json"
+        try:
+            workers = json.loads(manifest.read_text()).get("workers_checkpoint")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            return None
+    if not workers:
+        return None
+    path = Path(workers) / TIER1_EVAL
+    try:
+        table = json.loads(path.read_text()).get("resource_value")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
+    if not table or "rows" not in table:
+        return None
+    return {"source": str(path), **table}
+
+
+def render(section: dict[str, Any] | None) -> list[str]:
+    """Markdown lines of the section (a note when the table is absent)."""
+    out = ["## Tier I: what the resources are worth to the workers", ""]
+    if not section:
+        return out + ["*No resource-value table: the workers' tier1_eval.json is absent or predates it.*", ""]
+    from rayso.resource_value import format_table
+
+    out += [f"Mean episode regret of each set of workers under each static option on {section['games']} "
+            f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "
+            "regret(none) − regret(option); price = max_steps × cost, what the manager pays over a game. "
+            "`reference`: full-information assignment (a ceiling); `coordinated`: the masked "
+            "coordinating worker (SPEC §7).", ""]
+    return out + [format_table(section, markdown=True), ""]
+
+
+__all__ = ["tier1_section", "render", "OPTIONS"]
