@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -38,10 +39,14 @@ class RunSettings:
     num_envs: int = 8
     num_env_runners: int = 0
     fast_runner: bool = True
+    torch_threads: int = 2
+    checkpoint_games: int = 2_000
     seed: int = 0
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "tier1.games", f"must be >= 1, got {self.games}")
+        require(self.torch_threads >= 1, "tier1.torch_threads", f"must be >= 1, got {self.torch_threads}")
+        require(self.checkpoint_games >= 1, "tier1.checkpoint_games", f"must be >= 1, got {self.checkpoint_games}")
         require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
         require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
 
@@ -63,6 +68,7 @@ class DDPGSettings:
     exploration_noise: float = 0.3
     final_exploration_noise: float = 0.05
     exploration_noise_steps: int = 1_000_000
+    fast_path: bool = True
 
     def __post_init__(self) -> None:
         require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
@@ -190,7 +196,14 @@ def build_ddpg_config(cfg: Tier1Config):
             exploration_noise=d.exploration_noise,
             final_exploration_noise=d.final_exploration_noise,
             exploration_noise_steps=d.exploration_noise_steps,
+            # Flat transition replay + one stacked update of all workers (false: RLlib's
+            # episode replay, learner connectors and one update per worker).
+            flat_replay=d.fast_path,
+            stacked_update=d.fast_path,
+            torch_threads=run.torch_threads,
         )
+        # The learner (and, with num_env_runners 0, the sampling) runs torch_threads threads.
+        .resources(num_cpus_for_main_process=run.torch_threads)
         .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=env.max_steps * run.num_envs * 10)
         # NaN/inf gradients cannot arise from these losses; skipping RLlib's per-tensor
         # finiteness scan saves ~10% of every update on the CPU.
@@ -252,6 +265,20 @@ def progress_fraction(scores: dict[str, float]) -> float:
 
 
 # -- the run -------------------------------------------------------------------------------
+def experiment_name(out: str | Path) -> str:
+    """The Tune experiment of a Tier I run: one per ``out`` folder (the folder's names plus a
+    hash of its absolute path), so two runs in one parent never share an experiment."""
+    out = Path(out).resolve()
+    digest = hashlib.sha1(str(out).encode()).hexdigest()[:8]
+    return f"tier1_{out.parent.name}_{out.name}_{digest}"
+
+
+def iterations_per_checkpoint(cfg: Tier1Config) -> int:
+    """Training iterations between Tune checkpoints (``tier1.checkpoint_games``)."""
+    games_per_iteration = build_ddpg_config(cfg).min_sample_timesteps_per_iteration / cfg.env.max_steps
+    return max(1, round(cfg.tier1.checkpoint_games / games_per_iteration))
+
+
 def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1) -> Path:
     """Train the workers through Tune (progress + TensorBoard), export them to ``out``."""
     import ray
@@ -267,18 +294,31 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
     storage = Path(storage_path or out.parent / "tune").resolve()
     if not ray.is_initialized():
         ray.init(include_dashboard=False, log_to_driver=verbose > 1)
+    # Never ask Tune for more CPUs than the cluster has (the trial would wait forever).
+    cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    config.resources(num_cpus_for_main_process=min(cfg.tier1.torch_threads, cpus))
     t0 = time.time()
-    tuner = tune.Tuner(
-        DDPG,
-        param_space=config,
-        run_config=tune.RunConfig(
-            name=f"tier1_{out.parent.name}",
-            storage_path=str(storage),
-            stop={"num_env_steps_sampled_lifetime": steps},
-            checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True, num_to_keep=1),
-            verbose=verbose,
-        ),
-    )
+    name = experiment_name(out)
+    path = storage / name
+    if tune.Tuner.can_restore(path):
+        # A cut-off run: continue the trial from its latest checkpoint (a finished one is kept).
+        # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
+        print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
+        tuner = tune.Tuner.restore(str(path), trainable=DDPG, param_space=config, resume_unfinished=True,
+                                   resume_errored=True)
+    else:
+        tuner = tune.Tuner(
+            DDPG,
+            param_space=config,
+            run_config=tune.RunConfig(
+                name=name,
+                storage_path=str(storage),
+                stop={"num_env_steps_sampled_lifetime": steps},
+                checkpoint_config=tune.CheckpointConfig(checkpoint_frequency=iterations_per_checkpoint(cfg),
+                                                        checkpoint_at_end=True, num_to_keep=2),
+                verbose=verbose,
+            ),
+        )
     result = tuner.fit()[0]
     if result.error:
         raise RuntimeError(f"Tier I training failed: {result.error}")

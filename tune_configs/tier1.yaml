@@ -19,6 +19,8 @@ defaults:
     games: 30000            # training games of max_steps steps each (paper: 30,000 epochs)
     num_envs: 8             # envs per env runner, stepped in lockstep
     num_env_runners: 0      # 0: sample in the learner's process (best on 2 cores)
+    torch_threads: 2        # torch threads (and CPUs reserved) of the learner's process: 2 uses
+                            # both cores when Tier I runs alone
     seed: 0                 # training seed (evaluation seeds are disjoint, see eval.seed)
   ddpg:                     # rayso/algorithms/ddpg/ddpg.py documents each
     actor_hiddens: [256, 128]          # paper
@@ -37,6 +39,9 @@ defaults:
     exploration_noise: 0.3             # initial noise std (action units, actions in [-1, 1])
     final_exploration_noise: 0.05      # noise std after exploration_noise_steps
     exploration_noise_steps: 1000000   # env steps of linear noise decay
+    fast_path: true                    # flat transition replay + all workers in one stacked
+                                       # update (same maths); false: RLlib's episode replay,
+                                       # connectors and one update per worker
   eval:
     games: 200              # held-out greedy games for the Tier I report
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)

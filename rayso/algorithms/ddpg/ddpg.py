@@ -11,6 +11,15 @@ replaces only what differs:
 - the Learner: critic to ``r + gamma^n (1 - done) Q'(o', mu'(o'))`` (MSE), actor ascends
   ``Q(o, mu(o))``; no entropy term.
 
+Two switches make the update path fast on a CPU without changing its maths:
+
+- ``flat_replay``: the training step replays 1-step transitions from flat per-module NumPy
+  ring buffers (``flat_replay.py``) and hands the learner a ready train batch, instead of
+  RLlib's episode replay plus learner connectors;
+- ``stacked_update``: all modules of one architecture update in one batched step
+  (``StackedDDPGTorchLearner``: stacked weights, ``baddbmm``, one Adam step and one Polyak
+  update for all), instead of one small update per module.
+
 Example:
     >>> from rayso.algorithms.ddpg import DDPGConfig
     >>> config = DDPGConfig().environment("Pendulum-v1").training(actor_lr=1e-4)
@@ -74,6 +83,12 @@ class DDPGConfig(SACConfig):
         self.ou_theta = 0.15
         self.initial_random_steps = 1000
 
+        # The fast update path (see the module docstring) and the torch intra-op threads of
+        # the algorithm's process (None: leave torch's setting alone).
+        self.flat_replay = False
+        self.stacked_update = False
+        self.torch_threads: Optional[int] = None
+
     @override(SACConfig)
     def training(
         self,
@@ -88,6 +103,9 @@ class DDPGConfig(SACConfig):
         exploration_noise_steps: Optional[int] = NotProvided,
         ou_theta: Optional[float] = NotProvided,
         initial_random_steps: Optional[int] = NotProvided,
+        flat_replay: Optional[bool] = NotProvided,
+        stacked_update: Optional[bool] = NotProvided,
+        torch_threads: Optional[int] = NotProvided,
         **kwargs,
     ) -> "DDPGConfig":
         """Sets the training-related configuration.
@@ -104,6 +122,11 @@ class DDPGConfig(SACConfig):
             exploration_noise_steps: Env steps over which the std decays linearly.
             ou_theta: Mean-reversion rate of the OU process.
             initial_random_steps: Env steps of uniform random actions at the start.
+            flat_replay: Replay flat 1-step transitions (no episode objects, no learner
+                connectors at update time).
+            stacked_update: Update all modules of one architecture in one batched step.
+            torch_threads: torch intra-op threads of the algorithm's process (learner and
+                local EnvRunner), or None.
             **kwargs: Passed on to `SACConfig.training()` (gamma, tau, actor_lr, ...).
         """
         super().training(**kwargs)
@@ -118,6 +141,9 @@ class DDPGConfig(SACConfig):
             ("exploration_noise_steps", exploration_noise_steps),
             ("ou_theta", ou_theta),
             ("initial_random_steps", initial_random_steps),
+            ("flat_replay", flat_replay),
+            ("stacked_update", stacked_update),
+            ("torch_threads", torch_threads),
         ):
             if value is not NotProvided:
                 setattr(self, name, list(value) if name.endswith("hiddens") else value)
@@ -167,6 +193,10 @@ class DDPGConfig(SACConfig):
             raise ValueError(f"`ou_theta` must be in (0, 1], got {self.ou_theta}")
         if self.initial_random_steps < 0:
             raise ValueError(f"`initial_random_steps` must be >= 0, got {self.initial_random_steps}")
+        if self.torch_threads is not None and not (isinstance(self.torch_threads, int) and self.torch_threads >= 1):
+            raise ValueError(f"`torch_threads` must be None or an int >= 1, got {self.torch_threads!r}")
+        if self.stacked_update and self.grad_clip is not None:
+            raise ValueError("`grad_clip` is not supported with `stacked_update=True`")
         if self.train_batch_size_per_learner < 1:
             raise ValueError(
                 f"`train_batch_size_per_learner` must be >= 1, got {self.train_batch_size_per_learner}"
@@ -186,6 +216,10 @@ class DDPGConfig(SACConfig):
     def get_default_learner_class(self) -> Union[Type["Learner"], str]:
         if self.framework_str != "torch":
             raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
+        if self.stacked_update:
+            from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
+
+            return StackedDDPGTorchLearner
         from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 
         return DDPGTorchLearner
@@ -211,3 +245,71 @@ class DDPG(SAC):
     @override(Algorithm)
     def get_default_config(cls) -> DDPGConfig:
         return DDPGConfig()
+
+    @override(SAC)
+    def setup(self, config) -> None:
+        if config.torch_threads:
+            import torch
+
+            torch.set_num_threads(config.torch_threads)
+        super().setup(config)
+        if config.flat_replay:
+            from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
+
+            self.transitions = FlatTransitionReplay(config.replay_buffer_config["capacity"], seed=config.seed)
+
+    @override(SAC)
+    def training_step(self) -> None:
+        if not self.config.flat_replay:
+            return super().training_step()
+        return self._training_step_flat()
+
+    def _training_step_flat(self) -> None:
+        """DQN's new-API training step (same update ratio, timers and metrics) over the flat
+        transition replay: the learner gets a ready MultiAgentBatch, no episodes."""
+        from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
+        from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+        from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+        from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, ENV_RUNNER_SAMPLING_TIMER,
+                                             LEARNER_RESULTS, LEARNER_UPDATE_TIMER,
+                                             NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+                                             NUM_ENV_STEPS_SAMPLED_LIFETIME,
+                                             REPLAY_BUFFER_ADD_DATA_TIMER, REPLAY_BUFFER_SAMPLE_TIMER,
+                                             SYNCH_WORKER_WEIGHTS_TIMER, TD_ERROR_KEY, TIMERS)
+
+        store_weight, train_weight = calculate_rr_weights(self.config)
+        for _ in range(store_weight):
+            with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
+                episodes, runner_results = synchronous_parallel_sample(
+                    worker_set=self.env_runner_group, concat=True, sample_timeout_s=self.config.sample_timeout_s,
+                    _uses_new_env_runners=True, _return_metrics=True)
+            self.metrics.aggregate(runner_results, key=ENV_RUNNER_RESULTS)
+            with self.metrics.log_time((TIMERS, REPLAY_BUFFER_ADD_DATA_TIMER)):
+                self.transitions.add_episodes(episodes)
+
+        steps = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
+        batch_size = self.config.total_train_batch_size
+        # The buffer is not checkpointed: a restored run waits until every module holds
+        # `num_steps_sampled_before_learning_starts` transitions (and one batch) again.
+        starts = self.config.num_steps_sampled_before_learning_starts
+        if steps < starts or not self.transitions.ready(max(batch_size, starts)):
+            return
+        timesteps = {
+            NUM_ENV_STEPS_SAMPLED_LIFETIME: steps,
+            NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
+                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
+        }
+        for _ in range(train_weight):
+            with self.metrics.log_time((TIMERS, REPLAY_BUFFER_SAMPLE_TIMER)):
+                sampled = self.transitions.sample(batch_size)
+                batch = MultiAgentBatch({mid: SampleBatch(cols) for mid, cols in sampled.items()}, env_steps=batch_size)
+            with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
+                results = self.learner_group.update(batch=batch, timesteps=timesteps)
+                for res in results:  # per-sample TD errors feed priorities, which we do not keep
+                    for module_results in res.values():
+                        if isinstance(module_results, dict):
+                            module_results.pop(TD_ERROR_KEY, None)
+                self.metrics.aggregate(results, key=LEARNER_RESULTS)
+        with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
+            self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
+                                               policies=list(sampled), inference_only=True)

@@ -1,0 +1,205 @@
+"""DDPG's torch Learner with all modules of one architecture updated in one batched step.
+
+N independent DDPG modules (Tier I: one per worker) cost N small forward/backward passes,
+N x 2 Adam steps and N x 2 Polyak loops per update. This Learner stacks, at build time, every
+parameter of the modules that share an architecture into one ``(N, ...)`` tensor per layer
+(actor, critic and both targets), and points each module's own parameter at its slice of that
+storage (``param.data = stacked[i]``). So
+
+* the RLModules stay what they were: RLlib checkpoints, ``get_state``/``set_state``, weight
+  sync to the EnvRunners and the exported per-worker modules read and write the same memory;
+* one update runs each layer as one ``torch.baddbmm`` over the N modules, one Adam step per
+  optimizer (actor, critic) over the stacked tensors, and one fused Polyak update.
+
+The maths per module is exactly ``DDPGTorchLearner``'s (see there): each module has its own
+parameters, Adam moments, targets and its own batch; the stacked losses are summed, and the
+gradient of a sum of independent losses is each module's own gradient (DTDE unchanged).
+Adam and Polyak are elementwise, so stacking does not change them. Every module of a group
+must be in every batch (a module that skipped a batch would still see its Adam moments move).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, List, Tuple
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ray.rllib.algorithms.dqn.dqn_learner import DQNLearner
+from ray.rllib.core.columns import Columns
+from ray.rllib.core.learner.learner import POLICY_LOSS_KEY
+from ray.rllib.utils.annotations import override
+from ray.rllib.utils.metrics import (LAST_TARGET_UPDATE_TS, NUM_ENV_STEPS_SAMPLED_LIFETIME,
+                                     NUM_TARGET_UPDATES)
+
+from rayso.algorithms.ddpg.ddpg_learner import (QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY,
+                                                TD_ERROR_MEAN_KEY)
+from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
+
+ACT_FNS = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu, "silu": F.silu}
+NETS = ("pi", "qf", "target_pi", "target_qf")
+
+
+@dataclass
+class _Group:
+    """Modules of one architecture and their stacked layers: net name -> [(W, b), ...]."""
+
+    mids: List[str]
+    layers: Dict[str, List[Tuple[torch.Tensor, torch.Tensor]]]
+    act: Any
+
+    def params(self, net: str) -> List[torch.Tensor]:
+        return [t for layer in self.layers[net] for t in layer]
+
+
+def _linears(net: nn.Module) -> List[nn.Linear]:
+    return [m for m in net.modules() if isinstance(m, nn.Linear)]
+
+
+def _stack_net(nets: List[nn.Module], trainable: bool) -> List[Tuple[torch.Tensor, torch.Tensor]]:
+    """One (N, out, in) weight and (N, out) bias per layer; the modules' params become views."""
+    layers = []
+    for lins in zip(*[_linears(n) for n in nets]):
+        pair = []
+        for name in ("weight", "bias"):
+            stacked = torch.stack([getattr(lin, name).detach() for lin in lins]).contiguous()
+            stacked.requires_grad_(trainable)
+            for i, lin in enumerate(lins):
+                getattr(lin, name).data = stacked.data[i]
+            pair.append(stacked)
+        layers.append(tuple(pair))
+    return layers
+
+
+def stacked_mlp(layers, x: torch.Tensor, act, frozen: bool = False) -> torch.Tensor:
+    """The N MLPs at once: x (N, B, in) -> (N, B, out); `frozen` detaches the weights."""
+    last = len(layers) - 1
+    for j, (w, b) in enumerate(layers):
+        if frozen:
+            w, b = w.detach(), b.detach()
+        x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+        if j < last:
+            x = act(x)
+    return x
+
+
+class StackedDDPGTorchLearner(DDPGTorchLearner):
+    @override(DDPGTorchLearner)
+    def build(self) -> None:
+        super().build()  # makes the modules, their target networks, the per-module optimizers
+        self._stack_modules()
+
+    @override(DDPGTorchLearner)
+    def configure_optimizers_for_module(self, module_id, config=None) -> None:
+        # The stacked optimizers are registered in `_stack_modules`, once targets exist.
+        pass
+
+    def _stack_modules(self) -> None:
+        by_arch: Dict[tuple, List[str]] = {}
+        for mid in self.module.keys():
+            m = self.module[mid].unwrapped()
+            arch = (m.model_config.get("activation", "relu"),) + tuple(
+                (net, tuple(tuple(p.shape) for p in getattr(m, net).parameters())) for net in NETS)
+            by_arch.setdefault(arch, []).append(mid)
+        self._groups: List[_Group] = []
+        for k, (arch, mids) in enumerate(sorted(by_arch.items(), key=lambda kv: kv[1])):
+            mods = [self.module[mid].unwrapped() for mid in mids]
+            layers = {net: _stack_net([getattr(m, net) for m in mods], trainable=not net.startswith("target"))
+                      for net in NETS}
+            group = _Group(mids, layers, ACT_FNS[arch[0]])
+            self._groups.append(group)
+            cfg = self.config.get_config_for_module(mids[0])
+            for name, net, lr in (("qf", "qf", cfg.critic_lr), ("policy", "pi", cfg.actor_lr)):
+                params = group.params(net)
+                self.register_optimizer(optimizer_name=f"stacked{k}_{name}", optimizer=torch.optim.Adam(params),
+                                        params=params, lr_or_lr_schedule=lr)
+        self._stacked_optimizers = list(self._named_optimizers.values())
+
+    # -- the update ------------------------------------------------------------------------
+    @override(DDPGTorchLearner)
+    def _update(self, batch: Dict[str, Any], **kwargs):
+        losses, report = {}, []
+        total = 0.0
+        for g in self._groups:
+            present = [mid for mid in g.mids if mid in batch]
+            if not present:
+                continue
+            if len(present) != len(g.mids):
+                raise ValueError(f"stacked DDPG update: the batch lacks modules {sorted(set(g.mids) - set(present))}")
+            critic_loss, actor_loss, stats = self._group_losses(g, [batch[mid] for mid in g.mids])
+            total = total + (critic_loss + actor_loss).sum()
+            for i, mid in enumerate(g.mids):
+                losses[mid] = critic_loss[i] + actor_loss[i]
+            report.append((g.mids, torch.stack([actor_loss, critic_loss, *stats]).detach()))
+        if not losses:
+            return {}, {}, {}
+        for opt in self._stacked_optimizers:
+            opt.zero_grad(set_to_none=True)
+        total.backward()
+        for opt in self._stacked_optimizers:
+            opt.step()
+        keys = (POLICY_LOSS_KEY, QF_LOSS_KEY, QF_MEAN_KEY, QF_MAX_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY)
+        for mids, values in report:
+            for mid, row in zip(mids, values.T.tolist()):
+                self.metrics.log_dict(dict(zip(keys, row)), key=mid, window=1)
+        return {}, losses, {}
+
+    def _group_losses(self, g: _Group, batches: List[Dict[str, Any]]):
+        """Critic and actor losses (N,) and Q statistics of one group; the maths of
+        ``DDPGTorchLearner.compute_loss_for_module`` with the module's forward_train."""
+        N = len(batches)
+
+        def col(key, default=None):
+            if default is not None and key not in batches[0]:
+                return default
+            return torch.stack([torch.as_tensor(b[key]) for b in batches])
+
+        rewards = col(Columns.REWARDS).float()
+        B = rewards.shape[1]
+        obs = col(Columns.OBS).float().reshape(N, B, -1)
+        actions = col(Columns.ACTIONS).float().reshape(N, B, -1)
+        next_obs = col(Columns.NEXT_OBS).float().reshape(N, B, -1)
+        done = col(Columns.TERMINATEDS).float()
+        ones = torch.ones_like(rewards)
+        n_step = col("n_step", ones).float()
+        weights = col("weights", ones).float()
+        cfg = self.config.get_config_for_module(g.mids[0])
+        L, act = g.layers, g.act
+        with torch.no_grad():
+            mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act))
+            q_next = stacked_mlp(L["target_qf"], torch.cat([next_obs, mu_next], -1), act).squeeze(-1)
+            y = rewards + (cfg.gamma ** n_step) * (1.0 - done) * q_next
+        q = stacked_mlp(L["qf"], torch.cat([obs, actions], -1), act).squeeze(-1)
+        mu = torch.tanh(stacked_mlp(L["pi"], obs, act))
+        # The actor's objective through a frozen critic: gradients reach the actor only.
+        q_mu = stacked_mlp(L["qf"], torch.cat([obs, mu], -1), act, frozen=True).squeeze(-1)
+        critic_loss = torch.mean(weights * (q - y) ** 2, dim=1)
+        actor_loss = -torch.mean(q_mu, dim=1)
+        qd = q.detach()
+        stats = (qd.mean(1), qd.amax(1), qd.amin(1), (qd - y).abs().mean(1))
+        return critic_loss, actor_loss, stats
+
+    # -- the targets -----------------------------------------------------------------------
+    @override(DDPGTorchLearner)
+    def after_gradient_based_update(self, *, timesteps: Dict[str, Any]) -> None:
+        # Learning-rate schedules (Learner/TorchLearner); DQNLearner's per-module Polyak
+        # loop is replaced by one fused update per group.
+        super(DQNLearner, self).after_gradient_based_update(timesteps=timesteps)
+        timestep = timesteps.get(NUM_ENV_STEPS_SAMPLED_LIFETIME, 0)
+        for g in self._groups:
+            cfg = self.config.get_config_for_module(g.mids[0])
+            if timestep - self.last_update_ts_by_mid[g.mids[0]] < cfg.target_network_update_freq:
+                continue
+            tau = cfg.tau
+            with torch.no_grad():
+                for main, target in (("pi", "target_pi"), ("qf", "target_qf")):
+                    mains, targets = g.params(main), g.params(target)
+                    # tau * main + (1 - tau) * target, RLlib's update_target_network.
+                    torch._foreach_mul_(targets, 1.0 - tau)
+                    torch._foreach_add_(targets, mains, alpha=tau)
+            for mid in g.mids:
+                self.metrics.log_value((mid, NUM_TARGET_UPDATES), 1, reduce="lifetime_sum")
+                self.last_update_ts_by_mid[mid] = timestep
+                self.metrics.log_value((mid, LAST_TARGET_UPDATE_TS), timestep, reduce="max")

@@ -1,0 +1,108 @@
+"""The fast DDPG path: the stacked learner updates N modules exactly as N separate DDPG
+updates would, and the flat transition replay stores and samples what the episodes held."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from ray.rllib.core.columns import Columns
+from ray.rllib.env.single_agent_episode import SingleAgentEpisode
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
+
+from rayso.algorithms.ddpg import DDPGConfig
+from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
+from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
+
+OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)
+ACT_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+MIDS = ["m0", "m1", "m2"]
+
+
+def make_learner(stacked: bool):
+    config = (
+        DDPGConfig()
+        .environment(observation_space=OBS_SPACE, action_space=ACT_SPACE)
+        .multi_agent(policies=set(MIDS), policy_mapping_fn=lambda aid, *a, **k: aid)
+        .training(actor_hiddens=[8, 6], critic_hiddens=[9, 7, 5], gamma=0.9, tau=0.2, actor_lr=1e-2,
+                  critic_lr=2e-2, stacked_update=stacked)
+    )
+    return config.build_learner(spaces={m: (OBS_SPACE, ACT_SPACE) for m in MIDS})
+
+
+def batch(seed: int, n: int = 16) -> MultiAgentBatch:
+    rng = np.random.default_rng(seed)
+    cols = {}
+    for m in MIDS:
+        cols[m] = SampleBatch({
+            Columns.OBS: rng.normal(size=(n, 5)).astype(np.float32),
+            Columns.ACTIONS: rng.uniform(-1, 1, size=(n, 2)).astype(np.float32),
+            Columns.REWARDS: rng.normal(size=n).astype(np.float32),
+            Columns.NEXT_OBS: rng.normal(size=(n, 5)).astype(np.float32),
+            Columns.TERMINATEDS: rng.random(n) < 0.3,
+        })
+    return MultiAgentBatch(cols, env_steps=n)
+
+
+def test_stacked_update_equals_separate_updates():
+    torch.manual_seed(0)
+    separate = make_learner(False)
+    stacked = make_learner(True)
+    assert isinstance(stacked, StackedDDPGTorchLearner) and not isinstance(separate, StackedDDPGTorchLearner)
+    # Same start: the stacked learner takes the separate one's weights through RLlib's set_state.
+    stacked.module.set_state(separate.module.get_state())
+    start = {m: {k: v.clone() for k, v in separate.module[m].state_dict().items()} for m in MIDS}
+    for step in range(5):
+        b = batch(step)
+        separate.update(batch=b, timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**6 + step})
+        stacked.update(batch=b, timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**6 + step})
+    for m in MIDS:
+        got, want = stacked.module[m].state_dict(), separate.module[m].state_dict()
+        assert set(got) == set(want) and any(k.startswith("target_") for k in got)
+        for k in want:
+            assert not torch.equal(want[k], start[m][k]), f"{m}.{k} never moved"
+            torch.testing.assert_close(got[k], want[k], rtol=1e-5, atol=1e-5, msg=f"{m}.{k}")
+    # The modules stay independent: each has its own weights.
+    assert not torch.allclose(stacked.module["m0"].state_dict()["pi.0.weight"], stacked.module["m1"].state_dict()["pi.0.weight"])
+
+
+def test_stacked_learner_state_round_trips_with_adam_moments():
+    torch.manual_seed(1)
+    a = make_learner(True)
+    a.update(batch=batch(0), timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 1})
+    b = make_learner(True)
+    b.set_state(a.get_state())
+    for learner in (a, b):
+        learner.update(batch=batch(1), timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 2})
+    for m in MIDS:
+        for k, v in a.module[m].state_dict().items():
+            torch.testing.assert_close(b.module[m].state_dict()[k], v, rtol=0, atol=0)
+
+
+def test_flat_replay_stores_transitions_and_bootstraps_truncations():
+    eps = []
+    for seed, terminated in ((0, False), (1, True)):
+        rng = np.random.default_rng(seed)
+        ep = SingleAgentEpisode(observations=[rng.normal(size=3).astype(np.float32)])
+        for t in range(4):
+            ep.add_env_step(rng.normal(size=3).astype(np.float32), rng.uniform(-1, 1, 2).astype(np.float32),
+                            float(t + 10 * seed), terminated=terminated and t == 3, truncated=not terminated and t == 3)
+        eps.append(ep)
+    replay = FlatTransitionReplay(capacity=6, seed=0)
+    assert replay.add_episodes(eps) == 8
+    ring = replay.rings["default_policy"]
+    assert ring.size == 6  # capacity 6: the two oldest transitions were overwritten
+    obs0 = np.asarray(eps[1].get_observations())
+    # The ring holds the newest 6: episode 0's last two steps, then episode 1's four.
+    rows = [(ring.pos + j) % 6 for j in range(6)]
+    np.testing.assert_array_equal(ring.rewards[rows], [2, 3, 10, 11, 12, 13])
+    np.testing.assert_array_equal(ring.obs[rows[2:]], obs0[:4])
+    np.testing.assert_array_equal(ring.next_obs[rows[2:]], obs0[1:])
+    # Only the terminated episode's last step stops the bootstrap; the truncated one does not.
+    np.testing.assert_array_equal(ring.terminateds[rows], [False, False, False, False, False, True])
+    sample = replay.sample(64)["default_policy"]
+    assert sample[Columns.OBS].shape == (64, 3) and sample[Columns.ACTIONS].shape == (64, 2)
+    assert set(np.unique(sample[Columns.REWARDS])) <= {2, 3, 10, 11, 12, 13}

@@ -1,0 +1,106 @@
+"""Tier I through Tune: a run killed (SIGKILL) after its first checkpoints resumes from its
+latest checkpoint on the same command and does not start over; Tune experiments are per
+``--out`` folder.
+
+Budget: about a minute on 2 cores (two Ray start-ups, 10 tiny iterations in all).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rayso.tier1 import experiment_name
+
+REPO = Path(__file__).resolve().parents[1]
+TIMEOUT_S = 300
+# 1 env x 10 games per iteration (500 env steps), 10 iterations, a checkpoint every iteration.
+TINY = """\
+defaults:
+  tier1: {games: 100, num_envs: 1, checkpoint_games: 10, torch_threads: 1}
+  ddpg: {actor_hiddens: [16], critic_hiddens: [16], batch_size: 32, learning_starts: 100,
+         initial_random_steps: 50, updates_per_step: 0.05}
+  eval: {games: 4}
+profiles: {tiny: {}}
+"""
+
+
+def test_experiment_name_is_per_out_folder(tmp_path):
+    a, b = experiment_name(tmp_path / "runs" / "a"), experiment_name(tmp_path / "runs" / "b")
+    assert a != b and a.startswith("tier1_runs_a_") and b.startswith("tier1_runs_b_")
+    assert experiment_name(tmp_path / "runs" / "a") == a  # stable: a rerun finds its experiment
+    # Same parent and leaf names elsewhere: still distinct.
+    assert experiment_name(tmp_path / "x" / "runs" / "a") != a
+
+
+def _results(trial: Path) -> list[dict]:
+    path = trial / "result.json"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+
+
+@pytest.mark.slow
+def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
+    config = tmp_path / "tier1.yaml"
+    config.write_text(TINY)
+    out = tmp_path / "runs" / "a"
+    cmd = [sys.executable, "-m", "rayso.cli", "train-workers", "--profile", "tiny", "--config", str(config),
+           "--out", str(out)]
+    env = {**{k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}, "PYTHONUNBUFFERED": "1",
+           "TUNE_GLOBAL_CHECKPOINT_S": "1"}
+    experiment = tmp_path / "runs" / "tune" / experiment_name(out)
+
+    log1 = tmp_path / "run1.log"
+    with log1.open("w") as f:
+        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+    t0, trial = time.time(), None
+    try:
+        # Kill once two checkpoints exist and Tune's experiment state was saved after them.
+        while time.time() - t0 < TIMEOUT_S and proc.poll() is None:
+            trials = list(experiment.glob("DDPG_*"))
+            states = list(experiment.glob("experiment_state-*.json"))
+            if trials and states:
+                trial = trials[0]
+                ckpts = sorted(trial.glob("checkpoint_*"))
+                if len(ckpts) >= 2 and max(s.stat().st_mtime for s in states) > ckpts[1].stat().st_mtime + 1.0:
+                    break
+            time.sleep(0.2)
+        first_exit = proc.poll()
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        time.sleep(2)
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the local Ray the driver started
+        except (ProcessLookupError, PermissionError):
+            pass
+    assert first_exit is None, f"the first run ended by itself ({first_exit}):\n{log1.read_text()[-3000:]}"
+    assert trial is not None, f"no checkpoint within {TIMEOUT_S} s:\n{log1.read_text()[-3000:]}"
+    before = _results(trial)
+    assert not (out / "workers.json").exists()
+    killed_at = before[-1]["training_iteration"]
+    assert 2 <= killed_at < 10
+
+    run2 = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
+    assert run2.returncode == 0, run2.stdout[-3000:] + run2.stderr[-3000:]
+    assert "resuming the Tune experiment" in run2.stdout
+    assert list(experiment.parent.iterdir()) == [experiment], "the rerun started another experiment"
+    after = _results(trial)
+    resumed = after[len(before):]
+    assert resumed, "the rerun reported nothing into the same trial"
+    # Continued from a checkpoint (iteration >= 2 done before the kill), not from scratch.
+    first = resumed[0]
+    assert 3 <= first["training_iteration"] <= killed_at + 1
+    assert first["env_runners"]["num_env_steps_sampled_lifetime"] == 500 * first["training_iteration"]
+    assert first["learners"]["worker_0"]["num_module_steps_trained_lifetime"] > \
+        resumed[-1]["learners"]["worker_0"]["num_module_steps_trained_lifetime"] / 10
+    # And it stopped at the budget: 100 games of 50 steps in 10 iterations in all.
+    assert resumed[-1]["training_iteration"] == 10
+    assert resumed[-1]["env_runners"]["num_env_steps_sampled_lifetime"] == 5000
+    assert (out / "workers.json").exists() and (out / "tier1_eval.json").exists()
