@@ -274,6 +274,13 @@ class TransitionReplay:
                 "n_step": self.steps[i], "weights": np.ones(batch_size, np.float32)}
 
 
+def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
+    """The env-step stamp of update ``k`` (0-based) of ``updates`` made after a round that sampled
+    ``sampled`` steps and brought the lifetime count to ``steps``: the round's steps spread evenly,
+    the last update carrying ``steps``."""
+    return steps - sampled + (k + 1) * sampled // updates
+
+
 def _manager_dqn_class():
     """``ManagerDQN(DQN)``, built lazily so that importing this module does not import Ray."""
     from ray.rllib.algorithms.dqn import DQN
@@ -290,7 +297,9 @@ def _manager_dqn_class():
 
         Sampling, the Q module, the double-DQN loss, epsilon schedule and target updates are
         RLlib's own; only the replay path differs. ``training_intensity`` keeps its meaning:
-        transitions replayed per transition sampled."""
+        transitions replayed per transition sampled. Each update carries its own env-step stamp
+        (``update_stamp``), so ``target_update_steps`` is the number of sampled env steps between
+        target copies even when one round makes many updates."""
 
         @override(DQN)
         def setup(self, config) -> None:
@@ -313,8 +322,13 @@ def _manager_dqn_class():
             batch_size = self.config.total_train_batch_size
             self._replay_credit += self.config.training_intensity * sampled / batch_size
             updates, self._replay_credit = int(self._replay_credit), self._replay_credit % 1
-            timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: steps, NUM_AGENT_STEPS_SAMPLED_LIFETIME: steps}
-            for _ in range(updates):
+            for k in range(updates):
+                # Update k of this round is stamped with the env steps sampled "by then", the
+                # round's steps spread evenly over its updates: RLlib copies the target once the
+                # stamp is `target_network_update_freq` past the last copy, so the period holds
+                # per gradient update (one shared stamp would copy once per round at most).
+                stamp = update_stamp(steps, sampled, k, updates)
+                timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: stamp, NUM_AGENT_STEPS_SAMPLED_LIFETIME: stamp}
                 batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(self.transitions.sample(batch_size))},
                                         env_steps=batch_size)
                 results = self.learner_group.update(batch=batch, timesteps=timesteps)

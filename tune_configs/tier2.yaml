@@ -25,7 +25,8 @@ defaults:
     epsilon_start: 1.0     # epsilon-greedy start (paper)
     epsilon_floor: 0.02    # epsilon floor after the decay
     epsilon_games: 10000   # games over which epsilon decays linearly to the floor
-    target_update_steps: 2000  # sampled env steps between target-network updates
+    target_update_steps: 2000  # sampled env steps between target-network updates, checked at every
+                               # gradient update (a round's updates are stamped evenly over its steps)
     tau: 1.0               # 1.0 = hard target copy
     buffer_size: 100000    # replay capacity in transitions
     batch_size: 256        # transitions per gradient step
