@@ -6,7 +6,8 @@
 # regret_none - regret_<o>) ride along in trials.csv. ASHA stops the weak trials at 400 games.
 stage: tier1                # tier1 (workers) or tier2 (manager)
 profile: quick              # base profile in tune_configs/tier1.yaml
-overrides: {}               # dotted keys fixed for every trial, e.g. {tier1.games: 2000}
+overrides:                  # dotted keys fixed for every trial
+  tier1.torch_threads: 1    # one CPU per trial (concurrency 2 on 2 cores)
 space:                      # dotted key -> {grid|choice: [values]} or {uniform|loguniform: [lo, hi]}
   tier1.resources: {choice: [both, random]}          # free resources while training
   ddpg.actor_lr: {loguniform: [1.0e-4, 3.0e-3]}
