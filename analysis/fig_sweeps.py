@@ -1,11 +1,14 @@
 """Figures 5-8: the two sweeps of ``summary.csv``, learned manager vs the random baseline.
 
 ``aggregate_settings`` is the one process step: it collapses the sweep trials of one grid to one
-row per (setting, manager) with the mean over seeds and an error bar. Its rule for the error bar,
-written into the ``err_kind`` column and the figure legends:
+row per (setting, manager) with the mean over seeds and a 95% CI (``rayso.stats``). Its rule for
+the CI, written into the ``err_kind`` column and the figure legends:
 
-* two or more seeds at a setting: the sd over seeds of the per-seed mean score;
-* one seed: that trial's ``score_sd`` (the sd over its evaluation games).
+* two or more training seeds at a setting: the t CI over seeds of the per-seed mean score;
+* one seed: that trial's bootstrap CI over its evaluation games (``score_ci_low/high`` of
+  summary.csv).
+
+The paired difference to the random manager (``diff_random``) is aggregated the same way.
 
 Every score is a loss, ``regret + w * cost``: lower is better.
 """
@@ -22,6 +25,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.fig_managers import OPTION_COLORS, OPTION_LABELS  # noqa: E402
+from rayso import stats  # noqa: E402
 from rayso.schema import OPTIONS  # noqa: E402
 
 WEIGHT_GRID = "weight_ratio"
@@ -43,9 +47,20 @@ def cost_pair_label(vision_cost: float, comm_cost: float) -> str:
     return f"c_v={vision_cost:g}, c_c={comm_cost:g}"
 
 
+def _over_seeds(g: pd.DataFrame, col: str) -> tuple[float, float, float, str]:
+    """(mean, CI low, CI high, kind) of ``col`` at one setting: the t CI over seeds, or with one
+    seed that trial's own CI columns ``<col>_ci_low/high``."""
+    if len(g) > 1:
+        ci = stats.t_ci(g[col])
+        return ci.mean, ci.low, ci.high, ci.kind
+    row = g.iloc[0]
+    return float(row[col]), float(row[f"{col}_ci_low"]), float(row[f"{col}_ci_high"]), stats.BOOTSTRAP_KIND
+
+
 def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
-    """One row per (setting, manager) of ``grid``: means over seeds, ``score_err`` and
-    ``err_kind`` (see the module docstring), ``seeds`` (how many trials were averaged).
+    """One row per (setting, manager) of ``grid``: means over seeds; ``score_ci_low/high`` and
+    ``err_kind`` (see the module docstring); ``diff_random`` with ``diff_random_ci_low/high``
+    the same way; ``seeds`` (how many trials were averaged).
     Rows are in plotting order: increasing w, or the cost pairs in ``COST_PAIRS`` order."""
     rows = summary[summary["grid"] == grid]
     out = []
@@ -53,17 +68,24 @@ def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
         n = len(g)
         row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager,
                "seeds": n}
-        for col in ("score", "regret", "cost", *SHARE_COLUMNS, "iterations"):
+        for col in ("regret", "cost", *SHARE_COLUMNS, "iterations"):
             row[col] = float(g[col].mean())
-        if n > 1:
-            row["score_err"], row["err_kind"] = float(g["score"].std(ddof=1)), "sd over seeds"
-        else:
-            row["score_err"], row["err_kind"] = float(g["score_sd"].iloc[0]), "sd over games"
+        row["score"], row["score_ci_low"], row["score_ci_high"], row["err_kind"] = _over_seeds(g, "score")
+        row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"], _ = _over_seeds(g, "diff_random")
         row["label"] = cost_pair_label(cv, cc) if grid == COSTS_GRID else f"w={w:.3g}"
         out.append(row)
-    columns = ["grid", *SETTING_KEYS, "manager", "seeds", "score", "score_err", "err_kind",
+    columns = ["grid", *SETTING_KEYS, "manager", "seeds", "score", "score_ci_low", "score_ci_high",
+               "err_kind", "diff_random", "diff_random_ci_low", "diff_random_ci_high",
                "regret", "cost", *SHARE_COLUMNS, "iterations", "label"]
     return order_settings(pd.DataFrame(out, columns=columns), grid)
+
+
+def error_bars(rows: pd.DataFrame) -> np.ndarray:
+    """``yerr`` of the score's CI as drawn: (2, n) distances below and above the mean (0 where
+    the CI is undefined, e.g. one seed and one game)."""
+    low = (rows["score"] - rows["score_ci_low"]).to_numpy(float)
+    high = (rows["score_ci_high"] - rows["score"]).to_numpy(float)
+    return np.nan_to_num(np.clip(np.vstack([low, high]), 0, None))
 
 
 def order_settings(frame: pd.DataFrame, grid: str) -> pd.DataFrame:
@@ -95,7 +117,7 @@ def resource_shares(table: pd.DataFrame) -> pd.DataFrame:
 def _err_note(rows: pd.DataFrame) -> str:
     seeds = sorted(set(rows["seeds"]))
     kinds = " / ".join(sorted(set(rows["err_kind"])))
-    return f"mean ± {kinds}; seeds per setting: {', '.join(map(str, seeds))}"
+    return f"mean, bars: {kinds}; seeds per setting: {', '.join(map(str, seeds))}"
 
 
 def _loss_axis(ax, scores) -> None:
@@ -120,10 +142,10 @@ def plot_score_vs_w(agg: pd.DataFrame) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
     learned, random = _manager_rows(agg, "learned"), _manager_rows(agg, "random")
     if len(learned):
-        ax.errorbar(learned["w"], learned["score"], yerr=learned["score_err"],
+        ax.errorbar(learned["w"], learned["score"], yerr=error_bars(learned),
                     label=f"learned manager ({_err_note(learned)})", **LEARNED_STYLE)
     if len(random):
-        ax.errorbar(random["w"], random["score"], yerr=random["score_err"],
+        ax.errorbar(random["w"], random["score"], yerr=error_bars(random),
                     label=f"random manager ({_err_note(random)})", **RANDOM_STYLE)
     ax.set_xscale("log")
     _loss_axis(ax, agg["score"])
@@ -169,7 +191,7 @@ def plot_score_vs_costs(agg: pd.DataFrame) -> plt.Figure:
         rows = _manager_rows(agg, manager)
         if len(rows):
             ax.errorbar([pos[label] for label in rows["label"]], rows["score"],
-                        yerr=rows["score_err"], label=f"{name} ({_err_note(rows)})", **style)
+                        yerr=error_bars(rows), label=f"{name} ({_err_note(rows)})", **style)
     ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right")
     _loss_axis(ax, agg["score"])
     ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")

@@ -11,10 +11,14 @@ OPTIONS = ("none", "vision", "comm", "both")  # index = manager action
 GAME_COLUMNS = ("manager", "game", "seed", "regret", "cost", "score")
 # results/<run>/steps.csv: one row per (manager, game, step)
 STEP_COLUMNS = ("manager", "game", "t", "option", "regret", "cost")
-# results/<profile>/summary.csv: one row per (sweep trial, manager)
+# results/<profile>/summary.csv: one row per (sweep trial, manager). score_ci_low/high: the 95%
+# bootstrap CI of the mean score over the trial's games; diff_random*: the paired per-game
+# score difference to the random manager on the same seeds (mean, 95% bootstrap CI), empty on
+# the random manager's own row (rayso.stats).
 SUMMARY_COLUMNS = (
     "grid", "trial", "w", "vision_cost", "comm_cost", "seed", "manager",
-    "score", "score_sd", "regret", "cost", "share_none", "share_vision", "share_comm",
+    "score", "score_sd", "score_ci_low", "score_ci_high", "diff_random", "diff_random_ci_low",
+    "diff_random_ci_high", "regret", "cost", "share_none", "share_vision", "share_comm",
     "share_both", "iterations",
 )
 

@@ -284,7 +284,35 @@ def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
     obs = obs.drop_duplicates(["grid", "trial", "manager", "t", "option"], keep="last")
     summary = summary.sort_values(["grid", "trial", "manager"], kind="stable").reset_index(drop=True)
     obs = obs.sort_values(["grid", "trial", "manager", "t", "option"], kind="stable").reset_index(drop=True)
-    return summary[list(SUMMARY_COLUMNS)], obs[list(OPTION_BY_STEP_COLUMNS)]
+    # A previous summary.csv written before a column existed gets that column empty.
+    return summary.reindex(columns=list(SUMMARY_COLUMNS)), obs[list(OPTION_BY_STEP_COLUMNS)]
+
+
+TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
+
+
+def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[str, str]],
+                 previous: Path | None = None) -> dict[str, Any]:
+    """The content of ``trials.json``: each planned trial's point and ``status`` (``finished`` or
+    ``errored``, with the error), so the claims can name a setting whose trial errored instead
+    of silently missing it. Trials of grids not run this time are kept from ``previous``."""
+    finished = {o.point.trial for o in outputs}
+    failed = dict(errors)
+    rows = []
+    if previous is not None and (previous / TRIALS_FILE).is_file():
+        try:
+            old = json.loads((previous / TRIALS_FILE).read_text())["trials"]
+            rows = [r for r in old if r.get("grid") not in p.points]
+        except (ValueError, KeyError, TypeError):
+            rows = []
+    for points in p.points.values():
+        for point in points:
+            status = "finished" if point.trial in finished else "errored"
+            row = {**dataclasses.asdict(point), "status": status}
+            if status == "errored":
+                row["error"] = failed.get(point.trial, "no finished checkpoint")
+            rows.append(row)
+    return {"trials": rows}
 
 
 # ---------------------------------------------------------------- Figs 3-4
@@ -400,6 +428,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
         summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
+        write_json(p.results / TRIALS_FILE, trial_status(p, outputs, errors, previous=p.results))
         fig3 = None
         if outputs or p.config.eval.default_grid not in p.points:
             fig3 = evaluate_default(p, outputs, fingerprint)

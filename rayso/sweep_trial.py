@@ -61,8 +61,12 @@ def option_names(options: pd.Series) -> pd.Series:
 
 
 def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int) -> pd.DataFrame:
-    """One row per manager: mean score / regret / cost over games, sd of the score over games,
-    the share of steps spent on each option."""
+    """One row per manager: mean score / regret / cost over games, sd and 95% bootstrap CI of the
+    score over games, the paired score difference to the random manager on the shared game
+    seeds with its CI (``rayso.stats``; NaN on random's own row or without random), the share of
+    steps spent on each option."""
+    from rayso import stats
+
     keys = {k: getattr(point, k) for k in TRIAL_KEYS}
     options = option_names(steps["option"])
     rows = []
@@ -70,10 +74,17 @@ def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, it
         g = games[games["manager"] == manager]
         opts = options[steps["manager"] == manager]
         shares = opts.value_counts(normalize=True)
+        score = stats.bootstrap_ci(g["score"])
+        diff = (stats.paired_diff(games, manager, "random") if manager != "random"
+                and (games["manager"] == "random").any() else None)
         rows.append({
             **keys, "manager": manager,
             "score": float(g["score"].mean()),
             "score_sd": float(g["score"].std(ddof=1)) if len(g) > 1 else 0.0,
+            "score_ci_low": score.low, "score_ci_high": score.high,
+            "diff_random": diff.mean if diff else np.nan,
+            "diff_random_ci_low": diff.low if diff else np.nan,
+            "diff_random_ci_high": diff.high if diff else np.nan,
             "regret": float(g["regret"].mean()),
             "cost": float(g["cost"].mean()),
             **{f"share_{o}": float(shares.get(o, 0.0)) for o in OPTIONS},

@@ -8,6 +8,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.container import BarContainer, ErrorbarContainer
+from scipy import stats as scipy_stats
 
 from analysis import fig_sweeps, figures
 from analysis.fig_managers import manager_order, option_shares_by_step, score_table
@@ -44,11 +46,16 @@ def _summary(rng) -> pd.DataFrame:
     settings += [("costs", 1.0, cv, cc, s) for cv, cc in fig_sweeps.COST_PAIRS for s in range(3)]
     rng.shuffle(settings)  # the figures must not rely on the CSV's row order
     for grid, w, cv, cc, seed in settings:
-        for m in ("learned", "random"):
+        scores = {}
+        for m in ("random", "learned"):
             shares = rng.dirichlet([4, 1, 1, 1]) if m == "learned" else np.full(4, 0.25)
             regret, cost = rng.normal(40, 2), 50 * (shares[1] * cv + shares[2] * cc + shares[3] * (cv + cc))
-            rows.append((grid, trial, w, cv, cc, seed, m, regret + w * cost, rng.uniform(1, 5),
-                         regret, cost, *shares, 100))
+            score = scores[m] = regret + w * cost
+            # asymmetric CIs, as a bootstrap gives them
+            low, high = score - rng.uniform(0.5, 2), score + rng.uniform(2, 4)
+            diff = score - scores["random"] if m == "learned" else np.nan
+            rows.append((grid, trial, w, cv, cc, seed, m, score, rng.uniform(1, 5), low, high,
+                         diff, diff - 1.5, diff + 2.5, regret, cost, *shares, 100))
         trial += 1
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
@@ -126,15 +133,105 @@ def test_processing_numbers():
     costs = fig_sweeps.aggregate_settings(summary, "costs")
     learned_costs = costs[costs["manager"] == "learned"]
     assert [(r.vision_cost, r.comm_cost) for r in learned_costs.itertuples()] == list(fig_sweeps.COST_PAIRS)
-    assert set(learned_costs["err_kind"]) == {"sd over seeds"} and set(learned_costs["seeds"]) == {3}
+    assert set(learned_costs["err_kind"]) == {"95% t CI over seeds"} and set(learned_costs["seeds"]) == {3}
     pair = summary[(summary["grid"] == "costs") & (summary["manager"] == "learned")
                    & (summary["vision_cost"] == 0.3)]
     first = learned_costs[learned_costs["vision_cost"] == 0.3].iloc[0]
     assert first["score"] == pytest.approx(pair["score"].mean())
-    assert first["score_err"] == pytest.approx(pair["score"].std(ddof=1))
+    half = scipy_stats.t.ppf(0.975, 2) * pair["score"].std(ddof=1) / np.sqrt(3)
+    assert first["score_ci_low"] == pytest.approx(pair["score"].mean() - half)
+    assert first["score_ci_high"] == pytest.approx(pair["score"].mean() + half)
+    half = scipy_stats.t.ppf(0.975, 2) * pair["diff_random"].std(ddof=1) / np.sqrt(3)
+    assert first["diff_random_ci_high"] == pytest.approx(pair["diff_random"].mean() + half)
     assert first["label"] == "c_v=0.3, c_c=0.1"
     weights = fig_sweeps.aggregate_settings(summary, "weight_ratio")
-    assert set(weights["err_kind"]) == {"sd over games"}  # one seed: the trial's sd over games
-    assert np.all(np.diff(weights[weights["manager"] == "learned"]["w"]) > 0)
+    # one seed: the trial's own bootstrap CI over its games, as summary.csv holds it
+    assert set(weights["err_kind"]) == {"95% bootstrap CI over games (BCa, seed 0)"}
+    one = summary[(summary["grid"] == "weight_ratio") & (summary["manager"] == "learned")].sort_values("w")
+    learned_w = weights[weights["manager"] == "learned"]
+    np.testing.assert_allclose(learned_w["score_ci_low"], one["score_ci_low"])
+    np.testing.assert_allclose(learned_w["diff_random_ci_high"], one["diff_random_ci_high"])
+    assert np.all(np.diff(learned_w["w"]) > 0)
     renorm = fig_sweeps.resource_shares(learned_costs)
     assert np.allclose(renorm.sum(axis=1), 1)
+
+
+# ---------------------------------------------------------------- the drawn data, read back from the artists
+
+
+def _bars(ax) -> list[BarContainer]:
+    return [c for c in ax.containers if isinstance(c, BarContainer)]
+
+
+def _errorbars(ax) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """label -> (x, y, bar low, bar high) of each errorbar as drawn: the data line and the
+    vertical segments of its LineCollection."""
+    out = {}
+    for c in ax.containers:
+        if isinstance(c, ErrorbarContainer):
+            line, _caps, (bars, *_) = c.lines
+            segs = np.array(bars.get_segments())  # (n, 2, 2): [[x, y_low], [x, y_high]]
+            x = segs[:, 0, 0] if line is None else np.asarray(line.get_xdata(), float)  # fmt="none": no line
+            y = None if line is None else np.asarray(line.get_ydata(), float)
+            out[c.get_label()] = (x, y, segs[:, 0, 1], segs[:, 1, 1])
+    return out
+
+
+@pytest.fixture
+def tables():
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(3)
+    yield {"games": _games(rng), "steps": _steps(rng), "summary": _summary(rng)}
+    plt.close("all")
+
+
+def test_fig3_bar_heights_are_the_score_table(tables):
+    table = score_table(tables["games"])
+    ax = figures.build_figures(tables)["fig3_scores"].axes[0]
+    regret, cost = _bars(ax)
+    np.testing.assert_allclose([p.get_height() for p in regret], table["regret"])
+    np.testing.assert_allclose([p.get_height() for p in cost], table["weighted_cost"])
+    np.testing.assert_allclose([p.get_y() + p.get_height() for p in cost], table["score"])
+    assert [t.get_text() for t in ax.get_xticklabels()][0] == "learned (DQN)"
+    # the score's error bar spans the 95% CI of the mean over games
+    (x, _, low, high), = [v for k, v in _errorbars(ax).items() if "95% CI" in k]
+    np.testing.assert_allclose(x, np.arange(len(table)) + 0.12)
+    np.testing.assert_allclose(low, table["score"] - table["score_ci95"])
+    np.testing.assert_allclose(high, table["score"] + table["score_ci95"])
+
+
+@pytest.mark.parametrize("name, grid", [("fig5_score_vs_w", "weight_ratio"), ("fig7_score_vs_costs", "costs")])
+def test_fig5_fig7_error_bars_are_aggregate_settings(tables, name, grid):
+    agg = fig_sweeps.aggregate_settings(tables["summary"], grid)
+    ax = figures.build_figures(tables)[name].axes[0]
+    drawn = _errorbars(ax)
+    assert len(drawn) == 2
+    for manager in ("learned", "random"):
+        rows = agg[agg["manager"] == manager]
+        (label, (x, y, low, high)), = [(k, v) for k, v in drawn.items() if k.startswith(f"{manager} manager")]
+        np.testing.assert_allclose(y, rows["score"])
+        np.testing.assert_allclose(low, rows["score_ci_low"])
+        np.testing.assert_allclose(high, rows["score_ci_high"])
+        expected_x = rows["w"] if grid == "weight_ratio" else np.arange(len(rows))
+        np.testing.assert_allclose(x, expected_x)
+        # the legend says which CI the bars show
+        kind = "95% bootstrap CI over games" if grid == "weight_ratio" else "95% t CI over seeds"
+        assert kind in label and kind in set(rows["err_kind"]).pop()
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == list(drawn)
+
+
+def test_fig8_bars_are_the_resource_shares(tables):
+    agg = fig_sweeps.aggregate_settings(tables["summary"], "costs")
+    learned = agg[agg["manager"] == "learned"]
+    shares = fig_sweeps.resource_shares(learned)
+    ax = figures.build_figures(tables)["fig8_shares_vs_costs"].axes[0]
+    bars = _bars(ax)
+    assert [b.get_label() for b in bars] == ["vision", "communication", "both"]
+    bottom = np.zeros(len(learned))
+    for bar, option in zip(bars, fig_sweeps.RESOURCE_OPTIONS):
+        np.testing.assert_allclose([p.get_height() for p in bar], shares[option])
+        np.testing.assert_allclose([p.get_y() for p in bar], bottom)
+        bottom += shares[option].to_numpy()
+    np.testing.assert_allclose(bottom, 1.0)
+    assert [t.get_text() for t in ax.get_xticklabels()] == list(learned["label"])

@@ -10,6 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import ruptures as rpt
+from scipy import stats
+from scipy.stats import spearmanr
 
 from analysis.fig_sweeps import COST_PAIRS
 from rayso.heuristics import (check_claims, counts_from_option_by_step, fit_rule_tree, main,
@@ -186,11 +188,13 @@ def test_forest_ceiling_tells_state_driven_choice_from_noise():
 # ---------------------------------------------------------------- claims
 
 W_GRID = np.logspace(-2, 2, 11)
+# (regret, cost) per game of each manager; always_o's cost is max_steps x c(o): its price.
+MEANS = {"learned": (40.0, 10.0), "always_none": (70, 0), "always_vision": (50, 30),
+         "always_comm": (60, 15), "always_both": (38, 50), "random": (55, 25)}
 
 
-def _games(learned=(40.0, 10.0), w=1.0, games=50, seed=0) -> pd.DataFrame:
-    means = {"learned": learned, "always_none": (70, 0), "always_vision": (50, 30),
-             "always_comm": (60, 15), "always_both": (38, 50), "random": (55, 25)}
+def _games(learned=(40.0, 10.0), w=1.0, games=50, seed=0, **means) -> pd.DataFrame:
+    means = {**MEANS, "learned": learned, **means}
     rng = np.random.default_rng(seed)
     rows = []
     for m, (regret, cost) in means.items():
@@ -200,45 +204,57 @@ def _games(learned=(40.0, 10.0), w=1.0, games=50, seed=0) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=GAME_COLUMNS)
 
 
-def _steps(early=BOTH, late=NONE, games=200, seed=0) -> pd.DataFrame:
+def _steps(early=BOTH, late=NONE, mid=VISION, games=200, seed=0) -> pd.DataFrame:
     rng = np.random.default_rng(seed)
     rows = []
     for t in range(T):
-        p = early if t < 10 else (VISION if t < 25 else late)
+        p = early if t < 10 else (mid if t < 25 else late)
         for g, o in enumerate(rng.choice(4, size=games, p=p)):
             rows.append(("learned", g, t, OPTIONS[o], 1.0, 0.1))
     return pd.DataFrame(rows, columns=STEP_COLUMNS)
 
 
-def _summary(none_at_max=0.95, lose_at_w=None, balanced_margin=0.1, cheap_share=0.95, seeds=3) -> pd.DataFrame:
+def _margin(cv, cc, pattern="grows"):
+    x = abs(np.log(cv / cc))
+    if pattern == "grows":
+        return 0.1 + 0.08 * x
+    # the extremes beat the balanced pair (the old check), but the margin falls in between
+    return 0.6 if x > 4 else (0.1 if x == 0 else 0.5 - 0.08 * x)
+
+
+def _summary(none_at_max=0.95, lose_at_w=None, margin="grows", cheap_share=0.95, seeds=3, w_shares=None,
+             resource_share=0.5, diff_ci=1.0) -> pd.DataFrame:
+    """summary.csv of both grids: learned beats random everywhere by a margin, per-trial CIs
+    of +-1 over games (``diff_ci`` for the paired difference)."""
     rows, trial = [], 0
+
+    def add(grid, w, cv, cc, seed, learned, random, lshares):
+        nonlocal trial
+        for m, score, shares in (("learned", learned, lshares), ("random", random, [.25] * 4)):
+            diff = learned - random if m == "learned" else np.nan
+            rows.append((grid, f"{grid}_{trial:02d}", w, cv, cc, seed, m, score, 3.0, score - 1, score + 1,
+                         diff, diff - diff_ci, diff + diff_ci, score - 5, 5.0, *shares, 100))
+        trial += 1
+
     for i, w in enumerate(W_GRID):
         none = 0.1 + (none_at_max - 0.1) * i / (len(W_GRID) - 1)
-        rest = (1 - none) / 3
+        shares = w_shares[i] if w_shares is not None else [none, *[(1 - none) / 3] * 3]
         for seed in range(seeds):
             learned = 40 + 5 * i + seed
-            random = learned * (0.9 if i == lose_at_w else 1.3)
-            rows.append(("weight_ratio", trial, w, 0.2, 0.1, seed, "learned", learned, 3.0, 35, 5,
-                         none, rest, rest, rest, 100))
-            rows.append(("weight_ratio", trial, w, 0.2, 0.1, seed, "random", random, 3.0, 45, 25,
-                         .25, .25, .25, .25, 100))
-            trial += 1
+            add("weight_ratio", w, 0.2, 0.1, seed, learned, learned * (0.9 if i == lose_at_w else 1.3), shares)
     for cv, cc in COST_PAIRS:
         extreme = max(cv, cc) / min(cv, cc) >= 100
-        margin = 0.5 if extreme else (balanced_margin if cv == cc else 0.2)
         cheap = "comm" if cv > cc else "vision"
         shares = dict(none=0.5, vision=0.2, comm=0.2, both=0.1)
         if extreme:
             other = "vision" if cheap == "comm" else "comm"
-            shares.update({cheap: 0.5 * cheap_share, other: 0.5 * (1 - cheap_share) / 2,
-                           "both": 0.5 * (1 - cheap_share) / 2})
+            r = resource_share
+            shares = {"none": 1 - r, cheap: r * cheap_share, other: r * (1 - cheap_share) / 2,
+                      "both": r * (1 - cheap_share) / 2}
         for seed in range(seeds):
             learned = 50.0 + seed
-            rows.append(("costs", trial, 1.0, cv, cc, seed, "learned", learned, 3.0, 40, 10,
-                         *[shares[o] for o in OPTIONS], 100))
-            rows.append(("costs", trial, 1.0, cv, cc, seed, "random", learned / (1 - margin), 3.0, 45, 25,
-                         .25, .25, .25, .25, 100))
-            trial += 1
+            add("costs", 1.0, cv, cc, seed, learned, learned / (1 - _margin(cv, cc, margin)),
+                [shares[o] for o in OPTIONS])
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
@@ -246,38 +262,209 @@ def _statuses(tables) -> dict[int, str]:
     return {c.claim_id: c.status for c in check_claims(tables)}
 
 
+def _claim(tables, claim_id):
+    return next(c for c in check_claims(tables) if c.claim_id == claim_id)
+
+
+# The checks of rayso/heuristics/claims.py before issue 10, written out, so that each planted
+# case below shows data the old check passed and the new one does not.
+
+def _old_claim1(games):
+    means = games.groupby("manager")["score"].mean()
+    return means["learned"] < means[["always_none", "always_vision", "always_comm", "always_both", "random"]].min()
+
+
+def _old_claim2(games):
+    means = games.groupby("manager")[["regret", "cost"]].mean()
+    return (means.loc["learned", "regret"] <= 1.15 * means.loc["always_both", "regret"]
+            and means.loc["learned", "cost"] <= 0.6 * means.loc["always_both", "cost"])
+
+
+def _old_claim3(steps):
+    early = steps[steps["t"] < 10]["option"].value_counts(normalize=True)
+    late = steps[steps["t"] > 29]["option"].value_counts(normalize=True)
+    share = lambda s, opts: sum(s.get(o, 0.0) for o in opts)  # noqa: E731
+    return (share(early, ("vision", "both")) - share(late, ("vision", "both")) >= 0.05
+            and share(late, ("none", "comm")) - share(early, ("none", "comm")) >= 0.05)
+
+
+def _old_claim4(summary):
+    table = shares_by_setting(summary)["weight_ratio"]
+    rho = spearmanr(table["w"], 1 - table["share_none"]).statistic
+    return rho <= -0.5 and table.loc[table["w"].idxmax(), "share_none"] >= 0.9
+
+
+def _old_claim5(summary):
+    rows = summary.groupby(["grid", "w", "vision_cost", "comm_cost", "manager"])["score"].mean().unstack()
+    margin = lambda cv, cc: ((rows["random"] - rows["learned"]) / rows["random"]).loc[("costs", 1.0, cv, cc)]  # noqa: E731
+    return bool((rows["learned"] < rows["random"]).all()
+                and min(margin(10.0, 0.1), margin(0.1, 10.0)) > margin(0.1, 0.1))
+
+
+def _old_claim6(summary):
+    table = shares_by_setting(summary)["costs"]
+    pick = lambda cv, cc, o: table[(table["vision_cost"] == cv) & (table["comm_cost"] == cc)][f"resource_{o}"].iloc[0]  # noqa: E731
+    return pick(10.0, 0.1, "comm") >= 0.9 and pick(0.1, 10.0, "vision") >= 0.9
+
+
 def test_claims_pass_on_data_built_to_pass():
     results = check_claims({"games": _games(), "steps": _steps(), "summary": _summary()})
-    assert [c.status for c in results] == ["pass"] * 6, [c.numbers for c in results]
+    assert [c.status for c in results] == ["pass"] * 7, [c.numbers for c in results]
     assert all(c.passed is True and c.numbers for c in results)
-    assert "+15%" in results[1].numbers and "Spearman" in results[3].numbers
+    assert "best (always_none" in results[0].numbers and "25% value(both)" in results[1].numbers
+    assert "Spearman" in results[3].numbers and "22/22" in results[4].numbers
+    # claim 7's table: value(vision) = 70 - 50 = 20 vs price 30, value(both) = 32 vs 50
+    values = {r["option"]: r for r in results[6].details["values"]}
+    assert values["vision"]["value"] == pytest.approx(20, abs=0.6) and values["vision"]["price"] == 30
+    assert values["both"]["value"] == pytest.approx(32, abs=0.6) and values["comm"]["verdict"] == "shown"
+    assert values["vision"]["value_ci_low"] < values["vision"]["value"] < values["vision"]["value_ci_high"]
 
 
-@pytest.mark.parametrize("tables, failing", [
-    ({"games": _games(learned=(72.0, 10.0))}, {1: "fail", 2: "fail"}),  # beaten by always_none, high regret
-    ({"games": _games(learned=(40.0, 31.0), w=0.5)}, {1: "pass", 2: "fail"}),  # cost 62% of always_both
-    ({"steps": _steps(early=NONE, late=BOTH)}, {3: "fail"}),
-    ({"steps": _steps(early=VISION, late=VISION)}, {3: "fail"}),  # no change over the mission
-    ({"summary": _summary(none_at_max=0.6)}, {4: "fail", 5: "pass", 6: "pass"}),
-    ({"summary": _summary(lose_at_w=4)}, {4: "pass", 5: "fail"}),
-    ({"summary": _summary(balanced_margin=0.6)}, {5: "fail"}),  # margin does not grow
-    ({"summary": _summary(cheap_share=0.8)}, {5: "pass", 6: "fail"}),
-])
-def test_claims_fail_on_data_built_to_fail(tables, failing):
-    statuses = _statuses(tables)
-    for claim_id, status in failing.items():
-        assert statuses[claim_id] == status, (claim_id, [c.numbers for c in check_claims(tables)])
+def test_claim1_paired_ci_straddling_zero_is_not_decidable():
+    games = _games()
+    none = games[games["manager"] == "always_none"].set_index("seed")["score"]
+    learned = games["manager"] == "learned"
+    wiggle = -0.1 + 3.0 * (-1) ** np.arange(learned.sum())  # mean -0.1, per-game sd 3
+    games.loc[learned, "score"] = none.loc[games.loc[learned, "seed"]].to_numpy() + wiggle
+    assert _old_claim1(games)  # the old strict comparison of means passed it
+    c = _claim({"games": games}, 1)
+    assert c.status == "not decidable" and "too wide" in c.numbers, c.numbers
+    d = c.details["diff"]["always_none"]
+    assert d["ci_low"] < 0 < d["ci_high"] and d["mean"] == pytest.approx(-0.1)
+    # beaten with a CI above 0: fail
+    assert _statuses({"games": _games(learned=(72.0, 10.0))})[1] == "fail"
 
 
-def test_claims_without_their_data_are_not_run():
-    assert set(_statuses({}).values()) == {"not run"}
+def test_claim2_always_none_is_not_close_to_always_both_when_both_is_worth_something():
+    # The resources matter little (both saves 2 of 40), and the learned manager is always-none in
+    # all but name: the old 15%-of-regret tolerance passed it.
+    games = _games(learned=(40.0, 0.0), always_none=(40, 0), always_both=(38, 50))
+    assert _old_claim2(games)
+    c = _claim({"games": games}, 2)
+    assert c.status == "fail", c.numbers
+    assert c.details["value_both"]["ci_low"] > 0 and c.details["regret_excess"]["ci_low"] > 0
+
+
+def test_claim2_is_not_decidable_while_value_both_contains_zero():
+    games = _games(always_none=(38, 0), always_both=(38, 50))  # both is worth nothing
+    assert _old_claim2(games)
+    c = _claim({"games": games}, 2)
+    assert c.status == "not decidable" and c.passed is None, c.numbers
+    value = c.details["value_both"]
+    assert value["ci_low"] < 0 < value["ci_high"] and "CI contains 0" in c.numbers
+    # too expensive: fails on cost even where the regret is fine
+    assert _statuses({"games": _games(learned=(40.0, 31.0), w=0.5)})[2] == "fail"
+
+
+def test_claim3_none_ninety_percent_throughout_fails():
+    mostly_none = [0.9, 0.0, 0.0, 0.1], [0.9, 0.0, 0.1, 0.0]
+    steps = _steps(early=mostly_none[0], mid=mostly_none[0], late=mostly_none[1])
+    assert _old_claim3(steps)
+    c = _claim({"steps": steps}, 3)
+    assert c.status == "fail", c.numbers
+    assert c.details["early_share"] == pytest.approx(0.1, abs=0.02)
+    assert not c.details["conditions"]["early_share"]  # 0.1 < 0.2: not "favours vision and both"
+    assert _statuses({"steps": _steps(early=NONE, late=BOTH)})[3] == "fail"
+    assert _statuses({"steps": _steps(early=VISION, mid=VISION, late=VISION)})[3] == "fail"
+
+
+def test_claim3_needs_the_phase_detector_to_agree():
+    # both resources through step 24, none after: the share conditions hold (0.9 early vs 0.2
+    # in steps 20-49), but the first phase ends at step 24, after step 20
+    steps = _steps(early=BOTH, mid=BOTH, late=NONE)
+    assert _old_claim3(steps)
+    c = _claim({"steps": steps}, 3)
+    assert c.details["conditions"]["early_share"] and c.details["conditions"]["early_vs_late"]
+    assert c.status == "fail" and c.details["first_phase_end"] == 24, c.numbers
+
+
+def test_claim4_uses_the_cost_weighted_resource_use():
+    # share(none) rises steadily with w (the old check: Spearman -1), but the manager moves from
+    # communication (0.1) to both (0.3): the cost it spends does not fall (Spearman -0.45)
+    shares = []
+    for i in range(11):
+        none = 0.1 + 0.085 * i
+        shares.append([none, 0, 1 - none, 0] if i <= 5 else [none, 0, 0, 1 - none])
+    summary = _summary(w_shares=shares)
+    assert _old_claim4(summary)
+    c = _claim({"summary": summary}, 4)
+    assert c.status == "fail" and c.details["spearman"] == pytest.approx(-0.4545, abs=1e-3), c.numbers
+    assert _statuses({"summary": _summary(none_at_max=0.6)})[4] == "fail"
+
+
+def test_claim5_an_errored_trial_fails_the_claim_and_is_named():
+    summary = _summary(seeds=1)
+    w4 = W_GRID[4]
+    trial = summary[(summary["grid"] == "weight_ratio") & np.isclose(summary["w"], w4)]["trial"].iloc[0]
+    kept = summary[summary["trial"] != trial]
+    trials = pd.DataFrame([{"grid": "weight_ratio", "trial": trial, "w": w4, "vision_cost": 0.2,
+                            "comm_cost": 0.1, "seed": 0, "status": "errored", "error": "RuntimeError: boom"}])
+    assert _old_claim5(kept)  # the old check dropped the errored setting silently
+    c = _claim({"summary": kept, "trials": trials}, 5)
+    assert c.status == "fail" and f"w={w4:.3g}: trial {trial} errored" in c.numbers, c.numbers
+    # without trials.json the setting is still missing, and named
+    c = _claim({"summary": kept}, 5)
+    assert c.status == "fail" and c.details["missing"] == [f"w={w4:.3g}"]
+    # an errored trial off the study's grid is named too
+    off = trials.assign(w=10.0, trial="weight_ratio_99")
+    c = _claim({"summary": summary, "trials": off}, 5)
+    assert c.status == "fail" and c.details["errored"][0].startswith("w=10: trial weight_ratio_99 errored")
+
+
+def test_claim5_looks_at_all_eleven_pairs_and_paired_cis():
+    falls = _summary(margin="falls in between")
+    assert _old_claim5(falls)  # the extremes beat the balanced pair
+    c = _claim({"summary": falls}, 5)
+    assert c.status == "fail" and c.details["margin_spearman"] < 0.6, c.numbers
+    # one seed per setting and paired CIs of +-60 around a difference of -12 at the cost pairs
+    wide = _summary(seeds=1, diff_ci=60.0)
+    assert _old_claim5(wide)
+    c = _claim({"summary": wide}, 5)
+    assert c.status == "not decidable" and "too wide" in c.numbers, c.numbers
+    assert _statuses({"summary": _summary(lose_at_w=4)})[5] == "fail"
+
+
+def test_claim5_with_several_seeds_uses_the_t_ci_over_seeds():
+    summary = _summary(seeds=3)
+    c = _claim({"summary": summary}, 5)
+    setting = c.details["settings"][0]
+    diffs = summary[(summary["grid"] == "weight_ratio") & (summary["manager"] == "learned")
+                    & np.isclose(summary["w"], W_GRID[0])]["diff_random"]
+    half = stats.t.ppf(0.975, 2) * diffs.std(ddof=1) / np.sqrt(3)
+    assert setting["seeds"] == 3 and "t CI over seeds" in setting["ci"]
+    assert setting["ci_low"] == pytest.approx(diffs.mean() - half)
+    assert setting["ci_high"] == pytest.approx(diffs.mean() + half)
+
+
+def test_claim6_one_cheap_step_in_fifty_thousand_fails():
+    summary = _summary(resource_share=1 / 50_000, cheap_share=1.0)
+    assert _old_claim6(summary)
+    c = _claim({"summary": summary}, 6)
+    assert c.status == "fail" and "resource steps 0.0000" in c.numbers, c.numbers
+    assert _statuses({"summary": _summary(cheap_share=0.8)})[6] == "fail"
+
+
+def test_claim7_calibration_fails_when_vision_is_worth_less_than_half_its_price():
+    # vision saves 5 regret for a price of 30; claims 1 and 2 are unaffected
+    statuses = _statuses({"games": _games(always_vision=(65, 30))})
+    assert statuses == {**statuses, 1: "pass", 2: "pass", 7: "fail"}
+    c = _claim({"games": _games(always_vision=(65, 30))}, 7)
+    assert "value(vision) = 5" in c.numbers and "must be >= 15" in c.numbers
+    # worth exactly half its price: the CI contains the limit
+    c = _claim({"games": _games(always_vision=(55, 30))}, 7)
+    assert c.status == "not decidable" and "too wide" in c.numbers, c.numbers
+
+
+def test_claims_without_their_data_are_not_decidable():
+    assert set(_statuses({}).values()) == {"not decidable"}
     assert all(c.passed is None for c in check_claims({}))
     games = _games()
     statuses = _statuses({"games": games[games["manager"] != "always_comm"]})
-    assert statuses[1] == "not run" and statuses[2] == "pass"
+    assert statuses[1] == statuses[7] == "not decidable" and statuses[2] == "pass"
     summary = _summary()
     statuses = _statuses({"summary": summary[summary["grid"] == "weight_ratio"]})
-    assert statuses[4] == "pass" and statuses[5] == statuses[6] == "not run"
+    assert statuses[4] == "pass" and statuses[6] == "not decidable"
+    assert statuses[5] == "fail"  # SPEC §6: a missing setting fails claim 5
 
 
 # ---------------------------------------------------------------- report
@@ -288,7 +475,7 @@ def _option_by_step(summary: pd.DataFrame) -> pd.DataFrame:
     keys = summary[summary["manager"] == "learned"][["grid", "trial", "w", "vision_cost", "comm_cost", "seed"]]
     for k in keys.itertuples(index=False):
         plant = PLANT if k.w < 1 else [(0, 49, NONE)]
-        counts = _planted_counts(plant, games=100, seed=k.trial)
+        counts = _planted_counts(plant, games=100, seed=int(k.trial.rsplit("_", 1)[1]))
         for t in range(T):
             rows += [(*k, "learned", t, o, n) for o, n in zip(OPTIONS, counts[t])]
     return pd.DataFrame(rows, columns=[*keys.columns, "manager", "t", "option", "count"])
@@ -354,6 +541,27 @@ def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
     assert {c["id"]: c["status"] for c in content["claims"]} == expected_claims
     for c in content["claims"]:
         assert _md_row(md, str(c["id"]))[1] == c["status"]
+    assert len(expected_claims) == 7 and expected_claims[4] == "not decidable"  # 3 of the 11 w
+    assert "w=0.0251" in _md_row(md, "4")[3]  # ... and the report names the missing settings
+
+    # paired differences to the learned manager, from games.csv
+    from rayso import stats as rstats
+    diff = rstats.paired_diff(games, "always_none", "learned")
+    assert managers["always_none"]["diff_learned"] == pytest.approx(diff.mean)
+    assert _md_row(md, "always_none")[7] == f"{fmt(diff.mean)} [{fmt(diff.low)}, {fmt(diff.high)}]"
+    # claim 7's value table: value(o) = regret(none) - regret(o), price = always_o's cost
+    for row in content["resource_values"]:
+        o = row["option"]
+        regret = games[games["manager"] == "always_none"]["regret"].mean() - \
+            games[games["manager"] == f"always_{o}"]["regret"].mean()
+        assert row["value"] == pytest.approx(regret) and row["price"] == means.loc[f"always_{o}", "cost"]
+        assert _md_row(md, o)[1].startswith(fmt(row["value"]) + " [") and _md_row(md, o)[5] == row["verdict"]
+    # learned vs random per setting, with the t CI over the 3 seeds
+    first = content["sweep_scores"]["costs"][0]
+    pair = summary[(summary["grid"] == "costs") & (summary["vision_cost"] == 10.0) & (summary["manager"] == "learned")]
+    assert first["seeds"] == 3 and first["ci"] == "95% t CI over seeds"
+    assert first["diff_random"] == pytest.approx(pair["diff_random"].mean())
+    assert first["diff_random_ci_low"] == pytest.approx(rstats.t_ci(pair["diff_random"]).low)
 
     tree = content["tree"]
     assert tree["depth"] <= 3 and tree["fidelity_by_depth"][str(tree["depth"])] >= 0.97
@@ -371,7 +579,23 @@ def test_report_from_games_only(tmp_path):
     report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path)))
     content = json.loads(data.read_text())
     assert "skipped" in content["tree"] and "decisions.npz" in report.read_text()
-    assert [c["status"] for c in content["claims"]] == ["pass", "pass"] + ["not run"] * 4
+    assert [c["status"] for c in content["claims"]] == ["pass", "pass"] + ["not decidable"] * 4 + ["pass"]
+    assert "summary.csv absent" in _md_row(report.read_text(), "5")[3]
+
+
+def test_report_shows_the_ci_too_wide_to_decide(tmp_path):
+    games = _games(always_none=(38, 0), always_both=(38, 50))  # both is worth nothing
+    write_csv(tmp_path / "games.csv", games)
+    report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path), ))
+    md, content = report.read_text(), json.loads(data.read_text())
+    claim2 = next(c for c in content["claims"] if c["id"] == 2)
+    value = claim2["details"]["value_both"]
+    assert claim2["status"] == "not decidable" and value["ci_low"] < 0 < value["ci_high"]
+    cells = _md_row(md, "2")
+    assert cells[1] == "not decidable" and "CI contains 0" in cells[3]
+    ci = f"[{value['ci_low']:.4g}, {value['ci_high']:.4g}]"
+    assert ci in cells[3]
+    assert _md_row(md, "7")[1] == "fail"  # value(both) ~ 0 against a price of 50
     assert content["phases"]["main"] is None and content["static"]["by_manager"] is None
     assert "not drawn" in report.read_text() and not (tmp_path / "tree_manager.pkl").exists()
 

@@ -180,6 +180,38 @@ def test_summary_rows_are_per_manager_means_and_shares():
     assert m["eval/share_vision"] == pytest.approx(1 / 3)
 
 
+def test_summary_rows_carry_bootstrap_cis_and_the_paired_difference_to_random():
+    """score_ci_*: the seeded bootstrap CI over the trial's games; diff_random*: learned - random
+    paired on the game seed (not on row order: random's rows are in reverse seed order)."""
+    from rayso import stats
+    from rayso.sweep_config import TrialPoint
+
+    rng = np.random.default_rng(0)
+    n = 200
+    seeds = np.arange(1000, 1000 + n)
+    world = rng.normal(50, 10, n)  # a hard world is hard for both managers: pairing removes it
+    learned = world - 2 + rng.normal(0, 1, n)
+    random = world + rng.normal(0, 1, n)
+    games = pd.DataFrame({"manager": ["learned"] * n + ["random"] * n, "game": np.r_[np.arange(n), np.arange(n)],
+                          "seed": np.r_[seeds, seeds[::-1]], "regret": np.r_[learned, random[::-1]],
+                          "cost": 0.0, "score": np.r_[learned, random[::-1]]})
+    steps = pd.DataFrame({"manager": ["learned", "random"], "game": [0, 0], "t": [0, 0],
+                          "option": ["none", "both"], "regret": 1.0, "cost": 0.0})
+    s = summary_rows(TrialPoint("costs", "costs_00", 1.0, 0.2, 0.1, 0), games, steps, iterations=1)
+    row, rnd = s.iloc[0], s.iloc[1]
+    ci = stats.bootstrap_ci(learned)
+    assert (row["score_ci_low"], row["score_ci_high"]) == pytest.approx((ci.low, ci.high))
+    assert row["score_ci_low"] < row["score"] < row["score_ci_high"]
+    assert row["diff_random"] == pytest.approx(np.mean(learned - random))
+    # paired on seed: the CI is about +-0.2 wide; unpaired (or misaligned) it would be ~ +-2
+    assert row["diff_random_ci_high"] - row["diff_random_ci_low"] < 0.5
+    assert row["diff_random_ci_low"] < row["diff_random"] < row["diff_random_ci_high"] < 0
+    assert np.isnan(rnd["diff_random"]) and np.isnan(rnd["diff_random_ci_low"])
+    # seeded: the same rows again
+    pd.testing.assert_frame_equal(s, summary_rows(TrialPoint("costs", "costs_00", 1.0, 0.2, 0.1, 0), games,
+                                                  steps, iterations=1))
+
+
 def test_option_by_step_counts_every_option_and_game():
     point, games, steps = _frames(games=4, T=3)
     obs = option_by_step_rows(point, steps)

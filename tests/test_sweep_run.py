@@ -251,9 +251,41 @@ def test_report_agrees_with_the_csvs_and_claims_follow_from_them(sweep):
     tree_seeds = games[games["manager"] == "tree"]["seed"].to_numpy()
     np.testing.assert_array_equal(tree_seeds, games[games["manager"] == "learned"]["seed"].to_numpy())
 
+    # Claim 1: the paired CI of learned - best baseline, recomputed from games.csv, decides it.
+    from rayso import stats
+
     claim1 = next(c for c in content["claims"] if c["id"] == 1)
     baselines = content["thresholds"]["claims"]["CLAIM1_BASELINES"]
-    assert claim1["passed"] == bool(means.loc["learned", "score"] < means.loc[baselines, "score"].min())
-    assert f"{means.loc['learned', 'score']:.4g}" in claim1["numbers"]
+    best = str(means.loc[baselines, "score"].idxmin())
+    diff = stats.paired_diff(games, "learned", best)
+    assert claim1["status"] == stats.below(diff)
+    assert claim1["passed"] == {"pass": True, "fail": False}.get(stats.below(diff))
+    assert f"best ({best}, mean score {means.loc[best, 'score']:.4g})" in claim1["numbers"]
+    assert diff.text() in claim1["numbers"]
     report = (sweep.results / "report.md").read_text()
     assert "row `tree`" in report and f"{means.loc['tree', 'score']:.4g}" in report
+    # Claim 7's value table comes from the static managers' games of the same games.csv.
+    values = {r["option"]: r for r in content["resource_values"]}
+    regret = stats.paired(games, ["always_none", "always_vision"], "regret")
+    assert values["vision"]["value"] == pytest.approx((regret["always_none"] - regret["always_vision"]).mean())
+    assert values["vision"]["price"] == pytest.approx(means.loc["always_vision", "cost"])
+
+
+def test_summary_ci_columns_follow_from_the_trial_games_and_the_errored_trial_fails_claim5(sweep):
+    from rayso import stats
+
+    summary = pd.read_csv(sweep.results / "summary.csv")
+    for trial in FINISHED:
+        games = pd.read_csv(_finished_checkpoint(sweep.storage, trial) / "games.csv")
+        row = summary[(summary["trial"] == trial) & (summary["manager"] == "learned")].iloc[0]
+        diff = stats.paired_diff(games, "learned", "random")
+        np.testing.assert_allclose([row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"]],
+                                   [diff.mean, diff.low, diff.high], rtol=1e-4, atol=1e-6)
+        score = stats.bootstrap_ci(games[games["manager"] == "learned"]["score"])
+        np.testing.assert_allclose([row["score_ci_low"], row["score_ci_high"]], [score.low, score.high],
+                                   rtol=1e-4, atol=1e-6)
+    trials = json.loads((sweep.results / "trials.json").read_text())["trials"]
+    assert {t["trial"]: t["status"] for t in trials} == {
+        "weight_ratio_00": "finished", ALWAYS_FAILS: "errored", "costs_00": "finished"}
+    claim5 = next(c for c in json.loads((sweep.results / "heuristics.json").read_text())["claims"] if c["id"] == 5)
+    assert claim5["status"] == "fail" and f"trial {ALWAYS_FAILS} errored" in claim5["numbers"]

@@ -3,7 +3,7 @@
     static.py   option shares per sweep setting (static heuristics)
     phases.py   the mission split into phases with their dominant options (dynamic heuristics)
     tree.py     interpretable state features, a shallow rule tree and its fidelity, TreeManager
-    claims.py   the paper's six claims as pass / fail / not run checks with named thresholds
+    claims.py   the paper's seven claims (SPEC §6) as pass / fail / not decidable checks on paired CIs
     report.py   report.md + heuristics.json (+ tree_manager.pkl)
 
 ``main`` is the ``rayso heuristics`` subcommand.

@@ -1,59 +1,117 @@
-"""The paper's six claims (SPEC §6) as checks a run can pass or fail, computed from the CSVs.
+"""The paper's seven claims (SPEC §6) as checks a run can pass or fail, computed from the CSVs.
 
-Every threshold is a named constant below, chosen so that "pass" means what the paper's words
-mean and could plausibly come out either way. A claim whose data is absent is "not run": its
-``passed`` is None, never True. All scores are losses (lower is better).
+Every threshold is a named constant below, written as SPEC §6 states it. All scores are losses
+(lower is better). Each claim gets one of three verdicts:
+
+* **pass**: every condition of the claim holds, each one decided by its numbers;
+* **fail**: some condition is decided against the claim (or, claims 4-6, a setting it needs
+  errored or is missing: claim 5 fails then, claims 4 and 6 are not decidable);
+* **not decidable**: the data cannot decide it: a CI that contains its limit, a CI that is
+  undefined, or data that are absent. It is never a pass.
+
+**The CI rule** (``rayso.stats``). Managers play the same held-out seeds, so every comparison
+of two managers uses the per-game differences on the shared ``seed``: their mean and a 95%
+bootstrap CI (seeded: a rebuilt report shows the same numbers). With several training seeds at
+a sweep setting, the CI is the t CI over seeds of the per-seed differences. A condition
+"quantity < limit" passes when the whole CI lies below the limit, fails when the whole CI lies
+above it, and is not decidable when the CI straddles the limit ("quantity > limit" mirrors
+this). A claim of several conditions fails if any fails and passes only if all pass.
+
+Definitions (SPEC §6): ``value(o) = regret(always_none) - regret(always_o)`` (paired per game);
+``price(o) = max_steps * c(o)``, read from games.csv as the mean cost of an always_o game (a
+game costs c(o) at each of its max_steps steps).
+
+The claims, as checked:
+
+1. CI of (learned - best of the static schemes and random) score lies below 0; "best" = the
+   lowest mean score; the differences to the others are shown.
+2. regret(learned) - regret(both) - 25% value(both) <= 0 and cost(learned) - 60% cost(both)
+   <= 0, both paired per game; not decidable while value(both)'s CI contains 0.
+3. vision+both share of the learned manager in steps 0-9 >= 0.2 and >= 1.5 x its share in
+   steps 20-49, and the phase detector (``phases.segment_phases``) finds >= 2 phases, the first
+   ending by step 20. Point estimates over the games of steps.csv.
+4. Spearman(w, sum_o share(o) c(o)) over the 11 settings of the w grid <= -0.8 and share(none)
+   >= 0.9 at the largest w.
+5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``COST_PAIRS``)
+   the CI of (learned - random) lies below 0; a missing or errored setting (``trials.json``)
+   fails the claim and is named. Spearman(|log(c_v/c_c)|, relative margin (random - learned) /
+   random, mean over seeds) over the 11 pairs >= 0.6.
+6. At (10, 0.1) and (0.1, 10): the cheap resource alone >= 90% of the steps that use any
+   resource, and >= 5% of all steps use a resource.
+7. value(vision) >= 0.5 price(vision) and value(both) >= 0.5 price(both) (paired CIs against
+   the limit); value(comm) is shown against its price, not judged.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import math
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from analysis.fig_sweeps import COSTS_GRID, WEIGHT_GRID, aggregate_settings
+from analysis.fig_sweeps import COST_PAIRS, COSTS_GRID, WEIGHT_GRID, aggregate_settings
+from rayso import stats
+from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_setting
-from rayso.schema import STATIC_MANAGERS
+from rayso.schema import OPTIONS, STATIC_MANAGERS
 
-# Claim 1: the learned mean score is below every static scheme's and the random manager's.
+PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
+
+# The settings of the study (SPEC §4): 11 w log-spaced 0.01..100, 11 cost pairs.
+CLAIM_W_GRID = tuple(float(w) for w in np.logspace(-2, 2, 11))
+CLAIM_COST_PAIRS = tuple(COST_PAIRS)
+# Claim 1: the learned score beats the best static scheme and the random manager.
 CLAIM1_BASELINES = (*STATIC_MANAGERS, "random")
-# Claim 2: "close to always-both" regret, "clearly lower" cost.
-CLAIM2_REGRET_TOLERANCE = 0.15  # learned regret <= (1 + 15%) * always_both regret
-CLAIM2_COST_FRACTION = 0.60  # learned cost <= 60% of always_both cost
-# Claim 3: early vs late windows of the mission (steps counted from the first step in the data).
-CLAIM3_EARLY_STEPS = 10
-CLAIM3_LATE_STEPS = 20
-CLAIM3_MIN_DIFFERENCE = 0.05  # "favour" = at least 5 points more share, not just any excess
-# Claim 4: resource use (1 - share_none) falls with w; the largest w is almost resource-free.
-CLAIM4_MAX_SPEARMAN = -0.5  # a clear monotone fall, not merely a negative sign
+# Claim 2: regret(learned) <= regret(both) + 25% value(both); cost <= 60% cost(both).
+CLAIM2_VALUE_FRACTION = 0.25
+CLAIM2_COST_FRACTION = 0.60
+# Claim 3: vision+both early vs late, and the phase detector.
+CLAIM3_EARLY_STEPS = (0, 9)  # inclusive
+CLAIM3_LATE_STEPS = (20, 49)
+CLAIM3_MIN_EARLY_SHARE = 0.2
+CLAIM3_MIN_RATIO = 1.5
+CLAIM3_MIN_PHASES = 2
+CLAIM3_FIRST_PHASE_END = 20  # the first phase's last step is <= this
+# Claim 4: cost-weighted resource use falls with w; almost none at the largest w.
+CLAIM4_MAX_SPEARMAN = -0.8
 CLAIM4_MIN_NONE_AT_MAX_W = 0.9
-CLAIM4_MIN_SETTINGS = 3
-# Claim 5: learned < random at every setting of both grids; the relative margin
-# (random - learned) / random at each extreme cost pair exceeds the balanced pair's.
-CLAIM5_EXTREME_PAIRS = ((10.0, 0.1), (0.1, 10.0))
-CLAIM5_BALANCED_PAIR = (0.1, 0.1)
-# Claim 6: at the 100x pairs the cheap resource alone is >= 90% of the steps that use any
-# resource ("both" spends the expensive one, so it counts against).
+# Claim 5: learned < random at every setting; margin grows with |log(c_v / c_c)|.
+CLAIM5_MIN_MARGIN_SPEARMAN = 0.6
+# Claim 6: at the 100x pairs the cheap resource alone is >= 90% of the resource steps ("both"
+# spends the expensive one, so it counts against), and >= 5% of all steps use a resource.
 CLAIM6_PAIRS = {(10.0, 0.1): "comm", (0.1, 10.0): "vision"}
 CLAIM6_MIN_CHEAP_SHARE = 0.9
+CLAIM6_MIN_RESOURCE_SHARE = 0.05
+# Claim 7: the calibration, value(o) >= 50% price(o) for the judged options.
+CLAIM7_MIN_VALUE_FRACTION = 0.5
+CLAIM7_JUDGED = ("vision", "both")
+CLAIM7_SHOWN = ("vision", "comm", "both")
 
 # The constants above in a JSON-ready form, for the report.
 THRESHOLDS = {
+    "CI": f"{stats.CONFIDENCE:.0%}; over games: {stats.BOOTSTRAP_KIND}, {stats.N_RESAMPLES} resamples; "
+          f"over seeds: {stats.T_KIND}",
+    "CLAIM_W_GRID": [round(w, 6) for w in CLAIM_W_GRID],
+    "CLAIM_COST_PAIRS": [list(p) for p in CLAIM_COST_PAIRS],
     "CLAIM1_BASELINES": list(CLAIM1_BASELINES),
-    "CLAIM2_REGRET_TOLERANCE": CLAIM2_REGRET_TOLERANCE,
+    "CLAIM2_VALUE_FRACTION": CLAIM2_VALUE_FRACTION,
     "CLAIM2_COST_FRACTION": CLAIM2_COST_FRACTION,
-    "CLAIM3_EARLY_STEPS": CLAIM3_EARLY_STEPS,
-    "CLAIM3_LATE_STEPS": CLAIM3_LATE_STEPS,
-    "CLAIM3_MIN_DIFFERENCE": CLAIM3_MIN_DIFFERENCE,
+    "CLAIM3_EARLY_STEPS": list(CLAIM3_EARLY_STEPS),
+    "CLAIM3_LATE_STEPS": list(CLAIM3_LATE_STEPS),
+    "CLAIM3_MIN_EARLY_SHARE": CLAIM3_MIN_EARLY_SHARE,
+    "CLAIM3_MIN_RATIO": CLAIM3_MIN_RATIO,
+    "CLAIM3_MIN_PHASES": CLAIM3_MIN_PHASES,
+    "CLAIM3_FIRST_PHASE_END": CLAIM3_FIRST_PHASE_END,
     "CLAIM4_MAX_SPEARMAN": CLAIM4_MAX_SPEARMAN,
     "CLAIM4_MIN_NONE_AT_MAX_W": CLAIM4_MIN_NONE_AT_MAX_W,
-    "CLAIM4_MIN_SETTINGS": CLAIM4_MIN_SETTINGS,
-    "CLAIM5_EXTREME_PAIRS": [list(p) for p in CLAIM5_EXTREME_PAIRS],
-    "CLAIM5_BALANCED_PAIR": list(CLAIM5_BALANCED_PAIR),
+    "CLAIM5_MIN_MARGIN_SPEARMAN": CLAIM5_MIN_MARGIN_SPEARMAN,
     "CLAIM6_PAIRS": {f"{cv:g},{cc:g}": cheap for (cv, cc), cheap in CLAIM6_PAIRS.items()},
     "CLAIM6_MIN_CHEAP_SHARE": CLAIM6_MIN_CHEAP_SHARE,
+    "CLAIM6_MIN_RESOURCE_SHARE": CLAIM6_MIN_RESOURCE_SHARE,
+    "CLAIM7_MIN_VALUE_FRACTION": CLAIM7_MIN_VALUE_FRACTION,
+    "CLAIM7_JUDGED": list(CLAIM7_JUDGED),
 }
 
 CLAIM_TEXT = {
@@ -64,170 +122,369 @@ CLAIM_TEXT = {
     5: "The learned manager beats random at every w and every cost pair (Figs 5, 7); the margin "
        "grows as the two costs diverge (Fig 7).",
     6: "At a 100x cost ratio the manager uses the cheap resource almost only (Fig 8).",
+    7: "The costs are set so that choosing the same option during the game gives similar overall "
+       "performance: value(vision) >= 0.5 price(vision), value(both) >= 0.5 price(both).",
 }
 
 
 class ClaimResult(NamedTuple):
     claim_id: int
     text: str
-    passed: bool | None  # None: not run (its data is missing)
-    numbers: str  # the numbers that decide it
+    status: str  # pass / fail / not decidable
+    numbers: str  # the numbers (and CIs) that decide it
+    details: dict[str, Any] = {}  # the deciding numbers, JSON-ready
 
     @property
-    def status(self) -> str:
-        return "not run" if self.passed is None else ("pass" if self.passed else "fail")
+    def passed(self) -> bool | None:
+        """True / False, or None when not decidable."""
+        return {PASS: True, FAIL: False}.get(self.status)
 
     def to_dict(self) -> dict:
-        return {"id": self.claim_id, "text": self.text, "status": self.status,
-                "passed": self.passed, "numbers": self.numbers}
+        return {"id": self.claim_id, "text": self.text, "status": self.status, "passed": self.passed,
+                "numbers": self.numbers, "details": self.details}
 
 
-def _result(claim_id: int, passed, numbers: str) -> ClaimResult:
-    return ClaimResult(claim_id, CLAIM_TEXT[claim_id], None if passed is None else bool(passed), numbers)
+def _result(claim_id: int, status: str, numbers: str, **details) -> ClaimResult:
+    assert status in stats.VERDICTS, status
+    return ClaimResult(claim_id, CLAIM_TEXT[claim_id], status, numbers, details)
 
 
 def _f(x: float) -> str:
-    return f"{x:.4g}"
+    return f"{x:.4g}" if x is not None and math.isfinite(x) else "nan"
 
 
-def _manager_means(games: pd.DataFrame) -> pd.DataFrame:
-    return games.groupby("manager")[["regret", "cost", "score"]].mean()
+def _ci_text(ci: stats.Interval, limit: float, verdict: str, sign: str = "<") -> str:
+    """``mean [low, high]`` and, when the CI cannot decide, that it contains the limit."""
+    text = ci.text()
+    if verdict == UNDECIDED:
+        text += (" (CI undefined)" if not ci.defined else f" (CI contains {_f(limit)}: too wide)")
+    return text
+
+
+def _missing_managers(games: pd.DataFrame, needed) -> list[str]:
+    present = set(games["manager"])
+    return [m for m in needed if m not in present]
+
+
+# ---------------------------------------------------------------- claims 1, 2, 7 (games.csv)
 
 
 def claim1(games: pd.DataFrame | None) -> ClaimResult:
     if games is None:
-        return _result(1, None, "games.csv absent")
-    means = _manager_means(games)
-    missing = [m for m in ("learned", *CLAIM1_BASELINES) if m not in means.index]
+        return _result(1, UNDECIDED, "games.csv absent")
+    missing = _missing_managers(games, ("learned", *CLAIM1_BASELINES))
     if missing:
-        return _result(1, None, f"games.csv lacks manager(s) {', '.join(missing)}")
-    learned = means.loc["learned", "score"]
-    best = means.loc[list(CLAIM1_BASELINES), "score"].idxmin()
-    others = ", ".join(f"{m} {_f(means.loc[m, 'score'])}" for m in CLAIM1_BASELINES)
-    return _result(1, learned < means.loc[best, "score"],
-                   f"mean score learned {_f(learned)} vs best baseline {best} "
-                   f"{_f(means.loc[best, 'score'])} ({others})")
+        return _result(1, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
+    wide = stats.paired(games, ("learned", *CLAIM1_BASELINES), "score")
+    means = wide.mean()
+    best = str(means[list(CLAIM1_BASELINES)].idxmin())
+    diffs = {m: stats.bootstrap_ci(wide["learned"] - wide[m]) for m in CLAIM1_BASELINES}
+    verdict = stats.below(diffs[best])
+    others = "; ".join(f"{m} {diffs[m].text()}" for m in CLAIM1_BASELINES if m != best)
+    return _result(1, verdict,
+                   f"learned - best ({best}, mean score {_f(means[best])}) = "
+                   f"{_ci_text(diffs[best], 0, verdict)} over {len(wide)} paired games (must lie "
+                   f"below 0); learned - others: {others}",
+                   best=best, diff={m: d.to_dict() for m, d in diffs.items()})
 
 
 def claim2(games: pd.DataFrame | None) -> ClaimResult:
     if games is None:
-        return _result(2, None, "games.csv absent")
-    means = _manager_means(games)
-    missing = [m for m in ("learned", "always_both") if m not in means.index]
+        return _result(2, UNDECIDED, "games.csv absent")
+    needed = ("learned", "always_none", "always_both")
+    missing = _missing_managers(games, needed)
     if missing:
-        return _result(2, None, f"games.csv lacks manager(s) {', '.join(missing)}")
-    rl, rb = means.loc["learned", "regret"], means.loc["always_both", "regret"]
-    cl, cb = means.loc["learned", "cost"], means.loc["always_both", "cost"]
-    regret_ok = rl <= (1 + CLAIM2_REGRET_TOLERANCE) * rb
-    cost_ok = cl <= CLAIM2_COST_FRACTION * cb
-    rel = (rl - rb) / rb if rb else np.inf
-    frac = cl / cb if cb else np.inf
-    return _result(2, regret_ok and cost_ok,
-                   f"regret learned {_f(rl)} vs always_both {_f(rb)} ({rel:+.1%}, limit "
-                   f"+{CLAIM2_REGRET_TOLERANCE:.0%}); cost {_f(cl)} vs {_f(cb)} ({frac:.0%} of it, "
-                   f"limit {CLAIM2_COST_FRACTION:.0%})")
+        return _result(2, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
+    regret = stats.paired(games, needed, "regret")
+    cost = stats.paired(games, needed, "cost").loc[regret.index]
+    value = stats.bootstrap_ci(regret["always_none"] - regret["always_both"])
+    excess = stats.bootstrap_ci(regret["learned"] - regret["always_both"]
+                                - CLAIM2_VALUE_FRACTION * (regret["always_none"] - regret["always_both"]))
+    spend = stats.bootstrap_ci(cost["learned"] - CLAIM2_COST_FRACTION * cost["always_both"])
+    v_regret, v_cost = stats.below(excess), stats.below(spend)
+    value_decided = not value.contains(0.0)
+    verdict = stats.combine([v_regret, v_cost]) if value_decided else UNDECIDED
+    numbers = (f"value(both) = regret(none) - regret(both) = {value.text()}"
+               + ("" if value_decided else " (CI contains 0: the resources' worth is not established, "
+                  "so 'close to always-both' cannot be decided)")
+               + f"; regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both) = "
+               f"{_ci_text(excess, 0, v_regret)} (must be <= 0; regret learned "
+               f"{_f(regret['learned'].mean())}, both {_f(regret['always_both'].mean())}); "
+               f"cost(learned) - {CLAIM2_COST_FRACTION:.0%} cost(both) = {_ci_text(spend, 0, v_cost)} "
+               f"(must be <= 0; cost learned {_f(cost['learned'].mean())}, both "
+               f"{_f(cost['always_both'].mean())})")
+    return _result(2, verdict, numbers, value_both=value.to_dict(), regret_excess=excess.to_dict(),
+                   cost_excess=spend.to_dict())
+
+
+def resource_values(games: pd.DataFrame | None) -> list[dict] | None:
+    """Claim 7's table from the static schemes' games: per resource option, value(o) with its
+    paired CI, price(o) (the mean cost of an always_o game = max_steps x c(o)), the ratio, and
+    whether value >= 50% price (pass / fail / not decidable; only vision and both are judged)."""
+    if games is None:
+        return None
+    needed = [f"always_{o}" for o in ("none", *CLAIM7_SHOWN)]
+    if _missing_managers(games, needed):
+        return None
+    regret = stats.paired(games, needed, "regret")
+    cost = stats.paired(games, needed, "cost").loc[regret.index]
+    rows = []
+    for o in CLAIM7_SHOWN:
+        value = stats.bootstrap_ci(regret["always_none"] - regret[f"always_{o}"])
+        price = float(cost[f"always_{o}"].mean())
+        limit = CLAIM7_MIN_VALUE_FRACTION * price
+        rows.append({"option": o, "value": value.mean, "value_ci_low": value.low,
+                     "value_ci_high": value.high, "price": price,
+                     "value_over_price": value.mean / price if price > 0 else math.nan,
+                     "limit": limit, "judged": o in CLAIM7_JUDGED,
+                     "verdict": stats.above(value, limit) if o in CLAIM7_JUDGED else "shown",
+                     "games": value.n})
+    return rows
+
+
+def claim7(games: pd.DataFrame | None) -> ClaimResult:
+    if games is None:
+        return _result(7, UNDECIDED, "games.csv absent")
+    missing = _missing_managers(games, [f"always_{o}" for o in ("none", *CLAIM7_SHOWN)])
+    if missing:
+        return _result(7, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
+    rows = resource_values(games)
+    parts = []
+    for r in rows:
+        ci = stats.Interval(r["value"], r["value_ci_low"], r["value_ci_high"], r["games"], stats.BOOTSTRAP_KIND)
+        text = f"value({r['option']}) = {ci.text()} vs price {_f(r['price'])} (ratio {_f(r['value_over_price'])})"
+        if r["judged"]:
+            text += f", must be >= {_f(r['limit'])}"
+            if r["verdict"] == UNDECIDED:
+                text += " (CI contains the limit: too wide)"
+            text += f": {r['verdict']}"
+        else:
+            text += " (shown, not judged)"
+        parts.append(text)
+    verdict = stats.combine(r["verdict"] for r in rows if r["judged"])
+    return _result(7, verdict, "; ".join(parts), values=rows)
+
+
+# ---------------------------------------------------------------- claim 3 (steps.csv)
 
 
 def claim3(steps: pd.DataFrame | None) -> ClaimResult:
     if steps is None:
-        return _result(3, None, "steps.csv absent")
+        return _result(3, UNDECIDED, "steps.csv absent")
     rows = steps[steps["manager"] == "learned"]
     if rows.empty:
-        return _result(3, None, "steps.csv has no learned-manager steps")
-    t0, t1 = rows["t"].min(), rows["t"].max()
-    if t1 - t0 + 1 < CLAIM3_EARLY_STEPS + CLAIM3_LATE_STEPS:
-        return _result(3, None, f"only {t1 - t0 + 1} steps; the windows need "
-                                f"{CLAIM3_EARLY_STEPS + CLAIM3_LATE_STEPS}")
-    early = rows[rows["t"] < t0 + CLAIM3_EARLY_STEPS]["option"].value_counts(normalize=True)
-    late = rows[rows["t"] > t1 - CLAIM3_LATE_STEPS]["option"].value_counts(normalize=True)
-    share = lambda s, opts: float(sum(s.get(o, 0.0) for o in opts))  # noqa: E731
-    ve, vl = share(early, ("vision", "both")), share(late, ("vision", "both"))
-    ne, nl = share(early, ("none", "comm")), share(late, ("none", "comm"))
-    passed = ve - vl >= CLAIM3_MIN_DIFFERENCE and nl - ne >= CLAIM3_MIN_DIFFERENCE
-    return _result(3, passed,
-                   f"vision+both share first {CLAIM3_EARLY_STEPS} steps {ve:.3f} vs last "
-                   f"{CLAIM3_LATE_STEPS} {vl:.3f}; none+comm {ne:.3f} vs {nl:.3f} "
-                   f"(each must differ by >= {CLAIM3_MIN_DIFFERENCE})")
+        return _result(3, UNDECIDED, "steps.csv has no learned-manager steps")
+    (e0, e1), (l0, l1) = CLAIM3_EARLY_STEPS, CLAIM3_LATE_STEPS
+    early, late = rows[rows["t"].between(e0, e1)], rows[rows["t"].between(l0, l1)]
+    if early.empty or late.empty:
+        return _result(3, UNDECIDED, f"steps.csv has no learned steps in {e0}-{e1} or in {l0}-{l1} "
+                                     f"(steps {rows['t'].min()}-{rows['t'].max()})")
+    share = lambda frame: float(frame["option"].isin(("vision", "both")).mean())  # noqa: E731
+    ve, vl = share(early), share(late)
+    split = phases_mod.segment_phases(phases_mod.counts_from_steps(steps))
+    n_phases, first_end = len(split.phases), split.phases[0].end
+    conditions = {
+        "early_share": ve >= CLAIM3_MIN_EARLY_SHARE,
+        "early_vs_late": ve >= CLAIM3_MIN_RATIO * vl,
+        "phases": n_phases >= CLAIM3_MIN_PHASES and first_end <= CLAIM3_FIRST_PHASE_END,
+    }
+    verdict = PASS if all(conditions.values()) else FAIL
+    return _result(3, verdict,
+                   f"vision+both share steps {e0}-{e1}: {ve:.3f} (must be >= {CLAIM3_MIN_EARLY_SHARE}); "
+                   f"steps {l0}-{l1}: {vl:.3f} (early must be >= {CLAIM3_MIN_RATIO} x late = "
+                   f"{CLAIM3_MIN_RATIO * vl:.3f}); phase detector: {n_phases} phase(s), the first ending "
+                   f"at step {first_end} (need >= {CLAIM3_MIN_PHASES}, first ending by step "
+                   f"{CLAIM3_FIRST_PHASE_END}): {split.rule}",
+                   early_share=ve, late_share=vl, phases=n_phases, first_phase_end=first_end,
+                   conditions=conditions)
+
+
+# ---------------------------------------------------------------- claims 4-6 (summary.csv)
+
+
+def _match(values, target: float) -> np.ndarray:
+    return np.isclose(np.asarray(values, float), target, rtol=1e-4, atol=1e-9)
+
+
+def _pair_rows(frame: pd.DataFrame, pair) -> pd.DataFrame:
+    return frame[_match(frame["vision_cost"], pair[0]) & _match(frame["comm_cost"], pair[1])]
+
+
+def _w_label(w: float) -> str:
+    return f"w={w:.3g}"
+
+
+def _pair_label(pair) -> str:
+    return f"(c_v={pair[0]:g}, c_c={pair[1]:g})"
 
 
 def claim4(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
-    tables = shares_by_setting(summary, option_by_step)
-    table = tables.get(WEIGHT_GRID)
-    if table is None or len(table) < CLAIM4_MIN_SETTINGS:
-        return _result(4, None, f"fewer than {CLAIM4_MIN_SETTINGS} weight_ratio settings")
-    use = 1 - table["share_none"]
-    rho = spearmanr(table["w"], use).statistic if use.nunique() > 1 else np.nan
-    none_at_max = float(table.loc[table["w"].idxmax(), "share_none"])
-    passed = bool(rho <= CLAIM4_MAX_SPEARMAN) and none_at_max >= CLAIM4_MIN_NONE_AT_MAX_W
-    rho_text = "undefined (constant use)" if np.isnan(rho) else f"{rho:.3f}"
-    return _result(4, passed,
-                   f"Spearman(w, 1 - share_none) = {rho_text} over {len(table)} settings (limit "
-                   f"<= {CLAIM4_MAX_SPEARMAN}); share_none at w={table['w'].max():g}: "
-                   f"{none_at_max:.3f} (limit >= {CLAIM4_MIN_NONE_AT_MAX_W})")
+    table = shares_by_setting(summary, option_by_step).get(WEIGHT_GRID)
+    if table is None:
+        return _result(4, UNDECIDED, "no weight_ratio shares (summary.csv / option_by_step.csv)")
+    rows, missing = [], []
+    for w in CLAIM_W_GRID:
+        hit = table[_match(table["w"], w)]
+        if hit.empty:
+            missing.append(_w_label(w))
+        else:
+            rows.append(hit.iloc[0])
+    if missing:
+        return _result(4, UNDECIDED, f"weight_ratio grid lacks {len(missing)} of {len(CLAIM_W_GRID)} "
+                                     f"settings: {', '.join(missing)}", missing=missing)
+    t = pd.DataFrame(rows)
+    use = (t["share_vision"] * t["vision_cost"] + t["share_comm"] * t["comm_cost"]
+           + t["share_both"] * (t["vision_cost"] + t["comm_cost"]))
+    rho = float(spearmanr(t["w"], use).statistic) if use.nunique() > 1 else math.nan
+    none_at_max = float(t["share_none"].iloc[-1])
+    verdict = PASS if (math.isfinite(rho) and rho <= CLAIM4_MAX_SPEARMAN
+                       and none_at_max >= CLAIM4_MIN_NONE_AT_MAX_W) else FAIL
+    rho_text = "undefined (constant use)" if not math.isfinite(rho) else f"{rho:.3f}"
+    return _result(4, verdict,
+                   f"Spearman(w, sum share(o) c(o)) = {rho_text} over {len(t)} settings (must be <= "
+                   f"{CLAIM4_MAX_SPEARMAN}); share_none at w={t['w'].iloc[-1]:g}: {none_at_max:.3f} "
+                   f"(must be >= {CLAIM4_MIN_NONE_AT_MAX_W})",
+                   spearman=rho, none_at_max_w=none_at_max, cost_weighted_use=list(map(float, use)))
 
 
-def _pair_row(frame: pd.DataFrame, pair) -> pd.DataFrame:
-    return frame[np.isclose(frame["vision_cost"], pair[0]) & np.isclose(frame["comm_cost"], pair[1])]
+def _errored(trials: pd.DataFrame | None) -> pd.DataFrame:
+    if trials is None or trials.empty or "status" not in trials:
+        return pd.DataFrame(columns=["grid", "w", "vision_cost", "comm_cost", "trial", "error"])
+    bad = trials[trials["status"] != "finished"]
+    return bad.assign(error=bad["error"] if "error" in bad else "errored")
 
 
-def claim5(summary: pd.DataFrame | None) -> ClaimResult:
-    if summary is None:
-        return _result(5, None, "summary.csv absent")
-    paired = {}
+def _relative_margins(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per costs-grid trial: (random - learned) / |random|, from the trial's two summary rows."""
+    rows = summary[summary["grid"] == COSTS_GRID]
+    wide = rows.pivot_table(index=["trial", "vision_cost", "comm_cost"], columns="manager",
+                            values="score").reset_index()
+    if not {"learned", "random"} <= set(wide.columns):
+        return pd.DataFrame(columns=["vision_cost", "comm_cost", "margin"])
+    wide["margin"] = (wide["random"] - wide["learned"]) / wide["random"].abs()
+    return wide
+
+
+def _same_setting(a: tuple, b: tuple) -> bool:
+    """Two (grid, w, pair) settings of claim 5: w compared on the w grid, the pair on the costs grid."""
+    if a[0] != b[0]:
+        return False
+    if a[0] == WEIGHT_GRID:
+        return bool(_match([a[1]], b[1])[0])
+    return bool(_match([a[2][0]], b[2][0])[0] and _match([a[2][1]], b[2][1])[0])
+
+
+def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame) -> list[tuple]:
+    """The 22 settings of the study, then any other setting the sweep ran or tried (an errored
+    trial off the study's grid is named too)."""
+    settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in CLAIM_COST_PAIRS]
     for grid in (WEIGHT_GRID, COSTS_GRID):
-        agg = aggregate_settings(summary, grid)
-        wide = agg.pivot_table(index=["w", "vision_cost", "comm_cost"], columns="manager",
-                               values="score").reset_index() if len(agg) else pd.DataFrame()
-        if wide.empty or not {"learned", "random"} <= set(wide.columns):
-            return _result(5, None, f"summary.csv lacks learned and random rows of grid {grid}")
-        paired[grid] = wide.dropna(subset=["learned", "random"])
-    costs = paired[COSTS_GRID]
-    margin = {}
-    for pair in (*CLAIM5_EXTREME_PAIRS, CLAIM5_BALANCED_PAIR):
-        row = _pair_row(costs, pair)
-        if row.empty:
-            return _result(5, None, f"costs grid lacks the pair {pair}")
-        r, l_ = float(row["random"].iloc[0]), float(row["learned"].iloc[0])
-        margin[pair] = (r - l_) / abs(r) if r else np.nan
-    losses = []
-    for grid, wide in paired.items():
-        for row in wide.itertuples():
-            if not row.learned < row.random:
-                name = f"w={row.w:g}" if grid == WEIGHT_GRID else f"(c_v={row.vision_cost:g}, c_c={row.comm_cost:g})"
-                losses.append(f"{name}: {_f(row.learned)} vs {_f(row.random)}")
-    n = sum(len(w) for w in paired.values())
-    grows = all(margin[p] > margin[CLAIM5_BALANCED_PAIR] for p in CLAIM5_EXTREME_PAIRS)
-    margins = ", ".join(f"({p[0]:g}, {p[1]:g}) {margin[p]:.1%}" for p in (*CLAIM5_EXTREME_PAIRS, CLAIM5_BALANCED_PAIR))
-    beaten = f"learned < random at {n - len(losses)}/{n} settings"
-    if losses:
-        beaten += " (not at " + "; ".join(losses[:4]) + ("; ..." if len(losses) > 4 else "") + ")"
-    return _result(5, not losses and grows,
-                   f"{beaten}; relative margin (random - learned)/random: {margins} "
-                   "(extremes must exceed the balanced pair)")
+        seen = pd.concat([aggs[grid][aggs[grid]["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
+                          errored[errored["grid"] == grid][["w", "vision_cost", "comm_cost"]]])
+        for w, cv, cc in seen.itertuples(index=False):
+            key = (grid, float(w), None) if grid == WEIGHT_GRID else (grid, None, (float(cv), float(cc)))
+            if not any(_same_setting(key, other) for other in settings):
+                settings.append(key)
+    return settings
+
+
+def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> ClaimResult:
+    if summary is None:
+        return _result(5, UNDECIDED, "summary.csv absent")
+    errored = _errored(trials)
+    aggs = {grid: aggregate_settings(summary, grid) for grid in (WEIGHT_GRID, COSTS_GRID)}
+    settings = _claim5_settings(aggs, errored)
+    verdicts, lost, undecided, failed_trials, missing = [], [], [], [], []
+    per_setting = []
+    for grid, w, pair in settings:
+        label = _w_label(w) if grid == WEIGHT_GRID else _pair_label(pair)
+        agg, err = aggs[grid], errored[errored["grid"] == grid]
+        if grid == WEIGHT_GRID:
+            learned, bad = agg[(agg["manager"] == "learned") & _match(agg["w"], w)], err[_match(err["w"], w)]
+        else:
+            learned, bad = _pair_rows(agg[agg["manager"] == "learned"], pair), _pair_rows(err, pair)
+        if len(bad):
+            failed_trials.append(f"{label}: trial {', '.join(map(str, bad['trial']))} errored "
+                                 f"({str(bad['error'].iloc[0])[:80]})")
+            verdicts.append(FAIL)
+            continue
+        if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
+            missing.append(label)
+            verdicts.append(FAIL)
+            continue
+        r = learned.iloc[0]
+        ci = stats.Interval(float(r["diff_random"]), float(r["diff_random_ci_low"]),
+                            float(r["diff_random_ci_high"]), int(r["seeds"]), str(r["err_kind"]))
+        v = stats.below(ci)
+        verdicts.append(v)
+        per_setting.append({"setting": label, "seeds": int(r["seeds"]), **ci.to_dict(), "verdict": v})
+        if v == FAIL:
+            lost.append(f"{label} {ci.text()}")
+        elif v == UNDECIDED:
+            undecided.append(f"{label} {ci.text()}")
+    # The margin's growth over the 11 pairs.
+    margins = _relative_margins(summary)
+    points = []
+    for pair in CLAIM_COST_PAIRS:
+        hit = _pair_rows(margins, pair)
+        if len(hit):
+            points.append((abs(math.log(pair[0] / pair[1])), float(hit["margin"].mean()), pair))
+    if len(points) == len(CLAIM_COST_PAIRS) and len({m for _, m, _ in points}) > 1:
+        rho = float(spearmanr([x for x, _, _ in points], [m for _, m, _ in points]).statistic)
+    else:
+        rho = math.nan
+    margin_verdict = PASS if math.isfinite(rho) and rho >= CLAIM5_MIN_MARGIN_SPEARMAN else FAIL
+    verdict = stats.combine([*verdicts, margin_verdict])
+    n = len(settings)
+    wins = sum(v == PASS for v in verdicts)
+    parts = [f"learned - random CI below 0 at {wins}/{n} settings ({per_setting[0]['ci'] if per_setting else 'no CI'})"]
+    if failed_trials:
+        parts.append("errored: " + "; ".join(failed_trials))
+    if missing:
+        parts.append("missing: " + ", ".join(missing))
+    if lost:
+        parts.append("random better: " + "; ".join(lost))
+    if undecided:
+        parts.append("CI contains 0 (too wide): " + "; ".join(undecided))
+    margin_text = ", ".join(f"({p[0]:g}, {p[1]:g}) {m:.1%}" for _, m, p in points)
+    rho_text = f"{rho:.3f}" if math.isfinite(rho) else (
+        f"undefined ({len(points)} of {len(CLAIM_COST_PAIRS)} pairs)" if len(points) < len(CLAIM_COST_PAIRS)
+        else "undefined (constant margin)")
+    parts.append(f"Spearman(|log(c_v/c_c)|, relative margin) = {rho_text} (must be >= "
+                 f"{CLAIM5_MIN_MARGIN_SPEARMAN}); margins (random - learned)/random: {margin_text}")
+    return _result(5, verdict, "; ".join(parts), settings=per_setting, errored=failed_trials,
+                   missing=missing, margin_spearman=rho)
 
 
 def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
     table = shares_by_setting(summary, option_by_step).get(COSTS_GRID)
     if table is None:
-        return _result(6, None, "no costs-grid shares (summary.csv / option_by_step.csv)")
-    parts, passed = [], True
+        return _result(6, UNDECIDED, "no costs-grid shares (summary.csv / option_by_step.csv)")
+    parts, verdicts, details = [], [], {}
     for pair, cheap in CLAIM6_PAIRS.items():
-        row = _pair_row(table, pair)
+        row = _pair_rows(table, pair)
         if row.empty:
-            return _result(6, None, f"costs grid lacks the pair {pair}")
+            parts.append(f"{_pair_label(pair)}: missing")
+            verdicts.append(UNDECIDED)
+            continue
+        used = 1.0 - float(row["share_none"].iloc[0])
         share = float(row[f"resource_{cheap}"].iloc[0])
-        if np.isnan(share):
-            parts.append(f"({pair[0]:g}, {pair[1]:g}): no resource used at all")
-            passed = False
-        else:
-            parts.append(f"({pair[0]:g}, {pair[1]:g}): {cheap} {share:.3f} of resource steps")
-            passed = passed and share >= CLAIM6_MIN_CHEAP_SHARE
-    return _result(6, passed, "; ".join(parts) + f" (limit >= {CLAIM6_MIN_CHEAP_SHARE})")
+        ok = used >= CLAIM6_MIN_RESOURCE_SHARE and math.isfinite(share) and share >= CLAIM6_MIN_CHEAP_SHARE
+        verdicts.append(PASS if ok else FAIL)
+        share_text = "no resource used at all" if not math.isfinite(share) else \
+            f"{cheap} alone {share:.3f} of the resource steps"
+        parts.append(f"{_pair_label(pair)}: {share_text}, resource steps {used:.4f} of all steps")
+        details[f"{pair[0]:g},{pair[1]:g}"] = {"cheap": cheap, "cheap_share": share, "resource_share": used}
+    verdict = stats.combine(verdicts)
+    return _result(6, verdict, "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
+                                                  f"resource steps >= {CLAIM6_MIN_RESOURCE_SHARE})",
+                   **details)
 
 
 def check_claims(tables: dict[str, pd.DataFrame]) -> list[ClaimResult]:
-    """All six claims from the tables of ``analysis.figures.load_results`` (any may be absent)."""
+    """All seven claims from the tables of ``analysis.figures.load_results`` (any may be absent),
+    plus ``trials`` (``trials.json``'s rows: which sweep trials errored)."""
     games, steps = tables.get("games"), tables.get("steps")
     summary, obs = tables.get("summary"), tables.get("option_by_step")
-    return [claim1(games), claim2(games), claim3(steps), claim4(summary, obs), claim5(summary),
-            claim6(summary, obs)]
+    return [claim1(games), claim2(games), claim3(steps), claim4(summary, obs),
+            claim5(summary, tables.get("trials")), claim6(summary, obs), claim7(games)]

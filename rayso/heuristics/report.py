@@ -9,6 +9,7 @@ instead of disappearing. All writes are atomic.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import pickle
@@ -20,7 +21,8 @@ import pandas as pd
 
 from analysis import figures as figs
 from analysis.fig_managers import MANAGER_LABELS, score_table
-from analysis.fig_sweeps import COSTS_GRID, RESOURCE_OPTIONS, cost_pair_label
+from analysis.fig_sweeps import COSTS_GRID, RESOURCE_OPTIONS, aggregate_settings, cost_pair_label
+from rayso import stats
 from rayso.heuristics import claims as claims_mod
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
@@ -31,6 +33,7 @@ from rayso.schema import OPTIONS
 DECISIONS_FILE = "decisions.npz"
 DECISION_ARRAYS = ("full_obs", "t", "option", "game")
 DECISION_SCALARS = ("num_agents", "num_landmarks", "base_vision")
+TRIALS_FILE = "trials.json"  # written by the sweep: every planned trial, finished or errored
 TREE_FILE = "tree_manager.pkl"
 REPORT_FILE = "report.md"
 JSON_FILE = "heuristics.json"
@@ -65,7 +68,64 @@ def load_decisions(path: str | os.PathLike) -> dict[str, Any]:
     return out
 
 
+def load_trials(path: str | os.PathLike) -> pd.DataFrame:
+    """``trials.json`` as a table (grid, trial, w, vision_cost, comm_cost, seed, status, error);
+    ``ValueError`` naming the file if it is not one."""
+    path = Path(path)
+    try:
+        rows = json.loads(path.read_text())["trials"]
+        frame = pd.DataFrame(rows)
+    except (ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"`{path}` is not a trials file ({err})") from None
+    missing = [c for c in ("grid", "trial", "w", "vision_cost", "comm_cost", "status") if c not in frame]
+    if len(frame) and missing:
+        raise ValueError(f"`{path}` is missing key(s) {', '.join(f'`{c}`' for c in missing)}")
+    return frame
+
+
 # ---------------------------------------------------------------- content
+
+
+def _managers_table(games: pd.DataFrame) -> list[dict]:
+    """Fig 3's score table plus, per manager, the paired score difference to the learned
+    manager on the shared seeds with its bootstrap CI."""
+    table = score_table(games)
+    has_learned = (games["manager"] == "learned").any()
+    for col in ("diff_learned", "diff_learned_ci_low", "diff_learned_ci_high"):
+        table[col] = np.nan
+    for i, m in enumerate(table["manager"]):
+        if has_learned and m != "learned":
+            ci = stats.paired_diff(games, m, "learned")
+            table.loc[i, ["diff_learned", "diff_learned_ci_low", "diff_learned_ci_high"]] = [ci.mean, ci.low, ci.high]
+    return _records(table)
+
+
+def _sweep_scores(summary: pd.DataFrame | None) -> dict[str, list[dict]]:
+    """Per grid and setting: learned and random mean score with their CIs and the paired
+    learned - random difference with its CI (mean and t CI over seeds with several seeds, the
+    trial's bootstrap CI over games with one), as ``aggregate_settings`` gives them."""
+    out = {}
+    if summary is None:
+        return out
+    for grid in ("weight_ratio", COSTS_GRID):
+        agg = aggregate_settings(summary, grid)
+        if agg.empty:
+            continue
+        rows = []
+        for key, g in agg.groupby(["w", "vision_cost", "comm_cost"], sort=False):
+            row = {"w": key[0], "vision_cost": key[1], "comm_cost": key[2],
+                   "label": _setting_label(grid, *key)}
+            for _, r in g.iterrows():
+                m = r["manager"]
+                row.update({f"{m}_score": r["score"], f"{m}_ci_low": r["score_ci_low"],
+                            f"{m}_ci_high": r["score_ci_high"], f"{m}_seeds": r["seeds"]})
+                if m == "learned":
+                    row.update(diff_random=r["diff_random"], diff_random_ci_low=r["diff_random_ci_low"],
+                               diff_random_ci_high=r["diff_random_ci_high"], ci=r["err_kind"],
+                               seeds=r["seeds"])
+            rows.append(row)
+        out[grid] = _clean(rows)
+    return out
 
 
 def _clean(obj: Any) -> Any:
@@ -115,7 +175,7 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
     results = Path(results)
     content: dict[str, Any] = {
         "results": str(results),
-        "sources": sorted(figs.TABLES[name][0] for name in tables)
+        "sources": sorted(figs.TABLES[name][0] if name in figs.TABLES else f"{name}.json" for name in tables)
         + ([DECISIONS_FILE] if decisions is not None else []),
         "score_convention": "every number is a loss: score = regret + w * cost, lower is better",
         "figures": {Path(p).stem: os.path.relpath(p, results) for p in figure_paths
@@ -124,7 +184,9 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
     games, steps = tables.get("games"), tables.get("steps")
     summary, option_by_step = tables.get("summary"), tables.get("option_by_step")
 
-    content["managers"] = _records(score_table(games)) if games is not None else None
+    content["managers"] = _managers_table(games) if games is not None else None
+    content["sweep_scores"] = _sweep_scores(summary)
+    content["resource_values"] = _clean(claims_mod.resource_values(games))
     content["static"] = {
         "by_manager": _records(shares_by_manager(steps)) if steps is not None else None,
         **{grid: _records(t) for grid, t in shares_by_setting(summary, option_by_step).items()},
@@ -193,21 +255,45 @@ def render_markdown(content: dict) -> str:
            f"Score convention: {content['score_convention']}.", ""]
 
     out += ["## Claims of the paper (SPEC §6)", "",
-            "`not run` means the data that decides the claim is absent; it is never a pass. "
-            "Thresholds are the `CLAIM*` constants of `rayso/heuristics/claims.py` (listed at the end).", ""]
+            "Verdicts: **pass** (every condition decided for the claim), **fail** (a condition decided "
+            "against it, or a setting it needs errored or missing), **not decidable** (a CI that contains "
+            "its limit, shown with the CI that is too wide, or absent data); not decidable is never a pass. "
+            "Managers are compared on the same held-out seeds: paired per-game differences, mean "
+            f"[95% CI]; CIs: {content['thresholds']['claims']['CI']}. Thresholds are the `CLAIM*` "
+            "constants of `rayso/heuristics/claims.py` (listed at the end).", ""]
     out += [md_table(content["claims"], ["id", "status", "text", "numbers"],
                      ["claim", "result", "claim text", "deciding numbers"]), ""]
+
+    out += ["### Claim 7: what each resource is worth against its price", ""]
+    values = content.get("resource_values")
+    if not values:
+        out += ["*games.csv lacks the static managers always_none/vision/comm/both.*", ""]
+    else:
+        out += ["From the Figs 3-4 games of the static schemes: value(o) = regret(always none) - "
+                "regret(always o), paired per game, mean [95% bootstrap CI]; price(o) = max_steps × c(o) "
+                "(the cost of an always-o game). Judged: value >= 0.5 price for vision and both; "
+                "communication is shown.", ""]
+        rows = [{**r, "value_ci": f"{fmt(r['value'])} [{fmt(r['value_ci_low'])}, {fmt(r['value_ci_high'])}]"}
+                for r in values]
+        out += [md_table(rows, ["option", "value_ci", "price", "value_over_price", "limit", "verdict"],
+                         ["option", "value [95% CI]", "price", "value / price", "0.5 × price", "verdict"]), ""]
 
     out += ["## Managers (Fig 3)", ""]
     out += _figure(content, "fig3_scores")
     if content["managers"] is None:
         out += ["*games.csv absent.*", ""]
     else:
-        rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"])} for r in content["managers"]]
+        rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"]),
+                 "diff": "–" if r.get("diff_learned") is None else
+                 f"{fmt(r['diff_learned'])} [{fmt(r['diff_learned_ci_low'])}, {fmt(r['diff_learned_ci_high'])}]"}
+                for r in content["managers"]]
         out += ["Means over games; CI = half-width of the 95% confidence interval of the mean "
-                "(1.96 sd / sqrt(games)). `tree` is the distilled rule manager when games.csv has it.", ""]
-        out += [md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95"],
-                         ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI"]), ""]
+                "(1.96 sd / sqrt(games)). `score − learned`: the paired per-game difference on the shared "
+                "seeds, mean [95% bootstrap CI] (positive: the learned manager is better). `tree` is the "
+                "distilled rule manager when games.csv has it.", ""]
+        out += [md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95", "diff"],
+                         ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI",
+                          "score − learned [95% CI]"]), ""]
 
     out += ["## Static heuristics: option shares", ""]
     static = content["static"]
@@ -222,6 +308,16 @@ def render_markdown(content: dict) -> str:
         if not table:
             out += [f"*no `{grid}` settings in summary.csv / option_by_step.csv.*", ""]
             continue
+        scores = content.get("sweep_scores", {}).get(grid)
+        if scores:
+            ci = lambda r, m: f"{fmt(r.get(m + '_score'))} [{fmt(r.get(m + '_ci_low'))}, {fmt(r.get(m + '_ci_high'))}]"  # noqa: E731
+            rows = [{**r, "learned": ci(r, "learned"), "random": ci(r, "random"),
+                     "diff": f"{fmt(r.get('diff_random'))} [{fmt(r.get('diff_random_ci_low'))}, "
+                             f"{fmt(r.get('diff_random_ci_high'))}]"} for r in scores]
+            out += ["Scores per setting, mean [95% CI]; `learned − random` is paired on the evaluation "
+                    "seeds. CI: " + " / ".join(sorted({str(r.get('ci')) for r in scores})) + ".", "",
+                    md_table(rows, ["label", "seeds", "learned", "random", "diff"],
+                             ["setting", "seeds", "learned score", "random score", "learned − random"]), ""]
         out += [f"Learned manager, mean over seeds (source: {table[0]['source']}); `resource_*` = "
                 "share among the steps that used any resource.", "",
                 md_table(table, ["w", "vision_cost", "comm_cost", "seeds", *SHARES, *RESOURCE]), ""]
@@ -292,6 +388,8 @@ def write_report(results_dir: str | os.PathLike, *, draw_figures: bool = True,
     if not tables and decisions is None:
         names = ", ".join(f for f, _ in figs.TABLES.values())
         raise ValueError(f"`{results}` holds none of {names}, {DECISIONS_FILE}")
+    if (results / TRIALS_FILE).is_file():
+        tables["trials"] = load_trials(results / TRIALS_FILE)
     if draw_figures:
         figure_paths = figs.draw_figures(results, tables)
     else:

@@ -1,0 +1,166 @@
+"""The study's confidence intervals and how a claim reads them, in one place.
+
+Used by the sweep's summary rows (``rayso.sweep_trial``), the figures' aggregation
+(``analysis.fig_sweeps``), the claims and the report (``rayso.heuristics``).
+
+* **Over games** (one trained manager, 1,000 held-out games): the mean and a 95% bootstrap CI,
+  ``scipy.stats.bootstrap`` (BCa, ``N_RESAMPLES`` resamples, generator seeded with
+  ``BOOTSTRAP_SEED``), so a report rebuilt from the same CSVs shows the same numbers.
+* **Two managers compared**: every manager plays the same held-out seeds, so the comparison is
+  *paired*: the per-game differences on the shared ``seed`` column, their mean and the bootstrap
+  CI above. ``paired`` lines the managers up (only the seeds all of them played).
+* **Several training seeds at a setting**: the mean over seeds of the per-seed means and the
+  t-distribution CI ``mean ± t(0.975, n-1) · sd / sqrt(n)``.
+* Degenerate data: constant values give the CI ``[v, v]``; fewer than two values give a NaN CI,
+  which no verdict reads as decided.
+
+**Verdicts.** A condition "quantity < limit" is *pass* when the whole CI lies below the limit,
+*fail* when the whole CI lies above it, and *not decidable* when the CI contains the limit or
+is undefined (NaN). "quantity > limit" is the mirror image. A claim made of several conditions
+fails if any fails, passes only if all pass, and is otherwise not decidable. Undecidable is
+never pass.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, NamedTuple
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sps
+
+CONFIDENCE = 0.95
+N_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
+BOOTSTRAP_METHOD = "BCa"
+
+PASS, FAIL, UNDECIDED = "pass", "fail", "not decidable"
+VERDICTS = (PASS, FAIL, UNDECIDED)
+
+
+class Interval(NamedTuple):
+    """A mean with its CI; ``kind`` says which CI (it is printed beside it)."""
+
+    mean: float
+    low: float
+    high: float
+    n: int
+    kind: str
+
+    @property
+    def defined(self) -> bool:
+        return math.isfinite(self.low) and math.isfinite(self.high)
+
+    def contains(self, value: float = 0.0) -> bool:
+        """True also when the CI is undefined: it excludes nothing."""
+        return not self.defined or self.low <= value <= self.high
+
+    def text(self, digits: int = 4) -> str:
+        f = lambda x: f"{x:.{digits}g}" if math.isfinite(x) else "nan"  # noqa: E731
+        return f"{f(self.mean)} [{f(self.low)}, {f(self.high)}]"
+
+    def shift(self, by: float) -> "Interval":
+        return self._replace(mean=self.mean + by, low=self.low + by, high=self.high + by)
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean, "ci_low": self.low, "ci_high": self.high, "n": self.n, "ci": self.kind}
+
+
+BOOTSTRAP_KIND = f"{CONFIDENCE:.0%} bootstrap CI over games ({BOOTSTRAP_METHOD}, seed {BOOTSTRAP_SEED})"
+T_KIND = f"{CONFIDENCE:.0%} t CI over seeds"
+
+
+def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
+                 seed: int = BOOTSTRAP_SEED) -> Interval:
+    """Mean of ``values`` with its seeded bootstrap CI (see the module docstring)."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return Interval(math.nan, math.nan, math.nan, 0, BOOTSTRAP_KIND)
+    mean = float(x.mean())
+    if n < 2:
+        return Interval(mean, math.nan, math.nan, n, BOOTSTRAP_KIND)
+    if np.ptp(x) <= 1e-12 * max(1.0, abs(mean)):
+        return Interval(mean, mean, mean, n, BOOTSTRAP_KIND)
+    res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
+                        method=BOOTSTRAP_METHOD, vectorized=True,
+                        random_state=np.random.default_rng(seed))
+    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    if not (math.isfinite(low) and math.isfinite(high)):  # BCa can fail on near-degenerate data
+        res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
+                            method="percentile", vectorized=True, random_state=np.random.default_rng(seed))
+        low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
+    return Interval(mean, min(low, mean), max(high, mean), n, BOOTSTRAP_KIND)
+
+
+def t_ci(values, *, confidence: float = CONFIDENCE) -> Interval:
+    """Mean over seeds with the t-distribution CI; NaN CI for fewer than two values."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    n = len(x)
+    if n == 0:
+        return Interval(math.nan, math.nan, math.nan, 0, T_KIND)
+    mean = float(x.mean())
+    if n < 2:
+        return Interval(mean, math.nan, math.nan, n, T_KIND)
+    half = float(sps.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
+    return Interval(mean, mean - half, mean + half, n, T_KIND)
+
+
+def paired(games: pd.DataFrame, managers: Iterable[str], column: str = "score", on: str = "seed") -> pd.DataFrame:
+    """``column`` of each manager, one row per ``on`` value that every manager played (index
+    ``on``, one column per manager). ``ValueError`` naming the manager if one has no games or a
+    seed twice, or if the managers share no seed."""
+    managers = list(managers)
+    wide = {}
+    for m in managers:
+        g = games.loc[games["manager"] == m, [on, column]]
+        if g.empty:
+            raise ValueError(f"no games of manager `{m}`")
+        if g[on].duplicated().any():
+            raise ValueError(f"manager `{m}` played {on} {g[on][g[on].duplicated()].iloc[0]} twice")
+        wide[m] = g.set_index(on)[column]
+    frame = pd.DataFrame(wide).dropna()
+    if frame.empty:
+        raise ValueError(f"managers {', '.join(managers)} share no `{on}`")
+    return frame.sort_index()
+
+
+def paired_diff(games: pd.DataFrame, a: str, b: str, column: str = "score", on: str = "seed", **kwargs) -> Interval:
+    """Mean of the per-game ``a - b`` on the shared seeds with its bootstrap CI."""
+    frame = paired(games, (a, b), column, on)
+    return bootstrap_ci(frame[a] - frame[b], **kwargs)
+
+
+def below(ci: Interval, limit: float = 0.0) -> str:
+    """Verdict of "quantity < limit": pass / fail / not decidable (module docstring)."""
+    if not ci.defined:
+        return UNDECIDED
+    if ci.high < limit:
+        return PASS
+    if ci.low > limit:
+        return FAIL
+    return UNDECIDED
+
+
+def above(ci: Interval, limit: float = 0.0) -> str:
+    """Verdict of "quantity > limit"."""
+    if not ci.defined:
+        return UNDECIDED
+    if ci.low > limit:
+        return PASS
+    if ci.high < limit:
+        return FAIL
+    return UNDECIDED
+
+
+def combine(verdicts: Iterable[str]) -> str:
+    """All conditions of a claim: any fail -> fail; all pass -> pass; else not decidable."""
+    verdicts = list(verdicts)
+    if FAIL in verdicts:
+        return FAIL
+    if verdicts and all(v == PASS for v in verdicts):
+        return PASS
+    return UNDECIDED
