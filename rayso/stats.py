@@ -92,7 +92,7 @@ def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N
         res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
                             method="percentile", vectorized=True, random_state=np.random.default_rng(seed))
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    return Interval(mean, min(low, mean), max(high, mean), n, BOOTSTRAP_KIND)
+    return Interval(mean, low, high, n, BOOTSTRAP_KIND)
 
 
 def t_ci(values, *, confidence: float = CONFIDENCE) -> Interval:

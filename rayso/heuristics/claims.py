@@ -153,7 +153,7 @@ def _f(x: float) -> str:
     return f"{x:.4g}" if x is not None and math.isfinite(x) else "nan"
 
 
-def _ci_text(ci: stats.Interval, limit: float, verdict: str, sign: str = "<") -> str:
+def _ci_text(ci: stats.Interval, limit: float, verdict: str) -> str:
     """``mean [low, high]`` and, when the CI cannot decide, that it contains the limit."""
     text = ci.text()
     if verdict == UNDECIDED:
@@ -175,7 +175,10 @@ def claim1(games: pd.DataFrame | None) -> ClaimResult:
     missing = _missing_managers(games, ("learned", *CLAIM1_BASELINES))
     if missing:
         return _result(1, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
-    wide = stats.paired(games, ("learned", *CLAIM1_BASELINES), "score")
+    try:
+        wide = stats.paired(games, ("learned", *CLAIM1_BASELINES), "score")
+    except ValueError as err:
+        return _result(1, UNDECIDED, f"games.csv cannot be paired: {err}")
     means = wide.mean()
     best = str(means[list(CLAIM1_BASELINES)].idxmin())
     diffs = {m: stats.bootstrap_ci(wide["learned"] - wide[m]) for m in CLAIM1_BASELINES}
@@ -195,8 +198,11 @@ def claim2(games: pd.DataFrame | None) -> ClaimResult:
     missing = _missing_managers(games, needed)
     if missing:
         return _result(2, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
-    regret = stats.paired(games, needed, "regret")
-    cost = stats.paired(games, needed, "cost").loc[regret.index]
+    try:
+        regret = stats.paired(games, needed, "regret")
+        cost = stats.paired(games, needed, "cost").loc[regret.index]
+    except ValueError as err:
+        return _result(2, UNDECIDED, f"games.csv cannot be paired: {err}")
     value = stats.bootstrap_ci(regret["always_none"] - regret["always_both"])
     excess = stats.bootstrap_ci(regret["learned"] - regret["always_both"]
                                 - CLAIM2_VALUE_FRACTION * (regret["always_none"] - regret["always_both"]))
@@ -226,8 +232,11 @@ def resource_values(games: pd.DataFrame | None) -> list[dict] | None:
     needed = [f"always_{o}" for o in ("none", *CLAIM7_SHOWN)]
     if _missing_managers(games, needed):
         return None
-    regret = stats.paired(games, needed, "regret")
-    cost = stats.paired(games, needed, "cost").loc[regret.index]
+    try:
+        regret = stats.paired(games, needed, "regret")
+        cost = stats.paired(games, needed, "cost").loc[regret.index]
+    except ValueError:
+        return None
     rows = []
     for o in CLAIM7_SHOWN:
         value = stats.bootstrap_ci(regret["always_none"] - regret[f"always_{o}"])
@@ -249,6 +258,8 @@ def claim7(games: pd.DataFrame | None) -> ClaimResult:
     if missing:
         return _result(7, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
     rows = resource_values(games)
+    if rows is None:
+        return _result(7, UNDECIDED, "games.csv: the static managers' games cannot be paired by seed")
     parts = []
     for r in rows:
         ci = stats.Interval(r["value"], r["value_ci_low"], r["value_ci_high"], r["games"], stats.BOOTSTRAP_KIND)
@@ -437,7 +448,8 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
     verdict = stats.combine([*verdicts, margin_verdict])
     n = len(settings)
     wins = sum(v == PASS for v in verdicts)
-    parts = [f"learned - random CI below 0 at {wins}/{n} settings ({per_setting[0]['ci'] if per_setting else 'no CI'})"]
+    kinds = " / ".join(sorted({s["ci"] for s in per_setting})) or "no CI"
+    parts = [f"learned - random CI below 0 at {wins}/{n} settings ({kinds})"]
     if failed_trials:
         parts.append("errored: " + "; ".join(failed_trials))
     if missing:

@@ -95,7 +95,10 @@ def _managers_table(games: pd.DataFrame) -> list[dict]:
         table[col] = np.nan
     for i, m in enumerate(table["manager"]):
         if has_learned and m != "learned":
-            ci = stats.paired_diff(games, m, "learned")
+            try:
+                ci = stats.paired_diff(games, m, "learned")
+            except ValueError:  # no shared seeds: no paired difference to show
+                continue
             table.loc[i, ["diff_learned", "diff_learned_ci_low", "diff_learned_ci_high"]] = [ci.mean, ci.low, ci.high]
     return _records(table)
 
