@@ -10,6 +10,9 @@ overrides:                  # dotted keys fixed for every trial
   tier1.torch_threads: 1    # one CPU per trial (concurrency 2 on 2 cores)
 space:                      # dotted key -> {grid|choice: [values]} or {uniform|loguniform: [lo, hi]}
   tier1.resources: {choice: [both, random]}          # free resources while training
+  # One module for all agents (3x the data per update, 1/3 of the update cost); DTDE stays the
+  # default, this measures what parameter sharing buys at the quick budget.
+  tier1.shared: {choice: [false, true]}
   ddpg.actor_lr: {loguniform: [1.0e-4, 3.0e-3]}
   ddpg.critic_lr: {loguniform: [3.0e-4, 1.0e-2]}
   ddpg.gamma: {uniform: [0.85, 0.99]}
