@@ -83,6 +83,7 @@ class SearchSettings:
     scheduler: Scheduler = field(default_factory=Scheduler)
     search_alg: Literal["optuna", "random"] = "random"  # `random`: Tune's own random/grid
     workers: str = "coordinated"  # tier2 only: a Tier I folder or a scripted name
+    points_to_evaluate: tuple = ()  # dotted-key mappings tried first (every searched key given)
     seed: int = 0  # seed of the search algorithm
     time_budget_s: float = 0.0  # > 0: stop the search (not the trial underway) after this wall time
     storage_path: str = "checkpoints/search"
@@ -194,6 +195,25 @@ def load_search(path: str | Path) -> SearchConfig:
         cfg.trial_config({})
     except ValueError as err:
         raise ValueError(f"search `{path}`: {err}") from None
+    names = {d.key for d in dims}
+    for i, point in enumerate(settings.points_to_evaluate):
+        where = f"points_to_evaluate[{i}]"
+        if not isinstance(point, Mapping) or set(point) != names:
+            missing = sorted(names - set(point)) if isinstance(point, Mapping) else sorted(names)
+            extra = sorted(set(point) - names) if isinstance(point, Mapping) else []
+            raise ValueError(f"`{where}` must give every searched key and no other "
+                             f"({'missing ' + missing[0] if missing else 'unknown ' + extra[0]})")
+        for d in dims:
+            v = point[d.key]
+            allowed = [list(x) if isinstance(x, tuple) else x for x in d.values]
+            if d.kind in ("grid", "choice") and v not in allowed:
+                raise ValueError(f"`{where}.{d.key}` = {v!r} is not one of the space's values")
+            if d.kind in ("uniform", "loguniform") and not d.values[0] <= v <= d.values[1]:
+                raise ValueError(f"`{where}.{d.key}` = {v!r} is outside [{d.values[0]}, {d.values[1]}]")
+        try:
+            cfg.trial_config({k: sampled_value(cfg, k, v) for k, v in point.items()})
+        except ValueError as err:
+            raise ValueError(f"`{where}`: {err}") from None
     for d in dims:
         for value in d.candidates():
             try:

@@ -50,12 +50,18 @@ def tuner_for(search: SearchConfig, data: dict):
                                   reduction_factor=s.scheduler.reduction_factor)
     else:
         scheduler = FIFOScheduler()
-    search_alg = None
+    import json
+
+    from ray.tune.search import BasicVariantGenerator, ConcurrencyLimiter
+
+    # List values travel as JSON strings (Dimension.tune); Tune's points are flat dotted keys.
+    points = [{k: json.dumps(v) if isinstance(v, list) else v for k, v in p.items()} for p in s.points_to_evaluate]
+    search_alg = BasicVariantGenerator(points_to_evaluate=points) if points else None
     if s.search_alg == "optuna":
-        from ray.tune.search import ConcurrencyLimiter
         from ray.tune.search.optuna import OptunaSearch
 
-        search_alg = ConcurrencyLimiter(OptunaSearch(seed=s.seed), max_concurrent=s.concurrency)
+        search_alg = ConcurrencyLimiter(OptunaSearch(seed=s.seed, points_to_evaluate=points or None),
+                                        max_concurrent=s.concurrency)
     space = {d.key: d.tune() for d in search.dims}
     print(f"search `{search.name}`: {s.num_samples} samples x {len(search.dims)} keys "
           f"({s.search_alg}, {s.scheduler.type}), {search.budget_games} games per full trial, "

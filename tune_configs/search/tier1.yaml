@@ -35,6 +35,19 @@ scheduler:
   grace_period: 2           # reports before a trial may be stopped: 400 games
   reduction_factor: 2       # keep the better half at each rung (400, 800 games)
 search_alg: optuna          # optuna (TPE) or random (Tune's random/grid)
+points_to_evaluate:         # tried first (every searched key): anchors for the sampler
+  # 1. today's quick profile, on the nearest grid points (2.5 -> 5 updates per game, smaller nets)
+  - {tier1.resources: both, tier1.shared: false, ddpg.actor_lr: 3.0e-4, ddpg.critic_lr: 1.0e-3,
+     ddpg.gamma: 0.95, ddpg.tau: 0.01, ddpg.updates_per_step: 0.1, ddpg.batch_size: 256,
+     ddpg.exploration_noise: 0.3, ddpg.critic_hiddens: [256, 256], ddpg.actor_hiddens: [128, 128]}
+  # 2. MADDPG's MPE recipe scaled to the range (fast lrs, small nets, big batches), random resources
+  - {tier1.resources: random, tier1.shared: false, ddpg.actor_lr: 3.0e-3, ddpg.critic_lr: 1.0e-2,
+     ddpg.gamma: 0.95, ddpg.tau: 0.01, ddpg.updates_per_step: 0.2, ddpg.batch_size: 512,
+     ddpg.exploration_noise: 0.3, ddpg.critic_hiddens: [64, 64], ddpg.actor_hiddens: [64, 64]}
+  # 3. the same with one shared module and free resources
+  - {tier1.resources: both, tier1.shared: true, ddpg.actor_lr: 3.0e-3, ddpg.critic_lr: 1.0e-2,
+     ddpg.gamma: 0.95, ddpg.tau: 0.01, ddpg.updates_per_step: 0.2, ddpg.batch_size: 512,
+     ddpg.exploration_noise: 0.3, ddpg.critic_hiddens: [64, 64], ddpg.actor_hiddens: [64, 64]}
 seed: 0                     # the search algorithm's seed
 time_budget_s: 0            # > 0: end the search after this many seconds (running trials stop)
 storage_path: checkpoints/search   # Tune experiments: checkpoints/search/search_<name>/
