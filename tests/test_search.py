@@ -40,6 +40,8 @@ def _write(tmp_path: Path, data: dict, name: str = "s") -> Path:
     ({"num_samples": 0}, "num_samples"),
     ({"concurrency_": 2}, "concurrency_"),
     ({"profile": "huge"}, "huge"),
+    ({"points_to_evaluate": [{"ddpg.actor_lr": 1.0}]}, "points_to_evaluate[0].ddpg.actor_lr"),
+    ({"points_to_evaluate": [{"ddpg.gamma": 0.9}]}, "points_to_evaluate[0]"),
 ])
 def test_bad_search_yaml_is_refused_in_one_line_before_ray(tmp_path, capsys, change, culprit):
     import ray
