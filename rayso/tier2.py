@@ -172,6 +172,7 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
         .environment(ENV_NAME, env_config=env_config(cfg, workers_path))
         .framework("torch")
         .env_runners(
+            env_runner_cls=_manager_runner_class(),  # RLlib's runner, lean loop over the vector env
             num_env_runners=0,  # sample in the trainer's process: the vector env is the parallelism
             num_envs_per_env_runner=run.num_envs,
             gym_env_vectorize_mode="vector_entry_point",
@@ -274,12 +275,17 @@ class TransitionReplay:
                 "n_step": self.steps[i], "weights": np.ones(batch_size, np.float32)}
 
 
+def _manager_runner_class():
+    from rayso.manager_runner import ManagerEnvRunner
+
+    return ManagerEnvRunner
+
+
 def _manager_dqn_class():
     """``ManagerDQN(DQN)``, built lazily so that importing this module does not import Ray."""
     from ray.rllib.algorithms.dqn import DQN
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
-    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
     from ray.rllib.utils.annotations import override
     from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, LEARNER_RESULTS,
                                          NUM_AGENT_STEPS_SAMPLED_LIFETIME,
@@ -299,6 +305,7 @@ def _manager_dqn_class():
             self.transitions = TransitionReplay(
                 config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0)
             self._replay_credit = 0.0
+            self._step = None  # DQNStep on the local learner, built on first use
 
         @override(DQN)
         def training_step(self) -> None:
@@ -314,16 +321,14 @@ def _manager_dqn_class():
             self._replay_credit += self.config.training_intensity * sampled / batch_size
             updates, self._replay_credit = int(self._replay_credit), self._replay_credit % 1
             timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: steps, NUM_AGENT_STEPS_SAMPLED_LIFETIME: steps}
-            for _ in range(updates):
-                batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(self.transitions.sample(batch_size))},
-                                        env_steps=batch_size)
-                results = self.learner_group.update(batch=batch, timesteps=timesteps)
-                for res in results:  # per-sample TD errors are for priorities, which we do not keep
-                    for module_results in res.values():
-                        if isinstance(module_results, dict):
-                            module_results.pop("td_error", None)
-                self.metrics.aggregate(results, key=LEARNER_RESULTS)
+            if self._step is None:
+                from rayso.dqn_update import DQNStep
+
+                self._step = DQNStep(self.learner_group._learner, DEFAULT_MODULE_ID)
+            for _ in range(updates):  # RLlib's DQN step on the learner's module (rayso.dqn_update)
+                self._step.step(self.transitions.sample(batch_size), timesteps)
             if updates:
+                self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
                 self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                                    policies=[DEFAULT_MODULE_ID], inference_only=True)
 
