@@ -1,17 +1,33 @@
-"""Tier II throughput: the manager's sampling rate through RLlib, and 1,000-game evaluation time.
+"""Tier II throughput: a trial split into sampling, DQN updates and evaluation, each beside a
+baseline measured in the same run, and 1 vs 2 trials at once.
 
-Baseline, measured in the same run and setting: RLlib's multi-agent EnvRunner over the same
-world as a one-agent ``MultiAgentEnv`` (``{"manager": ...}``), vectorised by gymnasium's sync
-mode. Candidate: the single-agent EnvRunner over ``ManagerVectorEnv`` (``vector_entry_point``:
-B worlds per call, one batched worker forward per step). Both sample with the DQN module
-exploring (epsilon-greedy forward per step), num_env_runners = 0, one torch thread.
+1. Sampling (64 worlds, exploring DQN module, one torch thread): RLlib's multi-agent runner
+   (one-agent MultiAgentEnv, gymnasium sync vectorisation), RLlib's single-agent runner over
+   ``ManagerVectorEnv`` (Tier II's path before ``ManagerEnvRunner``), ``ManagerEnvRunner`` (the
+   lean loop Tier II samples with), and the null-env ceiling of RLlib's runner.
+2. DQN updates (batch 256, Q 256x128, Adam, target net, double Q, Huber, clip): ms per update of
+   ``LearnerGroup.update`` (the path before ``DQNStep``), ``DQNStep`` (what Tier II runs), and a
+   pure-torch floor (plain ``nn.Sequential``, same math) at 1 and 2 torch threads.
+3. Evaluation: learned + random on 1,000 held-out games (what a trial evaluates), all six managers.
+4. A paper trial from the parts (1.5 M env steps, 46,875 updates, one evaluation), now and before.
+5. A short real trial (``train_and_evaluate``: training + evaluation; its own sample/update timers),
+   twice one after the other, then twice at once (two processes, one torch thread each): the
+   faster is the paper profile's ``tune.max_concurrent_trials``.
 
-    python bench/tier2_throughput.py [--workers checkpoints/quick/tier1] [--manager checkpoints/quick/tier2]
+    python bench/tier2_throughput.py [--workers random_init|greedy|<tier1 dir>] [--trial-games 1500]
+
+Default workers ``random_init``: untrained actors of the Tier I architecture, so a step costs
+what it costs with trained workers. Every number is a ratio against a baseline of the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -127,59 +143,250 @@ def null_runner(cfg: Tier2Config, num_envs: int):
     return SingleAgentEnvRunner(config=config)
 
 
+def lean_runner(cfg: Tier2Config, workers: str, num_envs: int):
+    from rayso.manager_runner import ManagerEnvRunner
+
+    return ManagerEnvRunner(config=build_dqn_config(cfg, workers).env_runners(num_envs_per_env_runner=num_envs))
+
+
+def _batch(rng, n: int, obs_dim: int) -> dict:
+    return {"obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+            "new_obs": rng.normal(size=(n, obs_dim)).astype(np.float32), "actions": rng.integers(0, 4, n),
+            "rewards": rng.normal(size=n).astype(np.float32), "terminateds": rng.random(n) < 0.02,
+            "n_step": np.ones(n, np.float32), "weights": np.ones(n, np.float32)}
+
+
+def _ms_per_call(fn, n: int, repeats: int = 3) -> float:
+    for _ in range(10):
+        fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n * 1e3)
+    return best
+
+
+def torch_floor(cfg: Tier2Config, threads: int, n: int) -> float:
+    """ms per pure-torch double-DQN step: Sequential Q net, target net, Adam, Huber, clip."""
+    import copy
+
+    import torch
+    from torch import nn
+
+    torch.set_num_threads(threads)
+    K, B, d = cfg.env.manager_obs_dim, cfg.dqn.batch_size, cfg.dqn
+    layers, width = [], K
+    for h in d.hiddens:
+        layers += [nn.Linear(width, h), nn.ReLU()]
+        width = h
+    q = nn.Sequential(*layers, nn.Linear(width, 4))
+    target = copy.deepcopy(q)
+    opt = torch.optim.Adam(q.parameters(), lr=d.lr)
+    batch = {k: torch.from_numpy(v) for k, v in _batch(np.random.default_rng(0), B, K).items()}
+
+    def step():
+        qs = q(batch["obs"])
+        with torch.no_grad():
+            best = q(batch["new_obs"]).argmax(-1, keepdim=True)
+            q_best = target(batch["new_obs"]).gather(-1, best).squeeze(-1)
+        y = batch["rewards"] + d.gamma ** batch["n_step"] * (1 - batch["terminateds"].float()) * q_best
+        loss = nn.functional.huber_loss(qs.gather(-1, batch["actions"][:, None]).squeeze(-1), y)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(q.parameters(), d.grad_clip)
+        opt.step()
+
+    ms = _ms_per_call(step, n)
+    torch.set_num_threads(1)
+    return ms
+
+
+def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
+    """ms per update: LearnerGroup.update (before), DQNStep (now), pure-torch floor at 1/2 threads."""
+    from ray.rllib.core import DEFAULT_MODULE_ID
+    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+
+    from rayso.dqn_update import DQNStep
+    from rayso.manager_env import manager_spaces
+
+    config = build_dqn_config(cfg, RANDOM_INIT)
+    spaces = {DEFAULT_MODULE_ID: manager_spaces(cfg.env)}
+    group = config.build_learner_group(spaces=spaces)
+    rng = np.random.default_rng(0)
+    batches = [_batch(rng, cfg.dqn.batch_size, cfg.env.manager_obs_dim) for _ in range(8)]
+    ts = {"num_env_steps_sampled_lifetime": 10**6, "num_agent_steps_sampled_lifetime": 10**6}
+    k = iter(range(10**9))
+
+    def rllib():
+        batch = batches[next(k) % 8]
+        group.update(batch=MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(batch)}, env_steps=len(batch["obs"])),
+                     timesteps=ts)
+
+    out = {"LearnerGroup.update": _ms_per_call(rllib, n)}
+    step = DQNStep(group._learner, DEFAULT_MODULE_ID)
+    out["DQNStep"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
+    step.results()
+    out["torch floor, 1 thread"] = torch_floor(cfg, 1, n)
+    out["torch floor, 2 threads"] = torch_floor(cfg, 2, n)
+    return out
+
+
+def trial_schedule(cfg: Tier2Config) -> tuple[int, int]:
+    """(env steps, updates) of one trial as ``tier2.train`` runs it: samples of num_envs whole
+    games, iterations of >= 200 games, updates once learning starts (training_intensity)."""
+    fragment = cfg.tier2.num_envs * cfg.env.max_steps
+    per_iteration = -(-200 * cfg.env.max_steps // fragment) * fragment
+    steps = -(-cfg.env_steps // per_iteration) * per_iteration
+    credit, updates = 0.0, 0
+    for k in range(1, steps // fragment + 1):
+        if k * fragment >= cfg.dqn.learning_starts:
+            credit += cfg.dqn.training_intensity * fragment / cfg.dqn.batch_size
+            updates, credit = updates + int(credit), credit % 1
+    return steps, updates
+
+
+def trial_child(games: int, workers: str, out: str) -> None:
+    """One short trial (train + evaluate learned and random on 1,000 games); JSON on stdout."""
+    from rayso.sweep_config import TrialPoint
+    from rayso.sweep_trial import train_and_evaluate
+    from rayso.tier2 import RUN_INFO
+
+    t0 = time.time()
+    point = TrialPoint("bench", "bench_0", 1.0, 0.2, 0.1, 0)
+    info = train_and_evaluate(point, "paper", {"tier2": {"games": games}}, workers, 1000, None, Path(out))
+    timers = json.loads((Path(out) / "manager" / RUN_INFO).read_text())["timers"]
+    print("RESULT " + json.dumps({"wall_s": time.time() - t0, "train_s": info["train_s"],
+                                   "eval_s": info["wall_s"] - info["train_s"], **timers}), flush=True)
+
+
+def run_trials(n: int, games: int, workers: str, concurrent: bool) -> tuple[float, list[dict]]:
+    """Wall time of ``n`` short trials (separate processes), all at once or one after another."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, __file__, "--workers", workers, "--child-trial", str(games)]
+        t0 = time.perf_counter()
+        results: list[dict] = []
+        procs = []
+        for i in range(n):
+            p = subprocess.Popen([*cmd, "--child-out", f"{tmp}/t{i}"], stdout=subprocess.PIPE,
+                                 stderr=subprocess.DEVNULL, text=True, env=env)
+            if concurrent:
+                procs.append(p)
+            else:
+                results.append(_result(p))
+        results += [_result(p) for p in procs]
+        return time.perf_counter() - t0, results
+
+
+def _result(p: subprocess.Popen) -> dict:
+    out, _ = p.communicate()
+    lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
+    if p.returncode != 0 or not lines:
+        raise RuntimeError(f"bench trial failed (exit {p.returncode}): {out[-2000:]}")
+    return json.loads(lines[-1][len("RESULT "):])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--workers", default=None, help="Tier I checkpoint (default: checkpoints/quick/tier1 if present, else random_init)")
+    parser.add_argument("--workers", default=RANDOM_INIT, help="random_init (default), greedy or a Tier I checkpoint")
     parser.add_argument("--manager", default=None, help="Tier II checkpoint for the evaluation timing")
-    parser.add_argument("--steps", type=int, default=12_800, help="env steps per timed sample (64-world runs)")
+    parser.add_argument("--steps", type=int, default=12_800, help="env steps per timed sample (64 worlds)")
+    parser.add_argument("--updates", type=int, default=200, help="updates per timed update loop")
+    parser.add_argument("--trial-games", type=int, default=1500, help="training games of each short trial (5.)")
+    parser.add_argument("--child-trial", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     single_thread_torch()
-    default = Path("checkpoints/quick/tier1")
-    workers = args.workers or (str(default) if (default / "workers.json").is_file() else RANDOM_INIT)
-    cfg = Tier2Config.load("quick")
-    print(f"Tier II sampling throughput (env steps/s, exploring DQN module; workers: {workers})")
-    print(f"{'worlds':>6}  {'multi-agent runner (baseline)':>30}  {'single-agent + vector env':>26}  {'ratio':>6}"
-          f"  {'RLlib ceiling (null vector env)':>32}")
-    for num_envs in (1, 64):
-        steps = args.steps if num_envs > 1 else max(args.steps // 16, 500)
-        ma = multi_agent_runner(cfg, workers, num_envs)
-        ma_rate = rate(ma, steps)
-        ma.stop()
-        sa = single_agent_runner(cfg, workers, num_envs)
-        sa_rate = rate(sa, steps)
-        sa.stop()
-        null = null_runner(cfg, num_envs)
-        null_rate = rate(null, steps)
-        null.stop()
-        print(f"{num_envs:>6}  {ma_rate:>30,.0f}  {sa_rate:>26,.0f}  {sa_rate / ma_rate:>5.1f}x"
-              f"  {null_rate:>32,.0f}", flush=True)
-    import os
+    workers = args.workers
+    if args.child_trial is not None:
+        return trial_child(args.child_trial, workers, args.child_out)
+    cfg = Tier2Config.load("paper")
+    load = [os.getloadavg()[0]]
+    print(f"Tier II trial costs (paper profile; workers: {workers}; one torch thread unless said; "
+          f"{os.cpu_count()} cores, load average {load[0]:.1f} at start)")
 
-    print("target: >= 20,000 env steps/s at 64 worlds (single-agent + vector env); "
-          f"load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    # 1. sampling
+    num_envs = cfg.tier2.num_envs
+    rates = {}
+    for name, make in (("multi-agent runner", lambda: multi_agent_runner(cfg, workers, num_envs)),
+                       ("RLlib single-agent runner (before)", lambda: single_agent_runner(cfg, workers, num_envs)),
+                       ("ManagerEnvRunner (now)", lambda: lean_runner(cfg, workers, num_envs)),
+                       ("RLlib ceiling (null env)", lambda: null_runner(cfg, num_envs))):
+        runner = make()
+        rates[name] = rate(runner, args.steps)
+        runner.stop()
+    before = rates["RLlib single-agent runner (before)"]
+    print(f"\n1. sampling, {num_envs} worlds (env steps/s; ratio to RLlib's single-agent runner)")
+    for name, r in rates.items():
+        print(f"   {name:<36} {r:>10,.0f}  {r / before:5.2f}x")
 
+    # 2. updates
+    costs = update_costs(cfg, args.updates)
+    floor = costs["torch floor, 1 thread"]
+    print(f"\n2. DQN update, batch {cfg.dqn.batch_size}, Q {list(cfg.dqn.hiddens)} (ms/update; ratio to the "
+          "1-thread pure-torch floor)")
+    for name, ms in costs.items():
+        print(f"   {name:<36} {ms:>10.2f}  {ms / floor:5.2f}x")
+    load.append(os.getloadavg()[0])
+
+    # 3. evaluation
     from rayso.evaluate import DEFAULT_MANAGERS, evaluate
     from rayso.manager_env import resolve_workers
     from rayso.managers import LearnedManager, make_manager
     from rayso.tier2 import manager_module_spec
 
     frozen = resolve_workers(workers, cfg.env)
-    if args.manager:
-        learned = make_manager("learned", checkpoint=args.manager)
-    else:  # an untrained Q module costs the same forward pass as a trained one
-        learned = LearnedManager(manager_module_spec(cfg).build())
+    learned = (make_manager("learned", checkpoint=args.manager) if args.manager
+               else LearnedManager(manager_module_spec(cfg).build()))  # untrained: same forward cost
     games, seed = cfg.eval.games, cfg.eval.seed
     evaluate({"learned": learned}, frozen, cfg.env, 10, seed)  # warm-up
     t0 = time.perf_counter()
-    evaluate({"learned": learned}, frozen, cfg.env, games, seed)
-    one = time.perf_counter() - t0
+    evaluate({"learned": learned, "random": make_manager("random")}, frozen, cfg.env, games, seed)
+    trial_eval = time.perf_counter() - t0
     managers = {n: (learned if n == "learned" else make_manager(n)) for n in DEFAULT_MANAGERS}
     t0 = time.perf_counter()
     evaluate(managers, frozen, cfg.env, games, seed)
     six = time.perf_counter() - t0
-    print(f"evaluation, {games} games x {cfg.env.max_steps} steps in one batch: learned manager "
-          f"{one:.2f} s (target <= 5 s); all {len(managers)} managers {six:.2f} s "
-          f"({games * cfg.env.max_steps / one:,.0f} env steps/s)")
+    print(f"\n3. evaluation, {games} games x {cfg.env.max_steps} steps: learned + random {trial_eval:.2f} s, "
+          f"all {len(managers)} managers {six:.2f} s")
+
+    # 4. a paper trial from its parts
+    steps, updates = trial_schedule(cfg)
+    now = (steps / rates["ManagerEnvRunner (now)"], updates * costs["DQNStep"] / 1e3, trial_eval)
+    old = (steps / before, updates * costs["LearnerGroup.update"] / 1e3, trial_eval)
+    floor_s = (now[0], updates * floor / 1e3, trial_eval)
+    print(f"\n4. a paper trial ({cfg.tier2.games:,} games = {steps:,} env steps, {updates:,} updates, one "
+          "evaluation), from the parts (s)")
+    print(f"   {'':<26} {'sampling':>9} {'updates':>9} {'eval':>7} {'total':>8}")
+    for name, parts in (("before", old), ("now", now), ("now, torch-floor updates", floor_s)):
+        print(f"   {name:<26} {parts[0]:>9.1f} {parts[1]:>9.1f} {parts[2]:>7.1f} {sum(parts):>8.1f}")
+    print(f"   now / before: {sum(now) / sum(old):.2f}; updates share of now: {now[1] / sum(now):.0%}")
+
+    # 5. 1 vs 2 trials at once
+    g = args.trial_games
+    seq_s, seq = run_trials(2, g, workers, concurrent=False)
+    load.append(os.getloadavg()[0])
+    par_s, par = run_trials(2, g, workers, concurrent=True)
+    load.append(os.getloadavg()[0])
+    print(f"\n5. two short trials ({g} games + 1,000-game evaluation each, separate processes, one torch "
+          "thread each)")
+    for name, wall, res in (("one after the other", seq_s, seq), ("both at once", par_s, par)):
+        parts = "; ".join(f"train {r['train_s']:.1f} s (sampling {r['sample_s']:.1f}, {r['updates']} updates "
+                          f"{r['update_s']:.1f}), eval {r['eval_s']:.1f} s" for r in res)
+        print(f"   {name:<20} {wall:7.1f} s wall   [{parts}]")
+    best = 2 if par_s < seq_s else 1
+    print(f"   2 at once / 1 at a time: {par_s / seq_s:.2f} -> faster: max_concurrent_trials = {best}")
+    r = seq[0]
+    pred = r["sample_s"] / (g * cfg.env.max_steps) * steps + r["update_s"] / max(r["updates"], 1) * updates
+    print(f"   a trial's own timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
+          f"({costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f} of section 2's), "
+          f"{g * cfg.env.max_steps / r['sample_s']:,.0f} env steps/s incl. replay inserts; paper-scale "
+          f"training from them: {pred:.0f} s")
+    print(f"load average (1 min) at start / after 2 / after 5 (sequential) / after 5 (concurrent): "
+          + " / ".join(f"{x:.1f}" for x in load) + f" on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

@@ -306,14 +306,17 @@ def _manager_dqn_class():
                 config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0)
             self._replay_credit = 0.0
             self._step = None  # DQNStep on the local learner, built on first use
+            self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
 
         @override(DQN)
         def training_step(self) -> None:
+            t0 = time.perf_counter()
             episodes, runner_metrics = synchronous_parallel_sample(
                 worker_set=self.env_runner_group, concat=True, sample_timeout_s=self.config.sample_timeout_s,
                 _uses_new_env_runners=True, _return_metrics=True)
             self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
             sampled = self.transitions.add_episodes(episodes)
+            self.timers["sample_s"] += time.perf_counter() - t0
             steps = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
             if steps < self.config.num_steps_sampled_before_learning_starts:
                 return
@@ -325,12 +328,15 @@ def _manager_dqn_class():
                 from rayso.dqn_update import DQNStep
 
                 self._step = DQNStep(self.learner_group._learner, DEFAULT_MODULE_ID)
+            t0 = time.perf_counter()
             for _ in range(updates):  # RLlib's DQN step on the learner's module (rayso.dqn_update)
                 self._step.step(self.transitions.sample(batch_size), timesteps)
             if updates:
                 self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
                 self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                                    policies=[DEFAULT_MODULE_ID], inference_only=True)
+            self.timers["update_s"] += time.perf_counter() - t0
+            self.timers["updates"] += updates
 
     return ManagerDQN
 
@@ -391,6 +397,7 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
                       f"return {row['episode_return_mean']:8.2f}  {row['time_s']:7.1f} s", flush=True)
         out.mkdir(parents=True, exist_ok=True)
         _save_module(algo.get_module(), out)
+        timers = {k: round(v, 2) for k, v in algo.timers.items()}
     finally:
         algo.stop()
     write_json(out / RUN_INFO, {
@@ -400,6 +407,7 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
         "rllib_module_id": "default_policy",
         "games_trained": curve[-1]["games"] if curve else 0,
         "wall_s": round(time.time() - t0, 1),
+        "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
         "curve": curve,
     })
     return out

@@ -79,4 +79,7 @@ profiles:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
-    tune: {max_concurrent_trials: null}  # as many trials at once as CPUs allow
+    tune:                            # trials at once
+      # 2 trials at once: on this 2-core machine two trials (one torch thread each) finish in
+      # ~0.53 of the time of one after the other (bench/tier2_throughput.py, section 5).
+      max_concurrent_trials: 2
