@@ -106,3 +106,22 @@ def test_flat_replay_stores_transitions_and_bootstraps_truncations():
     sample = replay.sample(64)["default_policy"]
     assert sample[Columns.OBS].shape == (64, 3) and sample[Columns.ACTIONS].shape == (64, 2)
     assert set(np.unique(sample[Columns.REWARDS])) <= {2, 3, 10, 11, 12, 13}
+
+
+def test_stacked_polyak_update_equals_hand_computed():
+    learner = make_learner(True)
+    tau = learner.config.tau
+    for m in MIDS:
+        module = learner.module[m].unwrapped()
+        with torch.no_grad():  # move the main nets away from their targets (through the module's own params)
+            for p in list(module.qf.parameters()) + list(module.pi.parameters()):
+                p.add_(1.0 + MIDS.index(m))
+    before = {m: {k: v.clone() for k, v in learner.module[m].state_dict().items()} for m in MIDS}
+    learner.after_gradient_based_update(timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**9})
+    for m in MIDS:
+        sd = learner.module[m].state_dict()
+        for net in ("pi", "qf"):
+            for k in [k for k in sd if k.startswith(net + ".")]:
+                t = f"target_{k}"
+                torch.testing.assert_close(sd[t], tau * before[m][k] + (1 - tau) * before[m][t])
+                assert not torch.allclose(sd[t], before[m][t])

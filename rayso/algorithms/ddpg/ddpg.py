@@ -299,17 +299,21 @@ class DDPG(SAC):
             NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
                 (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
         }
-        for _ in range(train_weight):
+        for k in range(train_weight):
             with self.metrics.log_time((TIMERS, REPLAY_BUFFER_SAMPLE_TIMER)):
                 sampled = self.transitions.sample(batch_size)
                 batch = MultiAgentBatch({mid: SampleBatch(cols) for mid, cols in sampled.items()}, env_steps=batch_size)
             with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
-                results = self.learner_group.update(batch=batch, timesteps=timesteps)
-                for res in results:  # per-sample TD errors feed priorities, which we do not keep
-                    for module_results in res.values():
-                        if isinstance(module_results, dict):
-                            module_results.pop(TD_ERROR_KEY, None)
-                self.metrics.aggregate(results, key=LEARNER_RESULTS)
+                # The learner's metrics are reduced once per round, after its last update
+                # (~10 ms per reduce at these sizes), not after every update.
+                last = k == train_weight - 1
+                results = self.learner_group.update(batch=batch, timesteps=timesteps, _no_metrics_reduce=not last)
+                if last:
+                    for res in results:  # per-sample TD errors feed priorities, which we do not keep
+                        for module_results in res.values():
+                            if isinstance(module_results, dict):
+                                module_results.pop(TD_ERROR_KEY, None)
+                    self.metrics.aggregate(results, key=LEARNER_RESULTS)
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                                policies=list(sampled), inference_only=True)
