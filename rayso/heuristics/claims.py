@@ -55,7 +55,7 @@ from analysis.fig_sweeps import COST_PAIRS, COSTS_GRID, WEIGHT_GRID, aggregate_s
 from rayso import stats
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_setting
-from rayso.schema import OPTIONS, STATIC_MANAGERS
+from rayso.schema import STATIC_MANAGERS
 
 PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
 
