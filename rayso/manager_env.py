@@ -18,7 +18,9 @@ or ``"random_init"`` (untrained actors seeded by ``workers_seed``; tests and smo
 Seeds. ``reset(seed=s)`` seeds a generator from which every episode of that env (or sub-env)
 draws its world seed in ``[0, TRAIN_SEED_LIMIT)``; evaluation plays worlds from
 ``EVAL_SEED_BASE = 10**9`` up, so training never sees an evaluation game. A vector env seeded
-with ``s`` plays exactly like single envs seeded with ``s, s + 1, ..., s + B - 1``.
+with one int ``s`` (a run seed) gives sub-env i the generator ``SeedSequence(s).spawn(B)[i]``
+(``rayso.seeding``): no two runs or sub-envs share a stream. Seeded with a list
+``[s_0, ..., s_{B-1}]`` it plays exactly like single envs seeded with ``s_0, ..., s_{B-1}``.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
 from rayso.schema import OPTIONS
+from rayso.seeding import spawn_generators
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
@@ -40,6 +43,8 @@ TRAIN_SEED_LIMIT = 10**9  # training worlds draw seeds below this ...
 EVAL_SEED_BASE = 10**9  # ... evaluation worlds start here
 RANDOM_INIT = "random_init"
 GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
+COORDINATED = "coordinated"  # scripted masked coordinating workers (SPEC §7; rayso/policies.py)
+SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
 
@@ -62,12 +67,14 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
     costs and the weight ratio may differ (they are Tier II's knobs)."""
     from rayso.workers import FrozenWorkers, load_workers
 
-    if isinstance(spec, (FrozenWorkers, GreedyWorkers, StackedWorkers)):
+    if isinstance(spec, (FrozenWorkers, GreedyWorkers, CoordinatedWorkers, StackedWorkers)):
         workers = spec
     elif spec == RANDOM_INIT:
         return FrozenWorkers.random_init(env, seed=seed)
     elif spec == GREEDY:
         return GreedyWorkers(env)
+    elif spec == COORDINATED:
+        return CoordinatedWorkers(env)
     else:
         workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
     for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
@@ -168,6 +175,21 @@ class GreedyWorkers:
         return np.clip(self.K_P * target - self.K_D * vel, -1.0, 1.0).astype(np.float32)
 
 
+class CoordinatedWorkers:
+    """Scripted workers on their MASKED observation that coordinate (SPEC §7): each solves the
+    landmark assignment among itself and the agents it sees over the landmarks it sees, and steers
+    (PD law) to its own landmark, or toward the centre while it sees none. The fair ceiling of a
+    learned worker: what vision and communication are worth to a worker that uses them."""
+
+    def __init__(self, env: EnvConfig):
+        self.env = env
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        from rayso.policies import masked_coordination_actions
+
+        return masked_coordination_actions(obs, self.env).astype(np.float32)
+
+
 class ManagerWorlds:
     """B worlds with the workers inside: ``step(options (B,))`` plays one manager step."""
 
@@ -264,10 +286,13 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         self._running = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        if isinstance(seed, (int, np.integer)):
+            # A run seed (what RLlib's EnvRunner passes): sub-env i draws its worlds from its own
+            # stream, SeedSequence(seed).spawn(B)[i], so runs seeded 0, 1, 2 share none.
+            self._rngs = spawn_generators(int(seed), self.num_envs)
+            return self._new_games(), {}
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
             if len(seeds) != self.num_envs:

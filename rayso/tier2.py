@@ -27,7 +27,7 @@ import numpy as np
 
 from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
 from rayso.env.config import EnvConfig
-from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, GREEDY, RANDOM_INIT, register_manager_env, resolve_workers
+from rayso.manager_env import ENV_NAME, EVAL_SEED_BASE, RANDOM_INIT, SCRIPTED, register_manager_env, resolve_workers
 from rayso.managers import MODULE_DIR
 
 RUN_INFO = "tier2.json"
@@ -149,7 +149,7 @@ def default_paths(profile: str) -> tuple[Path, Path]:
 
 def workers_spec(workers: str | os.PathLike) -> str:
     """A Tier I folder as an absolute path (env runners may run elsewhere), or a scripted name."""
-    return str(workers) if str(workers) in (RANDOM_INIT, GREEDY) else str(Path(workers).resolve())
+    return str(workers) if str(workers) in (RANDOM_INIT, *SCRIPTED) else str(Path(workers).resolve())
 
 
 def env_config(cfg: Tier2Config, workers: str | os.PathLike) -> dict[str, Any]:
@@ -281,6 +281,13 @@ def _manager_runner_class():
     return ManagerEnvRunner
 
 
+def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
+    """The env-step stamp of update ``k`` (0-based) of ``updates`` made after a round that sampled
+    ``sampled`` steps and brought the lifetime count to ``steps``: the round's steps spread evenly,
+    the last update carrying ``steps``."""
+    return steps - sampled + (k + 1) * sampled // updates
+
+
 def _manager_dqn_class():
     """``ManagerDQN(DQN)``, built lazily so that importing this module does not import Ray."""
     from ray.rllib.algorithms.dqn import DQN
@@ -296,7 +303,9 @@ def _manager_dqn_class():
 
         Sampling, the Q module, the double-DQN loss, epsilon schedule and target updates are
         RLlib's own; only the replay path differs. ``training_intensity`` keeps its meaning:
-        transitions replayed per transition sampled."""
+        transitions replayed per transition sampled. Each update carries its own env-step stamp
+        (``update_stamp``), so ``target_update_steps`` is the number of sampled env steps between
+        target copies even when one round makes many updates."""
 
         @override(DQN)
         def setup(self, config) -> None:
@@ -323,13 +332,19 @@ def _manager_dqn_class():
             batch_size = self.config.total_train_batch_size
             self._replay_credit += self.config.training_intensity * sampled / batch_size
             updates, self._replay_credit = int(self._replay_credit), self._replay_credit % 1
-            timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: steps, NUM_AGENT_STEPS_SAMPLED_LIFETIME: steps}
             if self._step is None:
                 from rayso.dqn_update import DQNStep
 
                 self._step = DQNStep(self.learner_group._learner, DEFAULT_MODULE_ID)
             t0 = time.perf_counter()
-            for _ in range(updates):  # RLlib's DQN step on the learner's module (rayso.dqn_update)
+            for k in range(updates):
+                # Update k of this round is stamped with the env steps sampled "by then", the
+                # round's steps spread evenly over its updates: RLlib copies the target once the
+                # stamp is `target_network_update_freq` past the last copy, so the period holds
+                # per gradient update (one shared stamp would copy once per round at most).
+                stamp = update_stamp(steps, sampled, k, updates)
+                timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: stamp, NUM_AGENT_STEPS_SAMPLED_LIFETIME: stamp}
+                # RLlib's DQN step on the learner's module and optimizer (rayso.dqn_update)
                 self._step.step(self.transitions.sample(batch_size), timesteps)
             if updates:
                 self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
