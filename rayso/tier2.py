@@ -172,6 +172,7 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
         .environment(ENV_NAME, env_config=env_config(cfg, workers_path))
         .framework("torch")
         .env_runners(
+            env_runner_cls=_manager_runner_class(),  # RLlib's runner, lean loop over the vector env
             num_env_runners=0,  # sample in the trainer's process: the vector env is the parallelism
             num_envs_per_env_runner=run.num_envs,
             gym_env_vectorize_mode="vector_entry_point",
@@ -274,6 +275,12 @@ class TransitionReplay:
                 "n_step": self.steps[i], "weights": np.ones(batch_size, np.float32)}
 
 
+def _manager_runner_class():
+    from rayso.manager_runner import ManagerEnvRunner
+
+    return ManagerEnvRunner
+
+
 def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
     """The env-step stamp of update ``k`` (0-based) of ``updates`` made after a round that sampled
     ``sampled`` steps and brought the lifetime count to ``steps``: the round's steps spread evenly,
@@ -286,7 +293,6 @@ def _manager_dqn_class():
     from ray.rllib.algorithms.dqn import DQN
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
-    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
     from ray.rllib.utils.annotations import override
     from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, LEARNER_RESULTS,
                                          NUM_AGENT_STEPS_SAMPLED_LIFETIME,
@@ -308,20 +314,29 @@ def _manager_dqn_class():
             self.transitions = TransitionReplay(
                 config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0)
             self._replay_credit = 0.0
+            self._step = None  # DQNStep on the local learner, built on first use
+            self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
 
         @override(DQN)
         def training_step(self) -> None:
+            t0 = time.perf_counter()
             episodes, runner_metrics = synchronous_parallel_sample(
                 worker_set=self.env_runner_group, concat=True, sample_timeout_s=self.config.sample_timeout_s,
                 _uses_new_env_runners=True, _return_metrics=True)
             self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
             sampled = self.transitions.add_episodes(episodes)
+            self.timers["sample_s"] += time.perf_counter() - t0
             steps = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
             if steps < self.config.num_steps_sampled_before_learning_starts:
                 return
             batch_size = self.config.total_train_batch_size
             self._replay_credit += self.config.training_intensity * sampled / batch_size
             updates, self._replay_credit = int(self._replay_credit), self._replay_credit % 1
+            if self._step is None:
+                from rayso.dqn_update import DQNStep
+
+                self._step = DQNStep(self.learner_group._learner, DEFAULT_MODULE_ID)
+            t0 = time.perf_counter()
             for k in range(updates):
                 # Update k of this round is stamped with the env steps sampled "by then", the
                 # round's steps spread evenly over its updates: RLlib copies the target once the
@@ -329,17 +344,14 @@ def _manager_dqn_class():
                 # per gradient update (one shared stamp would copy once per round at most).
                 stamp = update_stamp(steps, sampled, k, updates)
                 timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: stamp, NUM_AGENT_STEPS_SAMPLED_LIFETIME: stamp}
-                batch = MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(self.transitions.sample(batch_size))},
-                                        env_steps=batch_size)
-                results = self.learner_group.update(batch=batch, timesteps=timesteps)
-                for res in results:  # per-sample TD errors are for priorities, which we do not keep
-                    for module_results in res.values():
-                        if isinstance(module_results, dict):
-                            module_results.pop("td_error", None)
-                self.metrics.aggregate(results, key=LEARNER_RESULTS)
+                # RLlib's DQN step on the learner's module and optimizer (rayso.dqn_update)
+                self._step.step(self.transitions.sample(batch_size), timesteps)
             if updates:
+                self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
                 self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
                                                    policies=[DEFAULT_MODULE_ID], inference_only=True)
+            self.timers["update_s"] += time.perf_counter() - t0
+            self.timers["updates"] += updates
 
     return ManagerDQN
 
@@ -400,6 +412,7 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
                       f"return {row['episode_return_mean']:8.2f}  {row['time_s']:7.1f} s", flush=True)
         out.mkdir(parents=True, exist_ok=True)
         _save_module(algo.get_module(), out)
+        timers = {k: round(v, 2) for k, v in algo.timers.items()}
     finally:
         algo.stop()
     write_json(out / RUN_INFO, {
@@ -409,6 +422,7 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
         "rllib_module_id": "default_policy",
         "games_trained": curve[-1]["games"] if curve else 0,
         "wall_s": round(time.time() - t0, 1),
+        "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
         "curve": curve,
     })
     return out
