@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--grids", default=None, help="comma-separated subset of grids")
     p.add_argument("--config", default=None,
                    help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it")
+    p.add_argument("--verbose", action="store_true",
+                   help="also print Tune's status tables and each trial's config (RLlib's for Tier I)")
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")

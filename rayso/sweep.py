@@ -48,6 +48,15 @@ DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid tri
 class SweepError(RuntimeError):
     """Trials that stayed errored after Tune's retries (the summary of the others is written)."""
 
+    def __init__(self, failures: list["TrialFailure"]) -> None:
+        super().__init__("; ".join(f"trial `{f.trial}` failed" for f in failures))
+        self.failures = failures
+
+    def lines(self) -> list[str]:
+        """One line per failed trial: its name, its error's last line, its full log."""
+        return [f"trial `{f.trial}` failed: {f.error}" + (f" (full log: {f.log})" if f.log else "")
+                for f in self.failures]
+
 
 # ---------------------------------------------------------------- Ray
 
@@ -136,8 +145,9 @@ def validate(p: SweepPlan) -> None:
         Tier1Config.load(p.config.tier1.profile)
 
 
-def ensure_tier1(p: SweepPlan) -> Path:
-    """The shared Tier I checkpoint, trained once if it is missing."""
+def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
+    """The shared Tier I checkpoint, trained once if it is missing (progress in games; Tune's
+    status table and RLlib's config only with ``verbose``)."""
     if (p.workers / "workers.json").is_file():
         print(f"Tier I: reusing {p.workers}", flush=True)
         return p.workers
@@ -146,8 +156,11 @@ def ensure_tier1(p: SweepPlan) -> Path:
     cfg = tier1.Tier1Config.load(p.config.tier1.profile)
     print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)",
           flush=True)
+    from rayso.console import GamesProgress
+
     t0 = time.time()
-    out = tier1.train(cfg, p.workers)
+    out = tier1.train(cfg, p.workers, verbose=1 if verbose else 0,
+                      callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
     print(f"Tier I: trained in {time.time() - t0:.0f} s -> {out}", flush=True)
     return Path(out)
 
@@ -186,17 +199,28 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
     }
 
 
-def run_grid(p: SweepPlan, grid: str):
-    """Fit (or resume) the grid's Tune experiment; its ``ResultGrid``."""
+def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
+    """Fit (or resume) the grid's Tune experiment; its ``ResultGrid``. Progress is one line per
+    finished trial with an ETA; Tune's own table (``tune.verbose``) is raised to 1 by ``verbose``."""
     from ray import tune
 
+    from rayso.console import TrialsProgress
+
     t = p.config.tune
+    tune_verbose = max(t.verbose, 1) if verbose else t.verbose
+    callbacks = [TrialsProgress(grid, len(p.points[grid]))]
     name = p.experiment_name(grid)
     path = f"{p.storage_path.rstrip('/')}/{name}"
     trainable = tune.with_resources(run_trial, {"cpu": t.cpus_per_trial})
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
         tuner = tune.Tuner.restore(path, trainable=trainable, resume_unfinished=True, resume_errored=True)
+        # A restored Tuner keeps the RunConfig it was pickled with; progress and verbosity are
+        # this run's (Ray 2.60 keeps it on the local tuner).
+        run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
+        if run_config is not None:
+            run_config.callbacks = callbacks
+            run_config.verbose = tune_verbose
     else:
         print(f"{grid}: {len(p.points[grid])} trials -> {path}", flush=True)
         tuner = tune.Tuner(
@@ -205,7 +229,7 @@ def run_grid(p: SweepPlan, grid: str):
             tune_config=tune.TuneConfig(max_concurrent_trials=t.max_concurrent_trials,
                                         trial_name_creator=trial_name, trial_dirname_creator=trial_dirname),
             run_config=tune.RunConfig(
-                name=name, storage_path=p.storage_path, verbose=t.verbose,
+                name=name, storage_path=p.storage_path, verbose=tune_verbose, callbacks=callbacks,
                 failure_config=tune.FailureConfig(max_failures=t.max_failures),
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             ),
@@ -237,23 +261,67 @@ class TrialOutput:
     checkpoint: Any  # tune.Checkpoint
     summary: pd.DataFrame
     option_by_step: pd.DataFrame
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)  # its trial.json
+    path: str | None = None  # the trial's folder in Tune's storage
 
 
-def collect(results) -> tuple[list[TrialOutput], list[tuple[str, str]]]:
-    """Finished trials' tables, and (trial, error) for those without a finished checkpoint."""
+@dataclasses.dataclass
+class TrialFailure:
+    trial: str
+    error: str  # the exception's type and the last line of its message
+    log: str | None  # the full traceback Tune kept (error.txt in the trial's folder)
+
+
+def _error_line(err: BaseException | None) -> str:
+    if err is None:
+        return "no finished checkpoint"
+    lines = [line for line in str(err).strip().splitlines() if line.strip()]
+    return f"{type(err).__name__}: {lines[-1].strip() if lines else ''}".rstrip(": ")
+
+
+def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
+    """Finished trials' tables, and the failures of those without a finished checkpoint."""
     done, errors = [], []
     for result in results:
         point = trial_point(result.config)
         ckpt = _trial_checkpoint(result)
         if ckpt is None:
-            err = result.error
-            errors.append((point.trial, f"{type(err).__name__}: {str(err).strip().splitlines()[-1]}"
-                           if err else "no finished checkpoint"))
+            log = f"{result.path.rstrip('/')}/error.txt" if result.path else None
+            errors.append(TrialFailure(point.trial, _error_line(result.error), log))
             continue
         with ckpt.as_directory() as d:
             done.append(TrialOutput(point, ckpt, pd.read_csv(Path(d) / "summary.csv"),
-                                    pd.read_csv(Path(d) / "option_by_step.csv")))
+                                    pd.read_csv(Path(d) / "option_by_step.csv"),
+                                    json.loads((Path(d) / TRIAL_FILE).read_text()), result.path))
     return done, errors
+
+
+def trial_records(outputs: list[TrialOutput]) -> list[dict[str, Any]]:
+    """One record per finished trial Tune returned (where it ran, where it is kept), sorted;
+    not deduplicated, so a trial Tune reported twice would show twice."""
+    records = []
+    for o in sorted(outputs, key=lambda o: (o.point.grid, o.point.trial)):
+        node = o.info.get("node") or {}
+        records.append({"grid": o.point.grid, "trial": o.point.trial, "node_id": node.get("node_id"),
+                        "node_ip": node.get("node_ip"), "hostname": node.get("hostname"), "path": o.path})
+    return records
+
+
+def tensorboard_command(p: SweepPlan) -> str:
+    """The TensorBoard command over the learning curves: Tier I's Tune run (when it lies beside
+    the checkpoint) and every Tier II trial (``train/*``), one ``--logdir`` when they share a
+    local folder."""
+    tier1 = p.workers.parent / "tune"
+    dirs = {"sweep": p.storage_path}
+    if tier1.is_dir():
+        dirs = {"tier1": str(tier1), **dirs}
+    if len(dirs) == 2 and "://" not in p.storage_path:
+        common = os.path.commonpath(list(dirs.values()))
+        if common not in ("/", ""):
+            return f"tensorboard --logdir {common}"
+    if len(dirs) == 1:
+        return f"tensorboard --logdir {p.storage_path}"
+    return "tensorboard --logdir_spec " + ",".join(f"{k}:{v}" for k, v in dirs.items())
 
 
 # ---------------------------------------------------------------- aggregation
@@ -377,26 +445,32 @@ def evaluate_tree(p: SweepPlan) -> pd.DataFrame | None:
 # ---------------------------------------------------------------- the command
 
 
-def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str, Any]:
-    """Everything after planning; the run's record (also written to results/<profile>/sweep.json)."""
+def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: bool = False) -> dict[str, Any]:
+    """Everything after planning; the run's record (also written to results/<profile>/sweep.json).
+
+    The console: the dashboard URL, then one line per stage (Tier I, each grid, Figs 3-4, the
+    figures, the report) with progress lines and an ETA for Tier I (games) and the grids
+    (trials), the TensorBoard command, and last the trials that failed for good."""
     import ray
 
     t0 = time.time()
     url = start_ray(p, address, source)
     try:
-        ensure_tier1(p)
+        ensure_tier1(p, verbose)
         fingerprint = workers_fingerprint(p.workers)
         print(f"Tier I fingerprint: {fingerprint}", flush=True)
         outputs: list[TrialOutput] = []
-        errors: list[tuple[str, str]] = []
+        errors: list[TrialFailure] = []
         grid_wall = {}
         for grid in p.points:
             tg = time.time()
-            done, failed = collect(run_grid(p, grid))
+            done, failed = collect(run_grid(p, grid, verbose))
             grid_wall[grid] = round(time.time() - tg, 1)
             outputs += done
             errors += failed
-            print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s", flush=True)
+            nodes = {(o.info.get("node") or {}).get("node_id") for o in done} - {None}
+            print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s"
+                  f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}", flush=True)
         summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
@@ -409,6 +483,8 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
     from analysis.figures import draw_figures
 
     figures = draw_figures(p.results)
+    print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}",
+          flush=True)
     report = None
     try:
         from rayso.heuristics import write_report
@@ -424,28 +500,33 @@ def run(p: SweepPlan, address: str | None = None, source: str = "") -> dict[str,
             report, _ = write_report(p.results)
     except ImportError:  # pragma: no cover - the heuristics issue ships it
         pass
+    if report:
+        print(f"report: {report}", flush=True)
     record = {"profile": p.profile, "trials": p.num_trials, "finished": len(outputs),
-              "errored": [{"trial": t, "error": e} for t, e in errors], "grid_wall_s": grid_wall,
+              "errored": [dataclasses.asdict(e) for e in errors], "grid_wall_s": grid_wall,
+              "trial_nodes": trial_records(outputs),
               "wall_s": round(time.time() - t0, 1), "dashboard": url, "storage_path": p.storage_path,
               "experiments": {g: p.experiment_name(g) for g in p.points}, "workers": str(p.workers),
               "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
+    record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
-    print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")
     if fig3 is not None:
         print(fig3.round(2).to_string())
-    for f in figures:
-        print(f"wrote {f}")
-    if report:
-        print(f"wrote {report}")
+    print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")
+    print(f"learning curves: {record['tensorboard']}  (pip install tensorboard)")
     print(f"sweep done in {record['wall_s']:.0f} s", flush=True)
     if errors:
-        raise SweepError("; ".join(f"trial `{t}` failed: {e}" for t, e in errors))
+        raise SweepError(errors)
     return record
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
     # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
+    if not getattr(args, "verbose", False):
+        # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
+        # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
+        os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     p = plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
              getattr(args, "storage_path", None))
     print(describe(p), flush=True)
@@ -454,7 +535,9 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         check_reachable(address, source, p.config.ray.connect_timeout_s)
     validate(p)
     try:
-        return run(p, address, source)
+        return run(p, address, source, verbose=bool(getattr(args, "verbose", False)))
     except SweepError as err:
-        print(f"rayso sweep: error: {err}", file=sys.stderr)
+        sys.stdout.flush()
+        for line in err.lines():
+            print(f"rayso sweep: error: {line}", file=sys.stderr, flush=True)
         raise SystemExit(1) from None

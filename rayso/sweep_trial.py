@@ -258,8 +258,21 @@ def run_trial(config: dict[str, Any]) -> None:
         info = train_and_evaluate(point, config["tier2_profile"], config.get("tier2_overrides") or {},
                                   config["workers"], int(config["eval_games"]), config.get("eval_seed"),
                                   out, on_result=on_result, workers_fingerprint=config.get("workers_fingerprint"))
+        # Where it ran: the sweep's trial records (sweep.json) and a multi-node test read it.
+        info["node"] = node_info()
+        write_json(out / TRIAL_FILE, info)
         tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
                     checkpoint=tune.Checkpoint.from_directory(str(out)))
+
+
+def node_info() -> dict[str, Any]:
+    """The Ray node this process runs on (id, IP, hostname)."""
+    import socket
+
+    import ray
+
+    return {"node_id": ray.get_runtime_context().get_node_id(), "node_ip": ray.util.get_node_ip_address(),
+            "hostname": socket.gethostname()}
 
 
 def _flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

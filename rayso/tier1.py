@@ -252,8 +252,10 @@ def progress_fraction(scores: dict[str, float]) -> float:
 
 
 # -- the run -------------------------------------------------------------------------------
-def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1) -> Path:
-    """Train the workers through Tune (progress + TensorBoard), export them to ``out``."""
+def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1,
+          callbacks: list | None = None) -> Path:
+    """Train the workers through Tune (progress + TensorBoard), export them to ``out``;
+    ``callbacks``: extra Tune callbacks (the sweep's progress line)."""
     import ray
     from ray import tune
 
@@ -277,6 +279,7 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
             stop={"num_env_steps_sampled_lifetime": steps},
             checkpoint_config=tune.CheckpointConfig(checkpoint_at_end=True, num_to_keep=1),
             verbose=verbose,
+            callbacks=callbacks,
         ),
     )
     result = tuner.fit()[0]

@@ -166,6 +166,10 @@ def test_failing_trials_are_retried_and_reported(sweep):
     assert run2.returncode == 1
     err = [line for line in run2.stderr.splitlines() if line.startswith("rayso sweep: error:")]
     assert len(err) == 1 and f"`{ALWAYS_FAILS}`" in err[0] and "InjectedFailure" in err[0]
+    # The last line names the trial, its error's last line and the file with the full traceback.
+    assert run2.stderr.strip().splitlines()[-1] == err[0]
+    log = Path(err[0].split("(full log: ")[1].rstrip(")"))
+    assert log.name == "error.txt" and "Traceback" in log.read_text() and ALWAYS_FAILS in str(log)
     record = json.loads((sweep.results / "sweep.json").read_text())
     assert [e["trial"] for e in record["errored"]] == [ALWAYS_FAILS]
     assert record["finished"] == 2

@@ -64,8 +64,10 @@ defaults:
     # Tune retries a failed trial this many times (FailureConfig.max_failures) before it is
     # marked errored; the sweep still aggregates every other trial.
     max_failures: 2
-    # Tune's console output: 0 silent, 1 a status table, 2 every result.
-    verbose: 1
+    # Tune's own console output: 0 none (rayso prints one progress line per finished trial with
+    # an ETA), 1 its status table and each trial's config, 2 every result. `--verbose` raises it
+    # to at least 1 (and shows RLlib's config of the Tier I run).
+    verbose: 0
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
 

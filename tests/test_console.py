@@ -1,0 +1,119 @@
+"""The sweep's console: progress lines with an ETA, Tier I quiet by default, and TensorBoard
+curves that really exist.
+
+The Tier I test trains a tiny DDPG run (4 games, one iteration) through ``rayso.tier1.train``
+with the sweep's progress callback at Tune verbosity 0: the games line is printed, RLlib's config
+is not, and the Tune folder holds an event file with the learning curves' scalars. The Tier II
+trials' event files are checked by tests/test_sweep_cluster.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import struct
+import time
+from pathlib import Path
+
+from rayso.console import Progress
+
+
+def scalar_tags(event_file: Path) -> dict[str, list[int]]:
+    """TensorBoard scalars of an event file (TFRecord of ``Event`` protos): tag -> steps."""
+    from tensorboardX.proto import event_pb2
+
+    data, i, tags = event_file.read_bytes(), 0, {}
+    while i < len(data):
+        (n,) = struct.unpack("<Q", data[i:i + 8])
+        event = event_pb2.Event()
+        event.ParseFromString(data[i + 12:i + 12 + n])
+        i += 12 + n + 4
+        for value in event.summary.value:
+            tags.setdefault(value.tag, []).append(event.step)
+    return tags
+
+
+def test_progress_prints_a_line_per_step_with_an_eta():
+    out = io.StringIO()  # not a terminal: plain lines, no bar
+    p = Progress("weight_ratio", 5, "trials", initial=1, file=out)
+    p.update(1, "1 running")
+    time.sleep(0.2)
+    p.update(2, "1 running")
+    p.update(2, "0 running")  # same count: no new line
+    p.update(5)
+    lines = out.getvalue().splitlines()
+    assert lines[0] == "weight_ratio: 1/5 trials [00:00<?], 1 running"
+    assert lines[1].startswith("weight_ratio: 2/5 trials [00:00<00:0")  # 3 left at ~0.2 s each
+    assert lines[2] == "weight_ratio: 5/5 trials [00:00<00:00]"
+    assert len(lines) == 3
+
+
+def test_progress_every_n_units():
+    out = io.StringIO()
+    p = Progress("Tier I", 100, "games", every=25, file=out)
+    for g in range(0, 101, 10):
+        p.update(g)
+    assert [line.split(": ")[1].split(" ")[0] for line in out.getvalue().splitlines()] == [
+        "0/100", "30/100", "60/100", "90/100", "100/100"]
+
+
+def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_path, capsys):
+    from rayso.console import GamesProgress
+    from rayso.tier1 import Tier1Config, train
+
+    cfg = Tier1Config.load("quick")
+    cfg = dataclasses.replace(
+        cfg, tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4),
+        ddpg=dataclasses.replace(cfg.ddpg, actor_hiddens=(16,), critic_hiddens=(16,), batch_size=32,
+                                 learning_starts=100, initial_random_steps=50, updates_per_step=0.05),
+        eval=dataclasses.replace(cfg.eval, games=8))
+    out = tmp_path / "tier1"
+    train(cfg, out, verbose=0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
+    printed = capsys.readouterr().out
+    assert "Tier I: 4/4 games [" in printed, printed[-2000:]
+    assert "started with configuration" not in printed and "replay_buffer_config" not in printed
+    assert (out / "workers.json").is_file()
+    events = sorted((tmp_path / "tune").glob("tier1_*/*/events.out.tfevents.*"))
+    assert len(events) == 1, sorted(p.name for p in (tmp_path / "tune").rglob("*"))[:20]
+    tags = scalar_tags(events[0])
+    assert "ray/tune/num_env_steps_sampled_lifetime" in tags, sorted(tags)[:30]
+    assert any(t.startswith("ray/tune/learners/") for t in tags), sorted(tags)[:30]
+
+
+def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsys, tmp_path):
+    """A trial that failed for good: collect() keeps the error's last line and Tune's error.txt,
+    and the sweep's last stderr lines name each such trial; exit code 1."""
+    import pytest
+
+    import rayso.sweep as sweep
+    from rayso.cli import main as cli
+    from rayso.sweep_config import TrialPoint
+
+    point = TrialPoint("costs", "costs_03", 1.0, 0.5, 0.1, 0)
+    error = RuntimeError("Traceback (most recent call last):\n  File x\nValueError: the replay buffer is empty")
+    result = type("R", (), {"config": {"trial": "costs_03", "points": {"costs_03": dataclasses.asdict(point)}},
+                            "checkpoint": None, "path": str(tmp_path / "costs_03_w=1"), "error": error,
+                            "filesystem": None})()
+    monkeypatch.setattr(sweep, "_trial_checkpoint", lambda r: None)
+    done, failed = sweep.collect([result])
+    assert done == [] and len(failed) == 1
+    assert failed[0].error == "RuntimeError: ValueError: the replay buffer is empty"
+    assert failed[0].log == f"{tmp_path}/costs_03_w=1/error.txt"
+
+    def fake_run(p, address, source, verbose=False):
+        print("sweep done in 1 s")
+        raise sweep.SweepError(failed + [sweep.TrialFailure("weight_ratio_01", "InjectedFailure: boom", None)])
+
+    for var in ("RAY_AIR_NEW_OUTPUT", "TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S"):
+        monkeypatch.setenv(var, "")  # recorded, so main()'s setdefault is undone afterwards
+        monkeypatch.delenv(var)
+    monkeypatch.setattr(sweep, "validate", lambda p: None)
+    monkeypatch.setattr(sweep, "run", fake_run)
+    with pytest.raises(SystemExit) as exit_:
+        cli(["sweep", "--profile", "quick"])
+    assert exit_.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-2:] == [
+        f"rayso sweep: error: trial `costs_03` failed: RuntimeError: ValueError: the replay buffer is empty "
+        f"(full log: {tmp_path}/costs_03_w=1/error.txt)",
+        "rayso sweep: error: trial `weight_ratio_01` failed: InjectedFailure: boom"]
