@@ -113,3 +113,12 @@ class TrialsProgress(Callback):
             done, errored, running = self._counts(trials)
             self.progress.update(done + errored, self._postfix(errored, running))
             self.progress.close()
+
+
+def rerun_config(tuner: Any, callbacks: list | None, verbose: int) -> None:
+    """A restored ``Tuner`` keeps the RunConfig it was pickled with; give it this run's progress
+    callbacks and verbosity (Ray 2.60 keeps the RunConfig on its local tuner)."""
+    run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
+    if run_config is not None:
+        run_config.callbacks = list(callbacks or [])
+        run_config.verbose = verbose

@@ -204,7 +204,7 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     finished trial with an ETA; Tune's own table (``tune.verbose``) is raised to 1 by ``verbose``."""
     from ray import tune
 
-    from rayso.console import TrialsProgress
+    from rayso.console import TrialsProgress, rerun_config
 
     t = p.config.tune
     tune_verbose = max(t.verbose, 1) if verbose else t.verbose
@@ -215,12 +215,7 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
         tuner = tune.Tuner.restore(path, trainable=trainable, resume_unfinished=True, resume_errored=True)
-        # A restored Tuner keeps the RunConfig it was pickled with; progress and verbosity are
-        # this run's (Ray 2.60 keeps it on the local tuner).
-        run_config = getattr(getattr(tuner, "_local_tuner", None), "_run_config", None)
-        if run_config is not None:
-            run_config.callbacks = callbacks
-            run_config.verbose = tune_verbose
+        rerun_config(tuner, callbacks, tune_verbose)
     else:
         print(f"{grid}: {len(p.points[grid])} trials -> {path}", flush=True)
         tuner = tune.Tuner(
