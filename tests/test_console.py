@@ -15,6 +15,8 @@ import struct
 import time
 from pathlib import Path
 
+import pytest
+
 from rayso.console import Progress
 
 
@@ -57,6 +59,8 @@ def test_progress_every_n_units():
         "0/100", "30/100", "60/100", "90/100", "100/100"]
 
 
+# ~15 s of CPU (one RLlib DDPG build and iteration, export, 8 held-out games), more on a busy box.
+@pytest.mark.slow
 def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_path, capsys):
     from rayso.console import GamesProgress
     from rayso.tier1 import Tier1Config, train
@@ -83,8 +87,6 @@ def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_pa
 def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsys, tmp_path):
     """A trial that failed for good: collect() keeps the error's last line and Tune's error.txt,
     and the sweep's last stderr lines name each such trial; exit code 1."""
-    import pytest
-
     import rayso.sweep as sweep
     from rayso.cli import main as cli
     from rayso.sweep_config import TrialPoint

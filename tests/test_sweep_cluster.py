@@ -106,9 +106,11 @@ def cluster_sweep(tmp_path_factory):
     saved_write = ray._private.utils.write_ray_address
     ray._private.utils.write_ray_address = lambda *a, **k: None
     temp_dir = f"/tmp/rayso_mn_{os.getpid()}"
-    cluster = None
-    proc = None
+    cluster = proc = killed = returncode = None
+    raylets: dict[str, int] = {}
+    orphans: set[int] = set()
     log = root / "sweep.log"
+    log.touch()
     try:
         cluster = Cluster(initialize_head=True, head_node_args={
             "num_cpus": 0, "include_dashboard": False, "temp_dir": temp_dir, "_system_config": FAST_HEALTH_CHECKS})
@@ -122,7 +124,6 @@ def cluster_sweep(tmp_path_factory):
             proc = subprocess.Popen(sweep_command(config, "tiny"), cwd=REPO, env=env, stdout=out,
                                     stderr=subprocess.STDOUT, start_new_session=True)
         started.add(proc.pid)
-        killed = None
         t0 = time.time()
         while proc.poll() is None and time.time() - t0 < RUN_TIMEOUT_S:
             for pid in list(raylets.values()) + [cluster.head_node.all_processes[

@@ -169,7 +169,9 @@ def test_failing_trials_are_retried_and_reported(sweep):
     # The last line names the trial, its error's last line and the file with the full traceback.
     assert run2.stderr.strip().splitlines()[-1] == err[0]
     log = Path(err[0].split("(full log: ")[1].rstrip(")"))
-    assert log.name == "error.txt" and "Traceback" in log.read_text() and ALWAYS_FAILS in str(log)
+    text = log.read_text()
+    assert log.name == "error.txt" and ALWAYS_FAILS in str(log)
+    assert "InjectedFailure" in text and "sweep_trial.py" in text  # the traceback, not one line
     record = json.loads((sweep.results / "sweep.json").read_text())
     assert [e["trial"] for e in record["errored"]] == [ALWAYS_FAILS]
     assert record["finished"] == 2
