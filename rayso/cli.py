@@ -70,6 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick", help="profile in tune_configs/tier1.yaml")
     p.add_argument("--config", default=None, help="alternative tier1 YAML")
     p.add_argument("--out", default=None, help="checkpoint folder (default checkpoints/<profile>/tier1)")
+    p.add_argument("--verbose", action="store_true", help="also print Tune's status table and RLlib's config")
     p.set_defaults(func=_train_workers)
 
     p = sub.add_parser("train-manager", help="Tier II: train the DQN resource manager")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -359,7 +360,12 @@ def main(args: argparse.Namespace) -> None:
         f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
         f"{'shared' if cfg.tier1.shared else 'independent'} DDPG"
     )
-    train(cfg, out)
+    from rayso.console import GamesProgress
+
+    verbose = bool(getattr(args, "verbose", False))
+    if not verbose:
+        os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's legacy console: silent at 0
+    train(cfg, out, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
     import json
 
     report = json.loads((out / "tier1_eval.json").read_text())

@@ -257,8 +257,8 @@ def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypa
     p = plan("tiny", config)
     calls = []
 
-    def fake_train(cfg, out):  # stands in for minutes of DDPG: writes what a Tier I run leaves
-        calls.append((cfg, out))
+    def fake_train(cfg, out, **kwargs):  # stands in for minutes of DDPG: writes what a Tier I run leaves
+        calls.append((cfg, out, kwargs))
         (out / "workers.json").parent.mkdir(parents=True, exist_ok=True)
         (out / "workers.json").write_text("{}")
         return out
@@ -268,6 +268,11 @@ def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypa
     assert sweep_mod.ensure_tier1(p) == p.workers  # present now: reused, not retrained
     assert len(calls) == 1 and calls[0][1] == p.workers
     assert calls[0][0] == tier1.Tier1Config.load(p.config.tier1.profile)
+    # Quiet Tune (no RLlib config dump) and the sweep's games progress line, unless --verbose.
+    from rayso.console import GamesProgress
+
+    assert calls[0][2]["verbose"] == 0
+    assert [type(c) for c in calls[0][2]["callbacks"]] == [GamesProgress]
 
 
 def test_a_retrained_tier1_is_noticed(tmp_path):
