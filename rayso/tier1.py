@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -288,8 +289,10 @@ def iterations_per_checkpoint(cfg: Tier1Config) -> int:
     return max(1, round(cfg.tier1.checkpoint_games / games_per_iteration))
 
 
-def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1) -> Path:
-    """Train the workers through Tune (progress + TensorBoard), export them to ``out``."""
+def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1,
+          callbacks: list | None = None) -> Path:
+    """Train the workers through Tune (progress + TensorBoard), export them to ``out``;
+    ``callbacks``: extra Tune callbacks (the sweep's progress line)."""
     import ray
     from ray import tune
 
@@ -316,6 +319,9 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
         print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
         tuner = tune.Tuner.restore(str(path), trainable=DDPG, param_space=config, resume_unfinished=True,
                                    resume_errored=True)
+        from rayso.console import rerun_config
+
+        rerun_config(tuner, callbacks, verbose)
     else:
         tuner = tune.Tuner(
             DDPG,
@@ -327,6 +333,7 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
                 checkpoint_config=tune.CheckpointConfig(checkpoint_frequency=iterations_per_checkpoint(cfg),
                                                         checkpoint_at_end=True, num_to_keep=2),
                 verbose=verbose,
+                callbacks=callbacks,
             ),
         )
     result = tuner.fit()[0]
@@ -365,7 +372,12 @@ def main(args: argparse.Namespace) -> None:
         f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
         f"{'shared' if cfg.tier1.shared else 'independent'} DDPG"
     )
-    train(cfg, out)
+    from rayso.console import GamesProgress
+
+    verbose = bool(getattr(args, "verbose", False))
+    if not verbose:
+        os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's legacy console: silent at 0
+    train(cfg, out, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
     import json
 
     report = json.loads((out / "tier1_eval.json").read_text())
