@@ -46,11 +46,19 @@ defaults:
     games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
-  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 2,500 updates per worker
-    tier1: {games: 1000}
+  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games; the best full-budget trial
+                            # of the Tier I search (docs/search/tier1/: MADDPG's MPE recipe)
+    tier1:
+      games: 1000
+      resources: random     # an option drawn per step while training (was both): the workers see
+                            # every view they will be switched between; search trial a6aec199
     ddpg:
-      updates_per_step: 0.05           # 2.5 updates per game (update cost dominates on 2 cores)
-      actor_lr: 3.0e-4                 # a faster actor for the short budget (paper: 1e-4)
+      actor_hiddens: [64, 64]          # small nets (paper: [256, 128]): an update costs a fraction,
+      critic_hiddens: [64, 64]         # so the budget buys 4x the updates (paper: [512, 512, 256])
+      actor_lr: 3.0e-3                 # fast learning rates for the short budget (MADDPG: 1e-2;
+      critic_lr: 1.0e-2                # paper: 1e-4 / 1e-3); the search's top of range won
+      batch_size: 512                  # bigger batches steady the fast learning rates (was 256)
+      updates_per_step: 0.2            # 10 updates per game (was 2.5): regret fell most with updates
       exploration_noise_steps: 40000   # decay over the first 800 games
   paper:                    # paper scale: 30,000 games
     tier1: {games: 30000}
