@@ -78,7 +78,9 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
     price = table["price"]
     lines = []
     body = []
-    for name, row in table["rows"].items():
+    order = ["learned", "coordinated", "reference"]  # JSON round trips sort the rows by name
+    names = sorted(table["rows"], key=lambda n: (order.index(n) if n in order else len(order), n))
+    for name, row in ((n, table["rows"][n]) for n in names):
         body.append([name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]])
     body.append(["price", "", "", "", "", *[f"{price[o]:.1f}" for o in OPTIONS[1:]]])
     if markdown:
