@@ -4,7 +4,7 @@
 #   ray get-auth-token --generate            # once: the cluster's token (~/.ray/auth_token)
 #   ray up cluster/aws.yaml                  # head + 1 worker; the autoscaler adds up to 3
 #   ray exec cluster/aws.yaml --tmux \
-#     'cd /mnt/efs/rayso && rayso sweep --profile paper --storage-path s3://YOUR-BUCKET/rayso/sweep'
+#     'cd /mnt/efs/rayso && rayso sweep --profile paper --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0'
 #   ray dashboard cluster/aws.yaml           # the dashboard on http://127.0.0.1:8265 over SSH
 #   ray attach cluster/aws.yaml --tmux       # back to the sweep's console
 #   ray rsync-down cluster/aws.yaml /mnt/efs/rayso/results/paper results/   # when it is done

@@ -23,7 +23,7 @@ metadata:
 spec:
   entrypoint: >-
     mkdir -p /data/rayso && cd /data/rayso &&
-    rayso sweep --profile paper --storage-path s3://YOUR-BUCKET/rayso/sweep
+    rayso sweep --profile paper --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0
   shutdownAfterJobFinishes: true     # delete the RayCluster when the sweep ends ...
   ttlSecondsAfterFinished: 3600      # ... an hour later (time to look at the dashboard)
   activeDeadlineSeconds: 86400       # give up after a day

@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it")
     p.add_argument("--verbose", action="store_true",
                    help="also print Tune's status tables and each trial's config (RLlib's for Tier I)")
+    p.add_argument("--max-concurrent-trials", type=int, default=None, metavar="N",
+                   help="trials at once, over tune.max_concurrent_trials (0: as many as the cluster's CPUs allow)")
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")

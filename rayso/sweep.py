@@ -545,6 +545,19 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     return record
 
 
+def with_concurrency(p: SweepPlan, max_concurrent_trials: int | None) -> SweepPlan:
+    """``p`` with ``--max-concurrent-trials`` over ``tune.max_concurrent_trials`` (0: no limit,
+    as many trials as the cluster's CPUs hold; None: the config's value). Not part of the
+    experiment names: a rerun with another value resumes the same experiments."""
+    if max_concurrent_trials is None:
+        return p
+    if max_concurrent_trials < 0:
+        raise ValueError(f"`--max-concurrent-trials` = {max_concurrent_trials} must be >= 0 "
+                         "(0: as many as the cluster's CPUs allow)")
+    tune_settings = dataclasses.replace(p.config.tune, max_concurrent_trials=max_concurrent_trials or None)
+    return dataclasses.replace(p, config=dataclasses.replace(p.config, tune=tune_settings))
+
+
 def main(args: argparse.Namespace) -> dict[str, Any]:
     # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
@@ -552,8 +565,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    p = plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
-             getattr(args, "storage_path", None))
+    p = with_concurrency(plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
+                              getattr(args, "storage_path", None)), getattr(args, "max_concurrent_trials", None))
     print(describe(p), flush=True)
     address, source = _address_source(args)
     if address:

@@ -20,6 +20,8 @@ import pytest
 import yaml
 
 from rayso.cli import build_parser
+from rayso.cli import main as cli
+from rayso.sweep import with_concurrency
 from rayso.sweep_config import plan
 
 CLUSTER = Path(__file__).resolve().parent.parent / "cluster"
@@ -27,6 +29,13 @@ CLUSTER = Path(__file__).resolve().parent.parent / "cluster"
 
 def _paper_trials() -> int:
     return plan("paper").num_trials
+
+
+def _all_at_once(args) -> bool:
+    """Whether the sweep these arguments start lets every trial run at the same time."""
+    p = with_concurrency(plan(args.profile), args.max_concurrent_trials)
+    limit = p.config.tune.max_concurrent_trials
+    return limit is None or limit >= p.num_trials
 
 
 def _sweep_args(command: str):
@@ -96,6 +105,7 @@ def test_rayjob_runs_the_paper_sweep_on_s3_and_is_sized_for_it(rayjob):
     args = _sweep_args(rayjob["spec"]["entrypoint"])
     assert args.command == "sweep" and args.profile == "paper"
     assert args.storage_path.startswith(("s3://", "gs://"))
+    assert _all_at_once(args)  # the paper profile's limit (sized for 2 cores) is lifted
     cluster = rayjob["spec"]["rayClusterSpec"]
     assert cluster["headGroupSpec"]["rayStartParams"]["num-cpus"] == "0"
     cpus = 0
@@ -113,3 +123,19 @@ def test_launcher_command_in_the_recipe_parses(aws):
     line = next(l for l in text.splitlines() if "rayso sweep" in l)
     args = _sweep_args(line.strip("# '").replace("'", ""))
     assert args.profile == "paper" and args.storage_path.startswith("s3://")
+    assert _all_at_once(args)
+
+
+def test_max_concurrent_trials_flag(capsys, monkeypatch):
+    for var in ("RAY_AIR_NEW_OUTPUT", "TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S"):
+        monkeypatch.setenv(var, "")  # recorded, so main()'s setdefault is undone afterwards
+        monkeypatch.delenv(var)
+    p = plan("paper")
+    assert with_concurrency(p, None) == p
+    assert with_concurrency(p, 0).config.tune.max_concurrent_trials is None
+    assert with_concurrency(p, 5).config.tune.max_concurrent_trials == 5
+    assert with_concurrency(p, 5).experiment_name("costs") == p.experiment_name("costs")  # resumes
+    assert cli(["sweep", "--profile", "paper", "--max-concurrent-trials", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["rayso sweep: error: `--max-concurrent-trials` = -1 must be >= 0 "
+                   "(0: as many as the cluster's CPUs allow)"]
