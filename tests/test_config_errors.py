@@ -1,7 +1,7 @@
 """A config YAML that does not parse is refused by every command that reads it: exit 2, one line
 naming the file, the line and the column, no traceback, nothing written.
 
-Each of tier1.yaml, tier2.yaml and weight_ratio.yaml is copied with the `]` of its first flow
+Each of tier1.yaml, tier2.yaml, weight_ratio.yaml and search/tier1.yaml is copied with the `]` of its first flow
 sequence removed (an unclosed `[`), and every subcommand that reads that file is run in-process
 on the copy (heavy work would start only after the configs are loaded).
 """
@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+import rayso.config
 import rayso.tier1
 import rayso.tier2
 from rayso.cli import main as cli
@@ -41,12 +42,15 @@ def configs(tmp_path, monkeypatch):
     shutil.copytree(CONFIG_DIR, copy)
     monkeypatch.setattr(rayso.tier1, "CONFIG_DIR", copy)
     monkeypatch.setattr(rayso.tier2, "CONFIG_DIR", copy)
+    monkeypatch.setattr(rayso.config, "CONFIG_DIR", copy)  # `rayso search` looks it up there
     monkeypatch.chdir(tmp_path)
     return copy
 
 
 COMMANDS = {
-    "tier1.yaml": [["train-workers", "--config", "{cfg}/tier1.yaml"], ["sweep", "--config", "{cfg}/sweep.yaml"]],
+    "tier1.yaml": [["train-workers", "--config", "{cfg}/tier1.yaml"], ["sweep", "--config", "{cfg}/sweep.yaml"],
+                   ["search", "--config", "{cfg}/search/tier1.yaml"]],
+    "search/tier1.yaml": [["search", "--config", "{cfg}/search/tier1.yaml"]],
     "tier2.yaml": [["train-manager", "--config", "{cfg}/tier2.yaml"], ["evaluate"],
                    ["sweep", "--config", "{cfg}/sweep.yaml"]],
     "weight_ratio.yaml": [["sweep", "--config", "{cfg}/sweep.yaml"]],
@@ -62,7 +66,9 @@ def test_unclosed_bracket_is_refused_with_file_line_and_column(configs, capsys, 
         assert cli(argv) == 2, argv
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1, (argv, err)
-        assert err[0].startswith(f"rayso {argv[0]}: error: config file `{configs / name}` does not parse at line ")
+        assert err[0].startswith(f"rayso {argv[0]}: error: "), err[0]
+        # (`rayso search` prefixes the search YAML it was reading when it names another file.)
+        assert f"config file `{configs / name}` does not parse at line " in err[0], err[0]
         assert re.search(r"line \d+, column \d+", err[0]), err[0]
         # The line that opened the unclosed `[` is named.
         assert f"flow sequence at line {line}, column " in err[0], err[0]
