@@ -1,0 +1,212 @@
+"""Cost as the work grows: per 50-step game, for N = L = 3, 6, 12 (N workers, L landmarks).
+
+Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds stepped together):
+
+- env step: ``SoSVectorEnv`` (set the step's options, step the physics, regret, cost); beside it
+  its pieces timed alone on the same states: geometry (entity distances, N (L + N)), contact
+  forces (pairwise collisions, N^2), the vision mask with communication's one-hop relay
+  (N^2 (L + N)), the rest (integration, slots, regret, Python);
+- Tier I update: the DDPG updates a game pays for at ``updates_per_step`` 0.02 (one per module
+  per game), pure torch on the paper's sizes (actor 256x128, critic 512x512x256, batch 256, Adam,
+  target actor and critic, Polyak), the N modules one after another; ``shared`` = one module for
+  all agents (``tier1.shared``), one update per game. Pure torch, not RLlib's Learner: the
+  Learner path is being rewritten elsewhere (bench/tier1_throughput.py measures it);
+- Tier II trial: sampling through ``ManagerEnvRunner`` (untrained workers of the Tier I
+  architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (``DQNStep``,
+  Q 256x128 on the N * D manager observation).
+
+The ratio columns divide by N = 3 measured in the same run; ``exp`` is the growth exponent
+log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread.
+
+    python bench/scaling.py [--sizes 3,6,12] [--games 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import math
+import os
+import time
+
+import numpy as np
+
+
+def best_s(fn, repeats: int) -> float:
+    fn()  # warm-up
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def env_costs(env, worlds: int, games: int) -> dict[str, float]:
+    """Seconds per game of the env step and of its pieces."""
+    from rayso.env.vector import SoSVectorEnv
+
+    env = dataclasses.replace(env, resource="none")
+    vec = SoSVectorEnv(env, worlds)
+    rng = np.random.default_rng(0)
+    N, T = env.num_agents, env.max_steps
+    actions = rng.uniform(-1, 1, (T, worlds, N, 2)).astype(np.float32)
+    options = rng.integers(0, 4, (T, worlds))
+
+    def play():
+        for _ in range(games):
+            vec.reset(rng.integers(0, 10**9, worlds))
+            for t in range(T):
+                vec.set_options(options[t])
+                vec.step(actions[t])
+
+    out = {"env step": best_s(play, 2) / (games * worlds)}
+    core, state = vec.core, vec.state
+    both = np.full(worlds, 3)
+    reps = 20
+
+    def geometry():
+        for _ in range(reps):
+            state._cache.clear()
+            core._geometry(state)
+
+    def contact():  # the physics step with the geometry cached: contact forces + integration
+        core._geometry(state)
+        for _ in range(reps):
+            core.step(state, actions[0])
+
+    def vision():  # the vision mask and the one-hop relay ("both": vision + comm), slots cached
+        core._full_slots(state)
+        for _ in range(reps):
+            core.observe(state, both)
+
+    per_step = lambda s: s / reps * T / worlds  # noqa: E731  (per game: T steps of one world)
+    out["geometry"] = per_step(best_s(geometry, 3))
+    out["contact"] = per_step(best_s(contact, 3))
+    out["vision+relay"] = per_step(best_s(vision, 3))
+    return out
+
+
+def ddpg_update(obs_dim: int, act_dim: int = 2, batch: int = 256):
+    """One pure-torch DDPG update of one module at the paper's sizes (a callable)."""
+    import torch
+    from torch import nn
+
+    def mlp(sizes, out_act=None):
+        layers = []
+        for a, b in zip(sizes[:-1], sizes[1:]):
+            layers += [nn.Linear(a, b), nn.ReLU()]
+        layers = layers[:-1] + ([out_act] if out_act else [])
+        return nn.Sequential(*layers)
+
+    actor, critic = mlp([obs_dim, 256, 128, act_dim], nn.Tanh()), mlp([obs_dim + act_dim, 512, 512, 256, 1])
+    actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
+    opt_a, opt_c = torch.optim.Adam(actor.parameters(), 1e-4), torch.optim.Adam(critic.parameters(), 1e-3)
+    g = torch.Generator().manual_seed(0)
+    obs, nxt = torch.randn(batch, obs_dim, generator=g), torch.randn(batch, obs_dim, generator=g)
+    act, rew = torch.rand(batch, act_dim, generator=g) * 2 - 1, torch.randn(batch, generator=g)
+
+    def update():
+        with torch.no_grad():
+            y = rew + 0.95 * critic_t(torch.cat([nxt, actor_t(nxt)], -1)).squeeze(-1)
+        loss_c = ((critic(torch.cat([obs, act], -1)).squeeze(-1) - y) ** 2).mean()
+        opt_c.zero_grad(set_to_none=True)
+        loss_c.backward()
+        opt_c.step()
+        loss_a = -critic(torch.cat([obs, actor(obs)], -1)).mean()
+        opt_a.zero_grad(set_to_none=True)
+        loss_a.backward()
+        opt_a.step()
+        with torch.no_grad():
+            for net, tgt in ((actor, actor_t), (critic, critic_t)):
+                for p, q in zip(net.parameters(), tgt.parameters()):
+                    q.lerp_(p, 0.01)
+
+    return update
+
+
+def tier2_parts(env, steps: int, updates: int):
+    """(sample, update, games per sample, updates per game): callables of a Tier II trial."""
+    from ray.rllib.core import DEFAULT_MODULE_ID
+
+    from rayso.config import to_dict
+    from rayso.dqn_update import DQNStep
+    from rayso.manager_env import manager_spaces
+    from rayso.manager_runner import ManagerEnvRunner
+    from rayso.tier2 import Tier2Config, build_dqn_config
+
+    cfg = Tier2Config.load("paper", overrides={"env": to_dict(env)})
+    config = build_dqn_config(cfg, "random_init")
+    runner = ManagerEnvRunner(config=config)
+    runner.sample(num_timesteps=runner.num_envs * env.max_steps, explore=True)
+    n = -(-steps // (runner.num_envs * env.max_steps)) * runner.num_envs * env.max_steps
+    group = config.build_learner_group(spaces={DEFAULT_MODULE_ID: manager_spaces(env)})
+    step = DQNStep(group._learner, DEFAULT_MODULE_ID)
+    rng = np.random.default_rng(0)
+    K, B = env.manager_obs_dim, cfg.dqn.batch_size
+    batch = {"obs": rng.normal(size=(B, K)).astype(np.float32), "new_obs": rng.normal(size=(B, K)).astype(np.float32),
+             "actions": rng.integers(0, 4, B), "rewards": rng.normal(size=B).astype(np.float32),
+             "terminateds": np.zeros(B, bool), "n_step": np.ones(B, np.float32), "weights": np.ones(B, np.float32)}
+    ts = {"num_env_steps_sampled_lifetime": 0}
+    per_game = cfg.dqn.training_intensity * env.max_steps / cfg.dqn.batch_size
+    return (lambda: runner.sample(num_timesteps=n, explore=True), lambda: [step.step(batch, ts) for _ in range(updates)],
+            n / env.max_steps, per_game)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="3,6,12", help="N = L values")
+    parser.add_argument("--games", type=int, default=4, help="games (x 64 worlds) per env timing")
+    parser.add_argument("--tier2-steps", type=int, default=6400, help="env steps per Tier II sampling timing")
+    parser.add_argument("--tier2-updates", type=int, default=40, help="DQN updates per timing")
+    parser.add_argument("--rounds", type=int, default=4, help="timing rounds over N (best of)")
+    args = parser.parse_args()
+    from rayso.env.config import EnvConfig
+    from rayso.manager_env import single_thread_torch
+
+    single_thread_torch()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    load0 = os.getloadavg()[0]
+    rows, parts = {}, {}
+    for n in sizes:
+        env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n)
+        rows[n] = env_costs(env, 64, args.games)
+        parts[n] = (ddpg_update(env.obs_dim), *tier2_parts(env, args.tier2_steps, args.tier2_updates))
+    # The torch-heavy parts in rounds over N (best of the rounds): load swings hit every N alike.
+    best: dict[tuple[int, str], float] = {}
+    for _ in range(args.rounds):
+        for n in sizes:
+            ddpg, sample, update, games_per_sample, _ = parts[n]
+            for key, fn, per in (("ddpg", ddpg, 1), ("sample", sample, games_per_sample),
+                                 ("update", update, args.tier2_updates)):
+                t = best_s(fn, 1) / per
+                best[n, key] = min(best.get((n, key), float("inf")), t)
+    for n in sizes:
+        per_game = parts[n][4]
+        rows[n].update({"tier1 independent": n * best[n, "ddpg"], "tier1 shared": best[n, "ddpg"],
+                        "tier2 sampling": best[n, "sample"], "tier2 updates": best[n, "update"] * per_game})
+        rows[n]["tier2 trial"] = rows[n]["tier2 sampling"] + rows[n]["tier2 updates"]
+    cols = ["env step", "geometry", "contact", "vision+relay", "tier1 independent", "tier1 shared",
+            "tier2 sampling", "tier2 updates", "tier2 trial"]
+    base = rows[sizes[0]]
+    print(f"\nms per 50-step game (64 worlds together; one torch thread; {os.cpu_count()} cores, "
+          f"load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end)")
+    print(f"{'':<18}" + "".join(f"{'N=' + str(n):>10}{'x':>7}" for n in sizes) + f"{'exp':>7}")
+    for c in cols:
+        line = f"{c:<18}"
+        for n in sizes:
+            line += f"{rows[n][c] * 1e3:>10.3f}{rows[n][c] / base[c]:>6.1f}x"
+        if len(sizes) > 1:
+            line += f"{math.log(rows[sizes[-1]][c] / base[c]) / math.log(sizes[-1] / sizes[0]):>7.2f}"
+        print(line)
+    for n in sizes:
+        r = rows[n]
+        quad = r["contact"] + r["vision+relay"]
+        print(f"N = L = {n}: pairwise pieces (contact + vision/relay) {quad / r['env step']:.0%} of the env step "
+              f"(geometry {r['geometry'] / r['env step']:.0%}); env step {r['env step'] / r['tier2 trial']:.0%} of "
+              f"a Tier II training game; Tier I independent / shared {r['tier1 independent'] / r['tier1 shared']:.0f}x")
+
+
+if __name__ == "__main__":
+    main()
