@@ -16,7 +16,9 @@ Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds ste
   Q 256x128 on the N * D manager observation).
 
 The ratio columns divide by N = 3 measured in the same run; ``exp`` is the growth exponent
-log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread.
+log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread. Times are this
+process's CPU time by default (``--clock wall`` for wall time): on a shared machine the wall
+time of a single-threaded job mostly measures the other jobs.
 
     python bench/scaling.py [--sizes 3,6,12] [--games 4]
 """
@@ -33,18 +35,22 @@ import time
 import numpy as np
 
 
+CLOCK = {"cpu": time.process_time, "wall": time.perf_counter}
+clock = time.process_time
+
+
 def best_s(fn, repeats: int) -> float:
     fn()  # warm-up
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
-def env_costs(env, worlds: int, games: int) -> dict[str, float]:
-    """Seconds per game of the env step and of its pieces."""
+def env_parts(env, worlds: int, games: int) -> dict[str, tuple]:
+    """name -> (callable, games it plays): the env step and its pieces."""
     from rayso.env.vector import SoSVectorEnv
 
     env = dataclasses.replace(env, resource="none")
@@ -61,7 +67,7 @@ def env_costs(env, worlds: int, games: int) -> dict[str, float]:
                 vec.set_options(options[t])
                 vec.step(actions[t])
 
-    out = {"env step": best_s(play, 2) / (games * worlds)}
+    vec.reset(rng.integers(0, 10**9, worlds))
     core, state = vec.core, vec.state
     both = np.full(worlds, 3)
     reps = 20
@@ -81,11 +87,9 @@ def env_costs(env, worlds: int, games: int) -> dict[str, float]:
         for _ in range(reps):
             core.observe(state, both)
 
-    per_step = lambda s: s / reps * T / worlds  # noqa: E731  (per game: T steps of one world)
-    out["geometry"] = per_step(best_s(geometry, 3))
-    out["contact"] = per_step(best_s(contact, 3))
-    out["vision+relay"] = per_step(best_s(vision, 3))
-    return out
+    per = reps * worlds / T  # games' worth of steps in one call of a piece
+    return {"env step": (play, games * worlds), "geometry": (geometry, per), "contact": (contact, per),
+            "vision+relay": (vision, per)}
 
 
 def ddpg_update(obs_dim: int, act_dim: int = 2, batch: int = 256):
@@ -161,7 +165,11 @@ def main() -> None:
     parser.add_argument("--tier2-steps", type=int, default=6400, help="env steps per Tier II sampling timing")
     parser.add_argument("--tier2-updates", type=int, default=40, help="DQN updates per timing")
     parser.add_argument("--rounds", type=int, default=4, help="timing rounds over N (best of)")
+    parser.add_argument("--clock", choices=CLOCK, default="cpu",
+                        help="cpu (default): this process's CPU time, robust to other jobs on the cores; wall")
     args = parser.parse_args()
+    global clock
+    clock = CLOCK[args.clock]
     from rayso.env.config import EnvConfig
     from rayso.manager_env import single_thread_torch
 
@@ -171,26 +179,29 @@ def main() -> None:
     rows, parts = {}, {}
     for n in sizes:
         env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n)
-        rows[n] = env_costs(env, 64, args.games)
-        parts[n] = (ddpg_update(env.obs_dim), *tier2_parts(env, args.tier2_steps, args.tier2_updates))
+        rows[n] = {}
+        parts[n] = (ddpg_update(env.obs_dim), *tier2_parts(env, args.tier2_steps, args.tier2_updates),
+                    env_parts(env, 64, args.games))
     # The torch-heavy parts in rounds over N (best of the rounds): load swings hit every N alike.
     best: dict[tuple[int, str], float] = {}
     for _ in range(args.rounds):
         for n in sizes:
-            ddpg, sample, update, games_per_sample, _ = parts[n]
+            ddpg, sample, update, games_per_sample, _, pieces = parts[n]
             for key, fn, per in (("ddpg", ddpg, 1), ("sample", sample, games_per_sample),
-                                 ("update", update, args.tier2_updates)):
+                                 ("update", update, args.tier2_updates),
+                                 *((name, fn, g) for name, (fn, g) in pieces.items())):
                 t = best_s(fn, 1) / per
                 best[n, key] = min(best.get((n, key), float("inf")), t)
     for n in sizes:
         per_game = parts[n][4]
+        rows[n].update({name: best[n, name] for name in parts[n][5]})
         rows[n].update({"tier1 independent": n * best[n, "ddpg"], "tier1 shared": best[n, "ddpg"],
                         "tier2 sampling": best[n, "sample"], "tier2 updates": best[n, "update"] * per_game})
         rows[n]["tier2 trial"] = rows[n]["tier2 sampling"] + rows[n]["tier2 updates"]
     cols = ["env step", "geometry", "contact", "vision+relay", "tier1 independent", "tier1 shared",
             "tier2 sampling", "tier2 updates", "tier2 trial"]
     base = rows[sizes[0]]
-    print(f"\nms per 50-step game (64 worlds together; one torch thread; {os.cpu_count()} cores, "
+    print(f"\nms per 50-step game, {args.clock} time (64 worlds together; one torch thread; {os.cpu_count()} cores, "
           f"load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end)")
     print(f"{'':<18}" + "".join(f"{'N=' + str(n):>10}{'x':>7}" for n in sizes) + f"{'exp':>7}")
     for c in cols:

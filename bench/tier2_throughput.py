@@ -36,6 +36,11 @@ import numpy as np
 from rayso.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
 from rayso.tier2 import Tier2Config, build_dqn_config
 
+# Sections 1-3 time with this clock (--clock): CPU time of this process by default, since on a
+# shared machine a single-threaded job's wall time mostly measures the other jobs. Section 5
+# (trials at once) is wall time by nature.
+CLOCK = {"cpu": time.process_time, "wall": time.perf_counter}
+clock = time.process_time
 MA_ENV = "rayso_manager_ma"
 NULL_ENV = "rayso_null_vector"
 
@@ -107,10 +112,10 @@ def rate(runner, steps: int, repeats: int = 3) -> float:
     runner.sample(num_timesteps=min(steps, 500), explore=True)  # warm-up: first reset, caches
     best = 0.0
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         episodes = runner.sample(num_timesteps=steps, explore=True)
         n = sum(len(e) for e in episodes)
-        best = max(best, n / (time.perf_counter() - t0))
+        best = max(best, n / (clock() - t0))
     return best
 
 
@@ -156,15 +161,16 @@ def _batch(rng, n: int, obs_dim: int) -> dict:
             "n_step": np.ones(n, np.float32), "weights": np.ones(n, np.float32)}
 
 
-def _ms_per_call(fn, n: int, repeats: int = 3) -> float:
+def _ms_per_call(fn, n: int, repeats: int = 3, timer=None) -> float:
+    clock_ = timer or clock
     for _ in range(10):
         fn()
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock_()
         for _ in range(n):
             fn()
-        best = min(best, (time.perf_counter() - t0) / n * 1e3)
+        best = min(best, (clock_() - t0) / n * 1e3)
     return best
 
 
@@ -198,7 +204,8 @@ def torch_floor(cfg: Tier2Config, threads: int, n: int) -> float:
         nn.utils.clip_grad_norm_(q.parameters(), d.grad_clip)
         opt.step()
 
-    ms = _ms_per_call(step, n)
+    # 2 threads: wall time (CPU time would add both threads up)
+    ms = _ms_per_call(step, n, timer=time.perf_counter if threads > 1 else None)
     torch.set_num_threads(1)
     return ms
 
@@ -229,7 +236,7 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
     out["DQNStep"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
     step.results()
     out["torch floor, 1 thread"] = torch_floor(cfg, 1, n)
-    out["torch floor, 2 threads"] = torch_floor(cfg, 2, n)
+    out["torch floor, 2 threads (wall)"] = torch_floor(cfg, 2, n)
     return out
 
 
@@ -257,7 +264,11 @@ def trial_child(games: int, workers: str, out: str) -> None:
     point = TrialPoint("bench", "bench_0", 1.0, 0.2, 0.1, 0)
     info = train_and_evaluate(point, "paper", {"tier2": {"games": games}}, workers, 1000, None, Path(out))
     timers = json.loads((Path(out) / "manager" / RUN_INFO).read_text())["timers"]
-    print("RESULT " + json.dumps({"wall_s": time.time() - t0, "train_s": info["train_s"],
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    print("RESULT " + json.dumps({"wall_s": time.time() - t0, "cpu_s": usage.ru_utime + usage.ru_stime,
+                                   "train_s": info["train_s"],
                                    "eval_s": info["wall_s"] - info["train_s"], **timers}), flush=True)
 
 
@@ -296,16 +307,20 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=12_800, help="env steps per timed sample (64 worlds)")
     parser.add_argument("--updates", type=int, default=200, help="updates per timed update loop")
     parser.add_argument("--trial-games", type=int, default=1500, help="training games of each short trial (5.)")
+    parser.add_argument("--clock", choices=CLOCK, default="cpu", help="clock of sections 1-3: cpu (default) or wall")
     parser.add_argument("--child-trial", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     single_thread_torch()
+    global clock
+    clock = CLOCK[args.clock]
     workers = args.workers
     if args.child_trial is not None:
         return trial_child(args.child_trial, workers, args.child_out)
     cfg = Tier2Config.load("paper")
     load = [os.getloadavg()[0]]
-    print(f"Tier II trial costs (paper profile; workers: {workers}; one torch thread unless said; "
+    print(f"Tier II trial costs (paper profile; workers: {workers}; sections 1-3 in {args.clock} time; "
+          "one torch thread unless said; "
           f"{os.cpu_count()} cores, load average {load[0]:.1f} at start)")
 
     # 1. sampling
@@ -343,13 +358,13 @@ def main() -> None:
                else LearnedManager(manager_module_spec(cfg).build()))  # untrained: same forward cost
     games, seed = cfg.eval.games, cfg.eval.seed
     evaluate({"learned": learned}, frozen, cfg.env, 10, seed)  # warm-up
-    t0 = time.perf_counter()
+    t0 = clock()
     evaluate({"learned": learned, "random": make_manager("random")}, frozen, cfg.env, games, seed)
-    trial_eval = time.perf_counter() - t0
+    trial_eval = clock() - t0
     managers = {n: (learned if n == "learned" else make_manager(n)) for n in DEFAULT_MANAGERS}
-    t0 = time.perf_counter()
+    t0 = clock()
     evaluate(managers, frozen, cfg.env, games, seed)
-    six = time.perf_counter() - t0
+    six = clock() - t0
     print(f"\n3. evaluation, {games} games x {cfg.env.max_steps} steps: learned + random {trial_eval:.2f} s, "
           f"all {len(managers)} managers {six:.2f} s")
 
@@ -372,17 +387,17 @@ def main() -> None:
     par_s, par = run_trials(2, g, workers, concurrent=True)
     load.append(os.getloadavg()[0])
     print(f"\n5. two short trials ({g} games + 1,000-game evaluation each, separate processes, one torch "
-          "thread each)")
+          "thread each; wall time)")
     for name, wall, res in (("one after the other", seq_s, seq), ("both at once", par_s, par)):
-        parts = "; ".join(f"train {r['train_s']:.1f} s (sampling {r['sample_s']:.1f}, {r['updates']} updates "
+        parts = "; ".join(f"cpu {r['cpu_s']:.1f} s, train {r['train_s']:.1f} s (sampling {r['sample_s']:.1f}, {r['updates']} updates "
                           f"{r['update_s']:.1f}), eval {r['eval_s']:.1f} s" for r in res)
         print(f"   {name:<20} {wall:7.1f} s wall   [{parts}]")
     best = 2 if par_s < seq_s else 1
     print(f"   2 at once / 1 at a time: {par_s / seq_s:.2f} -> faster: max_concurrent_trials = {best}")
     r = seq[0]
     pred = r["sample_s"] / (g * cfg.env.max_steps) * steps + r["update_s"] / max(r["updates"], 1) * updates
-    print(f"   a trial's own timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
-          f"({costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f} of section 2's), "
+    print(f"   a trial's own (wall) timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
+          f"(section 2's DQNStep / this: {costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f}), "
           f"{g * cfg.env.max_steps / r['sample_s']:,.0f} env steps/s incl. replay inserts; paper-scale "
           f"training from them: {pred:.0f} s")
     print(f"load average (1 min) at start / after 2 / after 5 (sequential) / after 5 (concurrent): "
