@@ -12,12 +12,19 @@ TD target through the target actor and critic, Polyak tau 0.01. Rows, at 1 and 2
                     (``ddpg.fast_path: true``, the default)
 
 Both RLlib rows run on a replay buffer filled to the paper run's size (``--fill``, 10^6 env
-steps: once full, eviction is what a long run pays). For those, the bench's own per-update
-time (replay sample + ``learner_group.update``, timed around the calls) is printed beside
-RLlib's own timers (``replay_buffer_sampling_timer``, ``learner_update_timer``) from a real
-``algo.train()`` iteration at the paper's update ratio, and the bench checks that both agree
-with what that iteration spent per update (its sample and update calls timed in place)
-within 20 %. Targets: fast path >= 80 % of the floor's updates/s, >= 2x today's.
+steps, from sampled games and copies of them: once full, eviction is what a long run pays).
+The machine is shared, so its load drifts: the four rows take turns update by update and each
+row's median is reported. Then, per RLlib row, one real ``algo.train()`` iteration at the
+paper's ratio (4,000 env steps, 80 updates) times its own replay-sample and update calls in
+place, with one floor update run beside each (same moment, same load); the bench checks
+
+* its own per-update time agrees with the real iteration's within 20 %, each in units of the
+  floor update measured beside it (raw times are printed too; the load drifts between them);
+* RLlib's timers (``replay_buffer_sampling_timer``, ``learner_update_timer``; EMAs with
+  coefficient 0.01 from the iteration's first call) agree within 20 % with the same EMA of the
+  calls timed in place (RLlib's update timer also wraps the floor step run beside it).
+
+Targets: fast path >= 80 % of the floor's updates/s, >= 2x today's, side by side.
 
     python bench/tier1_update.py [--fill 1000000] [--updates 20] [--threads 1 2]
 """
@@ -125,23 +132,12 @@ class FloorStacked:
                 torch._foreach_add_(self.params[target], self.params[main], alpha=TAU)
 
 
-def floor_rate(kind: str, updates: int) -> float:
+def floor_batch():
+    """One (N, B, ...) batch of random transitions: the floor is pure compute."""
     g = torch.Generator().manual_seed(0)
-    batches = [(torch.randn(N, BATCH, OBS, generator=g), torch.rand(N, BATCH, ACT, generator=g) * 2 - 1,
-                torch.randn(N, BATCH, generator=g), torch.randn(N, BATCH, OBS, generator=g),
-                (torch.rand(N, BATCH, generator=g) < 0.02).float()) for _ in range(4)]
-    if kind == "stacked":
-        model = FloorStacked()
-        step = lambda b: model.update(*b)  # noqa: E731
-    else:
-        mods = [FloorModule() for _ in range(N)]
-        step = lambda b: [m.update(*(x[i] for x in b)) for i, m in enumerate(mods)]  # noqa: E731
-    for k in range(3):
-        step(batches[k % 4])
-    t0 = time.perf_counter()
-    for k in range(updates):
-        step(batches[k % 4])
-    return updates / (time.perf_counter() - t0)
+    return (torch.randn(N, BATCH, OBS, generator=g), torch.rand(N, BATCH, ACT, generator=g) * 2 - 1,
+            torch.randn(N, BATCH, generator=g), torch.randn(N, BATCH, OBS, generator=g),
+            (torch.rand(N, BATCH, generator=g) < 0.02).float())
 
 
 # -- the RLlib paths ---------------------------------------------------------------------------
@@ -211,45 +207,73 @@ def timesteps(algo) -> dict:
     return {NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**7}
 
 
-def direct_loop(algo, fast: bool, updates: int) -> tuple[float, float]:
-    """Mean seconds per replay sample and per learner update, the two called back to back."""
+def interleaved(algos: dict, updates: int) -> dict[str, tuple[float, float]]:
+    """Median seconds per update of every row, the rows taking turns update by update (the
+    machine's load drifts; side by side, every row sees the same load). RLlib rows give
+    (replay sample, learner update) apart; floor rows (0, update)."""
     from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
 
-    sample, group, ts = sample_fn(algo, fast), algo.learner_group, timesteps(algo)
-    for _ in range(2):
-        group.update(**sample(), timesteps=ts)
-    # As in each path's training step: today's reduces the learner metrics after every
-    # update, the fast path once per round of `per_round` updates.
-    per_round = calculate_rr_weights(algo.config)[1] if fast else 1
-    s = u = 0.0
+    steps, times = {}, {}
+    for name, (algo, fast) in algos.items():
+        sample, group, ts = sample_fn(algo, fast), algo.learner_group, timesteps(algo)
+        # As in each path's training step: today's reduces the learner metrics after every
+        # update, the fast path once per round of `per_round` updates.
+        per_round = calculate_rr_weights(algo.config)[1] if fast else 1
+
+        def step(k, sample=sample, group=group, ts=ts, per_round=per_round):
+            t0 = time.perf_counter()
+            data = sample()
+            t1 = time.perf_counter()
+            group.update(**data, timesteps=ts, **({"_no_metrics_reduce": True} if (k + 1) % per_round else {}))
+            return t1 - t0, time.perf_counter() - t1
+        steps[name] = step
+    for kind in ("separate", "stacked"):
+        model = FloorStacked() if kind == "stacked" else [FloorModule() for _ in range(N)]
+        batch = floor_batch()
+
+        def fstep(k, model=model, batch=batch):
+            t0 = time.perf_counter()
+            if isinstance(model, list):
+                for i, m in enumerate(model):
+                    m.update(*(x[i] for x in batch))
+            else:
+                model.update(*batch)
+            return 0.0, time.perf_counter() - t0
+        steps[f"floor ({kind})"] = fstep
+    for name, step in steps.items():  # warm-up
+        step(0), step(1)
+        times[name] = []
     for k in range(updates):
-        t0 = time.perf_counter()
-        data = sample()
-        t1 = time.perf_counter()
-        group.update(**data, timesteps=ts, **({"_no_metrics_reduce": True} if (k + 1) % per_round else {}))
-        s, u = s + t1 - t0, u + time.perf_counter() - t1
-    return s / updates, u / updates
+        for name, step in steps.items():
+            times[name].append(step(k))
+    return {name: tuple(float(v) for v in np.median(np.array(ts), axis=0)) for name, ts in times.items()}, steps
 
 
-def real_iteration(algo, fast: bool) -> dict:
-    """One algo.train() at the paper's ratio; its sample and update calls timed in place."""
+def real_iteration(algo, fast: bool, floor_step) -> dict:
+    """One algo.train() at the paper's ratio; its sample and update calls timed in place, and
+    after each update one floor update (`floor_step`), timed too: same moment, same load."""
     from ray.rllib.utils.metrics import (LEARNER_UPDATE_TIMER, REPLAY_BUFFER_ADD_DATA_TIMER,
                                          REPLAY_BUFFER_SAMPLE_TIMER, TIMERS)
 
     owner, name = (algo.transitions, "sample") if fast else (algo.local_replay_buffer, "sample")
     group = algo.learner_group
     orig_sample, orig_update = getattr(owner, name), group.update
-    spent = {"sample": 0.0, "update": 0.0, "n": 0}
+    calls: dict[str, list[float]] = {"sample": [], "update": [], "floor": []}
 
     def timed(key, fn):
         def wrapper(*a, **k):
             t = time.perf_counter()
             out = fn(*a, **k)
-            spent[key] += time.perf_counter() - t
-            spent["n"] += key == "update"
+            calls[key].append(time.perf_counter() - t)
+            if key == "update":
+                calls["floor"].append(floor_step(len(calls["floor"]))[1])
             return out
         return wrapper
 
+    # RLlib's timers are EMAs over the algorithm's whole life: start them afresh, so they
+    # describe this iteration (not the fill's or the warm-up's first calls).
+    for key in (REPLAY_BUFFER_SAMPLE_TIMER, LEARNER_UPDATE_TIMER, REPLAY_BUFFER_ADD_DATA_TIMER):
+        algo.metrics.delete(TIMERS, key, key_error=False)
     setattr(owner, name, timed("sample", orig_sample))
     group.update = timed("update", orig_update)
     t0 = time.perf_counter()
@@ -258,11 +282,22 @@ def real_iteration(algo, fast: bool) -> dict:
     setattr(owner, name, orig_sample)
     group.update = orig_update
     timers = result.get(TIMERS, {})
-    n = max(spent["n"], 1)
-    return {"wall": wall, "updates": spent["n"], "sample": spent["sample"] / n, "update": spent["update"] / n,
+    return {"wall": wall, "updates": len(calls["update"]),
+            "sample": float(np.mean(calls["sample"])), "update": float(np.mean(calls["update"])),
+            "floor": float(np.mean(calls["floor"])), "ema_sample": ema(calls["sample"]),
+            # RLlib's learner_update_timer wraps the update call and so the floor step run in it.
+            "ema_update": ema([u + f for u, f in zip(calls["update"], calls["floor"])]),
             "rl_sample": timers.get(REPLAY_BUFFER_SAMPLE_TIMER, float("nan")),
             "rl_update": timers.get(LEARNER_UPDATE_TIMER, float("nan")),
             "rl_add": timers.get(REPLAY_BUFFER_ADD_DATA_TIMER, float("nan"))}
+
+
+def ema(xs: list[float], coeff: float = 0.01) -> float:
+    """RLlib's timer statistic (MetricsLogger.log_time): an EMA from the first value."""
+    value = xs[0]
+    for x in xs[1:]:
+        value = (1 - coeff) * value + coeff * x
+    return value
 
 
 def within(a: float, b: float, tol: float = 0.2) -> str:
@@ -272,7 +307,7 @@ def within(a: float, b: float, tol: float = 0.2) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fill", type=int, default=1_000_000, help="env steps in the replay buffer")
-    parser.add_argument("--updates", type=int, default=20, help="timed updates per row")
+    parser.add_argument("--updates", type=int, default=20, help="timed updates per row and thread count")
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
     import ray
@@ -280,53 +315,67 @@ def main() -> None:
     print(f"Tier I update bench: N = {N} modules, actor 256x128, critic 512x512x256, batch {BATCH}, "
           f"replay filled to {args.fill:,} env steps; load average {os.getloadavg()[0]:.2f} "
           f"on {os.cpu_count()} cores", flush=True)
-    rates: dict[tuple[str, int], float] = {}
-    for t in args.threads:
-        torch.set_num_threads(t)
-        for kind in ("separate", "stacked"):
-            rates[(f"floor ({kind})", t)] = floor_rate(kind, args.updates)
-            print(f"  {t} thread(s)  floor ({kind:<8}) {rates[(f'floor ({kind})', t)]:6.1f} updates/s", flush=True)
-
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    checks = []
+    torch.set_num_threads(1)
+    algos = {}
     for fast, label in ((False, "today"), (True, "fast path")):
-        torch.set_num_threads(1)
-        algo, cfg = build_algo(fast)
+        algo, _ = build_algo(fast)
         took = fill(algo, fast, args.fill)
         # One short iteration first: it books the fill's sampled steps, so the timed
         # iterations below sample (and update) at the configured ratio.
         algo.train()
+        algos[label] = (algo, fast)
         print(f"  {label}: replay filled to {args.fill:,} env steps in {took:.0f} s", flush=True)
-        for t in args.threads:
-            torch.set_num_threads(t)
-            s, u = direct_loop(algo, fast, args.updates)
-            rates[(label, t)] = 1.0 / (s + u)
-            # The floor again, right beside this row (the machine's load drifts).
-            rates[(f"floor beside {label}", t)] = max(floor_rate(k, args.updates) for k in ("separate", "stacked"))
-            it = real_iteration(algo, fast)
-            real = it["sample"] + it["update"]
-            rl = it["rl_sample"] + it["rl_update"]
-            checks += [within(s + u, real), within(rl, real)]
-            print(f"  {t} thread(s)  {label:<10} {rates[(label, t)]:6.1f} updates/s | bench: sample {1e3 * s:6.1f} ms "
-                  f"+ update {1e3 * u:6.1f} ms | RLlib timers: replay_buffer_sampling_timer {1e3 * it['rl_sample']:6.1f} "
-                  f"ms, learner_update_timer {1e3 * it['rl_update']:6.1f} ms, add_data {1e3 * it['rl_add']:6.1f} ms "
-                  f"| real iteration: {it['updates']} updates, {1e3 * it['sample']:.1f} + {1e3 * it['update']:.1f} ms "
-                  f"per update, {it['wall']:.1f} s wall | bench vs real {within(s + u, real)}, "
-                  f"RLlib vs real {within(rl, real)} | floor beside {rates[(f'floor beside {label}', t)]:.1f} "
-                  f"updates/s | load {os.getloadavg()[0]:.1f}", flush=True)
-        algo.stop()
-        del algo
-        gc.collect()
 
-    print("ratios (same run):")
+    rates, checks = {}, []
     for t in args.threads:
-        floor = max(rates[("floor (separate)", t)], rates[("floor (stacked)", t)], rates[("floor beside fast path", t)])
+        torch.set_num_threads(t)
+        med, steps = interleaved(algos, args.updates)
+        best = max(("floor (separate)", "floor (stacked)"), key=lambda k: 1.0 / sum(med[k]))
+        for name, (s, u) in med.items():
+            rates[(name, t)] = 1.0 / (s + u)
+            print(f"  {t} thread(s)  {name:<17} {rates[(name, t)]:6.1f} updates/s"
+                  + (f"  (replay sample {1e3 * s:6.1f} ms + learner update {1e3 * u:6.1f} ms)" if s else
+                     f"  ({1e3 * u:6.1f} ms)"), flush=True)
+        for label, (algo, fast) in algos.items():
+            s, u = med[label]
+            it = real_iteration(algo, fast, steps[best])
+            real, rl, rl_ema = it["sample"] + it["update"], it["rl_sample"] + it["rl_update"], it["ema_sample"] + it["ema_update"]
+            # The load drifts between the loop and the iteration: compare each in units of
+            # the floor update measured beside it.
+            loop_cost, real_cost = (s + u) / sum(med[best]), real / it["floor"]
+            checks += [within(loop_cost, real_cost), within(rl, rl_ema)]
+            rates[(f"{label} (iteration)", t)] = 1.0 / real
+            rates[(f"floor beside {label} (iteration)", t)] = 1.0 / it["floor"]
+            print(f"  {t} thread(s)  {label} in a real iteration ({it['updates']} updates, {it['wall']:.1f} s wall): "
+                  f"sample {1e3 * it['sample']:.1f} + update {1e3 * it['update']:.1f} ms per update (mean), "
+                  f"{real_cost:.2f} floor updates vs the bench's {loop_cost:.2f} -> {within(loop_cost, real_cost)}; "
+                  f"RLlib's timers replay_buffer_sampling_timer {1e3 * it['rl_sample']:.1f} ms, "
+                  f"learner_update_timer {1e3 * it['rl_update']:.1f} ms (replay_buffer_add_data_timer "
+                  f"{1e3 * it['rl_add']:.1f} ms) vs the same EMA of the calls timed in place (update + the floor step inside it) "
+                  f"{1e3 * it['ema_sample']:.1f} + {1e3 * it['ema_update']:.1f} ms -> {within(rl, rl_ema)}; "
+                  f"{best} beside it {1e3 * it['floor']:.1f} ms; "
+                  f"load {os.getloadavg()[0]:.1f}", flush=True)
+    for algo, _ in algos.values():
+        algo.stop()
+
+    print("ratios (same run, rows interleaved update by update):")
+    for t in args.threads:
+        floor = max(rates[("floor (separate)", t)], rates[("floor (stacked)", t)])
         fast, today = rates[("fast path", t)], rates[("today", t)]
-        print(f"  {t} thread(s): fast path / floor {fast / floor:.0%} (target >= 80%; floor = the best "
-              f"pure-torch rate measured, {floor:.1f} updates/s), fast path / today {fast / today:.2f}x "
-              f"(target >= 2x); each vs the floor measured beside it: fast path "
-              f"{fast / rates[('floor beside fast path', t)]:.0%}, today {today / rates[('floor beside today', t)]:.0%}")
-    print(f"timer checks (within 20% of the real iteration): {checks.count('ok')}/{len(checks)} ok")
+        print(f"  {t} thread(s): fast path / floor {fast / floor:.0%} (target >= 80%; floor = the faster pure-torch "
+              f"row, {floor:.1f} updates/s), fast path / today {fast / today:.2f}x (target >= 2x), "
+              f"today / floor {today / floor:.0%}")
+        fi, ti = rates[("fast path (iteration)", t)], rates[("today (iteration)", t)]
+        print(f"  {t} thread(s), inside real iterations (floor updates run beside each update): fast path / floor "
+              f"{fi / rates[('floor beside fast path (iteration)', t)]:.0%}, today / floor "
+              f"{ti / rates[('floor beside today (iteration)', t)]:.0%}, fast path / today {fi / ti:.2f}x "
+              f"({fi:.1f} vs {ti:.1f} updates/s)")
+    if len(args.threads) > 1:
+        a, b = args.threads[:2]
+        print(f"  threads {b} vs {a}: fast path {rates[('fast path', b)] / rates[('fast path', a)]:.2f}x, "
+              f"floor {rates[('floor (stacked)', b)] / rates[('floor (stacked)', a)]:.2f}x")
+    print(f"timer checks (within 20%): {checks.count('ok')}/{len(checks)} ok")
 
 
 if __name__ == "__main__":

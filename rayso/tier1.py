@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import os
 import shutil
 import time
 from dataclasses import dataclass, field
@@ -39,13 +40,13 @@ class RunSettings:
     num_envs: int = 8
     num_env_runners: int = 0
     fast_runner: bool = True
-    torch_threads: int = 2
+    torch_threads: int = 0
     checkpoint_games: int = 2_000
     seed: int = 0
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "tier1.games", f"must be >= 1, got {self.games}")
-        require(self.torch_threads >= 1, "tier1.torch_threads", f"must be >= 1, got {self.torch_threads}")
+        require(self.torch_threads >= 0, "tier1.torch_threads", f"must be >= 0 (0: auto), got {self.torch_threads}")
         require(self.checkpoint_games >= 1, "tier1.checkpoint_games", f"must be >= 1, got {self.checkpoint_games}")
         require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
         require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
@@ -105,6 +106,16 @@ class Tier1Config:
 
 
 # -- the RLlib side -------------------------------------------------------------------------
+def torch_threads(setting: int) -> int:
+    """``tier1.torch_threads``; 0 (auto): the cores the machine leaves idle, by the 1-minute
+    load average (both cores of an idle 2-core machine, 1 on a busy one: two threads on
+    shared cores spin against each other and run several times slower than one)."""
+    if setting:
+        return setting
+    cores = os.cpu_count() or 1
+    return max(1, min(cores, int(cores - os.getloadavg()[0] + 0.5)))
+
+
 def module_ids(env: EnvConfig, shared: bool) -> list[str]:
     return ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
 
@@ -162,6 +173,7 @@ def build_ddpg_config(cfg: Tier1Config):
 
     register_env()
     env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
+    threads = torch_threads(run.torch_threads)
     mids = module_ids(env, run.shared)
     return (
         DDPGConfig()
@@ -200,10 +212,10 @@ def build_ddpg_config(cfg: Tier1Config):
             # episode replay, learner connectors and one update per worker).
             flat_replay=d.fast_path,
             stacked_update=d.fast_path,
-            torch_threads=run.torch_threads,
+            torch_threads=threads,
         )
         # The learner (and, with num_env_runners 0, the sampling) runs torch_threads threads.
-        .resources(num_cpus_for_main_process=run.torch_threads)
+        .resources(num_cpus_for_main_process=threads)
         .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=env.max_steps * run.num_envs * 10)
         # NaN/inf gradients cannot arise from these losses; skipping RLlib's per-tensor
         # finiteness scan saves ~10% of every update on the CPU.
@@ -306,7 +318,7 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
         ray.init(include_dashboard=False, log_to_driver=verbose > 1)
     # Never ask Tune for more CPUs than the cluster has (the trial would wait forever).
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
-    config.resources(num_cpus_for_main_process=min(cfg.tier1.torch_threads, cpus))
+    config.resources(num_cpus_for_main_process=min(config.torch_threads, cpus))
     t0 = time.time()
     name = experiment_name(out)
     path = storage / name

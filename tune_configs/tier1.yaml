@@ -19,8 +19,9 @@ defaults:
     games: 30000            # training games of max_steps steps each (paper: 30,000 epochs)
     num_envs: 8             # envs per env runner, stepped in lockstep
     num_env_runners: 0      # 0: sample in the learner's process (best on 2 cores)
-    torch_threads: 2        # torch threads (and CPUs reserved) of the learner's process: 2 uses
-                            # both cores when Tier I runs alone
+    torch_threads: 0        # torch threads (and CPUs reserved) of the learner's process; 0: auto,
+                            # the cores left idle at the start (2 when Tier I runs alone here)
+    checkpoint_games: 2000  # a Tune checkpoint every this many games; a rerun resumes from the latest
     seed: 0                 # training seed (evaluation seeds are disjoint, see eval.seed)
   ddpg:                     # rayso/algorithms/ddpg/ddpg.py documents each
     actor_hiddens: [256, 128]          # paper
@@ -47,7 +48,7 @@ defaults:
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
   quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games, 2,500 updates per worker
-    tier1: {games: 1000}
+    tier1: {games: 1000, checkpoint_games: 250}
     ddpg:
       updates_per_step: 0.05           # 2.5 updates per game (update cost dominates on 2 cores)
       actor_lr: 3.0e-4                 # a faster actor for the short budget (paper: 1e-4)
