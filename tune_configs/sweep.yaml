@@ -65,8 +65,10 @@ defaults:
     # Tune retries a failed trial this many times (FailureConfig.max_failures) before it is
     # marked errored; the sweep still aggregates every other trial.
     max_failures: 2
-    # Tune's console output: 0 silent, 1 a status table, 2 every result.
-    verbose: 1
+    # Tune's own console output: 0 none (rayso prints one progress line per finished trial with
+    # an ETA), 1 its status table and each trial's config, 2 every result. `--verbose` raises it
+    # to at least 1 (and shows RLlib's config of the Tier I run).
+    verbose: 0
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
 
@@ -80,4 +82,7 @@ profiles:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
-    tune: {max_concurrent_trials: null}  # as many trials at once as CPUs allow
+    tune:                            # trials at once
+      # 2 trials at once: on this 2-core machine two trials (one torch thread each) finish in
+      # ~0.53 of the time of one after the other (bench/tier2_throughput.py, section 5).
+      max_concurrent_trials: 2
