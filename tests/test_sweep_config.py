@@ -3,7 +3,6 @@ with one line before Ray starts, and the tidy rows a trial contributes are right
 
 from __future__ import annotations
 
-import math
 import re
 
 import numpy as np
@@ -61,8 +60,28 @@ def test_every_yaml_key_is_commented():
 def test_experiment_name_is_stable_and_follows_the_grid(tmp_path):
     a = plan("quick")
     assert a.experiment_name("costs") == plan("quick").experiment_name("costs")
-    assert a.experiment_name("costs") != plan("paper").experiment_name("costs")
     assert a.experiment_name("costs").startswith("quick_costs_")
+    # Same profile, same prefix: only the hash can tell what the trials compute.
+    workers = tmp_path / "tier1"
+
+    def name(root, grid="costs", **kw):
+        return plan("tiny", write_tiny_config(tmp_path / root, workers, dashboard_port=1, **kw)).experiment_name(grid)
+
+    base = name("a")
+    assert base == name("b") and base.startswith("tiny_costs_")  # output folders are not in the key
+    assert name("c", cost_pairs=((0.5, 0.2),)) != base  # a grid point
+    assert name("d", weights=(1.0, 2.0), grid="weight_ratio") != name("e", grid="weight_ratio")
+    config = write_tiny_config(tmp_path / "f", workers, dashboard_port=1)
+    body = yaml.safe_load(config.read_text())
+    for section, key, value in (("eval", "games", 41), ("eval", "seed", 2 * 10**9),
+                                ("tier2", "overrides", {"games": 2})):
+        changed = yaml.safe_load(config.read_text())
+        changed["defaults"][section][key] = value
+        config.write_text(yaml.safe_dump(changed))
+        other = plan("tiny", config).experiment_name("costs")
+        assert other.startswith("tiny_costs_") and other != base, (section, key)
+        config.write_text(yaml.safe_dump(body))
+    assert plan("tiny", config).experiment_name("costs") == base
 
 
 def _grid_file(tmp_path, body: dict) -> str:
@@ -206,15 +225,31 @@ def test_option_by_step_counts_every_option_and_game():
 
 
 def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
+    """One row per (grid, trial, manager): of two outputs of one trial the later one is kept, a
+    grid run this time replaces its rows of the previous summary, other grids' rows stay."""
     point, games, steps = _frames()
-    out = TrialOutput(point, None, summary_rows(point, games, steps, 3), option_by_step_rows(point, steps))
-    old = summary_rows(point, games, steps, 3).assign(grid="weight_ratio", trial="weight_ratio_00")
-    old.to_csv(tmp_path / "summary.csv", index=False)
-    summary, obs = aggregate([out, out], previous=tmp_path)
+    first = TrialOutput(point, None, summary_rows(point, games, steps, 3), option_by_step_rows(point, steps))
+    games2 = games.assign(score=games["score"] + 10.0)
+    steps2 = steps.assign(option="both")
+    second = TrialOutput(point, None, summary_rows(point, games2, steps2, 5), option_by_step_rows(point, steps2))
+    other = summary_rows(point, games, steps, 9).assign(grid="weight_ratio", trial="weight_ratio_00")
+    stale = summary_rows(point, games, steps, 1)  # costs_03 from an earlier run of the costs grid
+    pd.concat([other, stale]).to_csv(tmp_path / "summary.csv", index=False)
+    obs_other = option_by_step_rows(point, steps).assign(grid="weight_ratio", trial="weight_ratio_00")
+    pd.concat([obs_other, option_by_step_rows(point, steps)]).to_csv(tmp_path / "option_by_step.csv", index=False)
+
+    summary, obs = aggregate([first, second], previous=tmp_path)
     assert len(summary) == 4 and not summary.duplicated(["grid", "trial", "manager"]).any()
-    assert set(summary["trial"]) == {"costs_03", "weight_ratio_00"}
+    rows = summary.set_index(["trial", "manager"])
+    assert rows.loc[("costs_03", "learned"), "iterations"] == 5 and rows.loc[("costs_03", "random"), "iterations"] == 5
+    assert rows.loc[("costs_03", "learned"), "score"] == pytest.approx(12.5)  # the later output's
+    assert rows.loc[("costs_03", "learned"), "share_both"] == 1.0
+    assert rows.loc[("weight_ratio_00", "learned"), "iterations"] == 9  # kept from the previous run
     assert not obs.duplicated(["grid", "trial", "manager", "t", "option"]).any()
-    assert math.isclose(summary[summary.trial == "costs_03"]["iterations"].iloc[0], 3)
+    mine = obs[obs.trial == "costs_03"].set_index(["manager", "t", "option"])["count"]
+    assert (mine.xs("both", level="option") == 4).all() and (mine.drop("both", level="option") == 0).all()
+    kept = obs[obs.trial == "weight_ratio_00"].set_index(["manager", "t", "option"])["count"]
+    assert kept.loc[("learned", 0, "vision")] == 4  # the previous run's counts
 
 
 def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypatch):

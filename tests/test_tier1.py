@@ -81,10 +81,31 @@ def test_trained_workers_restore_alone_with_identical_actions(ray_local, tmp_pat
 
 
 def test_evaluation_orders_random_learned_reference():
-    env = EnvConfig()
-    scores = evaluate_workers(FrozenWorkers.random_init(env, seed=0), env, games=64, seed=500_000_000)
-    assert scores["reference"] < scores["random"] * 0.5
+    """Scripted resource-sensitive workers (GreedyWorkers) with a narrow base vision (0.5), so
+    that `both` matters: reference < learned under `both` < learned under `none` < random, and
+    the learned rows are these workers' own games (a rollout written out here)."""
+    from rayso.env.vector import SoSVectorEnv
+    from rayso.manager_env import GreedyWorkers
+
+    env = dataclasses.replace(EnvConfig(), base_vision=0.5)
+    games, seed = 64, 500_000_000
+    workers = GreedyWorkers(env)
+    scores = evaluate_workers(workers, env, games=games, seed=seed)
     assert set(scores) == {"random", "learned_both", "learned_none", "reference"}
+    assert scores["reference"] < scores["learned_both"] < scores["learned_none"] < scores["random"], scores
+    assert scores["learned_none"] - scores["learned_both"] > 5, scores  # ~15: the option reaches them
+    for option in ("both", "none"):
+        venv = SoSVectorEnv(dataclasses.replace(env, resource=option), num_worlds=games)
+        obs, _ = venv.reset(np.arange(seed, seed + games))
+        total = 0.0
+        for _ in range(env.max_steps):
+            obs, reward, *_ = venv.step(workers(obs))
+            total -= reward.sum()
+        assert scores[f"learned_{option}"] == pytest.approx(total / games, rel=1e-9)
+    # Workers that ignore what they see score the same under both options.
+    still = evaluate_workers(lambda o: np.zeros((*o.shape[:2], 2), np.float32), env, games=games, seed=seed)
+    assert still["learned_both"] == still["learned_none"] != scores["learned_both"]
+    assert still["random"] == scores["random"] and still["reference"] == scores["reference"]
     p = progress_fraction({"random": 100.0, "learned_both": 60.0, "reference": 0.0})
     assert p == pytest.approx(0.4)
 
