@@ -72,31 +72,60 @@ def test_replay_ring_wraps_and_samples_reproducibly():
     assert sa["n_step"].tolist() == [1.0] * 16 and sa["weights"].sum() == 16
 
 
+def paired_ci(diff: np.ndarray, seed: int = 0) -> tuple[float, float]:
+    """95% paired bootstrap CI of the mean of per-game differences (seeded: reproducible)."""
+    from scipy.stats import bootstrap
+
+    res = bootstrap((np.asarray(diff, dtype=float),), np.mean, confidence_level=0.95, n_resamples=2000,
+                    method="percentile", random_state=np.random.default_rng(seed))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def test_paired_ci_brackets_the_mean_and_excludes_zero_only_for_a_real_gap():
+    rng = np.random.default_rng(1)
+    noise = rng.normal(0.0, 1.0, 400)
+    low, high = paired_ci(noise - 1.0)
+    assert low < -1.0 < high and high < 0
+    low, high = paired_ci(noise)
+    assert low < 0 < high
+
+
 @pytest.mark.learning
 def test_quick_dqn_beats_random_and_always_both(tmp_path):
-    """Budget: 600 games (~30 s on 2 cores) with random-init workers, for which granting
-    resources barely changes regret. Threshold: on 300 held-out games the learned manager's
-    mean score beats random's and always-both's by more than 2 (their gaps are ~7 and ~15)."""
+    """Budget: 1,200 games of the quick profile (lr 1e-3, epsilon over 600 games; ~1 minute on 2
+    free cores, up to ~3 under load) over the scripted resource-sensitive `greedy` workers, in a
+    world where the option matters: base vision 0.3 (boosted 1.2), c_v = 0.5, c_c = 0.1, w = 1.
+    There no static manager is good: vision pays off while some worker sees no landmark, not
+    once all see one (a hand-written state rule scores ~69 against always-vision's ~81).
+    Threshold: on 500 held-out games the learned manager beats every static manager and random:
+    the 95% paired bootstrap CI of its per-game score difference lies below 0 (measured: -11
+    vs always-vision, -6 vs random, CI half-widths < 3.5; 112 s wall under load 15). A manager that collapsed to a
+    constant option cannot pass (it ties one static manager)."""
     import ray
 
     from rayso.evaluate import evaluate
+    from rayso.manager_env import GREEDY, GreedyWorkers
     from rayso.managers import make_manager
+    from rayso.schema import STATIC_MANAGERS
     from rayso.tier2 import load_manager, train
-    from rayso.workers import FrozenWorkers
 
-    cfg = Tier2Config.load("quick", overrides={"games": 600, "dqn": {"epsilon_games": 300}})
+    cfg = Tier2Config.load("quick", overrides={
+        "games": 1200, "env": {"base_vision": 0.3, "vision_cost": 0.5, "comm_cost": 0.1, "weight": 1.0},
+        "dqn": {"epsilon_games": 600, "lr": 1e-3}})
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         seen = []
-        out = train(cfg, "random_init", tmp_path / "tier2", progress=False, on_result=seen.append)
+        out = train(cfg, GREEDY, tmp_path / "tier2", progress=False, on_result=seen.append)
     finally:
         ray.shutdown()
-    assert seen and seen[-1]["games"] >= 600
+    assert seen and seen[-1]["games"] >= 1200
     assert (out / "manager").is_dir() and (out / "tier2.json").is_file()
-    workers = FrozenWorkers.random_init(cfg.env, seed=cfg.tier2.workers_seed)
-    managers = {"learned": load_manager(out), "random": make_manager("random"),
-                "always_both": make_manager("always_both")}
-    games, _ = evaluate(managers, workers, cfg.env, 300, cfg.eval.seed)
-    score = games.groupby("manager")["score"].mean()
-    assert score["learned"] < score["random"] - 2, score.to_dict()
-    assert score["learned"] < score["always_both"] - 2, score.to_dict()
+    managers = {"learned": load_manager(out), "random": make_manager("random", seed=cfg.eval.seed),
+                **{name: make_manager(name) for name in STATIC_MANAGERS}}
+    games, _ = evaluate(managers, GreedyWorkers(cfg.env), cfg.env, 500, cfg.eval.seed)
+    score = games.pivot(index="seed", columns="manager", values="score")  # paired by world seed
+    gaps = {m: (float((score["learned"] - score[m]).mean()), paired_ci(score["learned"] - score[m]))
+            for m in score.columns if m != "learned"}
+    shown = {m: (round(d, 2), tuple(round(x, 2) for x in ci)) for m, (d, ci) in gaps.items()}
+    print("learned - other: mean, 95% paired CI", shown)
+    assert all(ci[1] < 0 for _, ci in gaps.values()), shown
