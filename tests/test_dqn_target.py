@@ -48,15 +48,17 @@ def test_target_copies_follow_target_update_steps_per_gradient_update(ray_local,
                 "target_update_steps": FREQ, "buffer_size": 1000}})
     algo = build_dqn_config(cfg, RANDOM_INIT).build_algo()
     try:
-        pairs = len(algo.learner_group._learner.module["default_policy"].unwrapped().get_target_network_pairs())
+        learner = algo.learner_group._learner
+        pairs = len(learner.module["default_policy"].unwrapped().get_target_network_pairs())
+        # The stamp each gradient update hands to RLlib's target rule (DQNLearner's hook).
         updates = []
-        real_update = algo.learner_group.update
+        real_after = learner.after_gradient_based_update
 
-        def counting_update(*args, **kwargs):
-            updates.append(kwargs["timesteps"]["num_env_steps_sampled_lifetime"])
-            return real_update(*args, **kwargs)
+        def recording_after(*, timesteps):
+            updates.append(timesteps["num_env_steps_sampled_lifetime"])
+            return real_after(timesteps=timesteps)
 
-        algo.learner_group.update = counting_update
+        learner.after_gradient_based_update = recording_after
         for _ in range(ROUNDS):
             algo.training_step()
     finally:

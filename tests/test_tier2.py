@@ -72,24 +72,6 @@ def test_replay_ring_wraps_and_samples_reproducibly():
     assert sa["n_step"].tolist() == [1.0] * 16 and sa["weights"].sum() == 16
 
 
-def paired_ci(diff: np.ndarray, seed: int = 0) -> tuple[float, float]:
-    """95% paired bootstrap CI of the mean of per-game differences (seeded: reproducible)."""
-    from scipy.stats import bootstrap
-
-    res = bootstrap((np.asarray(diff, dtype=float),), np.mean, confidence_level=0.95, n_resamples=2000,
-                    method="percentile", random_state=np.random.default_rng(seed))
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
-
-
-def test_paired_ci_brackets_the_mean_and_excludes_zero_only_for_a_real_gap():
-    rng = np.random.default_rng(1)
-    noise = rng.normal(0.0, 1.0, 400)
-    low, high = paired_ci(noise - 1.0)
-    assert low < -1.0 < high and high < 0
-    low, high = paired_ci(noise)
-    assert low < 0 < high
-
-
 @pytest.mark.learning
 def test_quick_dqn_beats_random_and_always_both(tmp_path):
     """Budget: 1,200 games of the quick profile (lr 1e-3, epsilon over 600 games; ~1 minute on 2
@@ -98,15 +80,16 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
     There no static manager is good: vision pays off while some worker sees no landmark, not
     once all see one (a hand-written state rule scores ~69 against always-vision's ~81).
     Threshold: on 500 held-out games the learned manager beats every static manager and random:
-    the 95% paired bootstrap CI of its per-game score difference lies below 0 (measured: -11
-    vs always-vision, -6 vs random, CI half-widths < 3.5; 112 s wall under load 15). A manager that collapsed to a
-    constant option cannot pass (it ties one static manager)."""
+    the 95% paired bootstrap CI (rayso.stats.paired_diff) of its per-game score difference lies
+    below 0 (measured: -11 vs always-vision, -6 vs random, CI half-widths < 3.5; 112 s wall under
+    load 15). A manager that collapsed to a constant option cannot pass (it ties a static one)."""
     import ray
 
     from rayso.evaluate import evaluate
     from rayso.manager_env import GREEDY, GreedyWorkers
     from rayso.managers import make_manager
     from rayso.schema import STATIC_MANAGERS
+    from rayso.stats import paired_diff
     from rayso.tier2 import load_manager, train
 
     cfg = Tier2Config.load("quick", overrides={
@@ -123,9 +106,8 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
     managers = {"learned": load_manager(out), "random": make_manager("random", seed=cfg.eval.seed),
                 **{name: make_manager(name) for name in STATIC_MANAGERS}}
     games, _ = evaluate(managers, GreedyWorkers(cfg.env), cfg.env, 500, cfg.eval.seed)
-    score = games.pivot(index="seed", columns="manager", values="score")  # paired by world seed
-    gaps = {m: (float((score["learned"] - score[m]).mean()), paired_ci(score["learned"] - score[m]))
-            for m in score.columns if m != "learned"}
-    shown = {m: (round(d, 2), tuple(round(x, 2) for x in ci)) for m, (d, ci) in gaps.items()}
-    print("learned - other: mean, 95% paired CI", shown)
-    assert all(ci[1] < 0 for _, ci in gaps.values()), shown
+    # learned - other per game on the shared world seeds, with rayso.stats' seeded bootstrap CI
+    gaps = {m: paired_diff(games, "learned", m) for m in managers if m != "learned"}
+    shown = {m: ci.text(3) for m, ci in gaps.items()}
+    print("learned - other: mean [95% paired bootstrap CI]", shown)
+    assert all(ci.high < 0 for ci in gaps.values()), shown
