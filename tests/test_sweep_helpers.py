@@ -52,9 +52,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def write_tiny_config(root: Path, workers: Path, *, weights=(1.0,), cost_pairs=((0.5, 0.1),),
+def write_tiny_config(root: Path, workers: Path, *, weights=(1.0,), cost_pairs=((0.5, 0.1),), costs_w=1.0,
                       fail_attempts=None, max_failures=1, dashboard_port=None, profile="tiny") -> Path:
-    """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``."""
+    """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``.
+    ``costs_w``: the w of the costs grid's trials."""
     cfg_dir = root / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
     sweep = {
@@ -74,7 +75,7 @@ def write_tiny_config(root: Path, workers: Path, *, weights=(1.0,), cost_pairs=(
     (cfg_dir / "sweep.yaml").write_text(yaml.safe_dump(sweep))
     grids = {
         "weight_ratio": {"w": list(weights), "cost_pairs": [[0.2, 0.1]], "seeds": [0]},
-        "costs": {"w": [1.0], "cost_pairs": [list(p) for p in cost_pairs], "seeds": [0]},
+        "costs": {"w": [costs_w], "cost_pairs": [list(p) for p in cost_pairs], "seeds": [0]},
     }
     for name, grid in grids.items():
         (cfg_dir / f"{name}.yaml").write_text(yaml.safe_dump({"defaults": grid, "profiles": {profile: {}}}))

@@ -4,7 +4,7 @@ One module-scoped run serves every test here (it is the expensive part):
 
 1. ``rayso sweep`` on a tiny config: 3 trials over a random-init Tier I checkpoint, Tier II at a
    one-iteration budget, 40 evaluation games. ``weight_ratio_01`` raises on every attempt (it
-   ends errored), ``costs_00`` raises once (Tune retries it). While it runs, the dashboard is
+   ends errored), ``costs_00`` (w = 2, costs (0.5, 0.1)) raises once (Tune retries it). While it runs, the dashboard is
    fetched on loopback; once ``weight_ratio_00`` has finished, the driver is SIGKILLed.
 2. The same command again: it must resume both Tune experiments, keep ``weight_ratio_00``
    untouched, run the rest, and write the summary, the tables, Figs 3-8 and the report even
@@ -30,8 +30,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rayso.schema import GAME_COLUMNS, SUMMARY_COLUMNS
-from rayso.sweep_trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE
+from rayso.schema import GAME_COLUMNS, OPTIONS, SUMMARY_COLUMNS
+from rayso.sweep_trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, option_names
 
 from test_sweep_helpers import (REPO, TINY_EVAL_GAMES, free_port, make_tiny_workers, sweep_command, sweep_env,
                                 write_tiny_config)
@@ -42,6 +42,7 @@ FIGURES = ("fig3_scores", "fig4_option_by_step", "fig5_score_vs_w", "fig6_shares
            "fig7_score_vs_costs", "fig8_shares_vs_costs")
 FINISHED = ("weight_ratio_00", "costs_00")
 ALWAYS_FAILS = "weight_ratio_01"
+COSTS_W = 2.0  # costs_00 finishes at w != 1: a w that never reached the trial would show
 RUN_TIMEOUT_S = 420
 
 
@@ -87,7 +88,7 @@ def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     workers = make_tiny_workers(root / "tier1")
     port = free_port()
-    config = write_tiny_config(root, workers, weights=(1.0, 10.0), cost_pairs=((0.5, 0.1),),
+    config = write_tiny_config(root, workers, weights=(1.0, 10.0), cost_pairs=((0.5, 0.1),), costs_w=COSTS_W,
                                fail_attempts={ALWAYS_FAILS: 99, "costs_00": 1}, max_failures=1,
                                dashboard_port=port)
     # Ray 2.60 protects a local cluster's dashboard with a token; the test brings its own.
@@ -188,17 +189,41 @@ def test_summary_rows_and_columns(sweep):
     by_trial = summary.set_index(["trial", "manager"])
     assert by_trial.loc[("weight_ratio_00", "learned"), ["grid", "w", "vision_cost", "comm_cost"]].tolist() == [
         "weight_ratio", 1.0, 0.2, 0.1]
-    assert by_trial.loc[("costs_00", "random"), ["grid", "vision_cost", "comm_cost"]].tolist() == ["costs", 0.5, 0.1]
-    shares = summary[[c for c in SUMMARY_COLUMNS if c.startswith("share_")]].sum(axis=1)
-    assert np.allclose(shares, 1.0, atol=1e-6)
-    assert (summary["iterations"] >= 1).all() and (summary["score"] > 0).all()
-    # score = regret + w * cost, averaged over games
-    assert np.allclose(summary["score"], summary["regret"] + summary["w"] * summary["cost"], rtol=1e-4)
-
+    assert by_trial.loc[("costs_00", "random"), ["grid", "w", "vision_cost", "comm_cost"]].tolist() == [
+        "costs", COSTS_W, 0.5, 0.1]
     obs = pd.read_csv(sweep.results / "option_by_step.csv")
     assert list(obs.columns) == list(OPTION_BY_STEP_COLUMNS)
-    assert (obs.groupby(["trial", "manager", "t"])["count"].sum() == TINY_EVAL_GAMES).all()
     assert obs["t"].nunique() == 50
+    for trial in FINISHED:
+        ckpt = _finished_checkpoint(sweep.storage, trial)
+        games, steps = pd.read_csv(ckpt / "games.csv"), pd.read_csv(ckpt / "steps.csv")
+        steps["option"] = option_names(steps["option"])
+        w, cv, cc = by_trial.loc[(trial, "learned"), ["w", "vision_cost", "comm_cost"]]
+        # The trial's own w and costs reached its evaluation: every step costs c(option), every
+        # game scores regret + w * cost (a w of 2 is not 1's).
+        price = {"none": 0.0, "vision": cv, "comm": cc, "both": cv + cc}
+        np.testing.assert_allclose(steps["cost"], steps["option"].map(price), rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(games["score"], games["regret"] + w * games["cost"], rtol=1e-4)
+        for manager in ("learned", "random"):
+            row = by_trial.loc[(trial, manager)]
+            g, st = games[games.manager == manager], steps[steps.manager == manager]
+            assert len(g) == TINY_EVAL_GAMES and len(st) == TINY_EVAL_GAMES * 50
+            np.testing.assert_allclose(row[["score", "regret", "cost"]].astype(float),
+                                       g[["score", "regret", "cost"]].mean(), rtol=1e-5)
+            assert row["score_sd"] == pytest.approx(g["score"].std(ddof=1), rel=1e-5)
+            shares = st["option"].value_counts(normalize=True)
+            for o in OPTIONS:
+                assert row[f"share_{o}"] == pytest.approx(shares.get(o, 0.0), abs=1e-6), (trial, manager, o)
+            # option_by_step is the crosstab of the trial's steps (zeros included).
+            want = pd.crosstab(st["t"], st["option"]).reindex(columns=list(OPTIONS), fill_value=0)
+            got = (obs[(obs.trial == trial) & (obs.manager == manager)]
+                   .pivot(index="t", columns="option", values="count")[list(OPTIONS)])
+            np.testing.assert_array_equal(got.to_numpy(), want.to_numpy())
+    # The random manager plays every option, so the (0.5, 0.1) trial's vision steps exist.
+    costs = pd.read_csv(_finished_checkpoint(sweep.storage, "costs_00") / "steps.csv")
+    costs["option"] = option_names(costs["option"])
+    vision = costs[costs.option == "vision"]["cost"]
+    assert len(vision) > 0 and np.allclose(vision, 0.5)
 
 
 def test_trial_folders_hold_their_tables(sweep):
@@ -275,15 +300,17 @@ def test_summary_ci_columns_follow_from_the_trial_games_and_the_errored_trial_fa
     from rayso import stats
 
     summary = pd.read_csv(sweep.results / "summary.csv")
+    # games.csv holds 6 significant digits; BCa's bias correction on the rounded scores can move
+    # a CI end by ~1e-3 (seen at w = 2), against CI widths of a few units.
+    tol = {"rtol": 1e-4, "atol": 1e-2}
     for trial in FINISHED:
         games = pd.read_csv(_finished_checkpoint(sweep.storage, trial) / "games.csv")
         row = summary[(summary["trial"] == trial) & (summary["manager"] == "learned")].iloc[0]
         diff = stats.paired_diff(games, "learned", "random")
         np.testing.assert_allclose([row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"]],
-                                   [diff.mean, diff.low, diff.high], rtol=1e-4, atol=1e-6)
+                                   [diff.mean, diff.low, diff.high], **tol)
         score = stats.bootstrap_ci(games[games["manager"] == "learned"]["score"])
-        np.testing.assert_allclose([row["score_ci_low"], row["score_ci_high"]], [score.low, score.high],
-                                   rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose([row["score_ci_low"], row["score_ci_high"]], [score.low, score.high], **tol)
     trials = json.loads((sweep.results / "trials.json").read_text())["trials"]
     assert {t["trial"]: t["status"] for t in trials} == {
         "weight_ratio_00": "finished", ALWAYS_FAILS: "errored", "costs_00": "finished"}
