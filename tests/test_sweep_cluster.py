@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -159,6 +160,7 @@ def cluster_sweep(tmp_path_factory):
         time.sleep(1)
         survivors = {p for p in started if _alive(p)}
         _kill(survivors)
+        shutil.rmtree(temp_dir, ignore_errors=True)  # the cluster's session folders and logs
     return SimpleNamespace(root=root, log=log.read_text(), returncode=returncode, killed=killed,
                            raylets=raylets, orphans=orphans, survivors=survivors,
                            storage=root / "checkpoints" / "tiny" / "sweep", results=root / "results" / "tiny")
