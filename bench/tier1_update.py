@@ -367,10 +367,10 @@ def main() -> None:
               f"row, {floor:.1f} updates/s), fast path / today {fast / today:.2f}x (target >= 2x), "
               f"today / floor {today / floor:.0%}")
         fi, ti = rates[("fast path (iteration)", t)], rates[("today (iteration)", t)]
-        print(f"  {t} thread(s), inside real iterations (floor updates run beside each update): fast path / floor "
-              f"{fi / rates[('floor beside fast path (iteration)', t)]:.0%}, today / floor "
-              f"{ti / rates[('floor beside today (iteration)', t)]:.0%}, fast path / today {fi / ti:.2f}x "
-              f"({fi:.1f} vs {ti:.1f} updates/s)")
+        fr, tr = fi / rates[("floor beside fast path (iteration)", t)], ti / rates[("floor beside today (iteration)", t)]
+        print(f"  {t} thread(s), inside real iterations (a floor update beside each update): fast path / floor "
+              f"{fr:.0%}, today / floor {tr:.0%}, fast path / today {fr / tr:.2f}x in floor units "
+              f"({fi:.1f} vs {ti:.1f} updates/s raw, the two iterations at different loads)")
     if len(args.threads) > 1:
         a, b = args.threads[:2]
         print(f"  threads {b} vs {a}: fast path {rates[('fast path', b)] / rates[('fast path', a)]:.2f}x, "
