@@ -14,7 +14,7 @@ baseline measured in the same run, and 1 vs 2 trials at once.
    twice one after the other, then twice at once (two processes, one torch thread each): the
    faster is the paper profile's ``tune.max_concurrent_trials``.
 
-    python bench/tier2_throughput.py [--workers random_init|greedy|<tier1 dir>] [--trial-games 1500]
+    python bench/tier2_throughput.py [--workers random_init|greedy|<tier1 dir>] [--trial-games 600]
 
 Default workers ``random_init``: untrained actors of the Tier I architecture, so a step costs
 what it costs with trained workers. Every number is a ratio against a baseline of the same run.
@@ -306,7 +306,7 @@ def main() -> None:
     parser.add_argument("--manager", default=None, help="Tier II checkpoint for the evaluation timing")
     parser.add_argument("--steps", type=int, default=12_800, help="env steps per timed sample (64 worlds)")
     parser.add_argument("--updates", type=int, default=200, help="updates per timed update loop")
-    parser.add_argument("--trial-games", type=int, default=1500, help="training games of each short trial (5.)")
+    parser.add_argument("--trial-games", type=int, default=600, help="training games of each short trial (5.)")
     parser.add_argument("--clock", choices=CLOCK, default="cpu", help="clock of sections 1-3: cpu (default) or wall")
     parser.add_argument("--child-trial", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", default=None, help=argparse.SUPPRESS)

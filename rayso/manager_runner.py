@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import uuid
 
 import numpy as np
 
@@ -30,7 +31,13 @@ from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.utils.annotations import override
 
+# Episode ids: unique across processes (a prefix per process), cheap per game (a counter).
+_PREFIX = uuid.uuid4().hex[:12]
 _IDS = itertools.count()
+
+
+def _new_ids(n: int) -> list[str]:
+    return [f"{_PREFIX}-{next(_IDS)}" for _ in range(n)]
 
 
 class ManagerEnvRunner(SingleAgentEnvRunner):
@@ -68,7 +75,7 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
             obs, _ = env.reset(seed=self._seed if self._needs_initial_reset else None)
             self._needs_initial_reset = False
             self._ongoing_episodes_for_metrics.clear()
-            self._lean_ids, self._lean_started = [str(next(_IDS)) for _ in range(B)], 0
+            self._lean_ids, self._lean_started = _new_ids(B), 0
             self._lean_over = False
             self._lean_start(np.asarray(obs, np.float32))
         runners = self.config.num_env_runners or 1
@@ -78,7 +85,7 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         while ts < num_timesteps:
             if self._lean_over:  # NEXT_STEP autoreset: this step starts new games, counts nothing
                 obs = env.step(np.zeros(B, np.int64))[0]
-                self._lean_ids, self._lean_started, self._lean_over = [str(next(_IDS)) for _ in range(B)], 0, False
+                self._lean_ids, self._lean_started, self._lean_over = _new_ids(B), 0, False
                 self._lean_start(np.asarray(obs, np.float32))
                 continue
             # The timestep RLlib's loop passes to forward_exploration (epsilon schedule).
