@@ -81,8 +81,8 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
     once all see one (a hand-written state rule scores ~69 against always-vision's ~81).
     Threshold: on 500 held-out games the learned manager beats every static manager and random:
     the 95% paired bootstrap CI (rayso.stats.paired_diff) of its per-game score difference lies
-    below 0 (measured: -11 vs always-vision, -6 vs random, CI half-widths < 3.5; 112 s wall under
-    load 15). A manager that collapsed to a constant option cannot pass (it ties a static one)."""
+    below 0 (two runs: -11 and -13.5 vs always-vision, -6 and -8 vs random, CI half-widths < 3.5;
+    63-112 s wall under load 15-20). A manager that collapsed to a constant option cannot pass (it ties a static one)."""
     import ray
 
     from rayso.evaluate import evaluate
