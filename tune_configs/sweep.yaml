@@ -84,5 +84,5 @@ profiles:
     ray: {num_cpus: null}            # every CPU of the machine
     tune:                            # trials at once
       # 2 trials at once: on this 2-core machine two trials (one torch thread each) finish in
-      # ~0.53 of the time of one after the other (bench/tier2_throughput.py, section 5).
+      # 0.49-0.72 of the time of one after the other (bench/tier2_throughput.py, section 5).
       max_concurrent_trials: 2
