@@ -19,8 +19,9 @@ defaults:
     games: 30000            # training games of max_steps steps each (paper: 30,000 epochs)
     num_envs: 8             # envs per env runner, stepped in lockstep
     num_env_runners: 0      # 0: sample in the learner's process (best on 2 cores)
-    torch_threads: 2        # torch threads (and CPUs reserved) of the learner's process: 2 uses
-                            # both cores when Tier I runs alone
+    torch_threads: 0        # torch threads (and CPUs reserved) of the learner's process; 0: auto,
+                            # the cores left idle at the start (2 when Tier I runs alone here)
+    checkpoint_games: 2000  # a Tune checkpoint every this many games; a rerun resumes from the latest
     seed: 0                 # training seed (evaluation seeds are disjoint, see eval.seed)
   ddpg:                     # rayso/algorithms/ddpg/ddpg.py documents each
     actor_hiddens: [256, 128]          # paper
@@ -50,6 +51,7 @@ profiles:
                             # of the Tier I search (docs/search/tier1/: MADDPG's MPE recipe)
     tier1:
       games: 1000
+      checkpoint_games: 250
       resources: random     # an option drawn per step while training (was both): the workers see
                             # every view they will be switched between; search trial a6aec199
     ddpg:
