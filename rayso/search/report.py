@@ -74,7 +74,9 @@ def best_profile(search: SearchConfig, row: pd.Series) -> str:
     values = dict(s.overrides)
     for d in search.dims:
         v = row[d.key]
-        if isinstance(v, (np.integer,)):
+        if isinstance(v, np.bool_):
+            v = bool(v)
+        elif isinstance(v, (np.integer,)):
             v = int(v)
         elif isinstance(v, (np.floating,)):
             v = float(v)
