@@ -62,5 +62,8 @@ profiles:
       batch_size: 512                  # bigger batches steady the fast learning rates (was 256)
       updates_per_step: 0.2            # 10 updates per game (was 2.5): regret fell most with updates
       exploration_noise_steps: 40000   # decay over the first 800 games
-  paper:                    # paper scale: 30,000 games
+  paper:                    # paper scale: 30,000 games, the paper's networks and learning rates.
+                            # Unchanged: the search (docs/search/tier1/) covered the quick budget
+                            # only. Measured (issue 9, 1,000 held-out games): 66.2 / 56.1 / 59.3 /
+                            # 42.8, i.e. vision +10.1, both +23.4: the paper's calibration
     tier1: {games: 30000}
