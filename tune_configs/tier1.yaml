@@ -47,13 +47,15 @@ defaults:
     games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
-  quick:                    # <= 10 minutes on 2 CPU cores: 1,000 games; the best full-budget trial
-                            # of the Tier I search (docs/search/tier1/: MADDPG's MPE recipe)
+  quick:                    # <= 10 minutes on 2 CPU cores (measured 7 min 23 s beside a running sweep):
+                            # 3,000 games with the small fast nets of the Tier I search's best trial
+                            # (docs/search/tier1/, a6aec199), trained with both resources as the paper does
     tier1:
-      games: 1000
-      checkpoint_games: 250
-      resources: random     # an option drawn per step while training (was both): the workers see
-                            # every view they will be switched between; search trial a6aec199
+      games: 3000           # 3x the search's 1,000: at 1,000 games no trial was worth >= 10 / 15;
+                            # 3,000 games took vision +1.6 -> +6.3, both +3.2 -> +14.7 (1,000 held-out games)
+      checkpoint_games: 500
+      resources: both       # paper (SPEC §2); the search's `random` (a6aec199) gave the resources
+                            # almost no value (+1.6 / +0.9 / +3.2 at 1,000 games)
     ddpg:
       actor_hiddens: [64, 64]          # small nets (paper: [256, 128]): an update costs a fraction,
       critic_hiddens: [64, 64]         # so the budget buys 4x the updates (paper: [512, 512, 256])
@@ -61,7 +63,7 @@ profiles:
       critic_lr: 1.0e-2                # paper: 1e-4 / 1e-3); the search's top of range won
       batch_size: 512                  # bigger batches steady the fast learning rates (was 256)
       updates_per_step: 0.2            # 10 updates per game (was 2.5): regret fell most with updates
-      exploration_noise_steps: 40000   # decay over the first 800 games
+      exploration_noise_steps: 120000  # decay over the first 2,400 of the 3,000 games
   paper:                    # paper scale: 30,000 games, the paper's networks and learning rates.
                             # Unchanged: the search (docs/search/tier1/) covered the quick budget
                             # only. Measured (issue 9, 1,000 held-out games): 66.2 / 56.1 / 59.3 /
