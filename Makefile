@@ -4,7 +4,7 @@ PYTHON  ?= python3
 PROFILE ?= quick
 BIN     := $(VENV)/bin
 
-.PHONY: install test sweep search bench clean
+.PHONY: install test sweep results search bench clean
 SEARCH  ?= tier1
 
 install: $(VENV)/.installed
@@ -23,6 +23,10 @@ test: install
 
 sweep: install
 	$(BIN)/rayso sweep --profile $(PROFILE)
+
+# Publish a finished sweep (results/$(PROFILE)/) under docs/results/$(PROFILE)/.
+results: install
+	$(BIN)/rayso results --profile $(PROFILE)
 
 search: install
 	$(BIN)/rayso search --config tune_configs/search/$(SEARCH).yaml

@@ -52,6 +52,12 @@ def _heuristics(args: argparse.Namespace) -> None:
     heuristics(args)
 
 
+def _results(args: argparse.Namespace) -> None:
+    from rayso.results import main as results
+
+    results(args)
+
+
 def _search(args: argparse.Namespace) -> None:
     from rayso.search.run import main as search
 
@@ -116,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="quick")
     p.add_argument("--results", default=None)
     p.set_defaults(func=_heuristics)
+
+    p = sub.add_parser("results", help="publish a finished sweep's results under docs/results/<profile>/")
+    p.add_argument("--profile", default="quick")
+    p.add_argument("--results", default=None, help="the sweep's results folder (default results/<profile>)")
+    p.add_argument("--out", default=None, help="published folder (default docs/results/<profile>)")
+    p.set_defaults(func=_results)
 
     p = sub.add_parser("search", help="a hyperparameter search on Ray Tune (ASHA, Optuna/random/grid)")
     p.add_argument("--config", required=True, help="search YAML, e.g. tune_configs/search/tier1.yaml")

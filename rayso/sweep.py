@@ -351,6 +351,7 @@ def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
     return summary.reindex(columns=list(SUMMARY_COLUMNS)), obs[list(OPTION_BY_STEP_COLUMNS)]
 
 
+TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage of the last run
 TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 
 
@@ -477,9 +478,12 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     import ray
 
     t0 = time.time()
+    timings: dict[str, Any] = {}  # wall seconds of each stage -> results/<profile>/timings.json
     url = start_ray(p, address, source)
     try:
+        ts = time.time()
         ensure_tier1(p, verbose)
+        timings["tier1_s"] = round(time.time() - ts, 1)  # ~0 when the checkpoint is reused
         fingerprint = workers_fingerprint(p.workers)
         print(f"Tier I fingerprint: {fingerprint}", flush=True)
         outputs: list[TrialOutput] = []
@@ -500,17 +504,22 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         write_json(p.results / TRIALS_FILE,
                    trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results))
         fig3 = None
+        ts = time.time()
         if outputs or p.config.eval.default_grid not in p.points:
             fig3 = evaluate_default(p, outputs, fingerprint)
+        timings["eval_fig3_4_s"] = round(time.time() - ts, 1)
     finally:
         ray.shutdown()
 
     from analysis.figures import draw_figures
 
+    ts = time.time()
     figures = draw_figures(p.results)
+    timings["figures_s"] = round(time.time() - ts, 1)
     print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}",
           flush=True)
     report = None
+    ts = time.time()
     try:
         from rayso.heuristics import write_report
 
@@ -525,6 +534,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
             report, _ = write_report(p.results)
     except ImportError:  # pragma: no cover - the heuristics issue ships it
         pass
+    timings["report_s"] = round(time.time() - ts, 1)  # report + tree evaluation + redrawn figures
     if report:
         print(f"report: {report}", flush=True)
     record = {"profile": p.profile, "trials": p.num_trials, "finished": len(outputs),
@@ -535,6 +545,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
               "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
     record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
+    write_json(p.results / TIMINGS_FILE, {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]})
     if fig3 is not None:
         print(fig3.round(2).to_string())
     print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")

@@ -254,6 +254,23 @@ SHARES = [f"share_{o}" for o in OPTIONS]
 RESOURCE = [f"resource_{o}" for o in RESOURCE_OPTIONS]
 
 
+def claims_table(claims: list[dict]) -> str:
+    """The claims table of report.md (``check_claims``' dicts)."""
+    return md_table(claims, ["id", "status", "text", "numbers"],
+                    ["claim", "result", "claim text", "deciding numbers"])
+
+
+def managers_table(managers: list[dict]) -> str:
+    """The Fig 3 managers table of report.md (``_managers_table``' rows)."""
+    rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"]),
+             "diff": "–" if r.get("diff_learned") is None else
+             f"{fmt(r['diff_learned'])} [{fmt(r['diff_learned_ci_low'])}, {fmt(r['diff_learned_ci_high'])}]"}
+            for r in managers]
+    return md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95", "diff"],
+                    ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI",
+                     "score − learned [95% CI]"])
+
+
 def render_markdown(content: dict) -> str:
     out = [f"# rayso heuristics report: `{content['results']}`", "",
            f"Read: {', '.join(content['sources']) or 'nothing'}. "
@@ -266,8 +283,7 @@ def render_markdown(content: dict) -> str:
             "Managers are compared on the same held-out seeds: paired per-game differences, mean "
             f"[95% CI]; CIs: {content['thresholds']['claims']['CI']}. Thresholds are the `CLAIM*` "
             "constants of `rayso/heuristics/claims.py` (listed at the end).", ""]
-    out += [md_table(content["claims"], ["id", "status", "text", "numbers"],
-                     ["claim", "result", "claim text", "deciding numbers"]), ""]
+    out += [claims_table(content["claims"]), ""]
 
     out += ["### Claim 7: what each resource is worth against its price", ""]
     values = content.get("resource_values")
@@ -288,17 +304,11 @@ def render_markdown(content: dict) -> str:
     if content["managers"] is None:
         out += ["*games.csv absent.*", ""]
     else:
-        rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"]),
-                 "diff": "–" if r.get("diff_learned") is None else
-                 f"{fmt(r['diff_learned'])} [{fmt(r['diff_learned_ci_low'])}, {fmt(r['diff_learned_ci_high'])}]"}
-                for r in content["managers"]]
         out += ["Means over games; CI = half-width of the 95% confidence interval of the mean "
                 "(1.96 sd / sqrt(games)). `score − learned`: the paired per-game difference on the shared "
                 "seeds, mean [95% bootstrap CI] (positive: the learned manager is better). `tree` is the "
                 "distilled rule manager when games.csv has it.", ""]
-        out += [md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95", "diff"],
-                         ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI",
-                          "score − learned [95% CI]"]), ""]
+        out += [managers_table(content["managers"]), ""]
 
     out += resource_value.render(content.get("resource_value"))
 

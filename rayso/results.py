@@ -1,0 +1,127 @@
+"""``rayso results``: publish a finished sweep's results folder under docs/results/<profile>/.
+
+Copies what a reader needs to check the study without rerunning it: report.md, the figures as
+PNG, summary.csv, games.csv, option_by_step.csv, heuristics.json, trials.json, manifest.json
+(git commit and package versions), the Tier I ``tier1_eval.json`` (found through manifest.json's
+``workers_checkpoint``) and ``timings.json`` (the wall seconds of each stage). steps.csv, the
+decisions and the checkpoints stay out. Everything is read and checked before anything is
+written; a missing or incomplete folder, or an output over ``MAX_BYTES``, is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+from rayso.io import atomic_write
+
+MAX_BYTES = 5 * 1024 * 1024
+COPIED = ("report.md", "summary.csv", "games.csv", "option_by_step.csv", "heuristics.json",
+          "manifest.json", "trials.json")
+TIER1_EVAL = "tier1_eval.json"
+TIMINGS = "timings.json"
+IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
+
+
+def _json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"`{path}` is not readable JSON ({err})") from None
+
+
+def _workers_dir(manifest: dict, results: Path) -> Path:
+    """The Tier I checkpoint of manifest.json: absolute, or relative to the working directory
+    or to the repository root the results folder lies in (results/<profile>/ -> ../..)."""
+    raw = manifest.get("workers_checkpoint")
+    if not raw:
+        raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
+    for base in (Path.cwd(), results.resolve().parent.parent):
+        candidate = Path(raw) if Path(raw).is_absolute() else base / raw
+        if (candidate / TIER1_EVAL).is_file():
+            return candidate
+    raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
+
+
+def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
+    """timings.json of the sweep, or (a sweep from before it was written) the stage times its
+    other records hold: Tier I training (workers.json), each grid and the total (sweep.json),
+    the Figs 3-4 evaluation (manifest.json); the figures and the report were not timed."""
+    if (results / TIMINGS).is_file():
+        return {"source": f"{TIMINGS} of the sweep", **_json(results / TIMINGS)}
+    if not (results / "sweep.json").is_file():
+        raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")
+    sweep = _json(results / "sweep.json")
+    train = _json(workers / "workers.json").get("wall_s") if (workers / "workers.json").is_file() else None
+    return {"source": "sweep.json, workers.json and manifest.json (this sweep predates timings.json)",
+            "tier1_train_s": train, "grids_s": sweep.get("grid_wall_s"),
+            "eval_fig3_4_s": manifest.get("wall_s"), "figures_s": None, "report_s": None,
+            "total_s": sweep.get("wall_s")}
+
+
+def _rewrite_images(report: str, figures: set[str], results: Path) -> str:
+    """Point every image link at figures/<name>.png, which the published folder holds."""
+    def fix(m: re.Match) -> str:
+        name = Path(m.group(2)).name
+        if name not in figures:
+            raise ValueError(f"`{results / 'report.md'}` links `{m.group(2)}`, which is not in figures/")
+        return f"![{m.group(1)}](figures/{name})"
+    return IMAGE.sub(fix, report)
+
+
+def collect(results: str | os.PathLike) -> dict[str, bytes]:
+    """The published folder's files (relative path -> content) from ``results``; ValueError
+    naming what is missing or unreadable."""
+    results = Path(results)
+    if not results.is_dir():
+        raise ValueError(f"results folder `{results}` does not exist")
+    missing = [name for name in COPIED if not (results / name).is_file()]
+    pngs = sorted((results / "figures").glob("*.png")) if (results / "figures").is_dir() else []
+    if not pngs:
+        missing.append("figures/*.png")
+    if missing:
+        raise ValueError(f"`{results}` is incomplete: no {', '.join(missing)} (has the sweep finished?)")
+    manifest = _json(results / "manifest.json")
+    lacking = [k for k in ("git_commit", "packages") if not manifest.get(k)]
+    if lacking:
+        raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
+    workers = _workers_dir(manifest, results)
+    files = {name: (results / name).read_bytes() for name in COPIED}
+    _json(results / "heuristics.json"), _json(results / "trials.json")
+    files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs},
+                                         results).encode()
+    files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
+    files[TIER1_EVAL] = (workers / TIER1_EVAL).read_bytes()
+    _json(workers / TIER1_EVAL)
+    files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
+    return files
+
+
+def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
+    """Write ``collect(results)`` under ``out`` (each file atomically; stale figures removed)."""
+    files = collect(results)
+    size = sum(len(b) for b in files.values())
+    if size > MAX_BYTES:
+        raise ValueError(f"the published folder would hold {size / 2**20:.1f} MB, over the "
+                         f"{MAX_BYTES / 2**20:.0f} MB limit")
+    out = Path(out)
+    written = []
+    for rel, data in files.items():
+        written.append(atomic_write(out / rel, lambda tmp, data=data: Path(tmp).write_bytes(data)))
+    for old in (out / "figures").glob("*"):
+        if f"figures/{old.name}" not in files:
+            old.unlink()
+    return written
+
+
+def main(args: argparse.Namespace) -> list[Path]:
+    results = Path(args.results or Path("results") / args.profile)
+    out = Path(args.out or Path("docs") / "results" / args.profile)
+    written = publish(results, out)
+    size = sum(p.stat().st_size for p in written)
+    print(f"results: {len(written)} files ({size / 1024:.0f} kB) from {results} -> {out}")
+    return written
