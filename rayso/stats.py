@@ -71,17 +71,24 @@ BOOTSTRAP_KIND = f"{CONFIDENCE:.0%} bootstrap CI over games ({BOOTSTRAP_METHOD},
 T_KIND = f"{CONFIDENCE:.0%} t CI over seeds"
 
 
+def _finite(values, kind: str) -> tuple[np.ndarray, Interval | None]:
+    """The finite values, and the Interval itself when fewer than two leave no CI to compute."""
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return x, Interval(math.nan, math.nan, math.nan, 0, kind)
+    if len(x) < 2:
+        return x, Interval(float(x.mean()), math.nan, math.nan, 1, kind)
+    return x, None
+
+
 def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
                  seed: int = BOOTSTRAP_SEED) -> Interval:
     """Mean of ``values`` with its seeded bootstrap CI (see the module docstring)."""
-    x = np.asarray(values, dtype=float).ravel()
-    x = x[np.isfinite(x)]
-    n = len(x)
-    if n == 0:
-        return Interval(math.nan, math.nan, math.nan, 0, BOOTSTRAP_KIND)
-    mean = float(x.mean())
-    if n < 2:
-        return Interval(mean, math.nan, math.nan, n, BOOTSTRAP_KIND)
+    x, short = _finite(values, BOOTSTRAP_KIND)
+    if short is not None:
+        return short
+    n, mean = len(x), float(x.mean())
     if np.ptp(x) <= 1e-12 * max(1.0, abs(mean)):
         return Interval(mean, mean, mean, n, BOOTSTRAP_KIND)
     res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
@@ -97,14 +104,10 @@ def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N
 
 def t_ci(values, *, confidence: float = CONFIDENCE) -> Interval:
     """Mean over seeds with the t-distribution CI; NaN CI for fewer than two values."""
-    x = np.asarray(values, dtype=float).ravel()
-    x = x[np.isfinite(x)]
-    n = len(x)
-    if n == 0:
-        return Interval(math.nan, math.nan, math.nan, 0, T_KIND)
-    mean = float(x.mean())
-    if n < 2:
-        return Interval(mean, math.nan, math.nan, n, T_KIND)
+    x, short = _finite(values, T_KIND)
+    if short is not None:
+        return short
+    n, mean = len(x), float(x.mean())
     half = float(sps.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
     return Interval(mean, mean - half, mean + half, n, T_KIND)
 
