@@ -106,8 +106,8 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     files = collect(results)
     size = sum(len(b) for b in files.values())
     if size > MAX_BYTES:
-        raise ValueError(f"the published folder would hold {size / 2**20:.1f} MB, over the "
-                         f"{MAX_BYTES / 2**20:.0f} MB limit")
+        raise ValueError(f"the published folder would hold {size} bytes, over the limit of {MAX_BYTES} bytes"
+                         " (5 MB): drop figures or rows before publishing")
     out = Path(out)
     written = []
     for rel, data in files.items():

@@ -15,7 +15,8 @@ run of consecutive lines starting with "|". A table whose header line is that of
 tables above belongs to the profile of the last ``docs/results/<profile>/`` link written before
 it in the section; each of its rows must be a row of the same table in that profile's report.md
 (copy the tables verbatim from report.md; dropping rows is allowed, editing a cell is not). Other
-tables in the section are not checked. A hand edit of a number, or a rerun that forgot to update
+tables in the section are not checked, except that one whose first header cell is "claim",
+"manager" or "workers" (those of the three tables) must carry the report's header exactly. A hand edit of a number, or a rerun that forgot to update
 the README, fails.
 """
 
@@ -39,6 +40,7 @@ from test_heuristics import _write_results
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs" / "results"
 PROFILES = sorted(p.name for p in DOCS.iterdir() if (p / "report.md").is_file()) if DOCS.is_dir() else []
+GUARDED = {"claim": "claims", "manager": "Fig 3", "workers": "resource-value"}  # first header cells
 LINK = re.compile(r"docs/results/([A-Za-z0-9_.-]+)/")
 
 
@@ -116,6 +118,10 @@ def _check_block(block: list[str], profile: str | None, docs: Path, headers: set
         return []
     recomputed = recomputed_tables(folder)
     if block[0] not in recomputed:
+        first = block[0].strip("|").split("|")[0].strip()
+        if first in GUARDED:
+            return [f"README table `{block[0][:60]}` starts like report.md's {GUARDED[first]} table but its "
+                    "header differs: copy the table verbatim from report.md, or start it with another column"]
         return []
     problems = check_report(folder)
     report = {t[0]: t for t in _tables((folder / "report.md").read_text().splitlines())}.get(block[0], [])
@@ -216,3 +222,11 @@ def test_a_readme_table_without_its_profile_fails(published, tmp_path):
     readme = _readme(tmp_path, folder)
     readme.write_text(readme.read_text().replace("docs/results/planted/", "docs/results/paper/"))
     assert any("names no published profile" in p for p in check_readme(readme, folder.parent))
+
+
+def test_a_readme_table_with_an_edited_header_fails(published, tmp_path):
+    folder = published
+    readme = _readme(tmp_path, folder)
+    readme.write_text(readme.read_text().replace("| score CI |", "| CI |", 1))
+    problems = check_readme(readme, folder.parent)
+    assert len(problems) == 1 and "Fig 3 table but its header differs" in problems[0]

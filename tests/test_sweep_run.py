@@ -176,6 +176,9 @@ def test_failing_trials_are_retried_and_reported(sweep):
     record = json.loads((sweep.results / "sweep.json").read_text())
     assert [e["trial"] for e in record["errored"]] == [ALWAYS_FAILS]
     assert record["finished"] == 2
+    timings = json.loads((sweep.results / "timings.json").read_text())  # the stage times, same run
+    assert timings["grids_s"] == record["grid_wall_s"] and timings["total_s"] == record["wall_s"]
+    assert {"tier1_s", "eval_fig3_4_s", "figures_s", "report_s"} <= set(timings)
     # costs_00 failed once, Tune retried it (FailureConfig.max_failures = 1) and it finished.
     trial_dir = next(sweep.storage.glob("*/costs_00_*"))
     assert (trial_dir / ".rayso_attempts").read_text() == "2"
