@@ -11,8 +11,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-from rayso.schema import OPTIONS
-
 TIER1_EVAL = "tier1_eval.json"
 
 
@@ -52,4 +50,4 @@ def render(section: dict[str, Any] | None) -> list[str]:
     return out + [format_table(section, markdown=True), ""]
 
 
-__all__ = ["tier1_section", "render", "OPTIONS"]
+__all__ = ["tier1_section", "render"]
