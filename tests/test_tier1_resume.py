@@ -2,7 +2,8 @@
 latest checkpoint on the same command and does not start over; Tune experiments are per
 ``--out`` folder.
 
-Budget: about a minute on 2 cores (two Ray start-ups, 10 tiny iterations in all).
+Budget: about a minute on 2 cores (two Ray start-ups, 40 tiny iterations in all: enough that a
+fast machine cannot finish the first run before the kill).
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from rayso.tier1 import experiment_name
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 300
-# 1 env x 10 games per iteration (500 env steps), 10 iterations, a checkpoint every iteration.
+# 1 env x 10 games per iteration (500 env steps), 40 iterations, a checkpoint every iteration.
 TINY = """\
 defaults:
-  tier1: {games: 100, num_envs: 1, checkpoint_games: 10, torch_threads: 1}
+  tier1: {games: 400, num_envs: 1, checkpoint_games: 10, torch_threads: 1}
   ddpg: {actor_hiddens: [16], critic_hiddens: [16], batch_size: 32, learning_starts: 100,
          initial_random_steps: 50, updates_per_step: 0.05}
   eval: {games: 4}
@@ -73,7 +74,8 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
             time.sleep(0.2)
         first_exit = proc.poll()
     finally:
-        os.kill(proc.pid, signal.SIGKILL)
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         time.sleep(2)
         try:
@@ -85,7 +87,7 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
     before = _results(trial)
     assert not (out / "workers.json").exists()
     killed_at = before[-1]["training_iteration"]
-    assert 2 <= killed_at < 10
+    assert 2 <= killed_at < 40
 
     run2 = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
     assert run2.returncode == 0, run2.stdout[-3000:] + run2.stderr[-3000:]
@@ -98,9 +100,12 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
     first = resumed[0]
     assert 3 <= first["training_iteration"] <= killed_at + 1
     assert first["env_runners"]["num_env_steps_sampled_lifetime"] == 500 * first["training_iteration"]
+    # The learner's counters came back with the checkpoint: more trained than at the checkpoint.
+    trained = {r["training_iteration"]: r["learners"]["worker_0"]["num_module_steps_trained_lifetime"]
+               for r in before}
     assert first["learners"]["worker_0"]["num_module_steps_trained_lifetime"] > \
-        resumed[-1]["learners"]["worker_0"]["num_module_steps_trained_lifetime"] / 10
-    # And it stopped at the budget: 100 games of 50 steps in 10 iterations in all.
-    assert resumed[-1]["training_iteration"] == 10
-    assert resumed[-1]["env_runners"]["num_env_steps_sampled_lifetime"] == 5000
+        trained[first["training_iteration"] - 1] > 0
+    # And it stopped at the budget: 400 games of 50 steps in 40 iterations in all.
+    assert resumed[-1]["training_iteration"] == 40
+    assert resumed[-1]["env_runners"]["num_env_steps_sampled_lifetime"] == 20000
     assert (out / "workers.json").exists() and (out / "tier1_eval.json").exists()
