@@ -162,6 +162,8 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     from ray.rllib.algorithms.dqn import DQNConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
+    from rayso.algorithms.adam import fused_adam_dqn_learner_class
+
     register_manager_env()
     d, run, env = cfg.dqn, cfg.tier2, cfg.env
     # Only the capacity is read (by ManagerDQN's TransitionReplay); the type keeps DQN's
@@ -182,6 +184,7 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
         .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=list(d.hiddens), fcnet_activation="relu",
                                                    head_fcnet_hiddens=[]))
         .training(
+            learner_class=fused_adam_dqn_learner_class(),  # RLlib's DQN learner, fused Adam
             lr=d.lr,
             gamma=d.gamma,
             train_batch_size_per_learner=d.batch_size,

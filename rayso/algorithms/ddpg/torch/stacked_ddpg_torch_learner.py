@@ -34,6 +34,7 @@ from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import (LAST_TARGET_UPDATE_TS, NUM_ENV_STEPS_SAMPLED_LIFETIME,
                                      NUM_TARGET_UPDATES)
 
+from rayso.algorithms.adam import adam
 from rayso.algorithms.ddpg.ddpg_learner import (QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY,
                                                 TD_ERROR_MEAN_KEY)
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
@@ -113,7 +114,7 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
             cfg = self.config.get_config_for_module(mids[0])
             for name, net, lr in (("qf", "qf", cfg.critic_lr), ("policy", "pi", cfg.actor_lr)):
                 params = group.params(net)
-                self.register_optimizer(optimizer_name=f"stacked{k}_{name}", optimizer=torch.optim.Adam(params),
+                self.register_optimizer(optimizer_name=f"stacked{k}_{name}", optimizer=adam(params),
                                         params=params, lr_or_lr_schedule=lr)
         self._stacked_optimizers = list(self._named_optimizers.values())
 
