@@ -6,8 +6,9 @@ baseline measured in the same run, and 1 vs 2 trials at once.
    ``ManagerVectorEnv`` (Tier II's path before ``ManagerEnvRunner``), ``ManagerEnvRunner`` (the
    lean loop Tier II samples with), and the null-env ceiling of RLlib's runner.
 2. DQN updates (batch 256, Q 256x128, Adam, target net, double Q, Huber, clip): ms per update of
-   ``LearnerGroup.update`` (the path before ``DQNStep``), ``DQNStep`` (what Tier II runs), and a
-   pure-torch floor (plain ``nn.Sequential``, same math) at 1 and 2 torch threads.
+   ``LearnerGroup.update`` (the path before ``DQNStep``), ``DQNStep`` (what Tier II runs, fused
+   Adam), ``DQNStep`` with torch's per-parameter Adam loop (before the fused Adam), and a
+   pure-torch floor (plain ``nn.Sequential``, same math, fused Adam) at 1 and 2 torch threads.
 3. Evaluation: learned + random on 1,000 held-out games (what a trial evaluates), all six managers.
 4. A paper trial from the parts (1.5 M env steps, 46,875 updates, one evaluation), now and before.
 5. A short real trial (``train_and_evaluate``: training + evaluation; its own sample/update timers),
@@ -33,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rayso.algorithms.adam import adam
 from rayso.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
 from rayso.tier2 import Tier2Config, build_dqn_config
 
@@ -175,7 +177,7 @@ def _ms_per_call(fn, n: int, repeats: int = 3, timer=None) -> float:
 
 
 def torch_floor(cfg: Tier2Config, threads: int, n: int) -> float:
-    """ms per pure-torch double-DQN step: Sequential Q net, target net, Adam, Huber, clip."""
+    """ms per pure-torch double-DQN step: Sequential Q net, target net, fused Adam, Huber, clip."""
     import copy
 
     import torch
@@ -189,7 +191,7 @@ def torch_floor(cfg: Tier2Config, threads: int, n: int) -> float:
         width = h
     q = nn.Sequential(*layers, nn.Linear(width, 4))
     target = copy.deepcopy(q)
-    opt = torch.optim.Adam(q.parameters(), lr=d.lr)
+    opt = adam(q.parameters(), lr=d.lr)
     batch = {k: torch.from_numpy(v) for k, v in _batch(np.random.default_rng(0), B, K).items()}
 
     def step():
@@ -234,6 +236,11 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
     out = {"LearnerGroup.update": _ms_per_call(rllib, n)}
     step = DQNStep(group._learner, DEFAULT_MODULE_ID)
     out["DQNStep"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
+    # The same step with torch's per-parameter Adam loop (Tier II before rayso.algorithms.adam).
+    for opt in step.optimizers:
+        for g in opt.param_groups:
+            g["fused"], g["foreach"] = False, False
+    out["DQNStep, Adam loop (before)"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
     step.results()
     out["torch floor, 1 thread"] = torch_floor(cfg, 1, n)
     out["torch floor, 2 threads (wall)"] = torch_floor(cfg, 2, n)
