@@ -68,7 +68,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         self._groups = list(by_module.items())
 
     def _log_steps(self, n: int, groups, episodes_done: int) -> None:
-        """The counters of ``_increase_sampled_metrics`` for n env steps at once (one per world)."""
+        """The counters of ``_increase_sampled_metrics`` for n env steps at once."""
         m = self.metrics
         m.log_value(NUM_ENV_STEPS_SAMPLED, n, reduce="sum")
         m.log_value(NUM_ENV_STEPS_SAMPLED_LIFETIME, n, reduce="lifetime_sum", with_throughput=True)
@@ -116,6 +116,13 @@ class SoSEnvRunner(MultiAgentEnvRunner):
                              infos={a: {"seed": int(seeds[b])} for a in agents})
             episodes.append(ep)
 
+        # RLlib's forward_exploration/forward_inference switch the module to eval() and back
+        # to train() around every call: ~15 setattr per layer, a third of sampling here. The
+        # modules go to eval() once per game instead, and the runner calls the same
+        # _forward_exploration/_forward_inference under no_grad.
+        modules = [self.module[mid] for mid, _ in groups]
+        for module in modules:
+            module.eval()
         actions = np.empty((B, N, 2), dtype=np.float32)
         not_done = {a: False for a in agents} | {"__all__": False}
         extra = {a: {WEIGHTS_SEQ_NO: self._weights_seq_no} for a in agents}  # weights fixed per game
@@ -127,10 +134,10 @@ class SoSEnvRunner(MultiAgentEnvRunner):
             else:
                 x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
                 with torch.no_grad():
-                    for mid, idx in groups:
-                        module = self.module[mid]
+                    for (mid, idx), module in zip(groups, modules):
                         batch = {Columns.OBS: x[:, idx].reshape(B * len(idx), -1)}  # (B, k, D) -> (B*k, D)
-                        out = module.forward_exploration(batch, t=steps_so_far) if explore else module.forward_inference(batch)
+                        out = module._forward_exploration(batch, t=steps_so_far) if explore \
+                            else module._forward_inference(batch)
                         actions[:, idx] = out[Columns.ACTIONS].reshape(B, len(idx), -1).numpy()
             obs, rewards, _, _, _ = self._venv.step(actions)
             last = t == T - 1
@@ -145,7 +152,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
                     truncateds=truncated,
                     extra_model_outputs=extra,
                 )
-            self._log_steps(B, groups, episodes_done=B if last else 0)
+        self._log_steps(B * T, groups, episodes_done=B)  # RLlib's counters, once per game
         for b, ep in enumerate(episodes):
             # RLlib's MultiAgentEpisode declares an episode (and every agent in it) terminated
             # once all agents are done, even when all were truncated. The SoS games end on a
