@@ -47,6 +47,7 @@ from rayso.seeding import spawn_generators
 
 # Training games use seeds below this; held-out evaluations use seeds from here on.
 EVAL_SEED_BASE = 500_000_000
+WORLD_STREAMS = "rayso_world_streams"  # runner state key: the worlds' seed-stream states
 
 
 class SoSEnvRunner(MultiAgentEnvRunner):
@@ -66,6 +67,23 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         for i, agent in enumerate(self._agents):
             by_module.setdefault(config.policy_mapping_fn(agent, None), []).append(i)
         self._groups = list(by_module.items())
+
+    # The worlds' seed streams ride in the runner's full state (checkpoints), so a resumed run
+    # plays the games the killed one would have; a partial state (weight and connector syncs)
+    # leaves them alone.
+    @override(MultiAgentEnvRunner)
+    def get_state(self, components=None, *, not_components=None, **kwargs):
+        state = super().get_state(components, not_components=not_components, **kwargs)
+        if components is None:
+            state[WORLD_STREAMS] = [g.bit_generator.state for g in self._streams]
+        return state
+
+    @override(MultiAgentEnvRunner)
+    def set_state(self, state) -> None:
+        super().set_state(state)
+        if WORLD_STREAMS in state and len(state[WORLD_STREAMS]) == len(self._streams):
+            for g, s in zip(self._streams, state[WORLD_STREAMS]):
+                g.bit_generator.state = s
 
     def _log_steps(self, n: int, groups, episodes_done: int) -> None:
         """The counters of ``_increase_sampled_metrics`` for n env steps at once."""

@@ -108,6 +108,37 @@ def test_flat_replay_stores_transitions_and_bootstraps_truncations():
     assert set(np.unique(sample[Columns.REWARDS])) <= {2, 3, 10, 11, 12, 13}
 
 
+def _episodes(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    eps = []
+    for _ in range(n):
+        ep = SingleAgentEpisode(observations=[rng.normal(size=3).astype(np.float32)])
+        for t in range(4):
+            ep.add_env_step(rng.normal(size=3).astype(np.float32), rng.uniform(-1, 1, 2).astype(np.float32),
+                            float(rng.normal()), truncated=t == 3)
+        eps.append(ep)
+    return eps
+
+
+@pytest.mark.parametrize("episodes", [2, 5])  # part-filled, and wrapped around the ring
+def test_flat_replay_saved_and_loaded_samples_what_the_original_samples(tmp_path, episodes):
+    a = FlatTransitionReplay(capacity=10, seed=3)
+    a.add_episodes(_episodes(episodes))
+    a.sample(7)  # move the sampling stream
+    a.save(tmp_path / "replay.npz")
+    b = FlatTransitionReplay(capacity=10, seed=99)
+    b.load(tmp_path / "replay.npz")
+    assert b.sizes() == a.sizes() and b.rings["default_policy"].pos == a.rings["default_policy"].pos
+    for _ in range(2):  # the same batches, and the same rows written next
+        sa, sb = a.sample(16)["default_policy"], b.sample(16)["default_policy"]
+        for col in sa:
+            np.testing.assert_array_equal(sa[col], sb[col])
+        more = _episodes(1, seed=7)
+        a.add_episodes(more), b.add_episodes(more)
+    with pytest.raises(ValueError, match="capacity 10, this run's is 11"):
+        FlatTransitionReplay(capacity=11).load(tmp_path / "replay.npz")
+
+
 def test_stacked_polyak_update_equals_hand_computed():
     learner = make_learner(True)
     tau = learner.config.tau

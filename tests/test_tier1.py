@@ -57,6 +57,29 @@ def test_multi_agent_config_builds_decentralised_critics(ray_local, shared):
         algo.stop()
 
 
+def test_checkpoint_carries_the_replay_and_the_world_streams(ray_local, tmp_path):
+    """A Tier I checkpoint restores the flat replay (same batches) and the runner's seed
+    streams (the same next games), not an empty buffer and fresh streams."""
+    cfg = tiny(Tier1Config.load("quick"))
+    config = build_ddpg_config(cfg)
+    a, b = config.build_algo(), config.build_algo()
+    try:
+        a.train()
+        a.save_checkpoint(str(tmp_path))
+        assert (tmp_path / "flat_replay.npz").is_file()
+        b.load_checkpoint(str(tmp_path))
+        assert b.transitions.sizes() == a.transitions.sizes() and len(a.transitions) > 0
+        sa, sb = a.transitions.sample(32), b.transitions.sample(32)
+        for mid in sa:
+            for col in sa[mid]:
+                np.testing.assert_array_equal(sa[mid][col], sb[mid][col])
+        games = [[ep.agent_episodes["agent_0"].infos[0]["seed"] for ep in algo.env_runner.sample(
+            num_episodes=2, explore=True)] for algo in (a, b)]
+        assert games[0] == games[1]
+    finally:
+        a.stop(), b.stop()
+
+
 def test_trained_workers_restore_alone_with_identical_actions(ray_local, tmp_path):
     cfg = tiny(Tier1Config.load("quick"))
     algo = build_ddpg_config(cfg).build_algo()

@@ -28,6 +28,7 @@ Example:
 
 from __future__ import annotations
 
+import os
 from typing import Optional, Sequence, Type, Union
 
 from ray.rllib.algorithms.algorithm import Algorithm
@@ -258,6 +259,24 @@ class DDPG(SAC):
 
             self.transitions = FlatTransitionReplay(config.replay_buffer_config["capacity"], seed=config.seed)
 
+    # The flat replay rides in the checkpoint (RLlib's own buffer is left out of it, as
+    # `store_buffer_in_checkpoints` is off): a resumed run keeps its replay history instead of
+    # refilling an empty buffer. A checkpoint from before this file existed restores without it.
+    REPLAY_FILE = "flat_replay.npz"
+
+    @override(Algorithm)
+    def save_checkpoint(self, checkpoint_dir: str) -> None:
+        super().save_checkpoint(checkpoint_dir)
+        if self.config.flat_replay:
+            self.transitions.save(os.path.join(checkpoint_dir, self.REPLAY_FILE))
+
+    @override(Algorithm)
+    def load_checkpoint(self, checkpoint_dir: str) -> None:
+        super().load_checkpoint(checkpoint_dir)
+        path = os.path.join(checkpoint_dir, self.REPLAY_FILE)
+        if self.config.flat_replay and os.path.isfile(path):
+            self.transitions.load(path)
+
     @override(SAC)
     def training_step(self) -> None:
         if not self.config.flat_replay:
@@ -289,8 +308,8 @@ class DDPG(SAC):
 
         steps = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
         batch_size = self.config.total_train_batch_size
-        # The buffer is not checkpointed: a restored run waits until every module holds
-        # `num_steps_sampled_before_learning_starts` transitions (and one batch) again.
+        # A run restored from a checkpoint without the replay (older than REPLAY_FILE) waits
+        # until every module holds `num_steps_sampled_before_learning_starts` transitions again.
         starts = self.config.num_steps_sampled_before_learning_starts
         if steps < starts or not self.transitions.ready(max(batch_size, starts)):
             return

@@ -14,6 +14,8 @@ episode terminated there; truncated games (the SoS time limit) keep bootstrappin
 
 from __future__ import annotations
 
+import json
+import os
 from typing import Any, Iterable
 
 import numpy as np
@@ -21,6 +23,9 @@ import numpy as np
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+
+
+_COLUMNS = ("obs", "next_obs", "actions", "rewards", "terminateds")
 
 
 class _Ring:
@@ -108,3 +113,32 @@ class FlatTransitionReplay:
                 Columns.TERMINATEDS: r.terminateds[i],
             }
         return out
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Every ring's filled rows, write position and the sampling stream, as one ``.npz``
+        (so a resumed run replays what the killed one would have)."""
+        from rayso.io import atomic_write
+
+        meta = {"capacity": self.capacity, "rng": self.rng.bit_generator.state,
+                "rings": [[mid, r.pos, r.size] for mid, r in self.rings.items()]}
+        arrays = {f"r{k}_{col}": getattr(r, col)[:r.size] for k, r in enumerate(self.rings.values()) for col in _COLUMNS}
+        atomic_write(path, lambda tmp: np.savez(tmp, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8), **arrays))
+
+    def load(self, path: str | os.PathLike) -> None:
+        """Replace the contents with a ``save``d buffer of the same capacity."""
+        with np.load(path) as z:
+            meta = json.loads(z["meta"].tobytes().decode())
+            if meta["capacity"] != self.capacity:
+                raise ValueError(f"`{path}`: a replay of capacity {meta['capacity']}, this run's is {self.capacity} "
+                                 "(ddpg.buffer_size changed since the checkpoint)")
+            rings = {}
+            for k, (mid, pos, size) in enumerate(meta["rings"]):
+                cols = {col: z[f"r{k}_{col}"] for col in _COLUMNS}
+                ring = _Ring(self.capacity, cols["obs"].shape[1:], cols["actions"].shape[1:], cols["actions"].dtype)
+                for col in _COLUMNS:
+                    getattr(ring, col)[:size] = cols[col]
+                ring.pos, ring.size = pos, size
+                rings[mid] = ring
+        self.rings = rings
+        self.rng.bit_generator.state = meta["rng"]
