@@ -133,3 +133,60 @@ def test_rerun_resumes_and_reruns_no_finished_trial(tiny, capsys):
     assert "resuming" in out and "best config" in out
     assert {p.parent.name: len(p.read_text().splitlines()) for p in exp.glob("*/result.json")} == reports
     assert len(pd.read_csv(res / "trials.csv")) == 2
+
+
+def _trial_statuses(state: Path) -> dict[str, str]:
+    """{trial folder: status} from a Tune experiment_state JSON (empty while it is being written)."""
+    try:
+        data = json.loads(state.read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    return {meta["relative_logdir"]: meta["status"] for meta in (json.loads(t[0]) for t in data["trial_data"])}
+
+
+@pytest.mark.slow  # ~2 min: a driver killed with SIGKILL while its second trial runs, then rerun
+def test_search_killed_with_sigkill_resumes_without_rerunning_its_finished_trial(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    repo = Path(__file__).resolve().parents[1]
+    path = _write(tmp_path, {**TINY, "storage_path": str(tmp_path / "st"), "results": str(tmp_path / "res")}, "killed")
+    exp = tmp_path / "st" / "search_killed"
+    cmd = [sys.executable, "-m", "rayso.cli", "search", "--config", str(path)]
+    env = {**{k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}, "TUNE_GLOBAL_CHECKPOINT_S": "1"}
+    log = tmp_path / "run1.log"
+    with log.open("w") as f:
+        proc = subprocess.Popen(cmd, cwd=repo, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+    finished, t0 = None, time.time()
+    try:
+        # Kill once Tune's saved state marks the first trial TERMINATED and the second one exists.
+        while time.time() - t0 < 300 and proc.poll() is None:
+            states = sorted(exp.glob("experiment_state-*.json"), key=lambda p: p.stat().st_mtime)
+            trials = sorted(p.parent for p in exp.glob("*/result.json"))
+            status = _trial_statuses(states[-1]) if states else {}
+            if len(trials) == 2 and list(status.values()).count("TERMINATED") == 1:
+                finished = {p.name: len((p / "result.json").read_text().splitlines()) for p in trials}
+                done = [name for name, st in status.items() if st == "TERMINATED"]
+                break
+            time.sleep(0.3)
+        first_exit = proc.poll()
+    finally:
+        for kill in (lambda: os.killpg(proc.pid, signal.SIGKILL),):  # the driver and the Ray it started
+            try:
+                kill()
+            except (ProcessLookupError, PermissionError):
+                pass
+        proc.wait(timeout=30)
+    assert first_exit is None and finished, f"no kill point within 300 s:\n{log.read_text()[-3000:]}"
+    assert not (tmp_path / "res" / "killed" / "trials.csv").exists()
+
+    run2 = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True, timeout=300)
+    assert run2.returncode == 0, run2.stdout[-3000:] + run2.stderr[-3000:]
+    assert "resuming" in run2.stdout
+    after = {p.parent.name: len(p.read_text().splitlines()) for p in exp.glob("*/result.json")}
+    assert after.keys() == finished.keys()  # no trial added, none started over under a new name
+    assert done and all(after[name] == finished[name] for name in done)  # the finished trial reported nothing more
+    assert len(pd.read_csv(tmp_path / "res" / "killed" / "trials.csv")) == 2
