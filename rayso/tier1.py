@@ -70,8 +70,11 @@ class DDPGSettings:
     final_exploration_noise: float = 0.05
     exploration_noise_steps: int = 1_000_000
     fast_path: bool = True
+    centralised_critic: bool = False
 
     def __post_init__(self) -> None:
+        require(not self.centralised_critic or self.fast_path, "ddpg.centralised_critic",
+                "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)")
         require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
         require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
         require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
@@ -98,6 +101,10 @@ class Tier1Config:
     @classmethod
     def load(cls, profile: str = "quick", path: str | Path | None = None) -> "Tier1Config":
         return build(cls, load_profile(path or CONFIG_DIR / "tier1.yaml", profile))
+
+    def __post_init__(self) -> None:
+        require(not (self.ddpg.centralised_critic and self.tier1.shared), "ddpg.centralised_critic",
+                "needs tier1.shared: false (one critic per worker, each reading all workers)")
 
     @property
     def train_env(self) -> EnvConfig:
@@ -212,6 +219,7 @@ def build_ddpg_config(cfg: Tier1Config):
             # episode replay, learner connectors and one update per worker).
             flat_replay=d.fast_path,
             stacked_update=d.fast_path,
+            centralised_critic=d.centralised_critic,  # MADDPG's critic in training; actors stay local
             torch_threads=threads,
         )
         # The learner (and, with num_env_runners 0, the sampling) runs torch_threads threads.

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from ray.rllib.core.columns import Columns
+from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
 from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
@@ -22,13 +23,13 @@ ACT_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
 MIDS = ["m0", "m1", "m2"]
 
 
-def make_learner(stacked: bool):
+def make_learner(stacked: bool, central: bool = False):
     config = (
         DDPGConfig()
         .environment(observation_space=OBS_SPACE, action_space=ACT_SPACE)
         .multi_agent(policies=set(MIDS), policy_mapping_fn=lambda aid, *a, **k: aid)
         .training(actor_hiddens=[8, 6], critic_hiddens=[9, 7, 5], gamma=0.9, tau=0.2, actor_lr=1e-2,
-                  critic_lr=2e-2, stacked_update=stacked)
+                  critic_lr=2e-2, stacked_update=stacked, flat_replay=central, centralised_critic=central)
     )
     return config.build_learner(spaces={m: (OBS_SPACE, ACT_SPACE) for m in MIDS})
 
@@ -67,6 +68,68 @@ def test_stacked_update_equals_separate_updates():
             torch.testing.assert_close(got[k], want[k], rtol=1e-5, atol=1e-5, msg=f"{m}.{k}")
     # The modules stay independent: each has its own weights.
     assert not torch.allclose(stacked.module["m0"].state_dict()["pi.0.weight"], stacked.module["m1"].state_dict()["pi.0.weight"])
+
+
+def test_centralised_critic_losses_are_maddpgs():
+    """With ``centralised_critic`` every critic reads all modules' (o, a) of the joint row:
+    the stacked losses equal MADDPG's, computed module by module with the modules' own nets
+    (critic: y_i = r_i + gamma (1 - d_i) Q'_i(o'_1..N, mu'_1(o'_1)..mu'_N(o'_N)); actor: Q_i with
+    a_i = mu_i(o_i) and the other actions as replayed); the actors still read o_i only."""
+    torch.manual_seed(2)
+    learner = make_learner(True, central=True)
+    for m in MIDS:
+        mod = learner.module[m].unwrapped()
+        assert mod.qf[0].in_features == 3 * (5 + 2) and mod.pi[0].in_features == 5
+    cols = batch(3).policy_batches
+    (group,) = learner._groups
+    critic_loss, actor_loss, _ = learner._group_losses(group, [cols[m] for m in group.mids])
+    t = {m: {k: torch.as_tensor(np.asarray(v)).float() for k, v in cols[m].items()} for m in group.mids}
+    mods = [learner.module[m].unwrapped() for m in group.mids]
+    obs = torch.cat([t[m][Columns.OBS] for m in group.mids], -1)
+    nxt = torch.cat([t[m][Columns.NEXT_OBS] for m in group.mids], -1)
+    acts = [t[m][Columns.ACTIONS] for m in group.mids]
+    with torch.no_grad():
+        mu_next = torch.cat([mod.actor(t[m][Columns.NEXT_OBS], target=True) for m, mod in zip(group.mids, mods)], -1)
+        for i, (m, mod) in enumerate(zip(group.mids, mods)):
+            y = t[m][Columns.REWARDS] + 0.9 * (1 - t[m][Columns.TERMINATEDS]) * mod.target_qf(torch.cat([nxt, mu_next], -1)).squeeze(-1)
+            q = mod.qf(torch.cat([obs, *acts], -1)).squeeze(-1)
+            torch.testing.assert_close(critic_loss[i], torch.mean((q - y) ** 2), rtol=1e-5, atol=1e-6)
+            own = [mod.actor(t[m][Columns.OBS]) if j == i else a for j, a in enumerate(acts)]
+            q_mu = mod.qf(torch.cat([obs, *own], -1)).squeeze(-1)
+            torch.testing.assert_close(actor_loss[i], -q_mu.mean(), rtol=1e-5, atol=1e-6)
+    # And it learns: a few updates move every module's critic and actor.
+    before = {m: {k: v.clone() for k, v in learner.module[m].state_dict().items()} for m in MIDS}
+    for step in range(3):
+        learner.update(batch=batch(10 + step), timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**6 + step})
+    for m in MIDS:
+        after = learner.module[m].state_dict()
+        assert not torch.equal(after["qf.0.weight"], before[m]["qf.0.weight"])
+        assert not torch.equal(after["pi.0.weight"], before[m]["pi.0.weight"])
+
+
+def test_centralised_critic_needs_the_fast_path():
+    config = DDPGConfig().environment(observation_space=OBS_SPACE, action_space=ACT_SPACE).training(
+        centralised_critic=True, stacked_update=True, flat_replay=False)
+    with pytest.raises(ValueError, match="centralised_critic.*flat_replay"):
+        config.validate()
+
+
+def test_joint_replay_rows_are_the_same_step_for_every_module():
+    replay = FlatTransitionReplay(capacity=40, seed=0)
+    for k in range(3):
+        ma = MultiAgentEpisode(agent_to_module_mapping_fn=lambda aid, ep: aid.replace("a", "m"))
+        rng = np.random.default_rng(k)
+        ma.add_env_reset(observations={a: rng.normal(size=3).astype(np.float32) for a in ("a0", "a1")})
+        for t in range(4):
+            ma.add_env_step(observations={a: rng.normal(size=3).astype(np.float32) for a in ("a0", "a1")},
+                            actions={a: rng.uniform(-1, 1, 2).astype(np.float32) for a in ("a0", "a1")},
+                            rewards={"a0": float(100 * k + t), "a1": float(100 * k + t + 0.5)},
+                            truncateds={"__all__": t == 3, "a0": t == 3, "a1": t == 3})
+        replay.add_episodes([ma])
+    joint = replay.sample(64, joint=True)
+    np.testing.assert_array_equal(joint["m0"][Columns.REWARDS] + 0.5, joint["m1"][Columns.REWARDS])
+    apart = replay.sample(64)
+    assert not np.array_equal(apart["m0"][Columns.REWARDS] + 0.5, apart["m1"][Columns.REWARDS])
 
 
 def test_stacked_learner_state_round_trips_with_adam_moments():

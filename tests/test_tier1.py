@@ -57,6 +57,31 @@ def test_multi_agent_config_builds_decentralised_critics(ray_local, shared):
         algo.stop()
 
 
+def test_centralised_critic_trains_all_workers_critics_on_joint_rows(ray_local):
+    """``ddpg.centralised_critic``: each critic reads the 3 workers' (o, a), the actors their own
+    o (decentralised execution); one iteration trains through the joint replay."""
+    cfg = tiny(Tier1Config.load("quick"))
+    cfg = dataclasses.replace(cfg, ddpg=dataclasses.replace(cfg.ddpg, centralised_critic=True))
+    algo = build_ddpg_config(cfg).build_algo()
+    try:
+        for mid, m in ((mid, algo.learner_group._learner.module[mid].unwrapped()) for mid in module_ids(cfg.env, False)):
+            assert m.qf[0].in_features == 3 * (cfg.env.obs_dim + 2) and m.pi[0].in_features == cfg.env.obs_dim, mid
+        result = algo.train()
+        trained = result["learners"]["worker_0"]["num_module_steps_trained_lifetime"]
+        assert trained > 0
+    finally:
+        algo.stop()
+
+
+def test_centralised_critic_refuses_a_shared_module_or_the_slow_path():
+    quick = Tier1Config.load("quick")
+    with pytest.raises(ValueError, match="ddpg.centralised_critic.*tier1.shared: false"):
+        dataclasses.replace(quick, tier1=dataclasses.replace(quick.tier1, shared=True),
+                            ddpg=dataclasses.replace(quick.ddpg, centralised_critic=True))
+    with pytest.raises(ValueError, match="ddpg.centralised_critic.*ddpg.fast_path: true"):
+        dataclasses.replace(quick.ddpg, centralised_critic=True, fast_path=False)
+
+
 def test_checkpoint_carries_the_replay_and_the_world_streams(ray_local, tmp_path):
     """A Tier I checkpoint restores the flat replay (same batches) and the runner's seed
     streams (the same next games), not an empty buffer and fresh streams."""

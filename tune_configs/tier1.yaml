@@ -43,6 +43,9 @@ defaults:
     fast_path: true                    # flat transition replay + all workers in one stacked
                                        # update (same maths); false: RLlib's episode replay,
                                        # connectors and one update per worker
+    centralised_critic: false          # true: MADDPG's critic (all workers' observations and
+                                       # actions) while training; the actors, and so execution,
+                                       # stay decentralised. false: the paper's DTDE
   eval:
     games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)

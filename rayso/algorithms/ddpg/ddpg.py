@@ -89,6 +89,10 @@ class DDPGConfig(SACConfig):
         self.flat_replay = False
         self.stacked_update = False
         self.torch_threads: Optional[int] = None
+        # MADDPG's critic (Lowe et al., 2017): each module's critic reads every module's
+        # observation and action during training; the actors still read their own observation,
+        # so execution stays decentralised. Needs the fast path (one group, joint replay rows).
+        self.centralised_critic = False
 
     @override(SACConfig)
     def training(
@@ -107,6 +111,7 @@ class DDPGConfig(SACConfig):
         flat_replay: Optional[bool] = NotProvided,
         stacked_update: Optional[bool] = NotProvided,
         torch_threads: Optional[int] = NotProvided,
+        centralised_critic: Optional[bool] = NotProvided,
         **kwargs,
     ) -> "DDPGConfig":
         """Sets the training-related configuration.
@@ -128,6 +133,8 @@ class DDPGConfig(SACConfig):
             stacked_update: Update all modules of one architecture in one batched step.
             torch_threads: torch intra-op threads of the algorithm's process (learner and
                 local EnvRunner), or None.
+            centralised_critic: Critics read all modules' observations and actions
+                (MADDPG, training only); needs `flat_replay` and `stacked_update`.
             **kwargs: Passed on to `SACConfig.training()` (gamma, tau, actor_lr, ...).
         """
         super().training(**kwargs)
@@ -145,6 +152,7 @@ class DDPGConfig(SACConfig):
             ("flat_replay", flat_replay),
             ("stacked_update", stacked_update),
             ("torch_threads", torch_threads),
+            ("centralised_critic", centralised_critic),
         ):
             if value is not NotProvided:
                 setattr(self, name, list(value) if name.endswith("hiddens") else value)
@@ -196,6 +204,9 @@ class DDPGConfig(SACConfig):
             raise ValueError(f"`initial_random_steps` must be >= 0, got {self.initial_random_steps}")
         if self.torch_threads is not None and not (isinstance(self.torch_threads, int) and self.torch_threads >= 1):
             raise ValueError(f"`torch_threads` must be None or an int >= 1, got {self.torch_threads!r}")
+        if self.centralised_critic and not (self.flat_replay and self.stacked_update):
+            raise ValueError("`centralised_critic` needs `flat_replay` and `stacked_update` (the fast path): "
+                             "the critic trains on joint rows of all modules")
         if self.stacked_update and self.grad_clip is not None:
             raise ValueError("`grad_clip` is not supported with `stacked_update=True`")
         if self.train_batch_size_per_learner < 1:
@@ -236,6 +247,8 @@ class DDPGConfig(SACConfig):
             "noise_schedule": self.noise_schedule,
             "ou_theta": self.ou_theta,
             "initial_random_steps": self.initial_random_steps,
+            # How many modules' (obs, action) the critic reads: 1 (DDPG) or all (MADDPG).
+            "critic_modules": len(self.policies) if self.centralised_critic else 1,
         }
 
 
@@ -320,7 +333,7 @@ class DDPG(SAC):
         }
         for k in range(train_weight):
             with self.metrics.log_time((TIMERS, REPLAY_BUFFER_SAMPLE_TIMER)):
-                sampled = self.transitions.sample(batch_size)
+                sampled = self.transitions.sample(batch_size, joint=self.config.centralised_critic)
                 batch = MultiAgentBatch({mid: SampleBatch(cols) for mid, cols in sampled.items()}, env_steps=batch_size)
             with self.metrics.log_time((TIMERS, LEARNER_UPDATE_TIMER)):
                 # The learner's metrics are reduced once per round, after its last update

@@ -101,10 +101,18 @@ class FlatTransitionReplay:
         """Every module holds at least one full batch."""
         return bool(self.rings) and all(r.size >= batch_size for r in self.rings.values())
 
-    def sample(self, batch_size: int) -> dict[str, dict[str, np.ndarray]]:
+    def sample(self, batch_size: int, joint: bool = False) -> dict[str, dict[str, np.ndarray]]:
+        """A batch per module: independent rows, or with ``joint`` the same rows for every
+        module, i.e. the same (game, step) for all agents (the rings fill in lockstep, since
+        every agent acts at every step), as a centralised critic needs."""
         out = {}
+        if joint:
+            shapes = {(r.size, r.pos) for r in self.rings.values()}
+            if len(shapes) != 1:
+                raise ValueError(f"joint replay rows need rings filled in lockstep, got (size, pos) {sorted(shapes)}")
+            rows = self.rng.integers(0, next(iter(self.rings.values())).size, batch_size)
         for mid, r in self.rings.items():
-            i = self.rng.integers(0, r.size, batch_size)
+            i = rows if joint else self.rng.integers(0, r.size, batch_size)
             out[mid] = {
                 Columns.OBS: r.obs[i],
                 Columns.ACTIONS: r.actions[i],

@@ -49,7 +49,10 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         self.action_dim = int(np.prod(self.action_space.shape))
         self.pi = mlp(obs_dim, list(cfg["actor_hiddens"]), self.action_dim, cfg["activation"])
         if not self.inference_only:
-            self.qf = mlp(obs_dim + self.action_dim, list(cfg["critic_hiddens"]), 1, cfg["activation"])
+            # DDPG's critic reads (o, a); a centralised (MADDPG) critic the (o, a) of all
+            # `critic_modules` modules, concatenated in the learner's module order.
+            joint = int(cfg.get("critic_modules", 1))
+            self.qf = mlp(joint * (obs_dim + self.action_dim), list(cfg["critic_hiddens"]), 1, cfg["activation"])
 
         self.noise_type = cfg.get("noise_type", "gaussian")
         self.noise_schedule = Scheduler(cfg.get("noise_schedule", 0.1), framework="torch")

@@ -86,6 +86,31 @@ def stacked_mlp(layers, x: torch.Tensor, act, frozen: bool = False) -> torch.Ten
     return x
 
 
+def _own_input(obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+    """(N, B, D), (N, B, A) -> (N, B, D + A): module i's critic reads (o_i, a_i)."""
+    return torch.cat([obs, actions], -1)
+
+
+def _joint_input(obs: torch.Tensor, actions) -> torch.Tensor:
+    """(N, B, D) and (N, B, A) [or (N, B, N, A): per-module joint actions] -> (N, B, N (D + A)):
+    every module's critic reads all N observations, then all N actions, in module order."""
+    N, B = obs.shape[:2]
+    joint_obs = obs.permute(1, 0, 2).reshape(1, B, -1).expand(N, B, -1)
+    if actions.dim() == 3:
+        actions = actions.permute(1, 0, 2).reshape(1, B, -1).expand(N, B, -1)
+    else:
+        actions = actions.reshape(N, B, -1)
+    return torch.cat([joint_obs, actions], -1)
+
+
+def _own_slot(actions: torch.Tensor, own: torch.Tensor) -> torch.Tensor:
+    """(N, B, A) replayed actions, (N, B, A) module outputs -> (N, B, N, A): row i holds the
+    replayed actions with slot i replaced by module i's own output (MADDPG's actor update)."""
+    N = actions.shape[0]
+    eye = torch.eye(N, dtype=actions.dtype).view(N, 1, N, 1)
+    return eye * own.unsqueeze(2) + (1.0 - eye) * actions.permute(1, 0, 2).unsqueeze(0)
+
+
 class StackedDDPGTorchLearner(DDPGTorchLearner):
     @override(DDPGTorchLearner)
     def build(self) -> None:
@@ -117,6 +142,10 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
                 self.register_optimizer(optimizer_name=f"stacked{k}_{name}", optimizer=adam(params),
                                         params=params, lr_or_lr_schedule=lr)
         self._stacked_optimizers = list(self._named_optimizers.values())
+        first = self.config.get_config_for_module(next(iter(self.module.keys())))
+        if first.centralised_critic and len(self._groups) != 1:
+            raise ValueError("`centralised_critic` needs every module in one stacked group (one architecture); "
+                             f"got {len(self._groups)} groups")
 
     # -- the update ------------------------------------------------------------------------
     @override(DDPGTorchLearner)
@@ -168,14 +197,20 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         weights = col("weights", ones).float()
         cfg = self.config.get_config_for_module(g.mids[0])
         L, act = g.layers, g.act
+        central = cfg.centralised_critic
+        # The critic's input: (o_i, a_i) (DDPG), or (o_1..o_N, a_1..a_N) of the same joint
+        # replay row for every module (MADDPG), in the group's module order.
+        critic_in = _joint_input if central else _own_input
         with torch.no_grad():
             mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act))
-            q_next = stacked_mlp(L["target_qf"], torch.cat([next_obs, mu_next], -1), act).squeeze(-1)
+            q_next = stacked_mlp(L["target_qf"], critic_in(next_obs, mu_next), act).squeeze(-1)
             y = rewards + (cfg.gamma ** n_step) * (1.0 - done) * q_next
-        q = stacked_mlp(L["qf"], torch.cat([obs, actions], -1), act).squeeze(-1)
+        q = stacked_mlp(L["qf"], critic_in(obs, actions), act).squeeze(-1)
         mu = torch.tanh(stacked_mlp(L["pi"], obs, act))
-        # The actor's objective through a frozen critic: gradients reach the actor only.
-        q_mu = stacked_mlp(L["qf"], torch.cat([obs, mu], -1), act, frozen=True).squeeze(-1)
+        # The actor's objective through a frozen critic: gradients reach the actor only. With a
+        # centralised critic, module i's own action is mu_i(o_i), the others' the replayed ones.
+        q_mu = stacked_mlp(L["qf"], _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu),
+                           act, frozen=True).squeeze(-1)
         critic_loss = torch.mean(weights * (q - y) ** 2, dim=1)
         actor_loss = -torch.mean(q_mu, dim=1)
         qd = q.detach()
