@@ -113,14 +113,34 @@ class Tier1Config:
 
 
 # -- the RLlib side -------------------------------------------------------------------------
+def idle_cores(window_s: float = 1.0) -> float:
+    """Cores idle now: the idle share of all CPU time over ``window_s`` (Linux /proc/stat)
+    times the core count; elsewhere, cores minus the 1-minute load average. The load average
+    lags by minutes: right after ``make install`` it says 1.5 busy cores of an idle machine."""
+    cores = os.cpu_count() or 1
+
+    def ticks() -> tuple[int, int]:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+        return fields[3] + fields[4], sum(fields[:8])  # idle + iowait, all (guest time is in user)
+
+    try:
+        idle0, total0 = ticks()
+        time.sleep(window_s)
+        idle1, total1 = ticks()
+    except (OSError, ValueError, IndexError):
+        return max(0.0, cores - os.getloadavg()[0])
+    return cores * (idle1 - idle0) / max(total1 - total0, 1)
+
+
 def torch_threads(setting: int) -> int:
-    """``tier1.torch_threads``; 0 (auto): the cores the machine leaves idle, by the 1-minute
-    load average (both cores of an idle 2-core machine, 1 on a busy one: two threads on
-    shared cores spin against each other and run several times slower than one)."""
+    """``tier1.torch_threads``; 0 (auto): the cores idle at the start (both cores of an idle
+    2-core machine, 1 on a busy one: two threads on shared cores spin against each other and
+    run several times slower than one)."""
     if setting:
         return setting
     cores = os.cpu_count() or 1
-    return max(1, min(cores, int(cores - os.getloadavg()[0] + 0.5)))
+    return max(1, min(cores, int(idle_cores() + 0.5)))
 
 
 def module_ids(env: EnvConfig, shared: bool) -> list[str]:

@@ -35,6 +35,31 @@ def test_profiles_load_and_differ():
     assert paper.tier1.resources == "both" and paper.train_env.resource == "both"
 
 
+@pytest.mark.parametrize("idle_share,busy_load", [(1.0, 1.5), (0.5, 0.0), (0.0, 0.0)])
+def test_auto_torch_threads_count_the_cores_idle_now_not_the_load_average(monkeypatch, idle_share, busy_load):
+    """Right after an install the 1-minute load average still says ~1.5 busy cores; the auto
+    thread count reads the idle share of the last second instead (/proc/stat)."""
+    import io
+    import os
+
+    import rayso.tier1 as t1
+
+    samples = iter([(0, 0), (int(1000 * idle_share), 1000)])
+
+    def fake_open(path, *a, **k):
+        assert path == "/proc/stat"
+        idle, total = next(samples)
+        return io.StringIO(f"cpu  {total - idle} 0 0 {idle} 0 0 0 0 0 0\n")
+
+    monkeypatch.setattr(t1, "open", fake_open, raising=False)
+    monkeypatch.setattr(t1.time, "sleep", lambda s: None)
+    monkeypatch.setattr(os, "getloadavg", lambda: (busy_load, 0.0, 0.0))
+    cores = os.cpu_count()
+    want = max(1, min(cores, int(cores * idle_share + 0.5)))
+    assert t1.torch_threads(0) == want
+    assert t1.torch_threads(3) == 3  # a set value is kept
+
+
 def test_policy_mapping_is_one_module_per_agent_or_shared():
     env = EnvConfig()
     assert policy_mapping(env, False) == {"agent_0": "worker_0", "agent_1": "worker_1", "agent_2": "worker_2"}
