@@ -72,11 +72,24 @@ def load_profile(path: str | os.PathLike, profile: str) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"unknown top-level key `{sorted(unknown)[0]}` in `{path}`")
     profiles = data.get("profiles") or {}
-    if profile not in profiles:
-        raise ValueError(
-            f"unknown profile `{profile}` in `{path}` (known: {', '.join(sorted(profiles))})"
-        )
-    return deep_merge(data.get("defaults") or {}, profiles[profile] or {})
+    merged, seen = {}, []
+    # A profile may start from another one (`extends: quick`), which starts from `defaults`.
+    while True:
+        if profile not in profiles:
+            raise ValueError(
+                f"unknown profile `{profile}` in `{path}` (known: {', '.join(sorted(profiles))})"
+            )
+        if profile in seen:
+            raise ValueError(f"`{path}`: profiles extend each other in a loop: {' -> '.join([*seen, profile])}")
+        seen.append(profile)
+        body = dict(profiles[profile] or {})
+        base = body.pop("extends", None)
+        merged = deep_merge(body, merged)
+        if base is None:
+            return deep_merge(data.get("defaults") or {}, merged)
+        if not isinstance(base, str):
+            raise ValueError(f"`{path}`: profiles.{profile}.extends must be a profile name, got {base!r}")
+        profile = base
 
 
 def _check_type(value: Any, tp: Any, key: str) -> Any:

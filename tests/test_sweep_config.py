@@ -328,3 +328,31 @@ def test_a_retrained_tier1_is_noticed(tmp_path):
     assert plan("tiny", config).experiment_name("costs") != name
     with pytest.raises(ValueError, match="changed while the sweep ran"):
         check_workers(str(workers), fp)
+
+
+def test_profiles_extend_one_another_and_loops_are_refused(tmp_path):
+    from rayso.config import load_profile
+
+    path = tmp_path / "c.yaml"
+    path.write_text("defaults: {a: 1, b: {c: 1, e: 1}}\n"
+                    "profiles:\n"
+                    "  base: {b: {c: 2}, d: 1}\n"
+                    "  child: {extends: base, d: 3, b: {e: 5}}\n"
+                    "  loop: {extends: loop2}\n"
+                    "  loop2: {extends: loop}\n")
+    assert load_profile(path, "child") == {"a": 1, "b": {"c": 2, "e": 5}, "d": 3}
+    assert load_profile(path, "base") == {"a": 1, "b": {"c": 2, "e": 1}, "d": 1}
+    with pytest.raises(ValueError, match="loop -> loop2 -> loop"):
+        load_profile(path, "loop")
+
+
+def test_quick_maddpg_is_quick_with_the_centralised_critic():
+    import dataclasses
+
+    from rayso.tier1 import Tier1Config
+
+    quick, maddpg = Tier1Config.load("quick"), Tier1Config.load("quick_maddpg")
+    assert maddpg.ddpg.centralised_critic and not quick.ddpg.centralised_critic
+    assert dataclasses.replace(maddpg, ddpg=dataclasses.replace(maddpg.ddpg, centralised_critic=False)) == quick
+    p = plan("quick_maddpg")
+    assert p.config.tier1.profile == "quick_maddpg" and p.config.tier2.profile == "quick" and p.num_trials == 22

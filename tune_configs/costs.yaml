@@ -32,5 +32,6 @@ profiles:
   quick:
     seeds: [0]             # one training run per pair (the paper: 3)
     note: "quick: 1 seed per pair instead of the paper's 3"   # printed with the trial count
+  quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}

@@ -77,6 +77,11 @@ profiles:
   # training games per trial instead of the paper's 30,000) and one seed per cost pair
   # (costs.yaml); 22 trials, 1,000 held-out games each, as in the paper.
   quick: {}
+  # The quick study over workers trained with MADDPG's centralised critic (tier1.yaml's
+  # quick_maddpg): the same 22 trials; results/quick_maddpg/, checkpoints/quick_maddpg/.
+  quick_maddpg:
+    extends: quick                   # everything of `quick` (a profile may extend another) ...
+    tier1: {profile: quick_maddpg}   # ... but the workers of tier1.yaml's quick_maddpg
   # The paper: paper-scale Tier I and Tier II, 3 seeds per cost pair.
   paper:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)

@@ -67,6 +67,11 @@ profiles:
       batch_size: 512                  # bigger batches steady the fast learning rates (was 256)
       updates_per_step: 0.2            # 10 updates per game (was 2.5): regret fell most with updates
       exploration_noise_steps: 120000  # decay over the first 2,400 of the 3,000 games
+  quick_maddpg:             # `quick` with MADDPG's centralised critic (ddpg.centralised_critic):
+    extends: quick          # training reads all workers' (o, a); execution stays decentralised.
+    ddpg:                   # Measured (1,000 held-out games, one run): 70.3 / 59.3 / 61.4 / 46.1,
+      centralised_critic: true  # vision +11.0, comm +8.9, both +24.1: the paper's calibration at
+                            # the quick budget, where DTDE gets +6.3 / +4.3 / +14.7
   paper:                    # paper scale: 30,000 games, the paper's networks and learning rates.
                             # Unchanged: the search (docs/search/tier1/) covered the quick budget
                             # only. Measured (issue 9, 1,000 held-out games): 66.2 / 56.1 / 59.3 /

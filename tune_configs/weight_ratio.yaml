@@ -21,5 +21,6 @@ defaults:
 profiles:
   # The quick study: the same 11 trials, with the quick Tier II budget set in sweep.yaml.
   quick: {}
+  quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
   # The paper's study.
   paper: {}
