@@ -278,6 +278,11 @@ def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
     """Finished trials' tables, and the failures of those without a finished checkpoint."""
     done, errors = [], []
     for result in results:
+        if result.config is None:  # a trial Tune holds no result for (a sweep stopped by Ctrl-C)
+            name = Path(result.path).name if result.path else "a trial"
+            errors.append(TrialFailure(name, _error_line(result.error) if result.error else
+                                       "no result: stopped before its first report (rerun to resume it)", None))
+            continue
         point = trial_point(result.config)
         ckpt = _trial_checkpoint(result)
         if ckpt is None:

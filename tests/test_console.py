@@ -84,6 +84,20 @@ def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_pa
     assert any(t.startswith("ray/tune/learners/") for t in tags), sorted(tags)[:30]
 
 
+def test_a_trial_without_any_result_is_a_named_failure_not_a_traceback(tmp_path):
+    """After Ctrl-C mid-grid Tune returns results without a config for trials that never
+    reported; collect() names them as failures (the sweep then ends with exit 1, not a
+    TypeError traceback)."""
+    import rayso.sweep as sweep
+
+    result = type("R", (), {"config": None, "checkpoint": None, "error": None,
+                            "path": str(tmp_path / "weight_ratio_01_w=0.0251189_cv=0.2_cc=0.1_seed=0")})()
+    done, failed = sweep.collect([result])
+    assert done == [] and len(failed) == 1
+    assert failed[0].trial == "weight_ratio_01_w=0.0251189_cv=0.2_cc=0.1_seed=0"
+    assert "rerun to resume" in failed[0].error
+
+
 def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsys, tmp_path):
     """A trial that failed for good: collect() keeps the error's last line and Tune's error.txt,
     and the sweep's last stderr lines name each such trial; exit code 1."""
