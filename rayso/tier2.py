@@ -180,11 +180,10 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
             gym_env_vectorize_mode="vector_entry_point",
             rollout_fragment_length=env.max_steps,  # whole games: n-step returns are never cut
         )
-        .learners(num_learners=0)
+        .learners(num_learners=0, learner_class=fused_adam_dqn_learner_class())  # RLlib's DQN learner, fused Adam
         .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=list(d.hiddens), fcnet_activation="relu",
                                                    head_fcnet_hiddens=[]))
         .training(
-            learner_class=fused_adam_dqn_learner_class(),  # RLlib's DQN learner, fused Adam
             lr=d.lr,
             gamma=d.gamma,
             train_batch_size_per_learner=d.batch_size,
