@@ -1,4 +1,4 @@
-"""Env steps per second: mpe2 simple_spread_v3 (the baseline) vs rayso's single and batched env.
+"""Env steps per second: mpe2 simple_spread (v4, or v3 on mpe2 1.1; the baseline) vs rayso's single and batched env.
 
 One "world-step" is one step of one world: physics, the workers' observation under a resource
 option, regret and cost. Every row draws random actions each step and resets when its episodes
@@ -27,9 +27,12 @@ def rate(run_for: float, step) -> float:
 
 
 def mpe2_parallel(run_for: float) -> float:
-    from mpe2 import simple_spread_v3
+    try:  # mpe2 >= 1.2 names it simple_spread_v4 (same world), 1.1 simple_spread_v3
+        from mpe2 import simple_spread_v4 as simple_spread
+    except ImportError:
+        from mpe2 import simple_spread_v3 as simple_spread
 
-    env = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=50)
+    env = simple_spread.parallel_env(N=3, continuous_actions=True, max_cycles=50)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -95,7 +98,7 @@ def main() -> None:
     args = parser.parse_args()
     config = EnvConfig(resource="both")
     b = args.worlds
-    rows = [("mpe2 simple_spread_v3 parallel_env (N=3, continuous)", mpe2_parallel(args.seconds))]
+    rows = [("mpe2 simple_spread parallel_env (N=3, continuous)", mpe2_parallel(args.seconds))]
     rows.append(("rayso SoSParallelEnv (B=1)", rayso_parallel(args.seconds, config)))
     rows.append((f"rayso SoSVectorEnv (B={b}, resource=both)",
                  rayso_vector(args.seconds, config, b)))

@@ -71,10 +71,21 @@ def test_seeded_reset_reproducible_and_seeds_differ():
     assert not np.array_equal(first[0], first[1])
 
 
-def test_reset_draws_the_world_as_mpe2_does():
-    from mpe2 import simple_spread_v3
+def _mpe2_simple_spread():
+    """mpe2's cooperative navigation env module: ``simple_spread_v4`` (mpe2 >= 1.2), else
+    ``simple_spread_v3`` (mpe2 1.1); both draw the same worlds from a seed."""
+    import importlib
 
-    mpe = simple_spread_v3.parallel_env(N=3, continuous_actions=True)
+    for name in ("mpe2.simple_spread_v4", "mpe2.simple_spread_v3"):
+        try:
+            return importlib.import_module(name)
+        except ImportError:
+            continue
+    pytest.fail("mpe2 has neither simple_spread_v4 nor simple_spread_v3")
+
+
+def test_reset_draws_the_world_as_mpe2_does():
+    mpe = _mpe2_simple_spread().parallel_env(N=3, continuous_actions=True)
     mpe.reset(seed=2024)
     world = mpe.unwrapped.world
     state = SoSCore(EnvConfig()).reset([2024])
