@@ -144,6 +144,19 @@ def _trial_statuses(state: Path) -> dict[str, str]:
     return {meta["relative_logdir"]: meta["status"] for meta in (json.loads(t[0]) for t in data["trial_data"])}
 
 
+def _trials_handed_out(exp: Path) -> int:
+    """How many trials the grid searcher's saved state (Tune's basic-variant-state) has created."""
+    import ray.cloudpickle as cloudpickle
+
+    counts = [0]
+    for path in exp.glob("basic-variant-state-*.json"):
+        try:
+            counts.append(sum(it.counter for it in cloudpickle.loads(path.read_bytes())["_iterators"]))
+        except Exception:  # a file Tune is copying just now: read it at the next poll
+            pass
+    return max(counts)
+
+
 @pytest.mark.slow  # ~2 min: a driver killed with SIGKILL while its second trial runs, then rerun
 def test_search_killed_with_sigkill_resumes_without_rerunning_its_finished_trial(tmp_path):
     import os
@@ -167,7 +180,11 @@ def test_search_killed_with_sigkill_resumes_without_rerunning_its_finished_trial
             states = sorted(exp.glob("experiment_state-*.json"), key=lambda p: p.stat().st_mtime)
             trials = sorted(p.parent for p in exp.glob("*/result.json"))
             status = _trial_statuses(states[-1]) if states else {}
-            if len(trials) == 2 and list(status.values()).count("TERMINATED") == 1:
+            # Tune saves its experiment state, then (a separate file) the grid searcher's: a kill
+            # between the two leaves a searcher that has not yet handed out trial 2, which a rerun
+            # would start again under a new name. Kill only once the saved searcher has handed out both.
+            if (len(trials) == 2 and len(status) == 2 and list(status.values()).count("TERMINATED") == 1
+                    and _trials_handed_out(exp) == 2):
                 finished = {p.name: len((p / "result.json").read_text().splitlines()) for p in trials}
                 done = [name for name, st in status.items() if st == "TERMINATED"]
                 break
