@@ -56,9 +56,22 @@ def _tables(lines: list[str]) -> list[list[str]]:
     return out
 
 
+_RECOMPUTED: dict[tuple, dict[str, list[str]]] = {}
+
+
 def recomputed_tables(folder: Path) -> dict[str, list[str]]:
     """The claims, Fig 3 and resource-value tables as report.md must show them, from the
-    folder's CSVs and JSONs; keyed by the table's header line."""
+    folder's CSVs and JSONs; keyed by the table's header line. Cached on the folder's inputs
+    (name, size, mtime): a README quotes several tables of one report (each ~5 s to recompute)."""
+    inputs = tuple(sorted((p.name, p.stat().st_size, p.stat().st_mtime_ns) for p in Path(folder).iterdir()
+                          if p.is_file() and p.name != "report.md"))
+    key = (str(Path(folder).resolve()), inputs)
+    if key not in _RECOMPUTED:
+        _RECOMPUTED[key] = _recompute(Path(folder))
+    return _RECOMPUTED[key]
+
+
+def _recompute(folder: Path) -> dict[str, list[str]]:
     tables = figs.load_results(folder)
     tables["trials"] = load_trials(folder / "trials.json")
     claims = [c.to_dict() for c in check_claims(tables)]
