@@ -3,7 +3,8 @@
 Copies what a reader needs to check the study without rerunning it: report.md, the figures as
 PNG, summary.csv, games.csv, option_by_step.csv, heuristics.json, trials.json, manifest.json
 (git commit and package versions), the Tier I ``tier1_eval.json`` (found through manifest.json's
-``workers_checkpoint``) and ``timings.json`` (the wall seconds of each stage). steps.csv, the
+``workers_checkpoint``) and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
+is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
 decisions and the checkpoints stay out. Everything is read and checked before anything is
 written; a missing or incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
@@ -52,7 +53,11 @@ def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
     other records hold: Tier I training (workers.json), each grid and the total (sweep.json),
     the Figs 3-4 evaluation (manifest.json); the figures and the report were not timed."""
     if (results / TIMINGS).is_file():
-        return {"source": f"{TIMINGS} of the sweep", **_json(results / TIMINGS)}
+        timings = {"source": f"{TIMINGS} of the sweep", **_json(results / TIMINGS)}
+        # A sweep that reused its Tier I checkpoint timed ~0 s for it: add the checkpoint's own
+        # training time (tier1_eval.json), which a reader needs to size a rerun.
+        trained = _json(workers / TIER1_EVAL).get("wall_s") if (workers / TIER1_EVAL).is_file() else None
+        return {**timings, "tier1_train_s": trained}
     if not (results / "sweep.json").is_file():
         raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")
     sweep = _json(results / "sweep.json")

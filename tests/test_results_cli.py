@@ -21,7 +21,7 @@ from test_results_docs import check_report
 PUBLISHED = {"report.md", "summary.csv", "games.csv", "option_by_step.csv", "heuristics.json",
              "manifest.json", "trials.json", "tier1_eval.json", "timings.json"}
 OPTS = ("none", "vision", "comm", "both")
-TIER1_EVAL = {"resource_value": {
+TIER1_EVAL = {"wall_s": 77.7, "resource_value": {
     "games": 10, "seed": 1, "price": dict(zip(OPTS, (0.0, 10.0, 5.0, 15.0))),
     "rows": {"learned": {"regret": dict(zip(OPTS, (78.3, 72.0, 74.0, 63.6))),
                          "value": dict(zip(OPTS, (0.0, 6.3, 4.3, 14.7)))}}}}
@@ -95,6 +95,8 @@ def test_the_sweeps_timings_json_is_copied_and_stale_figures_go(repo):
     assert _run("--results", str(res), "--out", "docs/results/planted") == 0
     timings = json.loads((repo / "docs/results/planted/timings.json").read_text())
     assert timings["figures_s"] == 3.0 and timings["report_s"] == 4.0 and timings["source"].startswith("timings")
+    # The sweep reused its Tier I (tier1_s ~0): the checkpoint's own training time comes along.
+    assert timings["tier1_s"] == 1.5 and timings["tier1_train_s"] == TIER1_EVAL["wall_s"]
     assert not stale.exists()
 
 
