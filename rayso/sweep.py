@@ -500,7 +500,10 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
             grid_wall[grid] = round(time.time() - tg, 1)
             outputs += done
             errors += failed
-            nodes = {(o.info.get("node") or {}).get("node_id") for o in done} - {None}
+            # Nodes of this cluster (alive or dead) only: a resumed grid's earlier trials ran on
+            # the nodes of an earlier Ray session.
+            known = {n["NodeID"] for n in ray.nodes()} if ray.is_initialized() else set()
+            nodes = {(o.info.get("node") or {}).get("node_id") for o in done} & known
             print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s"
                   f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}", flush=True)
         summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
