@@ -61,3 +61,13 @@ def write_json(path: str | os.PathLike, data: Any) -> Path:
 def write_csv(path: str | os.PathLike, frame) -> Path:
     """Write a pandas DataFrame atomically, without the index, with fixed float format."""
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.6g"))
+
+
+def display_path(path: str | os.PathLike) -> str:
+    """``path`` relative to the working directory when it lies under it (a report written from
+    the repository root then names ``results/quick``, not this machine's absolute path)."""
+    p = Path(path)
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)

@@ -60,3 +60,13 @@ def test_checkpoint_files_are_group_and_world_readable(tmp_path, umask):
     assert (out / "workers.json") in files
     unreadable = [str(p.relative_to(out)) for p in files if _mode(p) & 0o044 != 0o044]
     assert unreadable == []
+
+
+def test_display_path_is_relative_under_the_working_directory(tmp_path, monkeypatch):
+    from rayso.io import display_path
+
+    monkeypatch.chdir(tmp_path)
+    assert display_path(tmp_path / "results" / "quick") == "results/quick"
+    assert display_path("results/quick") == "results/quick"
+    outside = tmp_path.parent / "elsewhere"
+    assert display_path(outside) == str(outside)

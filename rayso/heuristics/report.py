@@ -28,7 +28,7 @@ from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
 from rayso.heuristics import resource_value  # the Tier I resource-value table
 from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
-from rayso.io import atomic_write, write_json, write_text
+from rayso.io import atomic_write, display_path, write_json, write_text
 from rayso.schema import OPTIONS
 
 DECISIONS_FILE = "decisions.npz"
@@ -178,7 +178,7 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
     """The report's content as one JSON-ready dict (the markdown renders exactly this)."""
     results = Path(results)
     content: dict[str, Any] = {
-        "results": str(results),
+        "results": display_path(results),
         "sources": sorted(figs.TABLES[name][0] if name in figs.TABLES else f"{name}.json" for name in tables)
         + ([DECISIONS_FILE] if decisions is not None else []),
         "score_convention": "every number is a loss: score = regret + w * cost, lower is better",

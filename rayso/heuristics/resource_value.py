@@ -11,6 +11,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from rayso.io import display_path
+
 TIER1_EVAL = "tier1_eval.json"
 
 
@@ -32,7 +34,7 @@ def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None 
         return None
     if not table or "rows" not in table:
         return None
-    return {"source": str(path), **table}
+    return {"source": display_path(path), **table}
 
 
 def render(section: dict[str, Any] | None) -> list[str]:
