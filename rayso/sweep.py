@@ -417,6 +417,29 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
     return out / MANAGER_DIR, env, f"dedicated run {out}"
 
 
+def _source_grid(p: SweepPlan, source: str) -> str | None:
+    """The grid of a Figs 3-4 manager source ("trial weight_ratio_05 (...)"), None for a dedicated run."""
+    return next((g for g in p.config.grids if source.startswith(f"trial {g}_")), None)
+
+
+def kept_default(p: SweepPlan) -> str | None:
+    """The source of the previous Figs 3-4 evaluation in the results folder, when this run skips
+    ``eval.default_grid`` and that evaluation played a manager of that grid with the same Tier I
+    workers: it is kept, so Figs 3-4 do not depend on how a study was split over ``--grids`` runs
+    (``--grids costs`` after the w grid would otherwise evaluate a costs-grid manager)."""
+    grid = p.config.eval.default_grid
+    files = [p.results / n for n in ("manifest.json", "games.csv", "steps.csv")]
+    if grid in p.points or not all(f.is_file() for f in files):
+        return None
+    try:
+        manifest = json.loads(files[0].read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    source = str(manifest.get("manager_source", ""))
+    same_workers = Path(str(manifest.get("workers_checkpoint", ""))).resolve() == Path(p.workers).resolve()
+    return source if same_workers and (manifest.get("manager_grid") or _source_grid(p, source)) == grid else None
+
+
 def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str | None) -> pd.DataFrame:
     """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
     from rayso.evaluate import build_manifest, evaluate, summarize, write_results
@@ -436,6 +459,7 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     manifest = build_manifest(profile=p.profile, env=dataclasses.asdict(env), games=p.config.eval.games,
                               seed=seed, managers=names, workers_checkpoint=str(p.workers),
                               manager_checkpoint=str(manager_path), manager_source=source,
+                              manager_grid=_source_grid(p, source),
                               wall_s=round(time.time() - t0, 2))
     write_results(p.results, games_df, steps_df, manifest, env=env)
     print(f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
@@ -513,7 +537,15 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
                    trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results))
         fig3 = None
         ts = time.time()
-        if outputs or p.config.eval.default_grid not in p.points:
+        kept = kept_default(p)
+        if kept:
+            print(f"Figs 3-4: kept from the previous run (learned manager from {kept}); the "
+                  f"{p.config.eval.default_grid} grid did not run this time", flush=True)
+            from rayso.evaluate import summarize
+
+            games = pd.read_csv(p.results / "games.csv")
+            fig3 = summarize(games[games["manager"] != "tree"])
+        elif outputs or p.config.eval.default_grid not in p.points:
             fig3 = evaluate_default(p, outputs, fingerprint)
         timings["eval_fig3_4_s"] = round(time.time() - ts, 1)
     finally:

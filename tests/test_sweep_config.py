@@ -356,3 +356,29 @@ def test_quick_maddpg_is_quick_with_the_centralised_critic():
     assert dataclasses.replace(maddpg, ddpg=dataclasses.replace(maddpg.ddpg, centralised_critic=False)) == quick
     p = plan("quick_maddpg")
     assert p.config.tier1.profile == "quick_maddpg" and p.config.tier2.profile == "quick" and p.num_trials == 22
+
+
+def test_a_run_without_the_w_grid_keeps_its_figs_3_4_evaluation(tmp_path):
+    from test_sweep_helpers import make_tiny_workers, write_tiny_config
+
+    from rayso.io import write_json
+    from rayso.sweep import kept_default
+
+    workers = make_tiny_workers(tmp_path / "workers")
+    config = write_tiny_config(tmp_path, workers)
+    costs_only, both = plan("tiny", config, "costs"), plan("tiny", config)
+    res = costs_only.results
+    res.mkdir(parents=True)
+    for name in ("games.csv", "steps.csv"):
+        (res / name).write_text("manager\n")
+    source = "trial weight_ratio_00 (weight_ratio_00_w=1_cv=0.5_cc=0.1_seed=0)"
+    write_json(res / "manifest.json", {"manager_source": source, "workers_checkpoint": str(workers)})
+    assert kept_default(costs_only) == source
+    assert kept_default(both) is None  # the w grid runs again: Figs 3-4 are evaluated anew
+    write_json(res / "manifest.json", {"manager_source": "trial costs_00 (costs_00_w=1)", "workers_checkpoint": str(workers)})
+    assert kept_default(costs_only) is None  # a costs-grid manager is not the default grid's
+    write_json(res / "manifest.json", {"manager_source": source, "workers_checkpoint": str(tmp_path / "other")})
+    assert kept_default(costs_only) is None  # other workers
+    (res / "steps.csv").unlink()
+    write_json(res / "manifest.json", {"manager_source": source, "workers_checkpoint": str(workers)})
+    assert kept_default(costs_only) is None  # an incomplete evaluation
