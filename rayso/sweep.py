@@ -387,8 +387,8 @@ def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[st
 # ---------------------------------------------------------------- Figs 3-4
 
 
-def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any, str]:
-    """(manager folder, env of the default setting, where it came from): the default-setting
+def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any, str, str | None]:
+    """(manager folder, env of the default setting, where it came from, its grid): the default-setting
     trial of ``eval.default_grid`` (then any grid), else a dedicated run trained once."""
     from rayso.tier2 import Tier2Config
 
@@ -406,7 +406,7 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
     if ranked:
         o = ranked[0]
         local = Path(o.checkpoint.to_directory()) if "://" in str(o.checkpoint.path) else Path(o.checkpoint.path)
-        return local / MANAGER_DIR, env, f"trial {o.point.trial} ({o.point.dirname})"
+        return local / MANAGER_DIR, env, f"trial {o.point.trial} ({o.point.dirname})", o.point.grid
     out = Path(p.config.checkpoints).resolve() / p.profile / DEFAULT_TRIAL_DIR
     if not (out / TRIAL_FILE).is_file():
         point = TrialPoint("default", "default_00", env.weight, env.vision_cost, env.comm_cost, seed0)
@@ -414,11 +414,12 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
         train_and_evaluate(point, p.config.tier2.profile, p.config.tier2.overrides, str(p.workers),
                            p.config.eval.games, p.config.eval.seed, out,
                            workers_fingerprint=workers_fingerprint(p.workers))
-    return out / MANAGER_DIR, env, f"dedicated run {out}"
+    return out / MANAGER_DIR, env, f"dedicated run {out}", None
 
 
 def _source_grid(p: SweepPlan, source: str) -> str | None:
-    """The grid of a Figs 3-4 manager source ("trial weight_ratio_05 (...)"), None for a dedicated run."""
+    """The grid of a Figs 3-4 manager source ("trial weight_ratio_05 (...)"), None for a dedicated run;
+    for manifests written before they recorded ``manager_grid``."""
     return next((g for g in p.config.grids if source.startswith(f"trial {g}_")), None)
 
 
@@ -447,7 +448,7 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     from rayso.managers import make_manager
     from rayso.tier2 import Tier2Config
 
-    manager_path, env, source = default_manager(p, outputs)
+    manager_path, env, source, manager_grid = default_manager(p, outputs)
     check_workers(str(p.workers), fingerprint)
     cfg = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
     seed = p.config.eval.seed if p.config.eval.seed is not None else cfg.eval.seed
@@ -459,7 +460,7 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     manifest = build_manifest(profile=p.profile, env=dataclasses.asdict(env), games=p.config.eval.games,
                               seed=seed, managers=names, workers_checkpoint=str(p.workers),
                               manager_checkpoint=str(manager_path), manager_source=source,
-                              manager_grid=_source_grid(p, source),
+                              manager_grid=manager_grid,
                               wall_s=round(time.time() - t0, 2))
     write_results(p.results, games_df, steps_df, manifest, env=env)
     print(f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
