@@ -77,3 +77,7 @@ profiles:
                             # only. Measured (issue 9, 1,000 held-out games): 66.2 / 56.1 / 59.3 /
                             # 42.8, i.e. vision +10.1, both +23.4: the paper's calibration
     tier1: {games: 30000}
+  paper_maddpg:             # `paper` with MADDPG's centralised critic (issue 9's paper target,
+    extends: paper          # regret(both) <= 35, which the paper's DTDE misses at 46.8 on the
+    ddpg:                   # published run): training reads all workers' (o, a); execution stays
+      centralised_critic: true  # decentralised
