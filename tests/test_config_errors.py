@@ -1,7 +1,7 @@
 """A config YAML that does not parse is refused by every command that reads it: exit 2, one line
 naming the file, the line and the column, no traceback, nothing written.
 
-Each of tier1.yaml, tier2.yaml, weight_ratio.yaml and search/tier1.yaml is copied with the `]` of its first flow
+Each of tier1.yaml, tier2.yaml, sweep.yaml, weight_ratio.yaml, costs.yaml and search/tier1.yaml is copied with the `]` of its first flow
 sequence removed (an unclosed `[`), and every subcommand that reads that file is run in-process
 on the copy (heavy work would start only after the configs are loaded).
 """
@@ -54,6 +54,8 @@ COMMANDS = {
     "tier2.yaml": [["train-manager", "--config", "{cfg}/tier2.yaml"], ["evaluate"],
                    ["sweep", "--config", "{cfg}/sweep.yaml"]],
     "weight_ratio.yaml": [["sweep", "--config", "{cfg}/sweep.yaml"]],
+    "costs.yaml": [["sweep", "--config", "{cfg}/sweep.yaml"]],
+    "sweep.yaml": [["sweep", "--config", "{cfg}/sweep.yaml"]],
 }
 
 

@@ -133,3 +133,26 @@ def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsy
         f"rayso sweep: error: trial `costs_03` failed: RuntimeError: ValueError: the replay buffer is empty "
         f"(full log: {tmp_path}/costs_03_w=1/error.txt)",
         "rayso sweep: error: trial `weight_ratio_01` failed: InjectedFailure: boom"]
+
+
+# ~15 s of CPU, as above.
+@pytest.mark.slow
+def test_tier1_verbose_brings_back_rllibs_config(ray_local, tmp_path, capsys, monkeypatch):
+    """`rayso train-workers --verbose`: Tune's console (and with it the trial's RLlib config) is
+    printed again, through the same entry point the command line uses."""
+    import argparse
+
+    import rayso.tier1 as tier1
+
+    cfg = tier1.Tier1Config.load("quick")
+    cfg = dataclasses.replace(
+        cfg, tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4),
+        ddpg=dataclasses.replace(cfg.ddpg, actor_hiddens=(16,), critic_hiddens=(16,), batch_size=32,
+                                 learning_starts=100, initial_random_steps=50, updates_per_step=0.05),
+        eval=dataclasses.replace(cfg.eval, games=8))
+    monkeypatch.setattr(tier1.Tier1Config, "load", classmethod(lambda cls, profile, path=None: cfg))
+    monkeypatch.delenv("RAY_AIR_NEW_OUTPUT", raising=False)
+    tier1.main(argparse.Namespace(profile="quick", config=None, out=str(tmp_path / "tier1"), verbose=True))
+    printed = capsys.readouterr().out
+    assert "Tier I: 4/4 games [" in printed, printed[-2000:]
+    assert "replay_buffer_config" in printed, printed[-3000:]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import stat
 import signal
 import subprocess
 import time
@@ -99,7 +100,7 @@ def sweep(tmp_path_factory):
     log1 = root / "run1.log"
     with log1.open("w") as out:
         proc = subprocess.Popen(sweep_command(config), cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+                                start_new_session=True, umask=0o022)
     dashboard: dict[str, object] = {}
     finished = None
     t0 = time.time()
@@ -123,7 +124,7 @@ def sweep(tmp_path_factory):
 
     t1 = time.time()
     run2 = subprocess.run(sweep_command(config), cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=RUN_TIMEOUT_S, start_new_session=True)
+                          timeout=RUN_TIMEOUT_S, start_new_session=True, umask=0o022)
     return SimpleNamespace(root=root, storage=storage, results=root / "results" / "tiny", port=port,
                            dashboard=dashboard, log1=log1.read_text(), before=before, run2=run2,
                            wall=(t1 - t0, time.time() - t1))
@@ -243,6 +244,16 @@ def test_trial_folders_hold_their_tables(sweep):
         assert sorted(games["manager"].unique()) == ["learned", "random"]
         assert len(games) == 2 * TINY_EVAL_GAMES
         assert len(pd.read_csv(ckpt / "steps.csv")) == 2 * TINY_EVAL_GAMES * 50
+
+
+def test_results_and_trial_checkpoints_are_readable_by_collaborators(sweep):
+    """Both runs ran under umask 022: every file the sweep wrote (results, Tune's trial folders,
+    the Tier II manager modules RLlib saved) is group- and world-readable, every folder enterable."""
+    paths = [p for root in (sweep.results, sweep.storage) for p in root.rglob("*")]
+    assert any(p.name == "manager" and p.is_dir() for p in paths), "no Tier II module in the storage"
+    private = [str(p) for p in paths if not p.is_symlink()
+               and stat.S_IMODE(p.stat().st_mode) & (0o055 if p.is_dir() else 0o044) != (0o055 if p.is_dir() else 0o044)]
+    assert private == []
 
 
 def test_fig3_4_tables_cover_all_six_managers(sweep):
