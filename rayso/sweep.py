@@ -356,7 +356,22 @@ def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
     return summary.reindex(columns=list(SUMMARY_COLUMNS)), obs[list(OPTION_BY_STEP_COLUMNS)]
 
 
-TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage of the last run
+TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
+
+
+def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig3_4: bool = False) -> dict[str, Any]:
+    """timings.json after ``run`` (this run's stage times) over the ``previous`` file: a study
+    split over several runs (``--grids``, or a resume after a cut-off) keeps the time of every
+    grid it did not rerun, and of the Figs 3-4 evaluation it kept; ``runs`` lists each run's own
+    times in order (a file from before ``runs`` becomes its first entry)."""
+    previous = dict(previous or {})
+    history = previous.pop("runs", None)
+    if history is None:
+        history = [previous] if previous else []
+    merged = {**run, "grids_s": {**previous.get("grids_s", {}), **run.get("grids_s", {})}}
+    if kept_fig3_4 and "eval_fig3_4_s" in previous:
+        merged["eval_fig3_4_s"] = previous["eval_fig3_4_s"]
+    return {**merged, "runs": [*history, run]}
 TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 
 
@@ -586,7 +601,10 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
               "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
     record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
-    write_json(p.results / TIMINGS_FILE, {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]})
+    previous_timings = p.results / TIMINGS_FILE
+    write_json(previous_timings, merge_timings(
+        json.loads(previous_timings.read_text()) if previous_timings.is_file() else None,
+        {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]}, kept_fig3_4=bool(kept)))
     if fig3 is not None:
         print(fig3.round(2).to_string())
     print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")

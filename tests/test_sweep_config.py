@@ -382,3 +382,25 @@ def test_a_run_without_the_w_grid_keeps_its_figs_3_4_evaluation(tmp_path):
     (res / "steps.csv").unlink()
     write_json(res / "manifest.json", {"manager_source": source, "workers_checkpoint": str(workers)})
     assert kept_default(costs_only) is None  # an incomplete evaluation
+
+
+def test_timings_of_a_study_split_over_runs_keep_every_stage():
+    """`--grids costs` after a weight-ratio run: the weight-ratio grid's time and the kept
+    Figs 3-4 evaluation's survive, the run history lists both runs; a file from before `runs`
+    becomes the first entry."""
+    from rayso.sweep import merge_timings
+
+    first = {"tier1_s": 900.0, "grids_s": {"weight_ratio": 3000.0}, "eval_fig3_4_s": 7.0, "figures_s": 8.0,
+             "report_s": 60.0, "total_s": 3975.0}
+    second = {"tier1_s": 0.0, "grids_s": {"costs": 3800.0}, "eval_fig3_4_s": 0.0, "figures_s": 7.5,
+              "report_s": 48.0, "total_s": 3860.0}
+    merged = merge_timings(first, second, kept_fig3_4=True)
+    assert merged["grids_s"] == {"weight_ratio": 3000.0, "costs": 3800.0}
+    assert merged["eval_fig3_4_s"] == 7.0 and merged["total_s"] == 3860.0 and merged["tier1_s"] == 0.0
+    assert merged["runs"] == [first, second]
+    # A third run that reruns the costs grid (and evaluates Figs 3-4 itself) replaces its times.
+    third = {**second, "grids_s": {"costs": 100.0}, "eval_fig3_4_s": 5.0}
+    again = merge_timings(merged, third)
+    assert again["grids_s"] == {"weight_ratio": 3000.0, "costs": 100.0} and again["eval_fig3_4_s"] == 5.0
+    assert again["runs"] == [first, second, third]
+    assert merge_timings(None, first) == {**first, "runs": [first]}
