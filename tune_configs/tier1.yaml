@@ -57,6 +57,9 @@ profiles:
       games: 3000           # 3x the search's 1,000: at 1,000 games no trial was worth >= 10 / 15;
                             # 3,000 games took vision +1.6 -> +6.3, both +3.2 -> +14.7 (1,000 held-out games)
       checkpoint_games: 500
+      torch_threads: 1      # the small nets below run faster on one thread: quick_maddpg on an idle
+                            # machine took 660 s of training (11 min 22 s in all) at auto (= 2 threads),
+                            # 571 s (9 min 57 s) at 1; held-out regret(both) 45.8 and 46.1
       resources: both       # paper (SPEC §2); the search's `random` (a6aec199) gave the resources
                             # almost no value (+1.6 / +0.9 / +3.2 at 1,000 games)
     ddpg:
