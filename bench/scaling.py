@@ -6,11 +6,11 @@ Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds ste
   its pieces timed alone on the same states: geometry (entity distances, N (L + N)), contact
   forces (pairwise collisions, N^2), the vision mask with communication's one-hop relay
   (N^2 (L + N)), the rest (integration, slots, regret, Python);
-- Tier I update: the DDPG updates a game pays for at ``updates_per_step`` 0.02 (one per module
-  per game), pure torch on the paper's sizes (actor 256x128, critic 512x512x256, batch 256, Adam,
-  target actor and critic, Polyak), the N modules one after another; ``shared`` = one module for
-  all agents (``tier1.shared``), one update per game. Pure torch, not RLlib's Learner: the
-  Learner path is being rewritten elsewhere (bench/tier1_throughput.py measures it);
+- Tier I update: the DDPG update a game pays for at ``updates_per_step`` 0.02 (one stacked update
+  of all N modules per game), through the shipped path (``ddpg.fast_path``: RLlib's LearnerGroup
+  over the stacked learner, a batch drawn from the flat transition replay), on the paper's sizes
+  (actor 256x128, critic 512x512x256, batch 256 per module, Adam, target actor and critic,
+  Polyak); ``shared`` = one module for all agents (``tier1.shared``) on the same path;
 - Tier II trial: sampling through ``ManagerEnvRunner`` (untrained workers of the Tier I
   architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (``DQNStep``,
   Q 256x128 on the N * D manager observation).
@@ -26,7 +26,6 @@ time of a single-threaded job mostly measures the other jobs.
 from __future__ import annotations
 
 import argparse
-import copy
 import dataclasses
 import math
 import os
@@ -92,42 +91,31 @@ def env_parts(env, worlds: int, games: int) -> dict[str, tuple]:
             "vision+relay": (vision, per)}
 
 
-def ddpg_update(obs_dim: int, act_dim: int = 2, batch: int = 256):
-    """One pure-torch DDPG update of one module at the paper's sizes (a callable)."""
-    import torch
-    from torch import nn
+def ddpg_update(env):
+    """The Tier I update of one game at the paper's sizes: (independent, shared) callables, each
+    a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso train-workers`` builds."""
+    from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    def mlp(sizes, out_act=None):
-        layers = []
-        for a, b in zip(sizes[:-1], sizes[1:]):
-            layers += [nn.Linear(a, b), nn.ReLU()]
-        layers = layers[:-1] + ([out_act] if out_act else [])
-        return nn.Sequential(*layers)
+    from rayso.tier1 import Tier1Config, build_ddpg_config
 
-    actor, critic = mlp([obs_dim, 256, 128, act_dim], nn.Tanh()), mlp([obs_dim + act_dim, 512, 512, 256, 1])
-    actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
-    opt_a, opt_c = torch.optim.Adam(actor.parameters(), 1e-4), torch.optim.Adam(critic.parameters(), 1e-3)
-    g = torch.Generator().manual_seed(0)
-    obs, nxt = torch.randn(batch, obs_dim, generator=g), torch.randn(batch, obs_dim, generator=g)
-    act, rew = torch.rand(batch, act_dim, generator=g) * 2 - 1, torch.randn(batch, generator=g)
+    calls = []
+    for shared in (False, True):
+        cfg = Tier1Config.load("paper")
+        cfg = dataclasses.replace(
+            cfg, env=dataclasses.replace(cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks),
+            tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
+            ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0))
+        algo = build_ddpg_config(cfg).build_algo()
+        while not algo.transitions.ready(256):
+            algo.transitions.add_episodes(algo.env_runner.sample(num_timesteps=400, random_actions=True))
+        ts = {"num_env_steps_sampled_lifetime": 10**7}
 
-    def update():
-        with torch.no_grad():
-            y = rew + 0.95 * critic_t(torch.cat([nxt, actor_t(nxt)], -1)).squeeze(-1)
-        loss_c = ((critic(torch.cat([obs, act], -1)).squeeze(-1) - y) ** 2).mean()
-        opt_c.zero_grad(set_to_none=True)
-        loss_c.backward()
-        opt_c.step()
-        loss_a = -critic(torch.cat([obs, actor(obs)], -1)).mean()
-        opt_a.zero_grad(set_to_none=True)
-        loss_a.backward()
-        opt_a.step()
-        with torch.no_grad():
-            for net, tgt in ((actor, actor_t), (critic, critic_t)):
-                for p, q in zip(net.parameters(), tgt.parameters()):
-                    q.lerp_(p, 0.01)
-
-    return update
+        def update(algo=algo, ts=ts):
+            cols = algo.transitions.sample(256, joint=algo.config.centralised_critic)
+            batch = MultiAgentBatch({m: SampleBatch(c) for m, c in cols.items()}, env_steps=256)
+            algo.learner_group.update(batch=batch, timesteps=ts, _no_metrics_reduce=True)
+        calls.append(update)
+    return tuple(calls)
 
 
 def tier2_parts(env, steps: int, updates: int):
@@ -180,14 +168,15 @@ def main() -> None:
     for n in sizes:
         env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n)
         rows[n] = {}
-        parts[n] = (ddpg_update(env.obs_dim), *tier2_parts(env, args.tier2_steps, args.tier2_updates),
+        parts[n] = (ddpg_update(env), *tier2_parts(env, args.tier2_steps, args.tier2_updates),
                     env_parts(env, 64, args.games))
     # The torch-heavy parts in rounds over N (best of the rounds): load swings hit every N alike.
     best: dict[tuple[int, str], float] = {}
     for _ in range(args.rounds):
         for n in sizes:
-            ddpg, sample, update, games_per_sample, _, pieces = parts[n]
-            for key, fn, per in (("ddpg", ddpg, 1), ("sample", sample, games_per_sample),
+            (ddpg, ddpg_shared), sample, update, games_per_sample, _, pieces = parts[n]
+            for key, fn, per in (("ddpg", ddpg, 1), ("ddpg shared", ddpg_shared, 1),
+                                 ("sample", sample, games_per_sample),
                                  ("update", update, args.tier2_updates),
                                  *((name, fn, g) for name, (fn, g) in pieces.items())):
                 t = best_s(fn, 1) / per
@@ -195,7 +184,7 @@ def main() -> None:
     for n in sizes:
         per_game = parts[n][4]
         rows[n].update({name: best[n, name] for name in parts[n][5]})
-        rows[n].update({"tier1 independent": n * best[n, "ddpg"], "tier1 shared": best[n, "ddpg"],
+        rows[n].update({"tier1 independent": best[n, "ddpg"], "tier1 shared": best[n, "ddpg shared"],
                         "tier2 sampling": best[n, "sample"], "tier2 updates": best[n, "update"] * per_game})
         rows[n]["tier2 trial"] = rows[n]["tier2 sampling"] + rows[n]["tier2 updates"]
     cols = ["env step", "geometry", "contact", "vision+relay", "tier1 independent", "tier1 shared",

@@ -10,12 +10,15 @@ baseline measured in the same run, and 1 vs 2 trials at once.
    Adam), ``DQNStep`` with torch's per-parameter Adam loop (before the fused Adam), and a
    pure-torch floor (plain ``nn.Sequential``, same math, fused Adam) at 1 and 2 torch threads.
 3. Evaluation: learned + random on 1,000 held-out games (what a trial evaluates), all six managers.
-4. A paper trial from the parts (1.5 M env steps, 46,875 updates, one evaluation), now and before.
+4. A paper trial from the parts (1.5 M env steps, 46,875 updates, one evaluation), now and before,
+   and the arithmetic that bounds it: FLOPs per update (from the layer shapes), the floor's
+   GFLOP/s against this core's sgemm rate (a 1024^3 matmul, same run), what a 3-minute trial
+   would need, and the paper profile's Tier II grids (44 trials) at the floor on all cores.
 5. A short real trial (``train_and_evaluate``: training + evaluation; its own sample/update timers),
    twice one after the other, then twice at once (two processes, one torch thread each): the
    faster is the paper profile's ``tune.max_concurrent_trials``.
 
-    python bench/tier2_throughput.py [--workers random_init|greedy|<tier1 dir>] [--trial-games 600]
+    python bench/tier2_throughput.py [--workers random_init|greedy|<tier1 dir>] [--trial-games 600] [--no-trials]
 
 Default workers ``random_init``: untrained actors of the Tier I architecture, so a step costs
 what it costs with trained workers. Every number is a ratio against a baseline of the same run.
@@ -247,6 +250,30 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
     return out
 
 
+def update_flops(cfg: Tier2Config) -> float:
+    """FLOPs of one double-DQN update (matmuls only; ReLU, Huber and Adam are O(parameters)):
+    the forward on ``obs`` with its backward (weight grads on every layer, input grads on all but
+    the first), and two no-grad forwards on ``new_obs`` (online argmax, target value)."""
+    widths = [cfg.env.manager_obs_dim, *cfg.dqn.hiddens, 4]
+    macs = [a * b for a, b in zip(widths, widths[1:])]
+    forward = 2 * cfg.dqn.batch_size * sum(macs)
+    return forward * 4 + 2 * cfg.dqn.batch_size * sum(macs[1:])
+
+
+def sgemm_gflops(n: int = 1024, repeats: int = 5) -> float:
+    """One torch thread's best fp32 matmul rate here (GFLOP/s of an n x n x n product)."""
+    import torch
+
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = clock()
+        a @ b
+        best = min(best, clock() - t0)
+    return 2 * n**3 / best / 1e9
+
+
 def trial_schedule(cfg: Tier2Config) -> tuple[int, int]:
     """(env steps, updates) of one trial as ``tier2.train`` runs it: samples of num_envs whole
     games, iterations of >= 200 games, updates once learning starts (training_intensity)."""
@@ -315,6 +342,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=200, help="updates per timed update loop")
     parser.add_argument("--trial-games", type=int, default=600, help="training games of each short trial (5.)")
     parser.add_argument("--clock", choices=CLOCK, default="cpu", help="clock of sections 1-3: cpu (default) or wall")
+    parser.add_argument("--no-trials", action="store_true", help="skip section 5 (1 vs 2 trials at once)")
     parser.add_argument("--child-trial", type=int, default=None, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -386,8 +414,22 @@ def main() -> None:
     for name, parts in (("before", old), ("now", now), ("now, torch-floor updates", floor_s)):
         print(f"   {name:<26} {parts[0]:>9.1f} {parts[1]:>9.1f} {parts[2]:>7.1f} {sum(parts):>8.1f}")
     print(f"   now / before: {sum(now) / sum(old):.2f}; updates share of now: {now[1] / sum(now):.0%}")
+    flops, peak = update_flops(cfg), sgemm_gflops()
+    achieved = flops / (floor / 1e3) / 1e9
+    budget = 180.0 - now[0] - now[2]  # what a 3-minute trial leaves its updates
+    need = flops * updates / max(budget, 1e-9) / 1e9
+    cores = os.cpu_count() or 1
+    grid_s = 44 * sum(floor_s) / cores
+    print(f"   arithmetic: {flops / 1e6:.0f} MFLOP per update; the floor runs at {achieved:.0f} GFLOP/s, "
+          f"{achieved / peak:.0%} of this core's sgemm rate ({peak:.0f} GFLOP/s, 1024^3, same run)")
+    print(f"   a 180-s trial leaves {budget:.0f} s for {updates:,} updates: {budget / updates * 1e3:.2f} ms each, "
+          f"{need:.0f} GFLOP/s = {need / peak:.2f}x this core's sgemm rate")
+    print(f"   the paper profile's 44 trials at the floor on {cores} cores, perfectly packed: "
+          f"{grid_s / 60:.0f} min (Tier I comes on top: bench/tier1_update.py)")
 
     # 5. 1 vs 2 trials at once
+    if args.no_trials:
+        return
     g = args.trial_games
     seq_s, seq = run_trials(2, g, workers, concurrent=False)
     load.append(os.getloadavg()[0])
