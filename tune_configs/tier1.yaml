@@ -83,4 +83,5 @@ profiles:
   paper_maddpg:             # `paper` with MADDPG's centralised critic (issue 9's paper target,
     extends: paper          # regret(both) <= 35, which the paper's DTDE misses at 46.8 on the
     ddpg:                   # published run): training reads all workers' (o, a); execution stays
-      centralised_critic: true  # decentralised
+      centralised_critic: true  # decentralised. Measured (one run, 1,000 held-out games):
+                            # 61.1 / 49.5 / 51.2 / 35.6, vision +11.6, both +25.5
