@@ -106,13 +106,14 @@ def ddpg_update(env):
             tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
             ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0))
         algo = build_ddpg_config(cfg).build_algo()
-        while not algo.transitions.ready(256):
+        size = cfg.ddpg.batch_size
+        while not algo.transitions.ready(size):
             algo.transitions.add_episodes(algo.env_runner.sample(num_timesteps=400, random_actions=True))
         ts = {"num_env_steps_sampled_lifetime": 10**7}
 
-        def update(algo=algo, ts=ts):
-            cols = algo.transitions.sample(256, joint=algo.config.centralised_critic)
-            batch = MultiAgentBatch({m: SampleBatch(c) for m, c in cols.items()}, env_steps=256)
+        def update(algo=algo, ts=ts, size=size):
+            cols = algo.transitions.sample(size, joint=algo.config.centralised_critic)
+            batch = MultiAgentBatch({m: SampleBatch(c) for m, c in cols.items()}, env_steps=size)
             algo.learner_group.update(batch=batch, timesteps=ts, _no_metrics_reduce=True)
         calls.append(update)
     return tuple(calls)

@@ -357,6 +357,7 @@ def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
 
 
 TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
+TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 
 
 def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig3_4: bool = False) -> dict[str, Any]:
@@ -372,7 +373,6 @@ def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig
     if kept_fig3_4 and "eval_fig3_4_s" in previous:
         merged["eval_fig3_4_s"] = previous["eval_fig3_4_s"]
     return {**merged, "runs": [*history, run]}
-TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 
 
 def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[str, str]],
@@ -601,9 +601,9 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
               "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
     record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
-    previous_timings = p.results / TIMINGS_FILE
-    write_json(previous_timings, merge_timings(
-        json.loads(previous_timings.read_text()) if previous_timings.is_file() else None,
+    timings_path = p.results / TIMINGS_FILE
+    write_json(timings_path, merge_timings(
+        json.loads(timings_path.read_text()) if timings_path.is_file() else None,
         {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]}, kept_fig3_4=bool(kept)))
     if fig3 is not None:
         print(fig3.round(2).to_string())
