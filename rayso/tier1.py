@@ -403,14 +403,18 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
     return out
 
 
+def banner(profile: str, cfg: Tier1Config) -> str:
+    """The run's first console line: what is trained, and how (shared or not, which critic)."""
+    critic = " with a centralised critic (MADDPG; execution decentralised)" if cfg.ddpg.centralised_critic else ""
+    return (f"Tier I ({profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "
+            f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
+            f"{'shared' if cfg.tier1.shared else 'independent'} DDPG{critic}")
+
+
 def main(args: argparse.Namespace) -> None:
     cfg = Tier1Config.load(args.profile, args.config)
     out = Path(args.out or Path("checkpoints") / args.profile / "tier1")
-    print(
-        f"Tier I ({args.profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "
-        f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
-        f"{'shared' if cfg.tier1.shared else 'independent'} DDPG"
-    )
+    print(banner(args.profile, cfg))
     from rayso.console import GamesProgress
 
     verbose = bool(getattr(args, "verbose", False))

@@ -13,7 +13,7 @@ from ray.rllib.core.columns import Columns
 
 from rayso.cli import main as cli
 from rayso.env.config import EnvConfig
-from rayso.tier1 import (Tier1Config, build_ddpg_config, evaluate_workers, export_workers, module_ids,
+from rayso.tier1 import (Tier1Config, banner, build_ddpg_config, evaluate_workers, export_workers, module_ids,
                          policy_mapping, progress_fraction)
 from rayso.workers import FrozenWorkers, load_workers
 
@@ -33,6 +33,14 @@ def test_profiles_load_and_differ():
     assert paper.ddpg.actor_hiddens == (256, 128) and paper.ddpg.critic_hiddens == (512, 512, 256)
     assert (paper.ddpg.actor_lr, paper.ddpg.critic_lr) == (1e-4, 1e-3)
     assert paper.tier1.resources == "both" and paper.train_env.resource == "both"
+
+
+def test_banner_names_the_critic_the_profile_trains():
+    dtde, maddpg = banner("quick", Tier1Config.load("quick")), banner("quick_maddpg", Tier1Config.load("quick_maddpg"))
+    assert dtde.startswith("Tier I (quick): 3 workers, 3000 games x 50 steps") and "independent DDPG" in dtde
+    assert "centralised critic" not in dtde
+    assert maddpg.startswith("Tier I (quick_maddpg):") and maddpg.endswith("independent DDPG with a centralised "
+                                                                          "critic (MADDPG; execution decentralised)")
 
 
 @pytest.mark.parametrize("idle_share,busy_load", [(1.0, 1.5), (0.5, 0.0), (0.0, 0.0)])
