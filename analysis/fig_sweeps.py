@@ -6,7 +6,10 @@ the CI, written into the ``err_kind`` column and the figure legends:
 
 * two or more training seeds at a setting: the t CI over seeds of the per-seed mean score;
 * one seed: that trial's bootstrap CI over its evaluation games (``score_ci_low/high`` of
-  summary.csv).
+  summary.csv);
+* several seeds that agree exactly, as a manager that does not depend on the training seed does
+  (random, on the evaluation seeds every trial shares): that one evaluation's CI over games, not
+  a zero-width t CI that would claim certainty the seeds never tested.
 
 The paired difference to the random manager (``diff_random``) is aggregated the same way.
 
@@ -49,8 +52,8 @@ def cost_pair_label(vision_cost: float, comm_cost: float) -> str:
 
 def _over_seeds(g: pd.DataFrame, col: str) -> tuple[float, float, float, str]:
     """(mean, CI low, CI high, kind) of ``col`` at one setting: the t CI over seeds, or with one
-    seed that trial's own CI columns ``<col>_ci_low/high``."""
-    if len(g) > 1:
+    seed (or seeds that agree exactly) that trial's own CI columns ``<col>_ci_low/high``."""
+    if len(g) > 1 and g[col].nunique() > 1:
         ci = stats.t_ci(g[col])
         return ci.mean, ci.low, ci.high, ci.kind
     row = g.iloc[0]

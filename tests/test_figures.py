@@ -156,6 +156,25 @@ def test_processing_numbers():
     assert np.allclose(renorm.sum(axis=1), 1)
 
 
+def test_seeds_that_agree_exactly_keep_the_ci_over_games_not_a_zero_width_t_ci():
+    # A real sweep's random manager: every training seed evaluates it on the same games, so its
+    # three rows are equal and a t CI over them would have zero width.
+    summary = _summary(np.random.default_rng(1))
+    costs = (summary["grid"] == "costs") & (summary["manager"] == "random")
+    first = summary[costs].groupby(["vision_cost", "comm_cost"]).transform("first")
+    for col in ("score", "score_ci_low", "score_ci_high", "regret", "cost"):
+        summary.loc[costs, col] = first[col]
+    agg = fig_sweeps.aggregate_settings(summary, "costs")
+    rand, learned = agg[agg["manager"] == "random"], agg[agg["manager"] == "learned"]
+    assert set(rand["err_kind"]) == {"95% bootstrap CI over games (BCa, seed 0)"}
+    assert (rand["score_ci_high"] - rand["score_ci_low"] > 2.5).all()
+    one = summary[costs].drop_duplicates(["vision_cost", "comm_cost"]).set_index(["vision_cost", "comm_cost"])
+    key = list(zip(rand["vision_cost"], rand["comm_cost"]))
+    np.testing.assert_allclose(rand["score_ci_low"], one.loc[key, "score_ci_low"])
+    # the learned manager's seeds differ: still the t CI over seeds
+    assert set(learned["err_kind"]) == {"95% t CI over seeds"}
+
+
 # ---------------------------------------------------------------- the drawn data, read back from the artists
 
 
