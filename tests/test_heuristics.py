@@ -562,6 +562,9 @@ def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
     assert first["seeds"] == 3 and first["ci"] == "95% t CI over seeds"
     assert first["diff_random"] == pytest.approx(pair["diff_random"].mean())
     assert first["diff_random_ci_low"] == pytest.approx(rstats.t_ci(pair["diff_random"]).low)
+    # the report's line above that table names the CI of each column as aggregate_settings gave it
+    line = [x for x in md.splitlines() if x.startswith("Scores per setting")][-1]  # the costs grid's
+    assert first["random_ci_kind"] in line and first["ci"] in line
 
     tree = content["tree"]
     assert tree["depth"] <= 3 and tree["fidelity_by_depth"][str(tree["depth"])] >= 0.97

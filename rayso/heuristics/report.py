@@ -122,7 +122,8 @@ def _sweep_scores(summary: pd.DataFrame | None) -> dict[str, list[dict]]:
             for _, r in g.iterrows():
                 m = r["manager"]
                 row.update({f"{m}_score": r["score"], f"{m}_ci_low": r["score_ci_low"],
-                            f"{m}_ci_high": r["score_ci_high"], f"{m}_seeds": r["seeds"]})
+                            f"{m}_ci_high": r["score_ci_high"], f"{m}_seeds": r["seeds"],
+                            f"{m}_ci_kind": r["err_kind"]})
                 if m == "learned":
                     row.update(diff_random=r["diff_random"], diff_random_ci_low=r["diff_random_ci_low"],
                                diff_random_ci_high=r["diff_random_ci_high"], ci=r["err_kind"],
@@ -331,8 +332,13 @@ def render_markdown(content: dict) -> str:
             rows = [{**r, "learned": ci(r, "learned"), "random": ci(r, "random"),
                      "diff": f"{fmt(r.get('diff_random'))} [{fmt(r.get('diff_random_ci_low'))}, "
                              f"{fmt(r.get('diff_random_ci_high'))}]"} for r in scores]
+            kinds = lambda key: " / ".join(sorted({str(r.get(key)) for r in scores if r.get(key)}))  # noqa: E731
+            learned_ci, random_ci = kinds("ci"), kinds("random_ci_kind")
+            ci_text = (f"CI: {learned_ci}." if random_ci in ("", learned_ci) else
+                       f"CI: {learned_ci} (learned, learned − random); {random_ci} (random: every "
+                       "trial plays it on the same evaluation seeds, so its seeds agree exactly).")
             out += ["Scores per setting, mean [95% CI]; `learned − random` is paired on the evaluation "
-                    "seeds. CI: " + " / ".join(sorted({str(r.get('ci')) for r in scores})) + ".", "",
+                    "seeds. " + ci_text, "",
                     md_table(rows, ["label", "seeds", "learned", "random", "diff"],
                              ["setting", "seeds", "learned score", "random score", "learned − random"]), ""]
         out += [f"Learned manager, mean over seeds (source: {table[0]['source']}); `resource_*` = "
