@@ -23,12 +23,32 @@ from rayso.schema import OPTIONS
 GAMES = 1000  # held-out games of the Tier I resource-value table
 
 
-def option_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int,
-                   options: tuple[str, ...] = OPTIONS) -> dict[str, float]:
-    """Mean episode regret under each static option: ``policy(obs, full_obs) -> actions``."""
+def option_game_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int,
+                        seed: int, options: tuple[str, ...] = OPTIONS) -> dict[str, np.ndarray]:
+    """Per-game episode regret under each static option, the same games under every option:
+    ``policy(obs, full_obs) -> actions``."""
     from rayso.tier1 import rollout_regret
 
-    return {o: float(rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed).mean()) for o in options}
+    return {o: rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed) for o in options}
+
+
+def option_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int,
+                   options: tuple[str, ...] = OPTIONS) -> dict[str, float]:
+    """Mean episode regret under each static option."""
+    return {o: float(r.mean()) for o, r in option_game_regrets(policy, env, games, seed, options).items()}
+
+
+def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[float]]]:
+    """95% bootstrap CIs over games (``rayso.stats``) of each option's mean regret and of each
+    value, the latter paired per game: ``regret(none) - regret(o)`` on the same game."""
+    from rayso import stats
+
+    def ci(x: np.ndarray) -> list[float]:
+        interval = stats.bootstrap_ci(x)
+        return [interval.low, interval.high]
+
+    return {"regret_ci": {o: ci(r) for o, r in per_game.items()},
+            "value_ci": {o: ci(per_game["none"] - r) for o, r in per_game.items() if o != "none"}}
 
 
 def prices(env: EnvConfig) -> dict[str, float]:
@@ -50,8 +70,10 @@ def reference_policies(env: EnvConfig) -> dict[str, Callable]:
 
 
 def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvConfig, games: int = GAMES,
-                   seed: int = 10**9, references: bool = True) -> dict:
-    """``{"games", "seed", "price": {o}, "rows": {name: {"regret": {o}, "value": {o}}}}``."""
+                   seed: int = 10**9, references: bool = True, cis: bool = True) -> dict:
+    """``{"games", "seed", "price": {o}, "rows": {name: {"regret": {o}, "value": {o}}}}``; with
+    ``cis``, each row that the option changes also has ``regret_ci`` / ``value_ci`` (``{o: [low,
+    high]}``, see ``intervals``) and the table names their kind in ``ci``."""
     policies: dict[str, Callable] = {}
     if workers is not None:
         policies["learned"] = lambda o, f: workers(o)
@@ -60,11 +82,19 @@ def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvC
     rows = {}
     for name, pol in policies.items():
         if name == "reference":  # full information: the option changes nothing it sees, play once
-            r = dict.fromkeys(OPTIONS, option_regrets(pol, env, games, seed, options=("both",))["both"])
+            rows[name] = {"regret": dict.fromkeys(OPTIONS, option_regrets(pol, env, games, seed, ("both",))["both"])}
         else:
-            r = option_regrets(pol, env, games, seed)
-        rows[name] = {"regret": r, "value": values(r)}
-    return {"games": games, "seed": seed, "price": prices(env), "rows": rows}
+            per_game = option_game_regrets(pol, env, games, seed)
+            rows[name] = {"regret": {o: float(r.mean()) for o, r in per_game.items()}}
+            if cis:
+                rows[name].update(intervals(per_game))
+        rows[name]["value"] = values(rows[name]["regret"])
+    table = {"games": games, "seed": seed, "price": prices(env), "rows": rows}
+    if cis:
+        from rayso.stats import BOOTSTRAP_KIND
+
+        table["ci"] = BOOTSTRAP_KIND
+    return table
 
 
 def mean_regret(row: Mapping) -> float:
@@ -80,8 +110,12 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
     body = []
     order = ["learned", "coordinated", "reference"]  # JSON round trips sort the rows by name
     names = sorted(table["rows"], key=lambda n: (order.index(n) if n in order else len(order), n))
+    span = lambda ci: f"[{ci[0]:.1f}, {ci[1]:.1f}]"  # noqa: E731
     for name, row in ((n, table["rows"][n]) for n in names):
         body.append([name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]])
+        if "regret_ci" in row:  # the row's 95% CIs over games, beneath it
+            body.append(["  95% CI", *[span(row["regret_ci"][o]) for o in OPTIONS],
+                         *[span(row["value_ci"][o]) for o in OPTIONS[1:]]])
     body.append(["price", "", "", "", "", *[f"{price[o]:.1f}" for o in OPTIONS[1:]]])
     if markdown:
         lines.append("| " + " | ".join(head) + " |")

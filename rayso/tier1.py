@@ -434,6 +434,7 @@ def main(args: argparse.Namespace) -> None:
     from rayso.resource_value import format_table
 
     rv = report["resource_value"]
-    print(f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): value = regret(none) - regret(option), price = max_steps x cost")
+    print(f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): value = regret(none) - regret(option), "
+          f"price = max_steps x cost" + (f"; 95% CI rows: {rv['ci']}, values paired per game" if rv.get("ci") else ""))
     print(format_table(rv))
     print(f"workers checkpoint: {out.resolve()}")

@@ -68,6 +68,25 @@ def test_table_rows_values_and_prices_on_spec_games():
     assert mean_regret(co) == pytest.approx(np.mean(list(co["regret"].values())))
     text = format_table(table)
     assert "coordinated" in text and "price" in text and f"{co['regret']['both']:.1f}" in text
+    # 95% CIs over the 200 games: around each mean; a value's CI is paired per game, so it is
+    # narrower than the two regrets' CIs side by side; standing still is worth exactly 0.
+    assert table["ci"].startswith("95% bootstrap CI over games") and "regret_ci" not in ref
+    for o in co["regret"]:
+        low, high = co["regret_ci"][o]
+        assert low < co["regret"][o] < high and high - low < 15
+    for o in ("vision", "comm", "both"):
+        low, high = co["value_ci"][o]
+        assert low < co["value"][o] < high
+        assert high - low < (co["regret_ci"]["none"][1] - co["regret_ci"]["none"][0]) + \
+            (co["regret_ci"][o][1] - co["regret_ci"][o][0])
+        assert still["value_ci"][o] == pytest.approx([0.0, 0.0], abs=1e-9)
+    low, high = co["value_ci"]["vision"]
+    lines = text.splitlines()
+    beneath = lines[[k for k, x in enumerate(lines) if x.startswith("coordinated")][0] + 1]
+    assert beneath.startswith("  95% CI") and f"[{low:.1f}, {high:.1f}]" in beneath
+    lean = resource_table(None, cfg, games=20, seed=10**9, cis=False)
+    assert "ci" not in lean and "regret_ci" not in lean["rows"]["coordinated"]
+    assert "95% CI" not in format_table(lean)
 
 
 def test_coordinated_workers_resolve_for_tier2():

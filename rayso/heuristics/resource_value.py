@@ -48,7 +48,9 @@ def render(section: dict[str, Any] | None) -> list[str]:
             f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "
             "regret(none) − regret(option); price = max_steps × cost, what the manager pays over a game. "
             "`reference`: full-information assignment (a ceiling); `coordinated`: the masked "
-            "coordinating worker (SPEC §7).", ""]
+            "coordinating worker (SPEC §7)."
+            + (f" `95% CI` rows: {section['ci']} of the row above (values paired per game)." if section.get("ci") else ""),
+            ""]
     return out + [format_table(section, markdown=True), ""]
 
 

@@ -47,7 +47,7 @@ def tier1_report(algo, cfg, games: int, seed: int) -> dict[str, float]:
 
     mids = module_ids(cfg.env, cfg.tier1.shared)
     workers = FrozenWorkers(_learner_modules(algo, mids), policy_mapping(cfg.env, cfg.tier1.shared), cfg.env)
-    row = resource_table(workers, cfg.env, games, seed, references=False)["rows"]["learned"]
+    row = resource_table(workers, cfg.env, games, seed, references=False, cis=False)["rows"]["learned"]
     out = {"mean_regret": mean_regret(row)}
     out.update({f"regret_{o}": row["regret"][o] for o in OPTIONS})
     out.update({f"value_{o}": row["value"][o] for o in OPTIONS[1:]})
