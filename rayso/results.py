@@ -56,7 +56,9 @@ def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
         timings = {"source": f"{TIMINGS} of the sweep", **_json(results / TIMINGS)}
         # A sweep that reused its Tier I checkpoint timed ~0 s for it: add the checkpoint's own
         # training time (tier1_eval.json), which a reader needs to size a rerun.
-        trained = _json(workers / TIER1_EVAL).get("wall_s") if (workers / TIER1_EVAL).is_file() else None
+        # (train_s: Tune's training time over every resume; wall_s in an older tier1_eval.json)
+        ev = _json(workers / TIER1_EVAL) if (workers / TIER1_EVAL).is_file() else {}
+        trained = ev.get("train_s", ev.get("wall_s"))
         return {**timings, "tier1_train_s": trained}
     if not (results / "sweep.json").is_file():
         raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")

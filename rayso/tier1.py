@@ -391,7 +391,9 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
         "config": to_dict(cfg),
         "games_trained": games_trained,
         "env_steps": env_steps,
-        "wall_s": round(wall, 1),
+        "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), export, no evaluation
+        # Tune's time_total_s: the trial's training time summed over every run that resumed it
+        "train_s": round(float(result.metrics.get("time_total_s", float("nan"))), 1),
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,
@@ -429,7 +431,8 @@ def main(args: argparse.Namespace) -> None:
         f"held-out mean episode regret over {report['eval_games']} games: random {s['random']:.2f}, "
         f"learned (both) {s['learned_both']:.2f}, learned (none) {s['learned_none']:.2f}, "
         f"reference {s['reference']:.2f}; progress {report['progress_random_to_reference']:.0%}; "
-        f"trained {report['games_trained']} games ({report['env_steps']} env steps) in {report['wall_s']:.0f} s"
+        f"trained {report['games_trained']} games ({report['env_steps']} env steps) in {report['train_s']:.0f} s "
+        f"of training ({report['wall_s']:.0f} s in this run)"
     )
     from rayso.resource_value import format_table
 

@@ -98,6 +98,11 @@ def test_the_sweeps_timings_json_is_copied_and_stale_figures_go(repo):
     # The sweep reused its Tier I (tier1_s ~0): the checkpoint's own training time comes along.
     assert timings["tier1_s"] == 1.5 and timings["tier1_train_s"] == TIER1_EVAL["wall_s"]
     assert not stale.exists()
+    # A tier1_eval.json with train_s (Tune's training time over every resume) gives that instead.
+    workers = repo / "checkpoints/planted/tier1/tier1_eval.json"
+    write_json(workers, {**json.loads(workers.read_text()), "train_s": 4321.0})
+    assert _run("--results", str(res), "--out", "docs/results/planted") == 0
+    assert json.loads((repo / "docs/results/planted/timings.json").read_text())["tier1_train_s"] == 4321.0
 
 
 def test_absolute_figure_links_are_rewritten(repo):

@@ -108,4 +108,10 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
     # And it stopped at the budget: 400 games of 50 steps in 40 iterations in all.
     assert resumed[-1]["training_iteration"] == 40
     assert resumed[-1]["env_runners"]["num_env_steps_sampled_lifetime"] == 20000
+    # tier1_eval.json's train_s is the trial's training time over both runs (Tune's time_total_s),
+    # not the rerun's wall time alone.
+    report = json.loads((out / "tier1_eval.json").read_text())
+    at_checkpoint = {r["training_iteration"]: r["time_total_s"] for r in before}[first["training_iteration"] - 1]
+    assert report["train_s"] == pytest.approx(resumed[-1]["time_total_s"], abs=0.1)
+    assert report["train_s"] > at_checkpoint + (resumed[-1]["time_total_s"] - first["time_total_s"])
     assert (out / "workers.json").exists() and (out / "tier1_eval.json").exists()
