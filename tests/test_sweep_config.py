@@ -358,6 +358,20 @@ def test_quick_maddpg_is_quick_with_the_centralised_critic():
     assert p.config.tier1.profile == "quick_maddpg" and p.config.tier2.profile == "quick" and p.num_trials == 22
 
 
+def test_paper_maddpg_is_paper_with_the_centralised_critic_and_two_updates_per_game():
+    import dataclasses
+
+    from rayso.tier1 import Tier1Config
+
+    paper, maddpg = Tier1Config.load("paper"), Tier1Config.load("paper_maddpg")
+    assert maddpg.ddpg.centralised_critic and maddpg.ddpg.updates_per_step == 2 * paper.ddpg.updates_per_step
+    assert dataclasses.replace(maddpg, ddpg=dataclasses.replace(
+        maddpg.ddpg, centralised_critic=False, updates_per_step=paper.ddpg.updates_per_step)) == paper
+    p, base = plan("paper_maddpg"), plan("paper")
+    assert p.config.tier1.profile == "paper_maddpg" and p.config.tier2.profile == "paper"
+    assert p.num_trials == base.num_trials == 44
+
+
 def test_a_run_without_the_w_grid_keeps_its_figs_3_4_evaluation(tmp_path):
     from test_sweep_helpers import make_tiny_workers, write_tiny_config
 

@@ -35,3 +35,4 @@ profiles:
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}
+  paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

@@ -91,3 +91,8 @@ profiles:
       # 2 trials at once: on this 2-core machine two trials (one torch thread each) finish in
       # 0.49-0.72 of the time of one after the other (bench/tier2_throughput.py, section 5).
       max_concurrent_trials: 2
+  # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
+  # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8); not yet run.
+  paper_maddpg:
+    extends: paper                   # everything of `paper` ...
+    tier1: {profile: paper_maddpg}   # ... but the workers of tier1.yaml's paper_maddpg

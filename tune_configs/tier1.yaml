@@ -83,5 +83,9 @@ profiles:
   paper_maddpg:             # `paper` with MADDPG's centralised critic (issue 9's paper target,
     extends: paper          # regret(both) <= 35, which the paper's DTDE misses at 46.8 on the
     ddpg:                   # published run): training reads all workers' (o, a); execution stays
-      centralised_critic: true  # decentralised. Measured (one run, 1,000 held-out games):
-                            # 61.1 / 49.5 / 51.2 / 35.6, vision +11.6, both +25.5
+      centralised_critic: true  # decentralised.
+      updates_per_step: 0.04    # 2 updates per game (paper: 1). Measured, one run each, 1,000 held-out
+                            # games, 95% CI over games: at 1 update per game 61.1 / 49.5 / 51.2 /
+                            # 35.6 [34.5, 36.7] (not decidable against 35); at 2, 62.2 / 45.5 / 52.4 /
+                            # 31.9 [30.9, 33.0], vision +16.7 [15.6, 17.9], both +30.3 [28.9, 31.7];
+                            # 4,984 s of training at 2 torch threads alone on 2 cores (docs/search/tier1/)

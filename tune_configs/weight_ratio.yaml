@@ -24,3 +24,4 @@ profiles:
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
   # The paper's study.
   paper: {}
+  paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)
