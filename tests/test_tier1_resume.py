@@ -22,10 +22,13 @@ from rayso.tier1 import experiment_name
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 300
-# 1 env x 10 games per iteration (500 env steps), 40 iterations, a checkpoint every iteration.
+# 1 env x 10 games per iteration (500 env steps), 40 iterations, a checkpoint every 3 iterations.
+# Not every iteration: on an idle machine an iteration takes about 1 s, so a checkpoint every
+# iteration was never 1 s older than Tune's latest experiment state (saved every second), the
+# kill below never came, and the first run finished by itself.
 TINY = """\
 defaults:
-  tier1: {games: 400, num_envs: 1, checkpoint_games: 10, torch_threads: 1}
+  tier1: {games: 400, num_envs: 1, checkpoint_games: 30, torch_threads: 1}
   ddpg: {actor_hiddens: [16], critic_hiddens: [16], batch_size: 32, learning_starts: 100,
          initial_random_steps: 50, updates_per_step: 0.05}
   eval: {games: 4}
