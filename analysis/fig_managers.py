@@ -18,7 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from rayso.schema import MANAGERS, OPTIONS  # noqa: E402
+from rayso.common.schema import OPTIONS  # noqa: E402
+from rayso.heuristics.settings import manager_order  # noqa: E402
 
 # One colour and one display name per option, shared by every figure of the study.
 OPTION_COLORS = {"none": "#9e9e9e", "vision": "#1f77b4", "comm": "#ff7f0e", "both": "#2ca02c"}
@@ -37,11 +38,6 @@ COST_COLOR = "#dd8452"
 CI_Z = 1.96  # error bars of Fig 3: normal 95% confidence interval of the mean over games
 
 
-def manager_order(names) -> list[str]:
-    """The learned manager first, then the schema's order, then anything unknown (sorted)."""
-    names = list(dict.fromkeys(names))
-    known = [m for m in MANAGERS if m in names]
-    return known + sorted(m for m in names if m not in MANAGERS)
 
 
 def infer_weight(games: pd.DataFrame) -> float | None:

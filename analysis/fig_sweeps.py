@@ -28,59 +28,17 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.fig_managers import OPTION_COLORS, OPTION_LABELS  # noqa: E402
-from rayso import stats  # noqa: E402
-from rayso.schema import OPTIONS  # noqa: E402
+from rayso.common.schema import OPTIONS, RESOURCE_OPTIONS  # noqa: E402
+from rayso.heuristics.settings import resource_shares  # noqa: E402
 
-WEIGHT_GRID = "weight_ratio"
-COSTS_GRID = "costs"
-SETTING_KEYS = ("w", "vision_cost", "comm_cost")
-SHARE_COLUMNS = tuple(f"share_{o}" for o in OPTIONS)
-RESOURCE_OPTIONS = tuple(o for o in OPTIONS if o != "none")
-# SPEC §4, Fig 7: the cost pairs (c_v, c_c) in the order the paper plots them. It is the order
-# of decreasing c_v / c_c, which is also how pairs outside this list are placed.
-COST_PAIRS = (
-    (10.0, 0.1), (0.5, 0.1), (0.4, 0.1), (0.3, 0.1), (0.2, 0.1), (0.1, 0.1),
-    (0.1, 0.2), (0.1, 0.3), (0.1, 0.4), (0.1, 0.5), (0.1, 10.0),
-)
 LEARNED_STYLE = dict(color="#1f77b4", marker="o", ms=6, lw=1.5, capsize=3)
 RANDOM_STYLE = dict(color="#d62728", marker="*", ms=11, lw=0, elinewidth=1, capsize=3)
 
 
-def cost_pair_label(vision_cost: float, comm_cost: float) -> str:
-    return f"c_v={vision_cost:g}, c_c={comm_cost:g}"
 
 
-def _over_seeds(g: pd.DataFrame, col: str) -> tuple[float, float, float, str]:
-    """(mean, CI low, CI high, kind) of ``col`` at one setting: the t CI over seeds, or with one
-    seed (or seeds that agree exactly) that trial's own CI columns ``<col>_ci_low/high``."""
-    if len(g) > 1 and g[col].nunique() > 1:
-        ci = stats.t_ci(g[col])
-        return ci.mean, ci.low, ci.high, ci.kind
-    row = g.iloc[0]
-    return float(row[col]), float(row[f"{col}_ci_low"]), float(row[f"{col}_ci_high"]), stats.BOOTSTRAP_KIND
 
 
-def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
-    """One row per (setting, manager) of ``grid``: means over seeds; ``score_ci_low/high`` and
-    ``err_kind`` (see the module docstring); ``diff_random`` with ``diff_random_ci_low/high``
-    the same way; ``seeds`` (how many trials were averaged).
-    Rows are in plotting order: increasing w, or the cost pairs in ``COST_PAIRS`` order."""
-    rows = summary[summary["grid"] == grid]
-    out = []
-    for (w, cv, cc, manager), g in rows.groupby([*SETTING_KEYS, "manager"], sort=False):
-        n = len(g)
-        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager,
-               "seeds": n}
-        for col in ("regret", "cost", *SHARE_COLUMNS, "iterations"):
-            row[col] = float(g[col].mean())
-        row["score"], row["score_ci_low"], row["score_ci_high"], row["err_kind"] = _over_seeds(g, "score")
-        row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"], _ = _over_seeds(g, "diff_random")
-        row["label"] = cost_pair_label(cv, cc) if grid == COSTS_GRID else f"w={w:.3g}"
-        out.append(row)
-    columns = ["grid", *SETTING_KEYS, "manager", "seeds", "score", "score_ci_low", "score_ci_high",
-               "err_kind", "diff_random", "diff_random_ci_low", "diff_random_ci_high",
-               "regret", "cost", *SHARE_COLUMNS, "iterations", "label"]
-    return order_settings(pd.DataFrame(out, columns=columns), grid)
 
 
 def error_bars(rows: pd.DataFrame) -> np.ndarray:
@@ -91,30 +49,8 @@ def error_bars(rows: pd.DataFrame) -> np.ndarray:
     return np.nan_to_num(np.clip(np.vstack([low, high]), 0, None))
 
 
-def order_settings(frame: pd.DataFrame, grid: str) -> pd.DataFrame:
-    """Rows of one grid in plotting order: increasing w, or the cost pairs in ``COST_PAIRS``
-    order (decreasing c_v / c_c); then by manager if there is such a column."""
-    if frame.empty:
-        return frame.reset_index(drop=True)
-    then = ["manager"] if "manager" in frame.columns else []
-    if grid == COSTS_GRID:
-        ratio = -np.log(frame["vision_cost"] / frame["comm_cost"])
-        total = frame["vision_cost"] + frame["comm_cost"]
-        frame = frame.assign(_k0=ratio, _k1=total).sort_values(["_k0", "_k1", *then], kind="stable")
-        frame = frame.drop(columns=["_k0", "_k1"])
-    else:
-        frame = frame.sort_values(["w", "vision_cost", "comm_cost", *then], kind="stable")
-    return frame.reset_index(drop=True)
 
 
-def resource_shares(table: pd.DataFrame) -> pd.DataFrame:
-    """Shares of vision / comm / both among the steps that used any resource ("none" excluded,
-    the rest renormalised to sum to 1); NaN where no resource was used at all."""
-    used = table[[f"share_{o}" for o in RESOURCE_OPTIONS]].sum(axis=1)
-    out = pd.DataFrame(index=table.index)
-    for o in RESOURCE_OPTIONS:
-        out[o] = table[f"share_{o}"].where(used > 0) / used.where(used > 0)
-    return out
 
 
 def _err_note(rows: pd.DataFrame) -> str:

@@ -20,8 +20,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis import fig_managers, fig_sweeps  # noqa: E402
-from rayso.io import atomic_write  # noqa: E402
-from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS  # noqa: E402
+from rayso.common import schema  # noqa: E402
+from rayso.common.io import atomic_write  # noqa: E402
+from rayso.heuristics import settings  # noqa: E402
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS  # noqa: E402
 
 # results/<profile>/option_by_step.csv: per sweep trial, manager and step, how many evaluation
 # games chose each option. The trial keys are those of summary.csv.
@@ -93,12 +95,12 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
             fig_managers.option_shares_by_step(steps), games=learned["game"].nunique())
     summary = tables.get("summary")
     if summary is not None:
-        weights = fig_sweeps.aggregate_settings(summary, fig_sweeps.WEIGHT_GRID)
+        weights = settings.aggregate_settings(summary, schema.WEIGHT_GRID)
         if len(weights):
             figs["fig5_score_vs_w"] = fig_sweeps.plot_score_vs_w(weights)
             if (weights["manager"] == "learned").any():
                 figs["fig6_shares_vs_w"] = fig_sweeps.plot_shares_vs_w(weights)
-        costs = fig_sweeps.aggregate_settings(summary, fig_sweeps.COSTS_GRID)
+        costs = settings.aggregate_settings(summary, schema.COSTS_GRID)
         if len(costs):
             figs["fig7_score_vs_costs"] = fig_sweeps.plot_score_vs_costs(costs)
             if (costs["manager"] == "learned").any():

@@ -96,7 +96,8 @@ def ddpg_update(env):
     a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso train-workers`` builds."""
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    from rayso.tier1 import Tier1Config, build_ddpg_config
+    from rayso.tier1.config import Tier1Config
+    from rayso.tier1.train import build_ddpg_config
 
     calls = []
     for shared in (False, True):
@@ -123,11 +124,12 @@ def tier2_parts(env, steps: int, updates: int):
     """(sample, update, games per sample, updates per game): callables of a Tier II trial."""
     from ray.rllib.core import DEFAULT_MODULE_ID
 
-    from rayso.config import to_dict
-    from rayso.dqn_update import DQNStep
-    from rayso.manager_env import manager_spaces
-    from rayso.manager_runner import ManagerEnvRunner
-    from rayso.tier2 import Tier2Config, build_dqn_config
+    from rayso.common.config import to_dict
+    from rayso.algorithms.dqn.torch.dqn_step import DQNStep
+    from rayso.tier2.manager_env import manager_spaces
+    from rayso.tier2.runner import ManagerEnvRunner
+    from rayso.tier2.config import Tier2Config
+    from rayso.tier2.train import build_dqn_config
 
     cfg = Tier2Config.load("paper", overrides={"env": to_dict(env)})
     config = build_dqn_config(cfg, "random_init")
@@ -160,7 +162,7 @@ def main() -> None:
     global clock
     clock = CLOCK[args.clock]
     from rayso.env.config import EnvConfig
-    from rayso.manager_env import single_thread_torch
+    from rayso.tier2.manager_env import single_thread_torch
 
     single_thread_torch()
     sizes = [int(s) for s in args.sizes.split(",")]

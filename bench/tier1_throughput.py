@@ -65,7 +65,8 @@ def sac_config(ddpg_config, cfg):
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-    from rayso.tier1 import ENV_NAME, _map_agent_to_worker, module_ids
+    from rayso.tier1.train import ENV_NAME
+    from rayso.tier1.modules import _map_agent_to_worker, module_ids
 
     mids = module_ids(cfg.env, False)
     d = cfg.ddpg
@@ -96,7 +97,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=4000, help="env steps of the sampling measurement")
     args = parser.parse_args()
 
-    from rayso.tier1 import Tier1Config, build_ddpg_config
+    from rayso.tier1.config import Tier1Config
+    from rayso.tier1.train import build_ddpg_config
 
     cfg = Tier1Config.load("quick")
     # Learning starts after the first iteration's 2,000 steps; each iteration samples 2,000.

@@ -142,7 +142,8 @@ def floor_batch():
 
 # -- the RLlib paths ---------------------------------------------------------------------------
 def build_algo(fast: bool):
-    from rayso.tier1 import Tier1Config, build_ddpg_config
+    from rayso.tier1.config import Tier1Config
+    from rayso.tier1.train import build_ddpg_config
 
     cfg = Tier1Config.load("paper")
     cfg = dataclasses.replace(

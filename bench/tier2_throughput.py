@@ -38,8 +38,9 @@ from pathlib import Path
 import numpy as np
 
 from rayso.algorithms.adam import adam
-from rayso.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
-from rayso.tier2 import Tier2Config, build_dqn_config
+from rayso.tier2.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.train import build_dqn_config
 
 # Sections 1-3 time with this clock (--clock): CPU time of this process by default, since on a
 # shared machine a single-threaded job's wall time mostly measures the other jobs. Section 5
@@ -58,7 +59,7 @@ class NullVectorEnv:
         import gymnasium as gym
 
         from rayso.env.config import EnvConfig
-        from rayso.manager_env import manager_spaces
+        from rayso.tier2.manager_env import manager_spaces
 
         obs_space, act_space = manager_spaces(EnvConfig())
         n = int(config["num_envs"])
@@ -154,7 +155,7 @@ def null_runner(cfg: Tier2Config, num_envs: int):
 
 
 def lean_runner(cfg: Tier2Config, workers: str, num_envs: int):
-    from rayso.manager_runner import ManagerEnvRunner
+    from rayso.tier2.runner import ManagerEnvRunner
 
     return ManagerEnvRunner(config=build_dqn_config(cfg, workers).env_runners(num_envs_per_env_runner=num_envs))
 
@@ -220,8 +221,8 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    from rayso.dqn_update import DQNStep
-    from rayso.manager_env import manager_spaces
+    from rayso.algorithms.dqn.torch.dqn_step import DQNStep
+    from rayso.tier2.manager_env import manager_spaces
 
     config = build_dqn_config(cfg, RANDOM_INIT)
     spaces = {DEFAULT_MODULE_ID: manager_spaces(cfg.env)}
@@ -290,9 +291,9 @@ def trial_schedule(cfg: Tier2Config) -> tuple[int, int]:
 
 def trial_child(games: int, workers: str, out: str) -> None:
     """One short trial (train + evaluate learned and random on 1,000 games); JSON on stdout."""
-    from rayso.sweep_config import TrialPoint
-    from rayso.sweep_trial import train_and_evaluate
-    from rayso.tier2 import RUN_INFO
+    from rayso.sweep.config import TrialPoint
+    from rayso.sweep.trial import train_and_evaluate
+    from rayso.tier2.train import RUN_INFO
 
     t0 = time.time()
     point = TrialPoint("bench", "bench_0", 1.0, 0.2, 0.1, 0)
@@ -383,10 +384,10 @@ def main() -> None:
     load.append(os.getloadavg()[0])
 
     # 3. evaluation
-    from rayso.evaluate import DEFAULT_MANAGERS, evaluate
-    from rayso.manager_env import resolve_workers
-    from rayso.managers import LearnedManager, make_manager
-    from rayso.tier2 import manager_module_spec
+    from rayso.tier2.evaluate import DEFAULT_MANAGERS, evaluate
+    from rayso.tier2.manager_env import resolve_workers
+    from rayso.tier2.managers import LearnedManager, make_manager
+    from rayso.tier2.train import manager_module_spec
 
     frozen = resolve_workers(workers, cfg.env)
     learned = (make_manager("learned", checkpoint=args.manager) if args.manager

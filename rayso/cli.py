@@ -1,7 +1,8 @@
 """The ``rayso`` command: one subcommand per pipeline stage.
 
 Every stage refuses bad input with one line naming the culprit and a non-zero exit.
-Heavy imports (ray, torch) happen inside the subcommand, so ``rayso --help`` is instant.
+Each subcommand imports its stage when it runs: the stages import Ray and torch at their top,
+and ``rayso --help`` should not wait for them.
 """
 
 from __future__ import annotations
@@ -17,25 +18,27 @@ def _env_check(args: argparse.Namespace) -> None:
 
 
 def _train_workers(args: argparse.Namespace) -> None:
-    from rayso.tier1 import main as train_workers
+    from rayso.tier1.train import main as train_workers
 
     train_workers(args)
 
 
 def _train_manager(args: argparse.Namespace) -> None:
-    from rayso.tier2 import main as train_manager
+    from rayso.tier2.train import main as train_manager
 
     train_manager(args)
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    from rayso.evaluate import main as evaluate
+    from analysis.figures import draw_figures
+    from rayso.tier2.evaluate import main as evaluate
 
-    evaluate(args)
+    for path in draw_figures(evaluate(args)):
+        print(f"wrote {path}")
 
 
 def _sweep(args: argparse.Namespace) -> None:
-    from rayso.sweep import main as sweep
+    from rayso.sweep.run import main as sweep
 
     sweep(args)
 
@@ -47,13 +50,13 @@ def _figures(args: argparse.Namespace) -> None:
 
 
 def _heuristics(args: argparse.Namespace) -> None:
-    from rayso.heuristics import main as heuristics
+    from analysis.report import main as heuristics
 
     heuristics(args)
 
 
 def _results(args: argparse.Namespace) -> None:
-    from rayso.results import main as results
+    from rayso.sweep.publish import main as results
 
     results(args)
 

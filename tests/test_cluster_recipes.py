@@ -21,8 +21,8 @@ import yaml
 
 from rayso.cli import build_parser
 from rayso.cli import main as cli
-from rayso.sweep import with_concurrency
-from rayso.sweep_config import plan
+from rayso.sweep.run import with_concurrency
+from rayso.sweep.config import plan
 
 CLUSTER = Path(__file__).resolve().parent.parent / "cluster"
 

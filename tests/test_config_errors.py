@@ -14,11 +14,9 @@ from pathlib import Path
 
 import pytest
 
-import rayso.config
-import rayso.tier1
-import rayso.tier2
+import rayso.common.config
 from rayso.cli import main as cli
-from rayso.config import CONFIG_DIR, load_yaml
+from rayso.common.config import CONFIG_DIR, load_yaml
 
 
 def _break(path: Path) -> int:
@@ -40,9 +38,7 @@ def configs(tmp_path, monkeypatch):
     tmp_path as the working directory (so no Tier I checkpoint exists and nothing lands in the repo)."""
     copy = tmp_path / "tune_configs"
     shutil.copytree(CONFIG_DIR, copy)
-    monkeypatch.setattr(rayso.tier1, "CONFIG_DIR", copy)
-    monkeypatch.setattr(rayso.tier2, "CONFIG_DIR", copy)
-    monkeypatch.setattr(rayso.config, "CONFIG_DIR", copy)  # `rayso search` looks it up there
+    monkeypatch.setattr(rayso.common.config, "CONFIG_DIR", copy)  # every stage looks it up there
     monkeypatch.chdir(tmp_path)
     return copy
 

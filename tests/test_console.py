@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from rayso.console import Progress
+from rayso.common.console import Progress
 
 
 def scalar_tags(event_file: Path) -> dict[str, list[int]]:
@@ -37,7 +37,7 @@ def scalar_tags(event_file: Path) -> dict[str, list[int]]:
 
 def tiny_tier1():
     """The quick Tier I config cut to one iteration: 4 games on 2 envs, 16-unit nets, 8 held-out games."""
-    from rayso.tier1 import Tier1Config
+    from rayso.tier1.config import Tier1Config
 
     cfg = Tier1Config.load("quick")
     return dataclasses.replace(
@@ -74,8 +74,8 @@ def test_progress_every_n_units():
 # ~15 s of CPU (one RLlib DDPG build and iteration, export, 8 held-out games), more on a busy box.
 @pytest.mark.slow
 def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_path, capsys):
-    from rayso.console import GamesProgress
-    from rayso.tier1 import train
+    from rayso.common.console import GamesProgress
+    from rayso.tier1.train import train
 
     cfg = tiny_tier1()
     out = tmp_path / "tier1"
@@ -95,7 +95,7 @@ def test_a_trial_without_any_result_is_a_named_failure_not_a_traceback(tmp_path)
     """After Ctrl-C mid-grid Tune returns results without a config for trials that never
     reported; collect() names them as failures (the sweep then ends with exit 1, not a
     TypeError traceback)."""
-    import rayso.sweep as sweep
+    import rayso.sweep.run as sweep
 
     result = type("R", (), {"config": None, "checkpoint": None, "error": None,
                             "path": str(tmp_path / "weight_ratio_01_w=0.0251189_cv=0.2_cc=0.1_seed=0")})()
@@ -108,9 +108,9 @@ def test_a_trial_without_any_result_is_a_named_failure_not_a_traceback(tmp_path)
 def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsys, tmp_path):
     """A trial that failed for good: collect() keeps the error's last line and Tune's error.txt,
     and the sweep's last stderr lines name each such trial; exit code 1."""
-    import rayso.sweep as sweep
+    import rayso.sweep.run as sweep
     from rayso.cli import main as cli
-    from rayso.sweep_config import TrialPoint
+    from rayso.sweep.config import TrialPoint
 
     point = TrialPoint("costs", "costs_03", 1.0, 0.5, 0.1, 0)
     error = RuntimeError("Traceback (most recent call last):\n  File x\nValueError: the replay buffer is empty")
@@ -149,7 +149,7 @@ def test_tier1_verbose_brings_back_rllibs_config(ray_local, tmp_path, capsys, mo
     printed again, through the same entry point the command line uses."""
     import argparse
 
-    import rayso.tier1 as tier1
+    import rayso.tier1.train as tier1
 
     cfg = tiny_tier1()
     monkeypatch.setattr(tier1.Tier1Config, "load", classmethod(lambda cls, profile, path=None: cfg))

@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import pytest
 
-from rayso.manager_env import RANDOM_INIT
-from rayso.tier2 import Tier2Config, build_dqn_config, update_stamp
+from rayso.tier2.manager_env import RANDOM_INIT
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.train import build_dqn_config
+from rayso.algorithms.dqn.dqn import update_stamp
 
 ROUNDS = 3
 NUM_ENVS = 4  # a round samples 4 games x 50 steps = 200 env steps

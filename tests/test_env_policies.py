@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rayso.env import EnvConfig, SoSVectorEnv
-from rayso.policies import assign_landmarks, random_actions, reference_actions
+from rayso.env.policies import assign_landmarks, random_actions, reference_actions
 
 
 def mean_regret(config: EnvConfig, policy: str, worlds: int = 200) -> float:

@@ -11,8 +11,10 @@ import torch
 from ray.rllib.core.columns import Columns
 
 from rayso.env.vector import SoSVectorEnv
-from rayso.env_runner import EVAL_SEED_BASE, SoSEnvRunner
-from rayso.tier1 import Tier1Config, build_ddpg_config
+from rayso.common.seeding import TIER1_EVAL_SEED_BASE as EVAL_SEED_BASE
+from rayso.tier1.env_runner import SoSEnvRunner
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.train import build_ddpg_config
 
 
 @pytest.fixture(scope="module")

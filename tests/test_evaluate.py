@@ -11,11 +11,15 @@ import pytest
 
 from rayso.cli import main as cli
 from rayso.env.config import EnvConfig
-from rayso.evaluate import (DEFAULT_MANAGERS, build_manifest, evaluate, evaluate_with_decisions, summarize,
-                            write_results)
-from rayso.managers import RandomManager, StaticManager, make_manager, parse_names
-from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
-from rayso.workers import FrozenWorkers, write_manifest
+from rayso.tier2.evaluate import (DEFAULT_MANAGERS,
+                                  build_manifest,
+                                  evaluate,
+                                  evaluate_with_decisions,
+                                  summarize,
+                                  write_results)
+from rayso.tier2.managers import RandomManager, StaticManager, make_manager, parse_names
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
+from rayso.tier1.workers import FrozenWorkers, write_manifest
 
 ENV = EnvConfig(weight=2.0)
 GAMES, SEED = 40, 10**9
@@ -29,8 +33,9 @@ def workers():
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory, workers):
     """A Tier I folder (random actors saved as RLModules) and an untrained Tier II folder."""
-    from rayso.io import write_json
-    from rayso.tier2 import RUN_INFO, Tier2Config, manager_module_spec
+    from rayso.common.io import write_json
+    from rayso.tier2.train import RUN_INFO, manager_module_spec
+    from rayso.tier2.config import Tier2Config
 
     root = tmp_path_factory.mktemp("ckpt")
     tier1 = root / "tier1"
@@ -89,7 +94,7 @@ def test_evaluation_is_byte_identical(tmp_path, workers, checkpoints):
 
 
 def test_decisions_file_feeds_the_heuristics(tmp_path, workers, checkpoints):
-    from rayso.heuristics import load_decisions
+    from analysis.report import load_decisions
 
     _, tier2 = checkpoints
     games, steps = evaluate(_managers(tier2), workers, ENV, GAMES, SEED)  # decisions ride in attrs

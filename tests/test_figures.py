@@ -12,9 +12,13 @@ from matplotlib.container import BarContainer, ErrorbarContainer
 from scipy import stats as scipy_stats
 
 from analysis import fig_sweeps, figures
-from analysis.fig_managers import manager_order, option_shares_by_step, score_table
-from rayso.io import write_csv
-from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
+from rayso.common.grids import paper_cost_pairs
+from rayso.heuristics.settings import manager_order
+from analysis.fig_managers import option_shares_by_step, score_table
+from rayso.common import schema
+from rayso.common.io import write_csv
+from rayso.heuristics import settings
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
 
 GAMES, STEPS, W = 60, 50, 1.0
 MANAGERS = ("random", "always_none", "always_vision", "always_comm", "always_both", "learned")
@@ -43,7 +47,7 @@ def _steps(rng) -> pd.DataFrame:
 def _summary(rng) -> pd.DataFrame:
     rows, trial = [], 0
     settings = [("weight_ratio", w, 0.2, 0.1, s) for w in WEIGHTS for s in range(1)]
-    settings += [("costs", 1.0, cv, cc, s) for cv, cc in fig_sweeps.COST_PAIRS for s in range(3)]
+    settings += [("costs", 1.0, cv, cc, s) for cv, cc in paper_cost_pairs() for s in range(3)]
     rng.shuffle(settings)  # the figures must not rely on the CSV's row order
     for grid, w, cv, cc, seed in settings:
         scores = {}
@@ -130,9 +134,9 @@ def test_processing_numbers():
     assert shares.loc[:7, "both"].mean() > 0.45 and shares.loc[8:, "none"].mean() > 0.7
 
     summary = _summary(rng)
-    costs = fig_sweeps.aggregate_settings(summary, "costs")
+    costs = settings.aggregate_settings(summary, "costs")
     learned_costs = costs[costs["manager"] == "learned"]
-    assert [(r.vision_cost, r.comm_cost) for r in learned_costs.itertuples()] == list(fig_sweeps.COST_PAIRS)
+    assert [(r.vision_cost, r.comm_cost) for r in learned_costs.itertuples()] == list(paper_cost_pairs())
     assert set(learned_costs["err_kind"]) == {"95% t CI over seeds"} and set(learned_costs["seeds"]) == {3}
     pair = summary[(summary["grid"] == "costs") & (summary["manager"] == "learned")
                    & (summary["vision_cost"] == 0.3)]
@@ -144,7 +148,7 @@ def test_processing_numbers():
     half = scipy_stats.t.ppf(0.975, 2) * pair["diff_random"].std(ddof=1) / np.sqrt(3)
     assert first["diff_random_ci_high"] == pytest.approx(pair["diff_random"].mean() + half)
     assert first["label"] == "c_v=0.3, c_c=0.1"
-    weights = fig_sweeps.aggregate_settings(summary, "weight_ratio")
+    weights = settings.aggregate_settings(summary, "weight_ratio")
     # one seed: the trial's own bootstrap CI over its games, as summary.csv holds it
     assert set(weights["err_kind"]) == {"95% bootstrap CI over games (BCa, seed 0)"}
     one = summary[(summary["grid"] == "weight_ratio") & (summary["manager"] == "learned")].sort_values("w")
@@ -152,7 +156,7 @@ def test_processing_numbers():
     np.testing.assert_allclose(learned_w["score_ci_low"], one["score_ci_low"])
     np.testing.assert_allclose(learned_w["diff_random_ci_high"], one["diff_random_ci_high"])
     assert np.all(np.diff(learned_w["w"]) > 0)
-    renorm = fig_sweeps.resource_shares(learned_costs)
+    renorm = settings.resource_shares(learned_costs)
     assert np.allclose(renorm.sum(axis=1), 1)
 
 
@@ -164,7 +168,7 @@ def test_seeds_that_agree_exactly_keep_the_ci_over_games_not_a_zero_width_t_ci()
     first = summary[costs].groupby(["vision_cost", "comm_cost"]).transform("first")
     for col in ("score", "score_ci_low", "score_ci_high", "regret", "cost"):
         summary.loc[costs, col] = first[col]
-    agg = fig_sweeps.aggregate_settings(summary, "costs")
+    agg = settings.aggregate_settings(summary, "costs")
     rand, learned = agg[agg["manager"] == "random"], agg[agg["manager"] == "learned"]
     assert set(rand["err_kind"]) == {"95% bootstrap CI over games (BCa, seed 0)"}
     assert (rand["score_ci_high"] - rand["score_ci_low"] > 2.5).all()
@@ -222,7 +226,7 @@ def test_fig3_bar_heights_are_the_score_table(tables):
 
 @pytest.mark.parametrize("name, grid", [("fig5_score_vs_w", "weight_ratio"), ("fig7_score_vs_costs", "costs")])
 def test_fig5_fig7_error_bars_are_aggregate_settings(tables, name, grid):
-    agg = fig_sweeps.aggregate_settings(tables["summary"], grid)
+    agg = settings.aggregate_settings(tables["summary"], grid)
     ax = figures.build_figures(tables)[name].axes[0]
     drawn = _errorbars(ax)
     assert len(drawn) == 2
@@ -241,14 +245,14 @@ def test_fig5_fig7_error_bars_are_aggregate_settings(tables, name, grid):
 
 
 def test_fig8_bars_are_the_resource_shares(tables):
-    agg = fig_sweeps.aggregate_settings(tables["summary"], "costs")
+    agg = settings.aggregate_settings(tables["summary"], "costs")
     learned = agg[agg["manager"] == "learned"]
-    shares = fig_sweeps.resource_shares(learned)
+    shares = settings.resource_shares(learned)
     ax = figures.build_figures(tables)["fig8_shares_vs_costs"].axes[0]
     bars = _bars(ax)
     assert [b.get_label() for b in bars] == ["vision", "communication", "both"]
     bottom = np.zeros(len(learned))
-    for bar, option in zip(bars, fig_sweeps.RESOURCE_OPTIONS):
+    for bar, option in zip(bars, schema.RESOURCE_OPTIONS):
         np.testing.assert_allclose([p.get_height() for p in bar], shares[option])
         np.testing.assert_allclose([p.get_y() for p in bar], bottom)
         bottom += shares[option].to_numpy()

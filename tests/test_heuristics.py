@@ -13,13 +13,15 @@ import ruptures as rpt
 from scipy import stats
 from scipy.stats import spearmanr
 
-from analysis.fig_sweeps import COST_PAIRS
-from rayso.heuristics import (check_claims, counts_from_option_by_step, fit_rule_tree, main,
-                              phases_per_setting, segment_phases, shares_by_setting, state_features,
-                              tree_rules_text, TreeManager)
-from rayso.heuristics.report import fmt
-from rayso.io import write_csv
-from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
+from rayso.common.grids import paper_cost_pairs
+from analysis.claims import check_claims
+from rayso.heuristics.phases import counts_from_option_by_step, phases_per_setting, segment_phases
+from rayso.heuristics.tree import fit_rule_tree, state_features, tree_rules_text, TreeManager
+from analysis.report import main
+from rayso.heuristics.static import shares_by_setting
+from analysis.report import fmt
+from rayso.common.io import write_csv
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
 
 T, GAMES = 50, 1000
 # option probabilities (none, vision, comm, both) of each planted phase
@@ -242,7 +244,7 @@ def _summary(none_at_max=0.95, lose_at_w=None, margin="grows", cheap_share=0.95,
         for seed in range(seeds):
             learned = 40 + 5 * i + seed
             add("weight_ratio", w, 0.2, 0.1, seed, learned, learned * (0.9 if i == lose_at_w else 1.3), shares)
-    for cv, cc in COST_PAIRS:
+    for cv, cc in paper_cost_pairs():
         extreme = max(cv, cc) / min(cv, cc) >= 100
         cheap = "comm" if cv > cc else "vision"
         shares = dict(none=0.5, vision=0.2, comm=0.2, both=0.1)
@@ -532,7 +534,7 @@ def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
 
     assert content["phases"]["main"]["phases"][0]["start"] == 0
     settings = content["phases"]["settings"]
-    assert len(settings) == 3 + len(COST_PAIRS)
+    assert len(settings) == 3 + len(paper_cost_pairs())
     assert {len(s["phases"]) for s in settings if s["grid"] == "weight_ratio" and s["w"] < 1} == {3}
     assert settings[0]["rule"] in md
 
@@ -545,7 +547,7 @@ def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
     assert "w=0.0251" in _md_row(md, "4")[3]  # ... and the report names the missing settings
 
     # paired differences to the learned manager, from games.csv
-    from rayso import stats as rstats
+    from rayso.common import stats as rstats
     diff = rstats.paired_diff(games, "always_none", "learned")
     assert managers["always_none"]["diff_learned"] == pytest.approx(diff.mean)
     assert _md_row(md, "always_none")[7] == f"{fmt(diff.mean)} [{fmt(diff.low)}, {fmt(diff.high)}]"
@@ -627,7 +629,7 @@ def test_static_shares_fall_back_to_option_by_step():
 
 
 def test_stats_verdicts_never_read_undecided_as_pass():
-    from rayso import stats as rstats
+    from rayso.common import stats as rstats
 
     ci = lambda lo, hi: rstats.Interval((lo + hi) / 2, lo, hi, 10, "test")  # noqa: E731
     assert rstats.below(ci(-3, -1)) == "pass" and rstats.below(ci(1, 3)) == "fail"
@@ -640,7 +642,7 @@ def test_stats_verdicts_never_read_undecided_as_pass():
 
 
 def test_stats_bootstrap_is_seeded_and_pairs_on_seed():
-    from rayso import stats as rstats
+    from rayso.common import stats as rstats
 
     x = np.random.default_rng(1).exponential(5, 300)
     a, b = rstats.bootstrap_ci(x), rstats.bootstrap_ci(x)

@@ -9,7 +9,7 @@ import stat
 import pandas as pd
 import pytest
 
-from rayso.io import atomic_write, current_umask, write_csv, write_json, write_text
+from rayso.common.io import atomic_write, current_umask, write_csv, write_json, write_text
 
 from test_sweep_helpers import make_tiny_workers
 
@@ -63,7 +63,7 @@ def test_checkpoint_files_are_group_and_world_readable(tmp_path, umask):
 
 
 def test_display_path_is_relative_under_the_working_directory(tmp_path, monkeypatch):
-    from rayso.io import display_path
+    from rayso.common.io import display_path
 
     monkeypatch.chdir(tmp_path)
     assert display_path(tmp_path / "results" / "quick") == "results/quick"

@@ -10,10 +10,14 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from rayso.env.config import EnvConfig
-from rayso.manager_env import (EVAL_SEED_BASE, TRAIN_SEED_LIMIT, ManagerEnv, ManagerVectorEnv, make_manager_env,
-                               register_manager_env, resolve_workers)
-from rayso.seeding import spawn_generators
-from rayso.workers import FrozenWorkers
+from rayso.common.seeding import EVAL_SEED_BASE, TRAIN_SEED_LIMIT
+from rayso.tier2.manager_env import (ManagerEnv,
+                                     ManagerVectorEnv,
+                                     make_manager_env,
+                                     register_manager_env,
+                                     resolve_workers)
+from rayso.common.seeding import spawn_generators
+from rayso.tier1.workers import FrozenWorkers
 
 CONFIG = {"workers": "random_init", "workers_seed": 3, "weight": 2.0, "vision_cost": 0.2, "comm_cost": 0.1}
 
@@ -154,7 +158,7 @@ def test_env_creator_picks_the_form():
 
 
 def test_stacked_workers_compute_the_frozen_actors(workers):
-    from rayso.manager_env import StackedWorkers
+    from rayso.tier2.manager_env import StackedWorkers
 
     stacked = StackedWorkers.from_frozen(workers)
     assert isinstance(stacked, StackedWorkers)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from rayso.env import EnvConfig
-from rayso.policies import masked_coordination_actions, masked_coordination_targets
-from rayso.resource_value import format_table, mean_regret, resource_table
+from rayso.env.policies import masked_coordination_actions, masked_coordination_targets
+from rayso.tier1.resource_value import format_table, mean_regret, resource_table
 
 
 def _obs(n: int, l: int, lm: dict, others: dict, b: int = 1) -> np.ndarray:
@@ -90,8 +90,8 @@ def test_table_rows_values_and_prices_on_spec_games():
 
 
 def test_coordinated_workers_resolve_for_tier2():
-    from rayso.manager_env import CoordinatedWorkers, resolve_workers
-    from rayso.tier2 import workers_spec
+    from rayso.tier2.manager_env import CoordinatedWorkers, resolve_workers
+    from rayso.tier2.train import workers_spec
 
     assert workers_spec("coordinated") == "coordinated"
     workers = resolve_workers("coordinated", EnvConfig())
@@ -101,7 +101,7 @@ def test_coordinated_workers_resolve_for_tier2():
 
 
 def test_run_counters_come_from_rllib_metrics():
-    from rayso.tier1 import run_counters
+    from rayso.tier1.train import run_counters
 
     metrics = {"num_env_steps_sampled_lifetime": 52000, "env_runners": {"num_episodes_lifetime": 1040}}
     assert run_counters(metrics) == (1040, 52000)
@@ -110,7 +110,7 @@ def test_run_counters_come_from_rllib_metrics():
 def test_heuristics_report_shows_the_table_from_tier1_eval(tmp_path):
     import json
 
-    from rayso.heuristics import resource_value as section
+    from analysis import tier1_section as section
 
     cfg = EnvConfig()
     table = resource_table(None, cfg, games=20, seed=10**9)

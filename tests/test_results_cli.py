@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from rayso import results as results_mod
+from rayso.sweep import publish as results_mod
 from rayso.cli import main
-from rayso.heuristics import write_report
-from rayso.io import write_json
+from analysis.report import write_report
+from rayso.common.io import write_json
 from test_heuristics import _write_results
 from test_results_docs import check_report
 

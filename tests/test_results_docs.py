@@ -30,11 +30,11 @@ from pathlib import Path
 import pytest
 
 from analysis import figures as figs
-from rayso.heuristics import write_report
-from rayso.heuristics.claims import check_claims
-from rayso.heuristics.report import _clean, _managers_table, claims_table, load_trials, managers_table
-from rayso.io import write_json, write_text
-from rayso.resource_value import format_table
+from analysis.report import write_report
+from analysis.claims import check_claims
+from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
+from rayso.common.io import write_json, write_text
+from rayso.tier1.resource_value import format_table
 from test_heuristics import _write_results
 
 ROOT = Path(__file__).resolve().parents[1]

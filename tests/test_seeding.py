@@ -9,17 +9,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rayso.env_runner import EVAL_SEED_BASE as TIER1_EVAL_BASE
-from rayso.manager_env import EVAL_SEED_BASE as TIER2_EVAL_BASE
-from rayso.manager_env import RANDOM_INIT
+from rayso.common.seeding import TIER1_EVAL_SEED_BASE as TIER1_EVAL_BASE
+from rayso.common.seeding import EVAL_SEED_BASE as TIER2_EVAL_BASE
+from rayso.tier2.manager_env import RANDOM_INIT
 
 NUM_ENVS, ROUNDS = 4, 3  # worlds per runner, rounds of games sampled per run
 
 
 # -- Tier I: the batched runner ---------------------------------------------------------------
 def _tier1_runner(seed: int):
-    from rayso.env_runner import SoSEnvRunner
-    from rayso.tier1 import Tier1Config, build_ddpg_config
+    from rayso.tier1.env_runner import SoSEnvRunner
+    from rayso.tier1.config import Tier1Config
+    from rayso.tier1.train import build_ddpg_config
 
     cfg = Tier1Config.load("quick")
     cfg = dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, num_envs=NUM_ENVS, seed=seed),
@@ -69,7 +70,8 @@ def _tier2_games(seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(world seeds (ROUNDS, B), observations of the rounds' games (ROUNDS, B, T, K)) of a run."""
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
-    from rayso.tier2 import Tier2Config, build_dqn_config
+    from rayso.tier2.config import Tier2Config
+    from rayso.tier2.train import build_dqn_config
 
     cfg = Tier2Config.load("quick", overrides={"seed": seed, "tier2": {"num_envs": NUM_ENVS},
                                                "dqn": {"hiddens": [16]}})

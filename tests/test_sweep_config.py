@@ -10,13 +10,13 @@ import pandas as pd
 import pytest
 import yaml
 
-from analysis.fig_sweeps import COST_PAIRS
 from rayso import cli
-from rayso.config import CONFIG_DIR
-from rayso.schema import OPTIONS, SUMMARY_COLUMNS
-from rayso.sweep import TrialOutput, aggregate
-from rayso.sweep_config import expand, load_grid, plan
-from rayso.sweep_trial import OPTION_BY_STEP_COLUMNS, option_by_step_rows, summary_rows, trial_metrics
+from rayso.common.config import CONFIG_DIR
+from rayso.common.schema import OPTIONS, SUMMARY_COLUMNS
+from rayso.sweep.run import TrialOutput, aggregate
+from rayso.common.grids import load_grid, paper_cost_pairs
+from rayso.sweep.config import expand, plan
+from rayso.sweep.trial import OPTION_BY_STEP_COLUMNS, option_by_step_rows, summary_rows, trial_metrics
 
 from test_sweep_helpers import free_port, write_tiny_config
 
@@ -37,9 +37,17 @@ def test_weight_grid_is_log_spaced_from_001_to_100_through_1():
     assert np.allclose(np.diff(np.log10(w)), 0.4, atol=1e-5)
 
 
+# The paper's Fig 7 pairs (c_v, c_c), in its order (design.md §4).
+PAPER_COST_PAIRS = (
+    (10.0, 0.1), (0.5, 0.1), (0.4, 0.1), (0.3, 0.1), (0.2, 0.1), (0.1, 0.1),
+    (0.1, 0.2), (0.1, 0.3), (0.1, 0.4), (0.1, 0.5), (0.1, 10.0),
+)
+
+
 def test_cost_grid_is_the_papers_pairs_and_seeds():
     quick, paper = plan("quick").grids["costs"], plan("paper").grids["costs"]
-    assert tuple(map(tuple, paper.cost_pairs)) == COST_PAIRS
+    assert tuple(map(tuple, paper.cost_pairs)) == PAPER_COST_PAIRS
+    assert paper_cost_pairs() == PAPER_COST_PAIRS  # what the figures and the claims read
     assert paper.seeds == (0, 1, 2) and quick.seeds == (0,)
     points = expand("costs", paper)
     assert len({(p.vision_cost, p.comm_cost, p.seed) for p in points}) == 33
@@ -182,7 +190,7 @@ def test_unknown_grid_subset_is_refused(tiny, capsys):
 
 def _frames(games=4, T=3):
     """Two managers: learned always picks `vision` at t=0 then `none`; random cycles."""
-    from rayso.sweep_config import TrialPoint
+    from rayso.sweep.config import TrialPoint
 
     point = TrialPoint("costs", "costs_03", 1.0, 0.3, 0.1, 2)
     g = pd.DataFrame({"manager": ["learned"] * games + ["random"] * games,
@@ -217,8 +225,8 @@ def test_summary_rows_are_per_manager_means_and_shares():
 def test_summary_rows_carry_bootstrap_cis_and_the_paired_difference_to_random():
     """score_ci_*: the seeded bootstrap CI over the trial's games; diff_random*: learned - random
     paired on the game seed (not on row order: random's rows are in reverse seed order)."""
-    from rayso import stats
-    from rayso.sweep_config import TrialPoint
+    from rayso.common import stats
+    from rayso.sweep.config import TrialPoint
 
     rng = np.random.default_rng(0)
     n = 200
@@ -285,8 +293,8 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
 
 
 def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypatch):
-    from rayso import sweep as sweep_mod
-    from rayso import tier1
+    from rayso.sweep import run as sweep_mod
+    from rayso.tier1 import train as tier1
 
     config = write_tiny_config(tmp_path, tmp_path / "tier1")
     p = plan("tiny", config)
@@ -304,7 +312,7 @@ def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypa
     assert len(calls) == 1 and calls[0][1] == p.workers
     assert calls[0][0] == tier1.Tier1Config.load(p.config.tier1.profile)
     # Quiet Tune (no RLlib config dump) and the sweep's games progress line, unless --verbose.
-    from rayso.console import GamesProgress
+    from rayso.common.console import GamesProgress
 
     assert calls[0][2]["verbose"] == 0
     assert [type(c) for c in calls[0][2]["callbacks"]] == [GamesProgress]
@@ -312,8 +320,8 @@ def test_tier1_is_trained_once_when_its_checkpoint_is_missing(tmp_path, monkeypa
 
 def test_a_retrained_tier1_is_noticed(tmp_path):
     """A Tier I checkpoint replaced under a sweep must neither be resumed over nor mixed in."""
-    from rayso.sweep_config import workers_fingerprint
-    from rayso.sweep_trial import check_workers
+    from rayso.sweep.config import workers_fingerprint
+    from rayso.sweep.trial import check_workers
 
     workers = tmp_path / "tier1"
     module = workers / "modules" / "worker_0"
@@ -331,7 +339,7 @@ def test_a_retrained_tier1_is_noticed(tmp_path):
 
 
 def test_profiles_extend_one_another_and_loops_are_refused(tmp_path):
-    from rayso.config import load_profile
+    from rayso.common.config import load_profile
 
     path = tmp_path / "c.yaml"
     path.write_text("defaults: {a: 1, b: {c: 1, e: 1}}\n"
@@ -349,7 +357,7 @@ def test_profiles_extend_one_another_and_loops_are_refused(tmp_path):
 def test_quick_maddpg_is_quick_with_the_centralised_critic():
     import dataclasses
 
-    from rayso.tier1 import Tier1Config
+    from rayso.tier1.config import Tier1Config
 
     quick, maddpg = Tier1Config.load("quick"), Tier1Config.load("quick_maddpg")
     assert maddpg.ddpg.centralised_critic and not quick.ddpg.centralised_critic
@@ -361,7 +369,7 @@ def test_quick_maddpg_is_quick_with_the_centralised_critic():
 def test_paper_maddpg_is_paper_with_the_centralised_critic_and_two_updates_per_game():
     import dataclasses
 
-    from rayso.tier1 import Tier1Config
+    from rayso.tier1.config import Tier1Config
 
     paper, maddpg = Tier1Config.load("paper"), Tier1Config.load("paper_maddpg")
     assert maddpg.ddpg.centralised_critic and maddpg.ddpg.updates_per_step == 2 * paper.ddpg.updates_per_step
@@ -375,8 +383,8 @@ def test_paper_maddpg_is_paper_with_the_centralised_critic_and_two_updates_per_g
 def test_a_run_without_the_w_grid_keeps_its_figs_3_4_evaluation(tmp_path):
     from test_sweep_helpers import make_tiny_workers, write_tiny_config
 
-    from rayso.io import write_json
-    from rayso.sweep import kept_default
+    from rayso.common.io import write_json
+    from rayso.sweep.run import kept_default
 
     workers = make_tiny_workers(tmp_path / "workers")
     config = write_tiny_config(tmp_path, workers)
@@ -402,7 +410,7 @@ def test_timings_of_a_study_split_over_runs_keep_every_stage():
     """`--grids costs` after a weight-ratio run: the weight-ratio grid's time and the kept
     Figs 3-4 evaluation's survive, the run history lists both runs; a file from before `runs`
     becomes the first entry."""
-    from rayso.sweep import merge_timings
+    from rayso.sweep.run import merge_timings
 
     first = {"tier1_s": 900.0, "grids_s": {"weight_ratio": 3000.0}, "eval_fig3_4_s": 7.0, "figures_s": 8.0,
              "report_s": 60.0, "total_s": 3975.0}

@@ -32,8 +32,8 @@ def make_tiny_workers(out: Path, seed: int = 0) -> Path:
     import torch
 
     from rayso.env.config import EnvConfig
-    from rayso.tier1 import module_ids, policy_mapping, worker_module_spec
-    from rayso.workers import write_manifest
+    from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
+    from rayso.tier1.workers import write_manifest
 
     env = EnvConfig()
     torch.manual_seed(seed)

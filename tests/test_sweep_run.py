@@ -31,8 +31,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rayso.schema import GAME_COLUMNS, OPTIONS, SUMMARY_COLUMNS
-from rayso.sweep_trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, option_names
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, SUMMARY_COLUMNS
+from rayso.sweep.trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, option_names
 
 from test_sweep_helpers import (REPO, TINY_EVAL_GAMES, free_port, make_tiny_workers, sweep_command, sweep_env,
                                 write_tiny_config)
@@ -297,7 +297,7 @@ def test_report_agrees_with_the_csvs_and_claims_follow_from_them(sweep):
     np.testing.assert_array_equal(tree_seeds, games[games["manager"] == "learned"]["seed"].to_numpy())
 
     # Claim 1: the paired CI of learned - best baseline, recomputed from games.csv, decides it.
-    from rayso import stats
+    from rayso.common import stats
 
     claim1 = next(c for c in content["claims"] if c["id"] == 1)
     baselines = content["thresholds"]["claims"]["CLAIM1_BASELINES"]
@@ -317,7 +317,7 @@ def test_report_agrees_with_the_csvs_and_claims_follow_from_them(sweep):
 
 
 def test_summary_ci_columns_follow_from_the_trial_games_and_the_errored_trial_fails_claim5(sweep):
-    from rayso import stats
+    from rayso.common import stats
 
     summary = pd.read_csv(sweep.results / "summary.csv")
     # games.csv holds 6 significant digits; BCa's bias correction on the rounded scores can move

@@ -13,9 +13,11 @@ from ray.rllib.core.columns import Columns
 
 from rayso.cli import main as cli
 from rayso.env.config import EnvConfig
-from rayso.tier1 import (Tier1Config, banner, build_ddpg_config, evaluate_workers, export_workers, module_ids,
-                         policy_mapping, progress_fraction)
-from rayso.workers import FrozenWorkers, load_workers
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.train import banner, build_ddpg_config, export_workers
+from rayso.tier1.resource_value import evaluate_workers, progress_fraction
+from rayso.tier1.modules import module_ids, policy_mapping
+from rayso.tier1.workers import FrozenWorkers, load_workers
 
 
 def tiny(cfg: Tier1Config, **run) -> Tier1Config:
@@ -50,7 +52,7 @@ def test_auto_torch_threads_count_the_cores_idle_now_not_the_load_average(monkey
     import io
     import os
 
-    import rayso.tier1 as t1
+    import rayso.tier1.train as t1
 
     samples = iter([(0, 0), (int(1000 * idle_share), 1000)])
 
@@ -166,7 +168,7 @@ def test_evaluation_orders_random_learned_reference():
     that `both` matters: reference < learned under `both` < learned under `none` < random, and
     the learned rows are these workers' own games (a rollout written out here)."""
     from rayso.env.vector import SoSVectorEnv
-    from rayso.manager_env import GreedyWorkers
+    from rayso.tier2.manager_env import GreedyWorkers
 
     env = dataclasses.replace(EnvConfig(), base_vision=0.5)
     games, seed = 64, 500_000_000

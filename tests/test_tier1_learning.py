@@ -19,8 +19,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rayso.tier1 import Tier1Config, build_ddpg_config, evaluate_workers, export_workers
-from rayso.workers import load_workers
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.train import build_ddpg_config, export_workers
+from rayso.tier1.resource_value import evaluate_workers
+from rayso.tier1.workers import load_workers
 
 GAMES = 240
 EVAL_GAMES, EVAL_SEED = 200, 500_000_000

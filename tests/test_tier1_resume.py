@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from rayso.tier1 import experiment_name
+from rayso.tier1.train import experiment_name
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 300

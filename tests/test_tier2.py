@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rayso.config import CONFIG_DIR
-from rayso.tier2 import TransitionReplay, Tier2Config
+from rayso.common.config import CONFIG_DIR
+from rayso.algorithms.dqn.replay import TransitionReplay
+from rayso.tier2.config import Tier2Config
 
 
 def test_profiles_load_and_every_key_is_commented():
@@ -85,12 +86,12 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
     63-112 s wall under load 15-20). A manager that collapsed to a constant option cannot pass (it ties a static one)."""
     import ray
 
-    from rayso.evaluate import evaluate
-    from rayso.manager_env import GREEDY, GreedyWorkers
-    from rayso.managers import make_manager
-    from rayso.schema import STATIC_MANAGERS
-    from rayso.stats import paired_diff
-    from rayso.tier2 import load_manager, train
+    from rayso.tier2.evaluate import evaluate
+    from rayso.tier2.manager_env import GREEDY, GreedyWorkers
+    from rayso.tier2.managers import make_manager
+    from rayso.common.schema import STATIC_MANAGERS
+    from rayso.common.stats import paired_diff
+    from rayso.tier2.train import load_manager, train
 
     cfg = Tier2Config.load("quick", overrides={
         "games": 1200, "env": {"base_vision": 0.3, "vision_cost": 0.5, "comm_cost": 0.1, "weight": 1.0},

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from rayso.tier2 import Tier2Config, build_dqn_config
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.train import build_dqn_config
 
 GAMES = {"games": 10, "num_envs": 8}
 
@@ -20,7 +21,7 @@ def _config(epsilon: float):
 def _runners(epsilon: float):
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
-    from rayso.manager_runner import ManagerEnvRunner
+    from rayso.tier2.runner import ManagerEnvRunner
 
     config = _config(epsilon)
     lean, rllib = ManagerEnvRunner(config=config), SingleAgentEnvRunner(config=config)
@@ -63,7 +64,7 @@ def test_lean_runner_plays_rllib_runners_episodes():
 def test_lean_runner_explores_with_the_modules_epsilon():
     """epsilon 1: actions uniform over the 4 options (each share within 0.05 of 1/4 over 3,200
     steps); epsilon 0: every action is the Q module's argmax."""
-    from rayso.manager_runner import ManagerEnvRunner
+    from rayso.tier2.runner import ManagerEnvRunner
 
     for epsilon in (1.0, 0.0):
         runner = ManagerEnvRunner(config=_config(epsilon))
@@ -83,7 +84,7 @@ def test_lean_runner_explores_with_the_modules_epsilon():
 def _learners():
     from ray.rllib.core import DEFAULT_MODULE_ID
 
-    from rayso.manager_env import manager_spaces
+    from rayso.tier2.manager_env import manager_spaces
 
     cfg = Tier2Config.load("quick", overrides={"tier2": GAMES, "dqn": {"target_update_steps": 100}})
     config = build_dqn_config(cfg, "random_init")
@@ -108,7 +109,7 @@ def test_dqn_step_matches_the_learners_update():
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    from rayso.dqn_update import DQNStep
+    from rayso.algorithms.dqn.torch.dqn_step import DQNStep
 
     rllib, mine = _learners()
     step = DQNStep(mine, DEFAULT_MODULE_ID)
@@ -135,7 +136,7 @@ def test_dqn_loss_is_rllibs_loss():
     """dqn_loss == DQNTorchLearner.compute_loss_for_module on one forward (double Q, Huber)."""
     from ray.rllib.core import DEFAULT_MODULE_ID
 
-    from rayso.dqn_update import DQNStep, dqn_loss
+    from rayso.algorithms.dqn.torch.dqn_step import DQNStep, dqn_loss
 
     learner, _ = _learners()
     module = learner.module[DEFAULT_MODULE_ID]

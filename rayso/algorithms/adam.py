@@ -20,19 +20,3 @@ def adam(params: Iterable[torch.Tensor], **kwargs) -> torch.optim.Adam:
     params = list(params)
     fusable = all(p.is_floating_point() and p.device.type in ("cpu", "cuda") for p in params)
     return torch.optim.Adam(params, fused=fusable or None, **kwargs)
-
-
-def fused_adam_dqn_learner_class():
-    """RLlib's ``DQNTorchLearner`` with a fused Adam (built lazily: importing rayso does not
-    import Ray)."""
-    from ray.rllib.algorithms.dqn.torch.dqn_torch_learner import DQNTorchLearner
-
-    class FusedAdamDQNTorchLearner(DQNTorchLearner):
-        """``TorchLearner.configure_optimizers_for_module`` with ``adam`` for the optimizer."""
-
-        def configure_optimizers_for_module(self, module_id, config=None) -> None:
-            params = self.get_parameters(self._module[module_id])
-            self.register_optimizer(module_id=module_id, optimizer=adam(params), params=params,
-                                    lr_or_lr_schedule=config.lr)
-
-    return FusedAdamDQNTorchLearner

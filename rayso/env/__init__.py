@@ -9,7 +9,7 @@ from rayso.env.config import EnvConfig
 from rayso.env.core import SoSCore, WorldState
 from rayso.env.pettingzoo_env import SoSParallelEnv, parallel_env
 from rayso.env.vector import SoSVectorEnv
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
 
 __all__ = [
     "EnvConfig",

@@ -8,7 +8,7 @@ import numpy as np
 
 from rayso.env.config import EnvConfig
 from rayso.env.pettingzoo_env import SoSParallelEnv
-from rayso.policies import random_actions
+from rayso.env.policies import random_actions
 
 
 def main(args: argparse.Namespace) -> None:

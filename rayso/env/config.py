@@ -11,7 +11,7 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
-from rayso.config import build, require
+from rayso.common.config import build, require
 
 Reward = Literal["nearest", "coverage"]
 Resource = Literal["none", "vision", "comm", "both", "random"]

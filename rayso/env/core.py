@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rayso.env.config import EnvConfig
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
 
 # MPE's constants (SPEC section 1; mpe2 World / simple_spread.Scenario defaults).
 DT = 0.1

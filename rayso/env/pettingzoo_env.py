@@ -10,7 +10,7 @@ from pettingzoo import ParallelEnv
 
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
 
 
 class SoSParallelEnv(ParallelEnv):

@@ -21,7 +21,7 @@ import numpy as np
 
 from rayso.env.config import EnvConfig
 from rayso.env.core import SoSCore, WorldState
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
 
 # SplitMix64 constants: the "random" resource is a hash of (reset seed, step).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)

@@ -28,8 +28,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from analysis.fig_sweeps import COSTS_GRID, SETTING_KEYS, WEIGHT_GRID, order_settings
-from rayso.schema import OPTIONS
+from rayso.common.schema import COSTS_GRID, SETTING_KEYS, WEIGHT_GRID
+from rayso.heuristics.settings import order_settings
+from rayso.common.schema import OPTIONS
 
 MAX_PHASES = 8
 MIN_SHIFT = 0.2  # L2 norm of a share-vector change: 0.2 ~ 14 points moving between two options

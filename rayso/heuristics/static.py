@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import pandas as pd
 
-from analysis.fig_managers import manager_order
-from analysis.fig_sweeps import (COSTS_GRID, RESOURCE_OPTIONS, SETTING_KEYS, SHARE_COLUMNS,
-                                 WEIGHT_GRID, aggregate_settings, order_settings, resource_shares)
-from rayso.schema import OPTIONS
+from rayso.heuristics.settings import manager_order
+from rayso.common.schema import COSTS_GRID, RESOURCE_OPTIONS, SETTING_KEYS, SHARE_COLUMNS, WEIGHT_GRID
+from rayso.heuristics.settings import aggregate_settings, order_settings, resource_shares
+from rayso.common.schema import OPTIONS
 
 GRIDS = (WEIGHT_GRID, COSTS_GRID)
 STATIC_COLUMNS = ("grid", *SETTING_KEYS, "seeds", *SHARE_COLUMNS,

@@ -21,7 +21,8 @@ import numpy as np
 import pandas as pd
 from sklearn.tree import DecisionTreeClassifier, export_text
 
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
+from sklearn.ensemble import RandomForestClassifier
 
 FIDELITY_TOLERANCE = 0.01
 DEPTHS = range(1, 6)
@@ -192,7 +193,6 @@ def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
     depth = choose_depth(fidelity)
     forest = None
     if raw_state is not None:
-        from sklearn.ensemble import RandomForestClassifier
 
         raw_state = np.asarray(raw_state)
         rf = RandomForestClassifier(n_estimators=FOREST_TREES, min_samples_leaf=min_samples_leaf,

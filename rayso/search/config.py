@@ -8,14 +8,17 @@ unknown key, a wrong type or an out-of-range value is refused here in one line n
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
-from rayso.config import build, deep_merge, load_yaml, require
+from rayso.common.config import config_path, build, deep_merge, load_yaml, require
+from rayso.common.config import load_profile
+from ray import tune
+from rayso.tier1.config import Tier1Config
+from rayso.tier2.config import Tier2Config
 
 KINDS = ("grid", "choice", "uniform", "loguniform")
 STAGES = ("tier1", "tier2")
@@ -37,7 +40,6 @@ class Dimension:
         return self.values
 
     def tune(self):
-        from ray import tune
 
         # List values (network sizes) travel as JSON strings: Optuna's categoricals take scalars.
         values = [json.dumps(list(v)) if isinstance(v, tuple) else v for v in self.values]
@@ -140,16 +142,11 @@ def nest(dotted: Mapping[str, Any]) -> dict[str, Any]:
 
 def stage_config(stage: str, profile: str, dotted: Mapping[str, Any]):
     """``Tier1Config`` / ``Tier2Config`` of ``profile`` with dotted overrides (validated)."""
-    from rayso.config import CONFIG_DIR, load_profile
-
-    if stage == "tier1":
-        from rayso.tier1 import Tier1Config as cls
-    else:
-        from rayso.tier2 import Tier2Config as cls
+    cls = Tier1Config if stage == "tier1" else Tier2Config
     for key in dotted:
         require(bool(re.fullmatch(r"[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)+", key)), key,
                 "is not a dotted key of a config section (e.g. ddpg.actor_lr)")
-    data = load_profile(CONFIG_DIR / f"{stage}.yaml", profile)
+    data = load_profile(config_path(f"{stage}.yaml"), profile)
     return build(cls, deep_merge(data, nest(dotted)))
 
 

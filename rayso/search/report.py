@@ -18,8 +18,10 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from rayso.io import atomic_write, write_csv, write_text
+from rayso.common.io import atomic_write, write_csv, write_text
 from rayso.search.config import METRICS, SearchConfig, nest, sampled_value
+import matplotlib
+import matplotlib.pyplot as plt
 
 TRIALS = "trials.csv"
 FIGURE = "metric_by_key.png"
@@ -94,10 +96,8 @@ def best_profile(search: SearchConfig, row: pd.Series) -> str:
 
 def draw(search: SearchConfig, frame: pd.DataFrame, path: Path) -> Path:
     """The metric against each searched key; early-stopped trials hollow."""
-    import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     metric = search.settings.metric
     k = len(search.dims)

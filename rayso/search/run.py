@@ -16,12 +16,25 @@ import os
 from pathlib import Path
 
 from rayso.search.config import SearchConfig, load_search
+from rayso.tier2.manager_env import SCRIPTED, RANDOM_INIT
+from ray import tune
+from ray.tune.schedulers import ASHAScheduler, FIFOScheduler
+from rayso.search.trainable import trial
+import json
+from ray.tune.search import BasicVariantGenerator, ConcurrencyLimiter
+import ray
+from ray.tune.search.sample import Domain  # noqa: F401  (Tune imported before the trials)
+from rayso.search.report import write_report
+from rayso.common.config import load_yaml
+import pandas as pd
+from ray.tune.search.optuna import OptunaSearch
+import dataclasses
+from rayso.common.config import require
 
 
 def _data(search: SearchConfig, raw: dict) -> dict:
     """The YAML mapping a trial rebuilds its config from (a tier2 workers path made absolute:
     trials run in their own folders)."""
-    from rayso.manager_env import SCRIPTED, RANDOM_INIT
 
     data = dict(raw)
     w = data.get("workers")
@@ -31,10 +44,6 @@ def _data(search: SearchConfig, raw: dict) -> dict:
 
 
 def tuner_for(search: SearchConfig, data: dict):
-    from ray import tune
-    from ray.tune.schedulers import ASHAScheduler, FIFOScheduler
-
-    from rayso.search.trainable import trial
 
     s = search.settings
     # The search's own mapping rides along as a constant parameter (not in the searched space).
@@ -50,15 +59,11 @@ def tuner_for(search: SearchConfig, data: dict):
                                   reduction_factor=s.scheduler.reduction_factor)
     else:
         scheduler = FIFOScheduler()
-    import json
-
-    from ray.tune.search import BasicVariantGenerator, ConcurrencyLimiter
 
     # List values travel as JSON strings (Dimension.tune); Tune's points are flat dotted keys.
     points = [{k: json.dumps(v) if isinstance(v, list) else v for k, v in p.items()} for p in s.points_to_evaluate]
     search_alg = BasicVariantGenerator(points_to_evaluate=points) if points else None
     if s.search_alg == "optuna":
-        from ray.tune.search.optuna import OptunaSearch
 
         search_alg = ConcurrencyLimiter(OptunaSearch(seed=s.seed, points_to_evaluate=points or None),
                                         max_concurrent=s.concurrency)
@@ -81,10 +86,6 @@ def tuner_for(search: SearchConfig, data: dict):
 def run(search: SearchConfig, raw: dict, address: str | None = None, report_only: bool = False):
     """Fit (or resume) the search; writes the report and returns (frame, best block).
     ``report_only``: no trial runs; the report of the experiment as it stands."""
-    import ray
-    from ray.tune.search.sample import Domain  # noqa: F401  (Tune imported before the trials)
-
-    from rayso.search.report import write_report
 
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "1")
     if not ray.is_initialized():
@@ -94,7 +95,6 @@ def run(search: SearchConfig, raw: dict, address: str | None = None, report_only
             ray.init(address="local", num_cpus=search.settings.concurrency, include_dashboard=False,
                      log_to_driver=False)
     if report_only:
-        from ray import tune
 
         if not tune.Tuner.can_restore(search.experiment_path):
             raise ValueError(f"search `{search.name}` has no experiment at {search.experiment_path} to report")
@@ -105,14 +105,10 @@ def run(search: SearchConfig, raw: dict, address: str | None = None, report_only
 
 
 def main(args: argparse.Namespace) -> None:
-    from rayso.config import load_yaml
 
     search = load_search(args.config)  # ValueError -> one line, exit 2 (rayso.cli)
     raw = load_yaml(args.config)
     if getattr(args, "time_budget_s", None) is not None:
-        import dataclasses
-
-        from rayso.config import require
 
         require(args.time_budget_s >= 0, "--time-budget-s", f"must be >= 0, got {args.time_budget_s}")
         search = dataclasses.replace(search, settings=dataclasses.replace(search.settings, time_budget_s=args.time_budget_s))
@@ -121,7 +117,6 @@ def main(args: argparse.Namespace) -> None:
     s = search.settings
     out = search.results_dir
     shown = [c for c in frame.columns if c not in ("env_steps", "reports")]
-    import pandas as pd
 
     with pd.option_context("display.width", 200, "display.max_columns", 40, "display.precision", 4):
         print(frame[shown].to_string(index=False))

@@ -20,10 +20,19 @@ import copy
 import time
 from typing import Any, Mapping
 
-import numpy as np
 
 from rayso.search.config import SearchConfig, from_data, sampled_value
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
+from rayso.tier1.resource_value import mean_regret, resource_table
+from rayso.tier1.modules import module_ids, policy_mapping
+from rayso.tier1.workers import FrozenWorkers
+from ray import tune
+from rayso.tier1.train import build_ddpg_config, run_counters
+from rayso.tier2.evaluate import play
+from rayso.tier2.manager_env import resolve_workers, single_thread_torch
+from rayso.tier2.managers import LearnedManager, RandomManager
+from rayso.tier2.train import build_dqn_config, workers_spec
+import torch
 
 
 def sampled(search: SearchConfig, config: Mapping[str, Any]) -> dict[str, Any]:
@@ -41,9 +50,6 @@ def _learner_modules(algo, mids):
 
 
 def tier1_report(algo, cfg, games: int, seed: int) -> dict[str, float]:
-    from rayso.resource_value import mean_regret, resource_table
-    from rayso.tier1 import module_ids, policy_mapping
-    from rayso.workers import FrozenWorkers
 
     mids = module_ids(cfg.env, cfg.tier1.shared)
     workers = FrozenWorkers(_learner_modules(algo, mids), policy_mapping(cfg.env, cfg.tier1.shared), cfg.env)
@@ -55,9 +61,6 @@ def tier1_report(algo, cfg, games: int, seed: int) -> dict[str, float]:
 
 
 def run_tier1(search: SearchConfig, values: Mapping[str, Any]) -> None:
-    from ray import tune
-
-    from rayso.tier1 import build_ddpg_config, run_counters
 
     s = search.settings
     cfg = search.trial_config(values)
@@ -77,12 +80,6 @@ def run_tier1(search: SearchConfig, values: Mapping[str, Any]) -> None:
 
 
 def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
-    from ray import tune
-
-    from rayso.evaluate import play
-    from rayso.manager_env import resolve_workers, single_thread_torch
-    from rayso.managers import LearnedManager, RandomManager
-    from rayso.tier2 import build_dqn_config, workers_spec
 
     s = search.settings
     cfg = search.trial_config(values)
@@ -117,7 +114,6 @@ def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
 
 def trial(config: dict[str, Any], search_data: Mapping[str, Any]) -> None:
     """The Tune function trainable (``search_data``: the search's name and YAML mapping)."""
-    import torch
 
     torch.set_num_threads(1)  # one CPU per trial; torch's pool would spin against the others
     search = from_data(search_data["name"], search_data["data"])

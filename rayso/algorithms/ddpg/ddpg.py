@@ -38,6 +38,22 @@ from ray.rllib.core.learner import Learner
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 from ray.rllib.utils.annotations import override
 from ray.rllib.utils.typing import RLModuleSpecType
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
+    DefaultDDPGTorchRLModule,
+)
+from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
+from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
+from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, ENV_RUNNER_SAMPLING_TIMER,
+                                     LEARNER_RESULTS, LEARNER_UPDATE_TIMER,
+                                     NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+                                     NUM_ENV_STEPS_SAMPLED_LIFETIME,
+                                     REPLAY_BUFFER_ADD_DATA_TIMER, REPLAY_BUFFER_SAMPLE_TIMER,
+                                     SYNCH_WORKER_WEIGHTS_TIMER, TD_ERROR_KEY, TIMERS)
+from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
+import torch
+from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
 
 NOISE_TYPES = ("gaussian", "ou")
 
@@ -218,9 +234,6 @@ class DDPGConfig(SACConfig):
     def get_default_rl_module_spec(self) -> RLModuleSpecType:
         if self.framework_str != "torch":
             raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
-        from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
-            DefaultDDPGTorchRLModule,
-        )
 
         return RLModuleSpec(module_class=DefaultDDPGTorchRLModule)
 
@@ -229,10 +242,8 @@ class DDPGConfig(SACConfig):
         if self.framework_str != "torch":
             raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
         if self.stacked_update:
-            from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
 
             return StackedDDPGTorchLearner
-        from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 
         return DDPGTorchLearner
 
@@ -263,12 +274,10 @@ class DDPG(SAC):
     @override(SAC)
     def setup(self, config) -> None:
         if config.torch_threads:
-            import torch
 
             torch.set_num_threads(config.torch_threads)
         super().setup(config)
         if config.flat_replay:
-            from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
 
             self.transitions = FlatTransitionReplay(config.replay_buffer_config["capacity"], seed=config.seed)
 
@@ -299,15 +308,6 @@ class DDPG(SAC):
     def _training_step_flat(self) -> None:
         """DQN's new-API training step (same update ratio, timers and metrics) over the flat
         transition replay: the learner gets a ready MultiAgentBatch, no episodes."""
-        from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
-        from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
-        from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
-        from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, ENV_RUNNER_SAMPLING_TIMER,
-                                             LEARNER_RESULTS, LEARNER_UPDATE_TIMER,
-                                             NUM_AGENT_STEPS_SAMPLED_LIFETIME,
-                                             NUM_ENV_STEPS_SAMPLED_LIFETIME,
-                                             REPLAY_BUFFER_ADD_DATA_TIMER, REPLAY_BUFFER_SAMPLE_TIMER,
-                                             SYNCH_WORKER_WEIGHTS_TIMER, TD_ERROR_KEY, TIMERS)
 
         store_weight, train_weight = calculate_rr_weights(self.config)
         for _ in range(store_weight):

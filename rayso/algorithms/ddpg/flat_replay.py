@@ -23,6 +23,7 @@ import numpy as np
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
+from rayso.common.io import atomic_write
 
 
 _COLUMNS = ("obs", "next_obs", "actions", "rewards", "terminateds")
@@ -126,7 +127,6 @@ class FlatTransitionReplay:
     def save(self, path: str | os.PathLike) -> None:
         """Every ring's filled rows, write position and the sampling stream, as one ``.npz``
         (so a resumed run replays what the killed one would have)."""
-        from rayso.io import atomic_write
 
         meta = {"capacity": self.capacity, "rng": self.rng.bit_generator.state,
                 "rings": [[mid, r.pos, r.size] for mid, r in self.rings.items()]}

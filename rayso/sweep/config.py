@@ -1,13 +1,8 @@
 """The sweep as data: ``tune_configs/sweep.yaml`` plus one YAML per grid, expanded mechanically.
 
-A grid file (``weight_ratio.yaml``, ``costs.yaml``) declares three axes; its trials are their
-product, in a fixed order::
-
-    w            weight ratios (or ``w_logspace: [start, stop, num]``, log-spaced, inclusive)
-    cost_pairs   (c_v, c_c) pairs
-    seeds        Tier II training seeds
-
-Each trial is one ``TrialPoint``. Everything is validated here, before Ray starts, so a bad
+A grid file (``weight_ratio.yaml``, ``costs.yaml``; read by ``rayso.common.grids``) declares
+three axes; its trials are their product w x cost_pairs x seeds, in that order. Each trial is one
+``TrialPoint``. Everything is validated here, before Ray starts, so a bad
 grid costs nothing: ``ValueError`` naming the file and the key (``costs.yaml: cost_pairs[2][0]
 = -0.1 must be >= 0``).
 
@@ -22,68 +17,22 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rayso.config import CONFIG_DIR, build, deep_merge, load_profile, require, to_dict
-from rayso.manager_env import EVAL_SEED_BASE
-from rayso.schema import MANAGERS
+from rayso.common.config import config_path, build, deep_merge, load_profile, require, to_dict
+from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.common.grids import GridConfig, load_grid
+from rayso.common.schema import MANAGERS
 
 SWEEP_FILE = "sweep.yaml"
 
 
-# ---------------------------------------------------------------- the grids
+# ---------------------------------------------------------------- the trials
 
 
-@dataclass(frozen=True)
-class GridConfig:
-    """One grid file, after its profile is merged over its defaults."""
-
-    w: tuple[float, ...] | None = None
-    # Fixed-length entries are checked in __post_init__ (typed as variadic tuples on purpose).
-    w_logspace: tuple[float, ...] | None = None
-    cost_pairs: tuple[tuple[float, ...], ...] = ((0.2, 0.1),)
-    seeds: tuple[int, ...] = (0,)
-    tier2: dict[str, Any] = field(default_factory=dict)
-    note: str = ""
-
-    def __post_init__(self) -> None:
-        require((self.w is None) != (self.w_logspace is None), "w",
-                "or `w_logspace` must be given, not both and not neither")
-        if self.w_logspace is not None:
-            require(len(self.w_logspace) == 3, "w_logspace", f"= {list(self.w_logspace)} must be [start, stop, num]")
-            start, stop, num = self.w_logspace
-            require(float(num).is_integer(), "w_logspace[2]", f"= {num} must be an integer")
-            require(start > 0, "w_logspace[0]", f"= {start} must be > 0")
-            require(stop >= start, "w_logspace[1]", f"= {stop} must be >= w_logspace[0] ({start})")
-            require(num >= 1, "w_logspace[2]", f"= {num} must be >= 1")
-        for i, w in enumerate(self.w or ()):
-            require(math.isfinite(w) and w > 0, f"w[{i}]", f"= {w} must be > 0 and finite")
-        require(len(self.weights) >= 1, "w", "must hold at least one value")
-        require(len(self.cost_pairs) >= 1, "cost_pairs", "must hold at least one pair")
-        for i, pair in enumerate(self.cost_pairs):
-            require(len(pair) == 2, f"cost_pairs[{i}]", f"= {list(pair)} must be a pair [c_v, c_c]")
-            for j, c in enumerate(pair):
-                require(math.isfinite(c) and c >= 0, f"cost_pairs[{i}][{j}]", f"= {c} must be >= 0 and finite")
-        require(len(self.seeds) >= 1, "seeds", "must hold at least one seed")
-        for i, s in enumerate(self.seeds):
-            require(0 <= s < EVAL_SEED_BASE, f"seeds[{i}]", f"= {s} must lie in [0, {EVAL_SEED_BASE}) (as `tier2.seed`)")
-        require(len(set(self.seeds)) == len(self.seeds), "seeds", f"= {list(self.seeds)} has duplicates")
-
-    @property
-    def weights(self) -> tuple[float, ...]:
-        if self.w is not None:
-            return tuple(self.w)
-        start, stop, num = self.w_logspace
-        num = int(num)
-        if num == 1:
-            return (float(start),)
-        lo, hi = math.log10(start), math.log10(stop)
-        # Rounded so that 10**0 is exactly 1.0 (the default setting) and names are stable.
-        return tuple(float(f"{10 ** (lo + (hi - lo) * k / (num - 1)):.6g}") for k in range(num))
 
 
 @dataclass(frozen=True)
@@ -113,22 +62,13 @@ def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
     return points
 
 
-def load_grid(name: str, profile: str, config_dir: str | os.PathLike = CONFIG_DIR) -> GridConfig:
-    path = Path(config_dir) / f"{name}.yaml"
-    if not path.is_file():
-        raise ValueError(f"unknown grid `{name}`: no `{path}`")
-    data = load_profile(path, profile)  # its errors name the file already
-    try:
-        return build(GridConfig, data)
-    except ValueError as err:
-        raise ValueError(f"{path.name}: {err}") from None
 
 
 # ---------------------------------------------------------------- the sweep
 
 
 @dataclass(frozen=True)
-class Tier1Settings:
+class SweepTier1Settings:
     profile: str = "quick"
     workers: str | None = None
 
@@ -137,13 +77,13 @@ class Tier1Settings:
 
 
 @dataclass(frozen=True)
-class Tier2Settings:
+class SweepTier2Settings:
     profile: str = "quick"
     overrides: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
-class EvalSettings:
+class SweepEvalSettings:
     games: int = 1000
     seed: int | None = None
     managers: tuple[str, ...] = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
@@ -194,9 +134,9 @@ class SweepConfig:
     grids: tuple[str, ...] = ("weight_ratio", "costs")
     results: str = "results"
     checkpoints: str = "checkpoints"
-    tier1: Tier1Settings = field(default_factory=Tier1Settings)
-    tier2: Tier2Settings = field(default_factory=Tier2Settings)
-    eval: EvalSettings = field(default_factory=EvalSettings)
+    tier1: SweepTier1Settings = field(default_factory=SweepTier1Settings)
+    tier2: SweepTier2Settings = field(default_factory=SweepTier2Settings)
+    eval: SweepEvalSettings = field(default_factory=SweepEvalSettings)
     ray: RaySettings = field(default_factory=RaySettings)
     tune: TuneSettings = field(default_factory=TuneSettings)
 
@@ -268,7 +208,7 @@ def plan(profile: str, config: str | os.PathLike | None = None, grids: str | Non
          storage_path: str | None = None) -> SweepPlan:
     """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
     profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset."""
-    path = Path(config) if config else CONFIG_DIR / SWEEP_FILE
+    path = Path(config) if config else config_path(SWEEP_FILE)
     cfg = build(SweepConfig, load_profile(path, profile))
     names = list(cfg.grids)
     if grids:
@@ -303,5 +243,4 @@ def describe(p: SweepPlan) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["GridConfig", "SweepConfig", "SweepPlan", "TrialPoint", "describe", "expand", "load_grid",
-           "plan", "to_dict", "workers_fingerprint"]
+__all__ = ["SweepConfig", "SweepPlan", "TrialPoint", "describe", "expand", "plan", "workers_fingerprint"]

@@ -18,7 +18,12 @@ from typing import Callable, Mapping
 import numpy as np
 
 from rayso.env.config import EnvConfig
-from rayso.schema import OPTIONS
+from rayso.common.schema import OPTIONS
+from rayso.common import stats
+from rayso.env.policies import masked_coordination_actions, reference_actions
+from rayso.env.vector import SoSVectorEnv
+from rayso.env.policies import random_actions
+from rayso.common.stats import BOOTSTRAP_KIND
 
 GAMES = 1000  # held-out games of the Tier I resource-value table
 
@@ -27,8 +32,6 @@ def option_game_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], 
                         seed: int, options: tuple[str, ...] = OPTIONS) -> dict[str, np.ndarray]:
     """Per-game episode regret under each static option, the same games under every option:
     ``policy(obs, full_obs) -> actions``."""
-    from rayso.tier1 import rollout_regret
-
     return {o: rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed) for o in options}
 
 
@@ -41,7 +44,6 @@ def option_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: 
 def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[float]]]:
     """95% bootstrap CIs over games (``rayso.stats``) of each option's mean regret and of each
     value, the latter paired per game: ``regret(none) - regret(o)`` on the same game."""
-    from rayso import stats
 
     def ci(x: np.ndarray) -> list[float]:
         interval = stats.bootstrap_ci(x)
@@ -61,7 +63,6 @@ def values(regret: Mapping[str, float]) -> dict[str, float]:
 
 
 def reference_policies(env: EnvConfig) -> dict[str, Callable]:
-    from rayso.policies import masked_coordination_actions, reference_actions
 
     return {
         "reference": lambda o, f: reference_actions(f, env),
@@ -91,7 +92,6 @@ def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvC
         rows[name]["value"] = values(rows[name]["regret"])
     table = {"games": games, "seed": seed, "price": prices(env), "rows": rows}
     if cis:
-        from rayso.stats import BOOTSTRAP_KIND
 
         table["ci"] = BOOTSTRAP_KIND
     return table
@@ -126,3 +126,36 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
         for r in [head, *body]:
             lines.append("  ".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))))
     return "\n".join(lines)
+def rollout_regret(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int) -> np.ndarray:
+    """Per-game episode regret (summed over steps and agents) of a batched policy.
+
+    ``policy(obs (B,N,D), full_obs (B,N,D)) -> actions (B,N,2)``; learned workers read only the
+    masked ``obs``, the scripted reference reads ``full_obs``. All games run as one batch.
+    """
+
+    venv = SoSVectorEnv(env, num_worlds=games)
+    obs, _ = venv.reset(np.arange(seed, seed + games))
+    total = np.zeros(games)
+    for _ in range(env.max_steps):
+        obs, _, _, _, info = venv.step(policy(obs, venv.full_obs()))
+        total += info["regret"].sum(axis=1)
+    return total
+
+
+def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str, float]:
+    """Mean episode regret of random, learned (under `both` and `none`) and reference."""
+
+    rng = np.random.default_rng(seed)
+    both = dataclasses.replace(env, resource="both")
+    return {
+        "random": float(rollout_regret(lambda o, f: random_actions(rng, o.shape[0], o.shape[1]), both, games, seed).mean()),
+        "learned_both": float(rollout_regret(lambda o, f: workers(o), both, games, seed).mean()),
+        "learned_none": float(rollout_regret(lambda o, f: workers(o), dataclasses.replace(env, resource="none"), games, seed).mean()),
+        "reference": float(rollout_regret(lambda o, f: reference_actions(f, env), both, games, seed).mean()),
+    }
+
+
+def progress_fraction(scores: dict[str, float]) -> float:
+    """How far the learned workers (with `both`) got from random (0) to the reference (1)."""
+    return (scores["random"] - scores["learned_both"]) / (scores["random"] - scores["reference"])
+

@@ -28,12 +28,29 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import torch
 import pandas as pd
 
-from rayso.io import write_csv, write_json
-from rayso.schema import (EVAL_COST, EVAL_REGRET, EVAL_SCORE, EVAL_SHARE, OPTIONS, RANDOM_SCORE,
-                          SUMMARY_COLUMNS)
-from rayso.sweep_config import TrialPoint
+from rayso.common.io import write_csv, write_json
+from rayso.common.schema import (EVAL_COST,
+                                 EVAL_REGRET,
+                                 EVAL_SCORE,
+                                 EVAL_SHARE,
+                                 OPTIONS,
+                                 RANDOM_SCORE,
+                                 SUMMARY_COLUMNS)
+from rayso.sweep.config import TrialPoint
+from rayso.common import stats
+from rayso.common.config import deep_merge
+from rayso.sweep.config import workers_fingerprint
+from rayso.tier2 import train as tier2
+from rayso.tier2.evaluate import evaluate
+from rayso.tier2.manager_env import resolve_workers
+from rayso.tier2.managers import make_manager
+from ray import tune
+import pyarrow.fs as pafs
+import socket
+import ray
 
 TRIAL_FILE = "trial.json"
 MANAGER_DIR = "manager"
@@ -65,7 +82,6 @@ def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, it
     score over games, the paired score difference to the random manager on the shared game
     seeds with its CI (``rayso.stats``; NaN on random's own row or without random), the share of
     steps spent on each option."""
-    from rayso import stats
 
     keys = {k: getattr(point, k) for k in TRIAL_KEYS}
     options = option_names(steps["option"])
@@ -122,7 +138,6 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
 
 def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str, Any]:
     """The trial's setting on top of the sweep's Tier II overrides."""
-    from rayso.config import deep_merge
 
     setting = {"env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
                "tier2": {"seed": point.seed}}
@@ -132,7 +147,6 @@ def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str
 def check_workers(workers_path: str, fingerprint: str | None) -> None:
     """``ValueError`` if the Tier I checkpoint is no longer the one the sweep started with (it
     was retrained under a running sweep: its trials would mix two sets of workers)."""
-    from rayso.sweep_config import workers_fingerprint
 
     if fingerprint is not None and workers_fingerprint(workers_path) != fingerprint:
         raise ValueError(f"Tier I checkpoint `{workers_path}` changed while the sweep ran "
@@ -146,10 +160,6 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
     trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too.
     With ``workers_fingerprint``, the Tier I checkpoint is checked before training and before
     evaluation."""
-    from rayso import tier2
-    from rayso.evaluate import evaluate
-    from rayso.manager_env import resolve_workers
-    from rayso.managers import make_manager
 
     t0 = time.time()
     cfg = tier2.Tier2Config.load(tier2_profile, overrides=tier2_overrides(point, overrides))
@@ -191,13 +201,11 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
 def _finished_checkpoint():
     """The trial's checkpoint that holds ``trial.json``, if any: Tune's own, or (when the driver
     died before Tune recorded it) the newest ``checkpoint_*`` folder in the trial's storage."""
-    from ray import tune
 
     ckpt = tune.get_checkpoint()
     candidates = [ckpt] if ckpt is not None else []
     storage = tune.get_context().get_storage()
     if storage is not None:
-        import pyarrow.fs as pafs
 
         fs = storage.storage_filesystem
         try:
@@ -216,7 +224,6 @@ def _finished_checkpoint():
 def is_finished(checkpoint) -> bool:
     """Whether a checkpoint holds every file a finished trial writes (a driver killed while Tune
     was persisting it leaves a partial one: that trial is not finished and runs again)."""
-    import pyarrow.fs as pafs
 
     fs, path = checkpoint.filesystem, checkpoint.path
     infos = fs.get_file_info([f"{path}/{name}" for name in FINISHED_FILES])
@@ -228,7 +235,6 @@ def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:
     n = int(fail_attempts.get(point.trial, 0))
     if n <= 0:
         return
-    from ray import tune
 
     # Attempts are counted in the trial's own storage folder, which survives Tune's retries.
     marker = Path(tune.get_context().get_trial_dir()) / ATTEMPTS_FILE
@@ -240,7 +246,6 @@ def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:
 
 def run_trial(config: dict[str, Any]) -> None:
     """The Tune function trainable of every sweep trial (see the module docstring)."""
-    from ray import tune
 
     point = TrialPoint(**config["points"][config["trial"]])
     finished = _finished_checkpoint()
@@ -252,12 +257,7 @@ def run_trial(config: dict[str, Any]) -> None:
         return
     _maybe_fail(point, config.get("fail_attempts") or {})
 
-    try:
-        import torch
-
-        torch.set_num_threads(max(1, int(config.get("cpus", 1))))
-    except ImportError:  # pragma: no cover
-        pass
+    torch.set_num_threads(max(1, int(config.get("cpus", 1))))
 
     def on_result(iteration: int, metrics: Mapping[str, Any]) -> None:
         numbers = {f"train/{k}": float(v) for k, v in _flat(metrics).items()
@@ -278,9 +278,6 @@ def run_trial(config: dict[str, Any]) -> None:
 
 def node_info() -> dict[str, Any]:
     """The Ray node this process runs on (id, IP, hostname)."""
-    import socket
-
-    import ray
 
     return {"node_id": ray.get_runtime_context().get_node_id(), "node_ip": ray.util.get_node_ip_address(),
             "hostname": socket.gethostname()}

@@ -32,3 +32,18 @@ EVAL_REGRET = "eval/regret"
 EVAL_COST = "eval/cost"
 EVAL_SHARE = "eval/share_{}"  # .format(option)
 RANDOM_SCORE = "eval/random_score"
+
+# The two sweep grids (tune_configs/<grid>.yaml) and the columns that name a setting.
+WEIGHT_GRID = "weight_ratio"
+
+
+COSTS_GRID = "costs"
+
+
+SETTING_KEYS = ("w", "vision_cost", "comm_cost")
+
+
+SHARE_COLUMNS = tuple(f"share_{o}" for o in OPTIONS)
+
+
+RESOURCE_OPTIONS = tuple(o for o in OPTIONS if o != "none")

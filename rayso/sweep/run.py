@@ -36,11 +36,30 @@ from typing import Any
 import pandas as pd
 
 from rayso.env.config import EnvConfig
-from rayso.io import write_csv, write_json
-from rayso.schema import SUMMARY_COLUMNS
-from rayso.sweep_config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
-from rayso.sweep_trial import (MANAGER_DIR, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, check_workers, is_finished,
-                               run_trial, train_and_evaluate)
+from rayso.common.io import write_csv, write_json
+from rayso.common.schema import SUMMARY_COLUMNS
+from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
+from rayso.sweep.trial import (MANAGER_DIR,
+                               OPTION_BY_STEP_COLUMNS,
+                               TRIAL_FILE,
+                               check_workers,
+                               is_finished,
+                               run_trial,
+                               train_and_evaluate)
+import ray
+from rayso.sweep.trial import tier2_overrides
+from rayso.tier2.config import Tier2Config
+from rayso.tier1 import train as tier1
+from rayso.common.console import GamesProgress
+from ray import tune
+from rayso.common.console import TrialsProgress, rerun_config
+import pyarrow.fs as pafs
+from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
+from rayso.tier2.manager_env import resolve_workers
+from rayso.tier2.managers import make_manager
+from analysis.report import TREE_FILE, write_report
+from analysis.figures import draw_figures
+from rayso.tier1.config import Tier1Config
 
 DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
 
@@ -98,7 +117,6 @@ def _free_port(host: str, preferred: int) -> int:
 
 def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
     """Connect to ``address`` or start a local Ray with the dashboard on loopback; the URL."""
-    import ray
 
     settings = p.config.ray
     if ray.is_initialized():
@@ -133,14 +151,11 @@ def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
 
 def validate(p: SweepPlan) -> None:
     """Every Tier II config a trial will build, and the Tier I config if it must be trained."""
-    from rayso.sweep_trial import tier2_overrides
-    from rayso.tier2 import Tier2Config
 
     for grid, points in p.points.items():
         for point in points:
             Tier2Config.load(p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid)))
     if not (p.workers / "workers.json").is_file():
-        from rayso.tier1 import Tier1Config
 
         Tier1Config.load(p.config.tier1.profile)
 
@@ -151,12 +166,10 @@ def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
     if (p.workers / "workers.json").is_file():
         print(f"Tier I: reusing {p.workers}", flush=True)
         return p.workers
-    from rayso import tier1
 
     cfg = tier1.Tier1Config.load(p.config.tier1.profile)
     print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)",
           flush=True)
-    from rayso.console import GamesProgress
 
     t0 = time.time()
     out = tier1.train(cfg, p.workers, verbose=1 if verbose else 0,
@@ -183,7 +196,6 @@ def trial_name(trial) -> str:
 def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
     """Tune searches over the trial ids only (so its status table reads ``weight_ratio_03``);
     each id's setting is looked up in ``points``."""
-    from ray import tune
 
     return {
         "trial": tune.grid_search([pt.trial for pt in p.points[grid]]),
@@ -202,9 +214,6 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
 def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     """Fit (or resume) the grid's Tune experiment; its ``ResultGrid``. Progress is one line per
     finished trial with an ETA; Tune's own table (``tune.verbose``) is raised to 1 by ``verbose``."""
-    from ray import tune
-
-    from rayso.console import TrialsProgress, rerun_config
 
     t = p.config.tune
     tune_verbose = max(t.verbose, 1) if verbose else t.verbose
@@ -235,8 +244,6 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
 def _trial_checkpoint(result):
     """The finished checkpoint of a result: Tune's, or the trial folder's newest one that holds
     ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint)."""
-    import pyarrow.fs as pafs
-    from ray import tune
 
     fs = result.filesystem if hasattr(result, "filesystem") else result._storage_filesystem
     candidates = [result.checkpoint] if result.checkpoint is not None else []
@@ -405,7 +412,6 @@ def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[st
 def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any, str, str | None]:
     """(manager folder, env of the default setting, where it came from, its grid): the default-setting
     trial of ``eval.default_grid`` (then any grid), else a dedicated run trained once."""
-    from rayso.tier2 import Tier2Config
 
     grid = p.config.eval.default_grid
     base = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
@@ -458,10 +464,6 @@ def kept_default(p: SweepPlan) -> str | None:
 
 def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str | None) -> pd.DataFrame:
     """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
-    from rayso.evaluate import build_manifest, evaluate, summarize, write_results
-    from rayso.manager_env import resolve_workers
-    from rayso.managers import make_manager
-    from rayso.tier2 import Tier2Config
 
     manager_path, env, source, manager_grid = default_manager(p, outputs)
     check_workers(str(p.workers), fingerprint)
@@ -487,10 +489,6 @@ def evaluate_tree(p: SweepPlan) -> pd.DataFrame | None:
     """Play the distilled rule tree (``tree_manager.pkl``, written by the report) on the same
     held-out games as the Figs 3-4 managers and add it to games.csv / steps.csv as manager
     ``tree``, so it is scored side by side with them. None if there is no tree."""
-    from rayso.evaluate import evaluate, summarize
-    from rayso.heuristics.report import TREE_FILE
-    from rayso.manager_env import resolve_workers
-    from rayso.managers import make_manager
 
     tree = p.results / TREE_FILE
     manifest_path = p.results / "manifest.json"
@@ -520,7 +518,6 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     The console: the dashboard URL, then one line per stage (Tier I, each grid, Figs 3-4, the
     figures, the report) with progress lines and an ETA for Tier I (games) and the grids
     (trials), the TensorBoard command, and last the trials that failed for good."""
-    import ray
 
     t0 = time.time()
     timings: dict[str, Any] = {}  # wall seconds of each stage -> results/<profile>/timings.json
@@ -557,8 +554,6 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         if kept:
             print(f"Figs 3-4: kept from the previous run (learned manager from {kept}); the "
                   f"{p.config.eval.default_grid} grid did not run this time", flush=True)
-            from rayso.evaluate import summarize
-
             games = pd.read_csv(p.results / "games.csv")
             fig3 = summarize(games[games["manager"] != "tree"])
         elif outputs or p.config.eval.default_grid not in p.points:
@@ -566,8 +561,6 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         timings["eval_fig3_4_s"] = round(time.time() - ts, 1)
     finally:
         ray.shutdown()
-
-    from analysis.figures import draw_figures
 
     ts = time.time()
     figures = draw_figures(p.results)
@@ -577,8 +570,6 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     report = None
     ts = time.time()
     try:
-        from rayso.heuristics import write_report
-
         report, _ = write_report(p.results)
         # The report distils the learned manager into a rule tree; score it with the same
         # evaluator, then redraw Fig 3 and rewrite the report with its score beside the others.

@@ -10,106 +10,46 @@ full-information reference, written to ``<out>/tier1_eval.json``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import os
 import shutil
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Literal
+from typing import Any
 
-import numpy as np
 
-from rayso.config import CONFIG_DIR, build, load_profile, require, to_dict
-from rayso.env.config import EnvConfig
-# Held-out Tier I evaluation games use seeds from here on; the batched runner draws every
-# training game's seed below it, so the two never meet.
-from rayso.env_runner import EVAL_SEED_BASE
+from rayso.common.config import to_dict
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
+from rayso.tier1.resource_value import evaluate_workers, progress_fraction
+from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+from rayso.env import parallel_env
+from ray.tune.registry import register_env as _register
+from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from rayso.algorithms.ddpg import DDPGConfig
+from rayso.tier1.env_runner import SoSEnvRunner
+from rayso.tier1.workers import write_manifest
+import ray
+from ray import tune
+from rayso.algorithms.ddpg import DDPG
+from rayso.common.io import write_json
+from rayso.tier1.resource_value import resource_table
+from rayso.tier1.workers import load_workers
+from rayso.common.console import GamesProgress
+import json
+from rayso.tier1.resource_value import format_table
+from rayso.common.console import rerun_config
 
 ENV_NAME = "rayso_sos"
-ACTOR_HIDDENS = [256, 128]
-CRITIC_HIDDENS = [512, 512, 256]
 
 
-@dataclass(frozen=True)
-class RunSettings:
-    resources: Literal["both", "random"] = "both"
-    shared: bool = False
-    games: int = 30_000
-    num_envs: int = 8
-    num_env_runners: int = 0
-    fast_runner: bool = True
-    torch_threads: int = 0
-    checkpoint_games: int = 2_000
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        require(self.games >= 1, "tier1.games", f"must be >= 1, got {self.games}")
-        require(self.torch_threads >= 0, "tier1.torch_threads", f"must be >= 0 (0: auto), got {self.torch_threads}")
-        require(self.checkpoint_games >= 1, "tier1.checkpoint_games", f"must be >= 1, got {self.checkpoint_games}")
-        require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
-        require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
 
 
-@dataclass(frozen=True)
-class DDPGSettings:
-    actor_hiddens: tuple[int, ...] = tuple(ACTOR_HIDDENS)
-    critic_hiddens: tuple[int, ...] = tuple(CRITIC_HIDDENS)
-    actor_lr: float = 1e-4
-    critic_lr: float = 1e-3
-    gamma: float = 0.95
-    tau: float = 0.01
-    batch_size: int = 256
-    buffer_size: int = 1_000_000
-    updates_per_step: float = 1.0
-    learning_starts: int = 2_500
-    initial_random_steps: int = 2_500
-    noise_type: Literal["gaussian", "ou"] = "gaussian"
-    exploration_noise: float = 0.3
-    final_exploration_noise: float = 0.05
-    exploration_noise_steps: int = 1_000_000
-    fast_path: bool = True
-    centralised_critic: bool = False
-
-    def __post_init__(self) -> None:
-        require(not self.centralised_critic or self.fast_path, "ddpg.centralised_critic",
-                "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)")
-        require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
-        require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
-        require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
-        require(self.learning_starts >= 0, "ddpg.learning_starts", f"must be >= 0, got {self.learning_starts}")
 
 
-@dataclass(frozen=True)
-class EvalSettings:
-    games: int = 1000
-    seed: int = EVAL_SEED_BASE
-
-    def __post_init__(self) -> None:
-        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
-        require(self.seed >= EVAL_SEED_BASE, "eval.seed", f"must be >= {EVAL_SEED_BASE} (held-out range)")
 
 
-@dataclass(frozen=True)
-class Tier1Config:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    tier1: RunSettings = field(default_factory=RunSettings)
-    ddpg: DDPGSettings = field(default_factory=DDPGSettings)
-    eval: EvalSettings = field(default_factory=EvalSettings)
-
-    @classmethod
-    def load(cls, profile: str = "quick", path: str | Path | None = None) -> "Tier1Config":
-        return build(cls, load_profile(path or CONFIG_DIR / "tier1.yaml", profile))
-
-    def __post_init__(self) -> None:
-        require(not (self.ddpg.centralised_critic and self.tier1.shared), "ddpg.centralised_critic",
-                "needs tier1.shared: false (one critic per worker, each reading all workers)")
-
-    @property
-    def train_env(self) -> EnvConfig:
-        """The env the workers train in: free resources (SPEC §2), `both` or `random`."""
-        return dataclasses.replace(self.env, resource=self.tier1.resources)
 
 
 # -- the RLlib side -------------------------------------------------------------------------
@@ -143,60 +83,28 @@ def torch_threads(setting: int) -> int:
     return max(1, min(cores, int(idle_cores() + 0.5)))
 
 
-def module_ids(env: EnvConfig, shared: bool) -> list[str]:
-    return ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
 
 
-def policy_mapping(env: EnvConfig, shared: bool) -> dict[str, str]:
-    mids = module_ids(env, shared)
-    return {f"agent_{i}": mids[0 if shared else i] for i in range(env.num_agents)}
 
 
-def _map_agent_to_worker(agent_id: str, episode=None, **kwargs) -> str:
-    return "worker_" + agent_id.rsplit("_", 1)[1]
 
 
-def _map_all_to_worker(agent_id: str, episode=None, **kwargs) -> str:
-    return "worker"
 
 
 def _make_env(env_config: dict[str, Any]):
-    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
-
-    from rayso.env import parallel_env
 
     return ParallelPettingZooEnv(parallel_env(**env_config))
 
 
 def register_env() -> None:
-    from ray.tune.registry import register_env as _register
 
     _register(ENV_NAME, _make_env)
 
 
-def worker_module_spec(env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hiddens=CRITIC_HIDDENS, inference_only: bool = True):
-    """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,))."""
-    import gymnasium as gym
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
-    from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import DefaultDDPGTorchRLModule
-
-    return RLModuleSpec(
-        module_class=DefaultDDPGTorchRLModule,
-        observation_space=gym.spaces.Box(-np.inf, np.inf, (env.obs_dim,), np.float32),
-        action_space=gym.spaces.Box(-1.0, 1.0, (2,), np.float32),
-        inference_only=inference_only,
-        model_config={"actor_hiddens": list(actor_hiddens), "critic_hiddens": list(critic_hiddens), "activation": "relu"},
-    )
 
 
 def build_ddpg_config(cfg: Tier1Config):
     """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE."""
-    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-
-    from rayso.algorithms.ddpg import DDPGConfig
-    from rayso.env_runner import SoSEnvRunner
 
     register_env()
     env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
@@ -255,7 +163,6 @@ def build_ddpg_config(cfg: Tier1Config):
 # -- export and evaluation -----------------------------------------------------------------
 def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
     """Save the full algorithm checkpoint and the workers' manifest under ``out``."""
-    from rayso.workers import write_manifest
 
     out = Path(out)
     algo_dir = out / "algorithm"
@@ -268,35 +175,8 @@ def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
     return out
 
 
-def rollout_regret(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int) -> np.ndarray:
-    """Per-game episode regret (summed over steps and agents) of a batched policy.
-
-    ``policy(obs (B,N,D), full_obs (B,N,D)) -> actions (B,N,2)``; learned workers read only the
-    masked ``obs``, the scripted reference reads ``full_obs``. All games run as one batch.
-    """
-    from rayso.env.vector import SoSVectorEnv
-
-    venv = SoSVectorEnv(env, num_worlds=games)
-    obs, _ = venv.reset(np.arange(seed, seed + games))
-    total = np.zeros(games)
-    for _ in range(env.max_steps):
-        obs, _, _, _, info = venv.step(policy(obs, venv.full_obs()))
-        total += info["regret"].sum(axis=1)
-    return total
 
 
-def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str, float]:
-    """Mean episode regret of random, learned (under `both` and `none`) and reference."""
-    from rayso.policies import random_actions, reference_actions
-
-    rng = np.random.default_rng(seed)
-    both = dataclasses.replace(env, resource="both")
-    return {
-        "random": float(rollout_regret(lambda o, f: random_actions(rng, o.shape[0], o.shape[1]), both, games, seed).mean()),
-        "learned_both": float(rollout_regret(lambda o, f: workers(o), both, games, seed).mean()),
-        "learned_none": float(rollout_regret(lambda o, f: workers(o), dataclasses.replace(env, resource="none"), games, seed).mean()),
-        "reference": float(rollout_regret(lambda o, f: reference_actions(f, env), both, games, seed).mean()),
-    }
 
 
 def run_counters(metrics: dict) -> tuple[int, int]:
@@ -308,9 +188,6 @@ def run_counters(metrics: dict) -> tuple[int, int]:
     return int(games), int(steps)
 
 
-def progress_fraction(scores: dict[str, float]) -> float:
-    """How far the learned workers (with `both`) got from random (0) to the reference (1)."""
-    return (scores["random"] - scores["learned_both"]) / (scores["random"] - scores["reference"])
 
 
 # -- the run -------------------------------------------------------------------------------
@@ -332,13 +209,6 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
           callbacks: list | None = None) -> Path:
     """Train the workers through Tune (progress + TensorBoard), export them to ``out``;
     ``callbacks``: extra Tune callbacks (the sweep's progress line)."""
-    import ray
-    from ray import tune
-
-    from rayso.algorithms.ddpg import DDPG
-    from rayso.io import write_json
-    from rayso.resource_value import resource_table
-    from rayso.workers import load_workers
 
     out = Path(out).resolve()
     config = build_ddpg_config(cfg)
@@ -358,7 +228,6 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
         print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
         tuner = tune.Tuner.restore(str(path), trainable=DDPG, param_space=config, resume_unfinished=True,
                                    resume_errored=True)
-        from rayso.console import rerun_config
 
         rerun_config(tuner, callbacks, verbose)
     else:
@@ -417,13 +286,11 @@ def main(args: argparse.Namespace) -> None:
     cfg = Tier1Config.load(args.profile, args.config)
     out = Path(args.out or Path("checkpoints") / args.profile / "tier1")
     print(banner(args.profile, cfg))
-    from rayso.console import GamesProgress
 
     verbose = bool(getattr(args, "verbose", False))
     if not verbose:
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's legacy console: silent at 0
     train(cfg, out, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
-    import json
 
     report = json.loads((out / "tier1_eval.json").read_text())
     s = report["mean_episode_regret"]
@@ -434,7 +301,6 @@ def main(args: argparse.Namespace) -> None:
         f"trained {report['games_trained']} games ({report['env_steps']} env steps) in {report['train_s']:.0f} s "
         f"of training ({report['wall_s']:.0f} s in this run)"
     )
-    from rayso.resource_value import format_table
 
     rv = report["resource_value"]
     print(f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): value = regret(none) - regret(option), "

@@ -32,7 +32,7 @@ The claims, as checked:
    ending by step 20. Point estimates over the games of steps.csv.
 4. Spearman(w, sum_o share(o) c(o)) over the 11 settings of the w grid <= -0.8 and share(none)
    >= 0.9 at the largest w.
-5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``COST_PAIRS``)
+5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``CLAIM_COST_PAIRS``)
    the CI of (learned - random) lies below 0; a missing or errored setting (``trials.json``)
    fails the claim and is named. Spearman(|log(c_v/c_c)|, relative margin (random - learned) /
    random, mean over seeds) over the 11 pairs >= 0.6.
@@ -51,17 +51,20 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from analysis.fig_sweeps import COST_PAIRS, COSTS_GRID, WEIGHT_GRID, aggregate_settings
-from rayso import stats
+from rayso.common.grids import paper_cost_pairs, paper_weights
+from rayso.common.schema import COSTS_GRID, WEIGHT_GRID
+from rayso.heuristics.settings import aggregate_settings
+from rayso.common import stats
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_setting
-from rayso.schema import STATIC_MANAGERS
+from rayso.common.schema import STATIC_MANAGERS
 
 PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
 
-# The settings of the study (SPEC §4): 11 w log-spaced 0.01..100, 11 cost pairs.
-CLAIM_W_GRID = tuple(float(w) for w in np.logspace(-2, 2, 11))
-CLAIM_COST_PAIRS = tuple(COST_PAIRS)
+# The settings of the study (design.md §4): the paper's grids of tune_configs/weight_ratio.yaml
+# (11 w log-spaced 0.01..100) and tune_configs/costs.yaml (11 cost pairs).
+CLAIM_W_GRID = paper_weights()
+CLAIM_COST_PAIRS = paper_cost_pairs()
 # Claim 1: the learned score beats the best static scheme and the random manager.
 CLAIM1_BASELINES = (*STATIC_MANAGERS, "random")
 # Claim 2: regret(learned) <= regret(both) + 25% value(both); cost <= 60% cost(both).

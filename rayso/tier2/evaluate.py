@@ -33,8 +33,13 @@ import pandas as pd
 
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.io import atomic_write, write_csv, write_json
-from rayso.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
+from rayso.common.io import atomic_write, write_json
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
+from rayso.tier2.manager_env import single_thread_torch
+from rayso.tier2.managers import make_manager, parse_names
+from rayso.tier2.manager_env import resolve_workers
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.train import default_paths, read_run_info, workers_spec
 
 DEFAULT_MANAGERS = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
 DECISIONS_FILE = "decisions.npz"
@@ -60,7 +65,6 @@ def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.nd
     """All ``games`` games of one manager as one batch.
 
     Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32."""
-    from rayso.manager_env import single_thread_torch
 
     single_thread_torch()
     env = dataclasses.replace(env, resource="none")  # every option comes from the manager
@@ -217,10 +221,8 @@ def format_table(table: pd.DataFrame) -> str:
 
 # --------------------------------------------------------------------- the `rayso evaluate` command
 def main(args: argparse.Namespace) -> Path:
-    """``rayso evaluate``: validate every input, play, then write results/<run>/ and the figures."""
-    from rayso.managers import make_manager, parse_names
-    from rayso.manager_env import resolve_workers
-    from rayso.tier2 import Tier2Config, default_paths, read_run_info, workers_spec
+    """``rayso evaluate``: validate every input, play, then write results/<run>/ (the command
+draws the figures from them)."""
 
     cfg = Tier2Config.load(args.profile)
     games = cfg.eval.games if args.games is None else args.games
@@ -252,8 +254,4 @@ def main(args: argparse.Namespace) -> Path:
     for p in write_results(out, games_df, steps_df, manifest, decisions=decisions, env=env):
         print(f"wrote {p}")
     print(format_table(summarize(games_df)))
-    from analysis.figures import draw_figures
-
-    for p in draw_figures(out):
-        print(f"wrote {p}")
     return out

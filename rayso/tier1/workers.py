@@ -21,6 +21,10 @@ import numpy as np
 import torch
 
 from rayso.env.config import EnvConfig
+from rayso.common.config import to_dict
+from rayso.common.io import write_json
+from ray.rllib.core.rl_module.rl_module import RLModule
+from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
 
 MANIFEST = "workers.json"
 
@@ -58,7 +62,6 @@ class FrozenWorkers:
     @classmethod
     def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> "FrozenWorkers":
         """Untrained actors with the Tier I architecture (for tests and smoke runs)."""
-        from rayso.tier1 import module_ids, policy_mapping, worker_module_spec
 
         torch.manual_seed(seed)
         modules = {mid: worker_module_spec(env).build() for mid in module_ids(env, shared)}
@@ -66,8 +69,6 @@ class FrozenWorkers:
 
 
 def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str], modules: Mapping[str, Path]) -> Path:
-    from rayso.config import to_dict
-    from rayso.io import write_json
 
     out = Path(out)
     return write_json(
@@ -82,7 +83,6 @@ def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str],
 
 def load_workers(path: str | Path) -> FrozenWorkers:
     """Restore the frozen workers of a Tier I run folder (or fail naming what is wrong)."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
 
     path = Path(path).resolve()  # RLlib restores modules from absolute paths only
     manifest = path / MANIFEST

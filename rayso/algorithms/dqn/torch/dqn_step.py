@@ -23,6 +23,8 @@ from typing import Any, Mapping
 import numpy as np
 import torch
 from torch import nn
+from ray.rllib.utils.torch_utils import clip_gradients
+from ray.rllib.algorithms.dqn.dqn_learner import QF_LOSS_KEY
 
 # TransitionReplay.sample's keys -> RLlib's batch columns.
 _COLUMNS = {"obs": "obs", "new_obs": "new_obs", "actions": "actions", "rewards": "rewards",
@@ -45,7 +47,6 @@ class DQNStep:
     """``step(batch, timesteps)``: one gradient step of ``learner``'s module ``module_id``."""
 
     def __init__(self, learner, module_id: str):
-        from ray.rllib.utils.torch_utils import clip_gradients
 
         self.learner, self.module_id = learner, module_id
         self.module = learner.module[module_id]
@@ -88,7 +89,6 @@ class DQNStep:
 
     def results(self) -> dict:
         """The learner's metrics since the last call (target updates, lr) plus the mean loss."""
-        from ray.rllib.algorithms.dqn.dqn_learner import QF_LOSS_KEY
 
         if self.losses:
             self.learner.metrics.log_value((self.module_id, QF_LOSS_KEY), float(torch.stack(self.losses).mean()),

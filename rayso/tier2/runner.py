@@ -30,6 +30,8 @@ from ray.rllib.core.columns import Columns
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.utils.annotations import override
+from rayso.tier2.manager_env import ManagerVectorEnv
+import torch
 
 # Episode ids: unique across processes (a prefix per process), cheap per game (a counter).
 _PREFIX = uuid.uuid4().hex[:12]
@@ -47,7 +49,6 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
     _lean_obs = None  # list of (B, K) since the chunk started; [0] is the chunk's first obs
 
     def _lean_applies(self, num_timesteps, num_episodes, explore, random_actions) -> bool:
-        from rayso.manager_env import ManagerVectorEnv
 
         return (num_timesteps is not None and num_episodes is None and explore and not random_actions
                 and self.module is not None and hasattr(self.module, "epsilon_schedule")
@@ -67,7 +68,6 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         self._lean_t0 = time.perf_counter()
 
     def _lean_sample(self, num_timesteps: int, force_reset: bool):
-        import torch
 
         env, B = self.env.unwrapped, self.num_envs
         if force_reset or self._needs_initial_reset or self._lean_obs is None:

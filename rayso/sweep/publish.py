@@ -18,7 +18,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rayso.io import atomic_write
+from rayso.common.io import atomic_write
 
 MAX_BYTES = 5 * 1024 * 1024
 COPIED = ("report.md", "summary.csv", "games.csv", "option_by_step.csv", "heuristics.json",

@@ -17,9 +17,9 @@ or ``"random_init"`` (untrained actors seeded by ``workers_seed``; tests and smo
 
 Seeds. ``reset(seed=s)`` seeds a generator from which every episode of that env (or sub-env)
 draws its world seed in ``[0, TRAIN_SEED_LIMIT)``; evaluation plays worlds from
-``EVAL_SEED_BASE = 10**9`` up, so training never sees an evaluation game. A vector env seeded
+``EVAL_SEED_BASE`` (10**9) up, so training never sees an evaluation game. A vector env seeded
 with one int ``s`` (a run seed) gives sub-env i the generator ``SeedSequence(s).spawn(B)[i]``
-(``rayso.seeding``): no two runs or sub-envs share a stream. Seeded with a list
+(``rayso.common.seeding``): no two runs or sub-envs share a stream. Seeded with a list
 ``[s_0, ..., s_{B-1}]`` it plays exactly like single envs seeded with ``s_0, ..., s_{B-1}``.
 """
 
@@ -34,13 +34,15 @@ import numpy as np
 
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.schema import OPTIONS
-from rayso.seeding import spawn_generators
+from rayso.common.schema import OPTIONS
+from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
+from rayso.tier1.workers import FrozenWorkers, load_workers
+import torch
+from ray.tune.registry import register_env
+from rayso.env.policies import masked_coordination_actions
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
-TRAIN_SEED_LIMIT = 10**9  # training worlds draw seeds below this ...
-EVAL_SEED_BASE = 10**9  # ... evaluation worlds start here
 RANDOM_INIT = "random_init"
 GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
 COORDINATED = "coordinated"  # scripted masked coordinating workers (SPEC §7; rayso/policies.py)
@@ -65,7 +67,6 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
 
     The workers' world (agents, landmarks, vision, reward) must be the manager's world; only the
     costs and the weight ratio may differ (they are Tier II's knobs)."""
-    from rayso.workers import FrozenWorkers, load_workers
 
     if isinstance(spec, (FrozenWorkers, GreedyWorkers, CoordinatedWorkers, StackedWorkers)):
         workers = spec
@@ -90,7 +91,6 @@ def single_thread_torch() -> None:
     The worker and Q networks are tiny (batches of 64-3000 rows through 256x128 layers): on a
     shared 2-core machine torch's default thread pool spins against the other processes and a
     14x256 linear on 64 rows takes ~6 ms instead of ~12 us. One thread is never slower here."""
-    import torch
 
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
@@ -111,7 +111,6 @@ class StackedWorkers:
     @classmethod
     def from_frozen(cls, workers):
         """A ``StackedWorkers`` for ``workers``, or ``workers`` itself if its actors do not fit."""
-        import torch
 
         env = workers.env
         nets = []
@@ -140,7 +139,6 @@ class StackedWorkers:
         return cls(weights, biases, activations, env)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        import torch
 
         with torch.no_grad():
             x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32)).transpose(0, 1)  # (B,N,D) -> (N,B,D)
@@ -185,7 +183,6 @@ class CoordinatedWorkers:
         self.env = env
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        from rayso.policies import masked_coordination_actions
 
         return masked_coordination_actions(obs, self.env).astype(np.float32)
 
@@ -336,7 +333,6 @@ def make_manager_env(env_config: Mapping[str, Any] | None = None):
 def register_manager_env() -> None:
     """Register ``rayso_manager`` with Tune (RLlib's EnvRunner wraps it in ``gym.register(...,
     vector_entry_point=...)``) and ``rayso/Manager-v0`` with gymnasium."""
-    from ray.tune.registry import register_env
 
     register_env(ENV_NAME, make_manager_env)
     if GYM_ID not in gym.registry:

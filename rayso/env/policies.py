@@ -19,6 +19,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from rayso.env.config import EnvConfig
+from itertools import permutations
 
 # PD gains from a grid search on 500 N = L = 3 worlds (seeds 0..499), minimising the mean
 # regret per agent-step over 50 steps: 0.12 at (4, 1), against 0.88 for random actions; the
@@ -63,7 +64,6 @@ def random_actions(rng: np.random.Generator, num_worlds: int, num_agents: int) -
 # -- the masked coordinating worker (SPEC §7) ------------------------------------------------
 def _permutations(p: int) -> np.ndarray:
     """(p!, p) every permutation of range(p)."""
-    from itertools import permutations
 
     return np.array(list(permutations(range(p))), dtype=np.intp)
 

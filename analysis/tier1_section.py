@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from rayso.io import display_path
+from rayso.common.io import display_path
+from rayso.tier1.resource_value import format_table
 
 TIER1_EVAL = "tier1_eval.json"
 
@@ -42,7 +43,6 @@ def render(section: dict[str, Any] | None) -> list[str]:
     out = ["## Tier I: what the resources are worth to the workers", ""]
     if not section:
         return out + ["*No resource-value table: the workers' tier1_eval.json is absent or predates it.*", ""]
-    from rayso.resource_value import format_table
 
     out += [f"Mean episode regret of each set of workers under each static option on {section['games']} "
             f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "

@@ -26,7 +26,16 @@ import yaml
 
 T = TypeVar("T")
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "tune_configs"
+# The YAML profiles: inside the installed package (setup.py copies tune_configs/ there), or, in a
+# checkout, the editable tune_configs/ beside the package.
+_PACKAGED = Path(__file__).resolve().parents[1] / "tune_configs"
+CONFIG_DIR = _PACKAGED if _PACKAGED.is_dir() else Path(__file__).resolve().parents[2] / "tune_configs"
+
+
+def config_path(name: str) -> Path:
+    """A file of the YAML profiles, ``CONFIG_DIR / name`` (looked up when called, so that a test
+    can point ``CONFIG_DIR`` at a copy)."""
+    return CONFIG_DIR / name
 
 
 def deep_merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:

@@ -17,3 +17,11 @@ import numpy as np
 def spawn_generators(entropy: int | Sequence[int], n: int) -> list[np.random.Generator]:
     """``n`` generators, the i-th from ``SeedSequence(entropy).spawn(n)[i]``."""
     return [np.random.Generator(np.random.PCG64(child)) for child in np.random.SeedSequence(entropy).spawn(n)]
+
+
+# Held-out seeds, one base per purpose (design.md §8). Tier I's training games draw their seeds
+# below TIER1_EVAL_SEED_BASE and the workers' held-out games (resource value) start there; Tier
+# II's training worlds draw theirs below EVAL_SEED_BASE and every manager evaluation starts there.
+TIER1_EVAL_SEED_BASE = 500_000_000
+EVAL_SEED_BASE = 10**9
+TRAIN_SEED_LIMIT = EVAL_SEED_BASE

@@ -18,7 +18,10 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from rayso.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
+from rayso.common.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
+from ray.rllib.core.rl_module.rl_module import RLModule
+import torch
+from rayso.tier2.manager_env import single_thread_torch
 
 MODULE_DIR = "manager"  # the RLModule checkpoint inside a Tier II run folder
 
@@ -63,9 +66,6 @@ class LearnedManager:
 
     def q_values(self, full_obs: np.ndarray) -> np.ndarray:
         """(B, N*D) -> (B, 4) Q values."""
-        import torch
-
-        from rayso.manager_env import single_thread_torch
 
         single_thread_torch()
         with torch.no_grad():
@@ -80,7 +80,6 @@ def load_learned(path: str | Path) -> LearnedManager:
     """A Tier II run folder (holding ``manager/``) or the module folder itself -> manager.
 
     ``ValueError`` naming the path if it is missing or not a restorable RLModule."""
-    from ray.rllib.core.rl_module.rl_module import RLModule
 
     path = Path(path)
     module_dir = path / MODULE_DIR if (path / MODULE_DIR).is_dir() else path

@@ -9,6 +9,7 @@ instead of disappearing. All writes are atomic.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -21,15 +22,16 @@ import pandas as pd
 
 from analysis import figures as figs
 from analysis.fig_managers import MANAGER_LABELS, score_table
-from analysis.fig_sweeps import COSTS_GRID, RESOURCE_OPTIONS, aggregate_settings, cost_pair_label
-from rayso import stats
-from rayso.heuristics import claims as claims_mod
+from rayso.common.schema import COSTS_GRID, RESOURCE_OPTIONS
+from rayso.heuristics.settings import aggregate_settings, cost_pair_label
+from rayso.common import stats
+from analysis import claims as claims_mod
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
-from rayso.heuristics import resource_value  # the Tier I resource-value table
+from analysis import tier1_section as resource_value  # the Tier I resource-value table
 from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
-from rayso.io import atomic_write, display_path, write_json, write_text
-from rayso.schema import OPTIONS
+from rayso.common.io import atomic_write, display_path, write_json, write_text
+from rayso.common.schema import OPTIONS
 
 DECISIONS_FILE = "decisions.npz"
 DECISION_ARRAYS = ("full_obs", "t", "option", "game")
@@ -421,4 +423,14 @@ def write_report(results_dir: str | os.PathLike, *, draw_figures: bool = True,
     content = build_report(results, tables, decisions, figure_paths, seed)
     report = write_text(results / REPORT_FILE, render_markdown(content))
     data = write_json(results / JSON_FILE, content)
+    return report, data
+
+
+def main(args: argparse.Namespace) -> tuple[Path, Path]:
+    """``rayso heuristics``: build the report from whatever ``args.results`` (default
+    ``results/<profile>``) holds; draws the figures it links to."""
+    results = Path(args.results) if getattr(args, "results", None) else Path("results") / args.profile
+    report, data = write_report(results)
+    print(report)
+    print(data)
     return report, data

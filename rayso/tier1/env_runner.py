@@ -11,9 +11,9 @@ program over B worlds, and every worker is a deterministic actor plus noise, so 
   ``add_env_step``, truncated after ``max_steps``), so the replay buffer, the learner
   connectors, the metrics and checkpoints are RLlib's own and unchanged.
 
-Game seeds are drawn below the held-out range (``EVAL_SEED_BASE``), so training never plays an
+Game seeds are drawn below the held-out range (``TIER1_EVAL_SEED_BASE``), so training never plays an
 evaluation game; each world of the runner draws from its own stream of the run seed
-(``rayso.seeding``). Everything else (weights, state, metrics) is inherited. Select it with
+(``rayso.common.seeding``). Everything else (weights, state, metrics) is inherited. Select it with
 ``config.env_runners(env_runner_cls=SoSEnvRunner)`` (``tier1.fast_runner: true``).
 """
 
@@ -43,10 +43,8 @@ from ray.rllib.utils.metrics import (
 
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.seeding import spawn_generators
+from rayso.common.seeding import TIER1_EVAL_SEED_BASE, spawn_generators
 
-# Training games use seeds below this; held-out evaluations use seeds from here on.
-EVAL_SEED_BASE = 500_000_000
 WORLD_STREAMS = "rayso_world_streams"  # runner state key: the worlds' seed-stream states
 
 
@@ -58,7 +56,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         self._venv = SoSVectorEnv(self._world, num_worlds=self.num_envs)
         self._agents = list(self._venv.agents)
         seed = 0 if config.seed is None else int(config.seed)
-        # World b of this runner draws its games' seeds from its own stream (rayso.seeding):
+        # World b of this runner draws its games' seeds from its own stream (rayso.common.seeding):
         # child b of SeedSequence([seed, worker index]), so no two runs, runners or worlds share one.
         self._streams = spawn_generators([seed, int(self.worker_index or 0)], self.num_envs)
         # (module id, agent indices) for every module that drives at least one agent; the
@@ -123,7 +121,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
         groups = self._groups
         agents = self._agents
-        seeds = np.array([g.integers(0, EVAL_SEED_BASE) for g in self._streams])  # (B,) below the held-out range
+        seeds = np.array([g.integers(0, TIER1_EVAL_SEED_BASE) for g in self._streams])  # (B,) below the held-out range
         obs, _ = self._venv.reset(seeds)
         episodes = []
         for b in range(B):

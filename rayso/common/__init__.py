@@ -1,0 +1,1 @@
+"""What every stage shares: config loading, names, seeding, io, statistics, console lines."""

@@ -1,0 +1,98 @@
+"""Tier I's config: ``tune_configs/tier1.yaml`` -> a typed, frozen ``Tier1Config``."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from rayso.common.config import config_path, build, load_profile, require
+from rayso.common.seeding import TIER1_EVAL_SEED_BASE
+from rayso.env.config import EnvConfig
+
+ACTOR_HIDDENS = [256, 128]
+
+
+CRITIC_HIDDENS = [512, 512, 256]
+
+
+@dataclass(frozen=True)
+class Tier1RunSettings:
+    resources: Literal["both", "random"] = "both"
+    shared: bool = False
+    games: int = 30_000
+    num_envs: int = 8
+    num_env_runners: int = 0
+    fast_runner: bool = True
+    torch_threads: int = 0
+    checkpoint_games: int = 2_000
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "tier1.games", f"must be >= 1, got {self.games}")
+        require(self.torch_threads >= 0, "tier1.torch_threads", f"must be >= 0 (0: auto), got {self.torch_threads}")
+        require(self.checkpoint_games >= 1, "tier1.checkpoint_games", f"must be >= 1, got {self.checkpoint_games}")
+        require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
+        require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
+
+
+@dataclass(frozen=True)
+class DDPGSettings:
+    actor_hiddens: tuple[int, ...] = tuple(ACTOR_HIDDENS)
+    critic_hiddens: tuple[int, ...] = tuple(CRITIC_HIDDENS)
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.95
+    tau: float = 0.01
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    updates_per_step: float = 1.0
+    learning_starts: int = 2_500
+    initial_random_steps: int = 2_500
+    noise_type: Literal["gaussian", "ou"] = "gaussian"
+    exploration_noise: float = 0.3
+    final_exploration_noise: float = 0.05
+    exploration_noise_steps: int = 1_000_000
+    fast_path: bool = True
+    centralised_critic: bool = False
+
+    def __post_init__(self) -> None:
+        require(not self.centralised_critic or self.fast_path, "ddpg.centralised_critic",
+                "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)")
+        require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
+        require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
+        require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
+        require(self.learning_starts >= 0, "ddpg.learning_starts", f"must be >= 0, got {self.learning_starts}")
+
+
+@dataclass(frozen=True)
+class Tier1EvalSettings:
+    games: int = 1000
+    seed: int = TIER1_EVAL_SEED_BASE
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
+        require(self.seed >= TIER1_EVAL_SEED_BASE, "eval.seed", f"must be >= {TIER1_EVAL_SEED_BASE} (held-out range)")
+
+
+@dataclass(frozen=True)
+class Tier1Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    tier1: Tier1RunSettings = field(default_factory=Tier1RunSettings)
+    ddpg: DDPGSettings = field(default_factory=DDPGSettings)
+    eval: Tier1EvalSettings = field(default_factory=Tier1EvalSettings)
+
+    @classmethod
+    def load(cls, profile: str = "quick", path: str | Path | None = None) -> "Tier1Config":
+        return build(cls, load_profile(path or config_path("tier1.yaml"), profile))
+
+    def __post_init__(self) -> None:
+        require(not (self.ddpg.centralised_critic and self.tier1.shared), "ddpg.centralised_critic",
+                "needs tier1.shared: false (one critic per worker, each reading all workers)")
+
+    @property
+    def train_env(self) -> EnvConfig:
+        """The env the workers train in: free resources (SPEC §2), `both` or `random`."""
+        return dataclasses.replace(self.env, resource=self.tier1.resources)
+

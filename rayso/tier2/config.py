@@ -1,0 +1,121 @@
+"""Tier II's config: ``tune_configs/tier2.yaml`` -> a typed, frozen ``Tier2Config``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from rayso.common.config import config_path, build, deep_merge, load_profile, require, to_dict
+from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.env.config import EnvConfig
+
+# Flat override shortcuts (what a sweep varies) -> their place in the config.
+SHORTCUTS = {
+    "w": ("env", "weight"), "weight": ("env", "weight"),
+    "vision_cost": ("env", "vision_cost"), "comm_cost": ("env", "comm_cost"),
+    "seed": ("tier2", "seed"), "games": ("tier2", "games"),
+}
+
+
+@dataclass(frozen=True)
+class Tier2RunSettings:
+    games: int = 30_000
+    num_envs: int = 64
+    seed: int = 0
+    workers_seed: int = 0
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "tier2.games", f"must be >= 1, got {self.games}")
+        require(self.num_envs >= 1, "tier2.num_envs", f"must be >= 1, got {self.num_envs}")
+        require(0 <= self.seed < EVAL_SEED_BASE, "tier2.seed", f"must lie in [0, {EVAL_SEED_BASE}), got {self.seed}")
+
+
+@dataclass(frozen=True)
+class DQNSettings:
+    hiddens: tuple[int, ...] = (256, 128)
+    lr: float = 1e-4
+    gamma: float = 0.95
+    epsilon_start: float = 1.0
+    epsilon_floor: float = 0.02
+    epsilon_games: int = 10_000
+    target_update_steps: int = 2_000
+    tau: float = 1.0
+    buffer_size: int = 100_000
+    batch_size: int = 256
+    learning_starts: int = 3_200
+    training_intensity: float = 8.0
+    double_q: bool = True
+    dueling: bool = False
+    n_step: int = 1
+    grad_clip: float = 10.0
+
+    def __post_init__(self) -> None:
+        require(len(self.hiddens) >= 1 and all(h >= 1 for h in self.hiddens), "dqn.hiddens",
+                f"must be a non-empty list of positive sizes, got {list(self.hiddens)}")
+        require(self.lr > 0, "dqn.lr", f"must be > 0, got {self.lr}")
+        require(0 < self.gamma <= 1, "dqn.gamma", f"must lie in (0, 1], got {self.gamma}")
+        for key in ("epsilon_start", "epsilon_floor"):
+            v = getattr(self, key)
+            require(0 <= v <= 1, f"dqn.{key}", f"must lie in [0, 1], got {v}")
+        require(self.epsilon_floor <= self.epsilon_start, "dqn.epsilon_floor", "must be <= `dqn.epsilon_start`")
+        require(self.epsilon_games >= 1, "dqn.epsilon_games", f"must be >= 1, got {self.epsilon_games}")
+        require(self.target_update_steps >= 1, "dqn.target_update_steps", f"must be >= 1, got {self.target_update_steps}")
+        require(0 < self.tau <= 1, "dqn.tau", f"must lie in (0, 1], got {self.tau}")
+        require(self.batch_size >= 1, "dqn.batch_size", f"must be >= 1, got {self.batch_size}")
+        require(self.buffer_size >= self.batch_size, "dqn.buffer_size", "must be >= `dqn.batch_size`")
+        require(self.learning_starts >= 0, "dqn.learning_starts", f"must be >= 0, got {self.learning_starts}")
+        require(self.training_intensity > 0, "dqn.training_intensity", f"must be > 0, got {self.training_intensity}")
+        require(self.n_step >= 1, "dqn.n_step", f"must be >= 1, got {self.n_step}")
+        require(self.grad_clip > 0, "dqn.grad_clip", f"must be > 0, got {self.grad_clip}")
+
+
+@dataclass(frozen=True)
+class Tier2EvalSettings:
+    games: int = 1_000
+    seed: int = EVAL_SEED_BASE
+
+    def __post_init__(self) -> None:
+        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
+        require(self.seed >= EVAL_SEED_BASE, "eval.seed",
+                f"must be >= {EVAL_SEED_BASE} (training worlds use seeds below it), got {self.seed}")
+
+
+@dataclass(frozen=True)
+class Tier2Config:
+    env: EnvConfig = field(default_factory=EnvConfig)
+    tier2: Tier2RunSettings = field(default_factory=Tier2RunSettings)
+    dqn: DQNSettings = field(default_factory=DQNSettings)
+    eval: Tier2EvalSettings = field(default_factory=Tier2EvalSettings)
+
+    @classmethod
+    def load(cls, profile: str = "quick", path: str | Path | None = None,
+             overrides: Mapping[str, Any] | None = None) -> "Tier2Config":
+        """A profile of tier2.yaml with ``overrides`` merged over it.
+
+        ``overrides`` is nested like the YAML (``{"env": {"weight": 10}}``) or uses the flat
+        shortcuts ``w``, ``vision_cost``, ``comm_cost``, ``seed``, ``games``."""
+        data = load_profile(path or config_path("tier2.yaml"), profile)
+        return build(cls, deep_merge(data, expand_overrides(overrides)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_dict(self)
+
+    @property
+    def env_steps(self) -> int:
+        return self.tier2.games * self.env.max_steps
+
+
+def expand_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    nested: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        if key in SHORTCUTS:
+            section, name = SHORTCUTS[key]
+            nested = deep_merge(nested, {section: {name: value}})
+        elif isinstance(value, Mapping):
+            nested = deep_merge(nested, {key: dict(value)})
+        else:
+            raise ValueError(f"unknown override `{key}` (use a section mapping or one of "
+                             f"{', '.join(SHORTCUTS)})")
+    return nested
+
