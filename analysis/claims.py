@@ -1,6 +1,6 @@
-"""The paper's seven claims (SPEC §6) as checks a run can pass or fail, computed from the CSVs.
+"""The paper's seven claims (design.md §6) as checks a run can pass or fail, computed from the CSVs.
 
-Every threshold is a named constant below, written as SPEC §6 states it. All scores are losses
+Every threshold is a named constant below, written as design.md §6 states it. All scores are losses
 (lower is better). Each claim gets one of three verdicts:
 
 * **pass**: every condition of the claim holds, each one decided by its numbers;
@@ -17,7 +17,7 @@ a sweep setting, the CI is the t CI over seeds of the per-seed differences. A co
 above it, and is not decidable when the CI straddles the limit ("quantity > limit" mirrors
 this). A claim of several conditions fails if any fails and passes only if all pass.
 
-Definitions (SPEC §6): ``value(o) = regret(always_none) - regret(always_o)`` (paired per game);
+Definitions (design.md §6): ``value(o) = regret(always_none) - regret(always_o)`` (paired per game);
 ``price(o) = max_steps * c(o)``, read from games.csv as the mean cost of an always_o game (a
 game costs c(o) at each of its max_steps steps).
 

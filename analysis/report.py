@@ -279,7 +279,7 @@ def render_markdown(content: dict) -> str:
            f"Read: {', '.join(content['sources']) or 'nothing'}. "
            f"Score convention: {content['score_convention']}.", ""]
 
-    out += ["## Claims of the paper (SPEC §6)", "",
+    out += ["## Claims of the paper (design.md §6)", "",
             "Verdicts: **pass** (every condition decided for the claim), **fail** (a condition decided "
             "against it, or a setting it needs errored or missing), **not decidable** (a CI that contains "
             "its limit, shown with the CI that is too wide, or absent data); not decidable is never a pass. "

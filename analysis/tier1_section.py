@@ -1,4 +1,4 @@
-"""The report's Tier I section: what each resource is worth to the workers (SPEC §7).
+"""The report's Tier I section: what each resource is worth to the workers (design.md §7).
 
 Reads ``tier1_eval.json`` of the workers the results were played with (``manifest.json``'s
 ``workers_checkpoint``) and renders its resource-value table; absent or older files give None.
@@ -48,7 +48,7 @@ def render(section: dict[str, Any] | None) -> list[str]:
             f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "
             "regret(none) − regret(option); price = max_steps × cost, what the manager pays over a game. "
             "`reference`: full-information assignment (a ceiling); `coordinated`: the masked "
-            "coordinating worker (SPEC §7)."
+            "coordinating worker (design.md §7)."
             + (f" `95% CI` rows: {section['ci']} of the row above (values paired per game)." if section.get("ci") else ""),
             ""]
     return out + [format_table(section, markdown=True), ""]

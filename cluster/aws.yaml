@@ -16,7 +16,7 @@
 # Tune run and results/paper/ lie on EFS, which every node mounts: trials on any node read the
 # same Tier I workers, and the driver reads every trial's checkpoint from S3.
 #
-# Sizing (SPEC §4, profile `paper`): 44 Tier II trials (11 w + 11 cost pairs x 3 seeds), one CPU
+# Sizing (design.md §4, profile `paper`): 44 Tier II trials (11 w + 11 cost pairs x 3 seeds), one CPU
 # each, 30,000 games + 1,000 held-out games per trial; Tier I first (30,000 games, one trial).
 # Three 16-vCPU workers (48 CPUs) run all 44 trials at once; the head runs no trials (0 CPUs)
 # and hosts the driver, the Figs 3-4 evaluation and the report.

@@ -268,7 +268,7 @@ def _claim(tables, claim_id):
     return next(c for c in check_claims(tables) if c.claim_id == claim_id)
 
 
-# The checks of rayso/heuristics/claims.py before issue 10, written out, so that each planted
+# The earlier, weaker checks of analysis/claims.py, written out, so that each planted
 # case below shows data the old check passed and the new one does not.
 
 def _old_claim1(games):
@@ -466,7 +466,7 @@ def test_claims_without_their_data_are_not_decidable():
     summary = _summary()
     statuses = _statuses({"summary": summary[summary["grid"] == "weight_ratio"]})
     assert statuses[4] == "pass" and statuses[6] == "not decidable"
-    assert statuses[5] == "fail"  # SPEC §6: a missing setting fails claim 5
+    assert statuses[5] == "fail"  # design.md §6: a missing setting fails claim 5
 
 
 # ---------------------------------------------------------------- report
@@ -530,7 +530,7 @@ def test_report_tables_agree_with_the_csvs(tmp_path, capsys):
         assert len(table) == len(expected)
         for row in table:
             assert row["share_none"] == pytest.approx(expected.loc[(row["w"], row["vision_cost"], row["comm_cost"])])
-    assert content["static"]["costs"][0]["vision_cost"] == 10.0  # SPEC order
+    assert content["static"]["costs"][0]["vision_cost"] == 10.0  # the paper's order
 
     assert content["phases"]["main"]["phases"][0]["start"] == 0
     settings = content["phases"]["settings"]

@@ -1,4 +1,4 @@
-"""The resource-value table (SPEC §7) and the masked coordinating worker it is judged against."""
+"""The resource-value table (design.md §7) and the masked coordinating worker it is judged against."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def test_other_team_sizes_run(n, l):
 
 
 def test_table_rows_values_and_prices_on_spec_games():
-    # SPEC §7 (1,000 games from 10^9): coordinated 46.5 / 26.9 / 45.2 / 23.2. On 200 of them
+    # design.md §7 (1,000 games from 10^9): coordinated 46.5 / 26.9 / 45.2 / 23.2. On 200 of them
     # vision must be worth > 10 (its price) and the full-information reference must stay below.
     cfg = EnvConfig()
     table = resource_table(lambda o: np.zeros(o.shape[:2] + (2,)), cfg, games=200, seed=10**9)

@@ -1,4 +1,4 @@
-# Fig 7-8: performance and resource usage vs the cost pair (c_v, c_c) (SPEC §4).
+# Fig 7-8: performance and resource usage vs the cost pair (c_v, c_c) (design.md §4).
 # One Tune trial per (w, cost pair, seed); the trials are the product of the three lists below.
 # Loaded by `rayso sweep` at the same profile as tune_configs/sweep.yaml.
 defaults:

@@ -1,4 +1,4 @@
-# `rayso sweep` / `make sweep`: the whole study (SPEC §4).
+# `rayso sweep` / `make sweep`: the whole study (design.md §4).
 #   Tier I (once, if its checkpoint is missing) -> one Tune experiment per grid (one trial per
 #   setting and seed: Tier II training + held-out evaluation) -> the Fig 3-4 evaluation of all
 #   six managers at the default setting -> results/<profile>/{summary,option_by_step,games,steps}.csv
@@ -27,7 +27,7 @@ defaults:
     overrides: {}
 
   eval:                  # held-out evaluation (trials and Figs 3-4)
-    # Held-out games per manager, in every trial and in the Fig 3-4 evaluation (SPEC §4: 1,000).
+    # Held-out games per manager, in every trial and in the Fig 3-4 evaluation (design.md §4: 1,000).
     games: 1000
     # First held-out game seed, >= 10**9 (training worlds draw seeds below it); null = the
     # held-out seed of the Tier II config.
@@ -41,7 +41,7 @@ defaults:
     default_grid: weight_ratio
 
   ray:                   # the local Ray the sweep starts, or the cluster it joins
-    # CPUs of the local Ray the sweep starts (ignored on an existing cluster). 2 = this machine.
+    # CPUs of the local Ray the sweep starts (ignored on an existing cluster): 2, a small machine.
     num_cpus: 2
     # The dashboard listens on loopback only; its URL is printed first thing.
     dashboard_host: 127.0.0.1
@@ -88,7 +88,7 @@ profiles:
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
     tune:                            # trials at once
-      # 2 trials at once: on this 2-core machine two trials (one torch thread each) finish in
+      # 2 trials at once: on a 2-core machine two trials (one torch thread each) finish in
       # 0.49-0.72 of the time of one after the other (bench/tier2_throughput.py, section 5).
       max_concurrent_trials: 2
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game

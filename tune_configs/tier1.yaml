@@ -1,8 +1,8 @@
-# Tier I: independent DDPG workers (SPEC §2), trained with RLlib's multi-agent API and then frozen.
+# Tier I: independent DDPG workers (design.md §2), trained with RLlib's multi-agent API and then frozen.
 # `defaults` is the full config; each profile below is deep-merged over it.
 # Run: `rayso train-workers --profile quick` (or `paper`); output: checkpoints/<profile>/tier1/.
 defaults:
-  env:                      # the SoS cooperative-navigation world (SPEC §1; rayso/env/config.py)
+  env:                      # the SoS cooperative-navigation world (design.md §1; rayso/env/config.py)
     num_agents: 3           # workers N
     num_landmarks: 3        # landmarks L
     max_steps: 50           # steps per game, no early termination
@@ -60,7 +60,7 @@ profiles:
       torch_threads: 1      # the small nets below run faster on one thread: quick_maddpg on an idle
                             # machine took 660 s of training (11 min 22 s in all) at auto (= 2 threads),
                             # 571 s (9 min 57 s) at 1; held-out regret(both) 45.8 and 46.1
-      resources: both       # paper (SPEC §2); the search's `random` (a6aec199) gave the resources
+      resources: both       # paper (design.md §2); the search's `random` (a6aec199) gave the resources
                             # almost no value (+1.6 / +0.9 / +3.2 at 1,000 games)
     ddpg:
       actor_hiddens: [64, 64]          # small nets (paper: [256, 128]): an update costs a fraction,
@@ -77,10 +77,10 @@ profiles:
                             # the quick budget, where DTDE gets +6.3 / +4.3 / +14.7
   paper:                    # paper scale: 30,000 games, the paper's networks and learning rates.
                             # Unchanged: the search (docs/search/tier1/) covered the quick budget
-                            # only. Measured (issue 9, 1,000 held-out games): 66.2 / 56.1 / 59.3 /
+                            # only. Measured (1,000 held-out games): 66.2 / 56.1 / 59.3 /
                             # 42.8, i.e. vision +10.1, both +23.4: the paper's calibration
     tier1: {games: 30000}
-  paper_maddpg:             # `paper` with MADDPG's centralised critic (issue 9's paper target,
+  paper_maddpg:             # `paper` with MADDPG's centralised critic (target:
     extends: paper          # regret(both) <= 35, which the paper's DTDE misses at 46.8 on the
     ddpg:                   # published run): training reads all workers' (o, a); execution stays
       centralised_critic: true  # decentralised.

@@ -1,4 +1,4 @@
-# Tier II: the DQN resource manager over the frozen Tier I workers (SPEC §1, §3, §4).
+# Tier II: the DQN resource manager over the frozen Tier I workers (design.md §1, §3, §4).
 # `defaults` is the full config; each profile deep-merges over it. Loaded by
 # rayso.tier2.Tier2Config.load(profile, path, overrides); unknown keys are errors.
 defaults:
@@ -37,7 +37,7 @@ defaults:
     n_step: 1              # n-step returns
     grad_clip: 10.0        # gradient-norm clip
   eval:
-    games: 1000            # held-out games per manager (SPEC §4)
+    games: 1000            # held-out games per manager (design.md §4)
     seed: 1000000000       # first evaluation world seed; games use seed .. seed + games - 1
 profiles:
   quick:                   # ~1 minute on 2 cores; what the sweeps run per trial

@@ -1,4 +1,4 @@
-# Fig 5-6: performance and option usage vs the weight ratio w (SPEC §4).
+# Fig 5-6: performance and option usage vs the weight ratio w (design.md §4).
 # One Tune trial per (w, cost pair, seed): a Tier II manager trained over the shared Tier I
 # checkpoint, then the learned and the random manager evaluated on held-out games.
 # Loaded by `rayso sweep` at the same profile as tune_configs/sweep.yaml.
@@ -8,7 +8,7 @@ defaults:
   # 10**0 = 1 is the 6th value, the default setting that Figs 3-4 reuse.
   # Give either `w_logspace: [start, stop, num]` or an explicit list `w: [...]`; every w > 0.
   w_logspace: [0.01, 100.0, 11]
-  # Resource cost pairs (c_v, c_c); along the w axis they stay at the SPEC §1 defaults.
+  # Resource cost pairs (c_v, c_c); along the w axis they stay at the design.md §1 defaults.
   cost_pairs:
     - [0.2, 0.1]
   # Tier II training seeds; each one is a separate trial. One run per w, as in the paper's Fig 5.

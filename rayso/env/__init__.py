@@ -1,4 +1,4 @@
-"""The SoS cooperative-navigation world (SPEC section 1).
+"""The SoS cooperative-navigation world (design.md §1).
 
 Layers, as in MPE: ``config`` (the knobs), ``core`` (physics + scenario over a batch of worlds),
 ``vector`` (B lockstep worlds with resource options), ``pettingzoo_env`` (one world, PettingZoo's

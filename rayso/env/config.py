@@ -1,7 +1,7 @@
-"""The environment's config: the knobs of SPEC section 1, typed, frozen and range-checked.
+"""The environment's config: the knobs of design.md §1, typed, frozen and range-checked.
 
-The MPE physics constants (dt, damping, sizes, contact force) are not knobs: they are fixed by
-the SPEC and live in ``rayso.env.core``.
+The MPE physics constants (dt, damping, sizes, contact force) are not knobs: they are MPE's
+(design.md §1.2) and live in ``rayso.env.core``.
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ import numpy as np
 from rayso.env.config import EnvConfig
 from rayso.common.schema import OPTIONS
 
-# MPE's constants (SPEC section 1; mpe2 World / simple_spread.Scenario defaults).
+# MPE's constants (design.md §1; mpe2 World / simple_spread.Scenario defaults).
 DT = 0.1
 DAMPING = 0.25
 MASS = 1.0

@@ -8,7 +8,7 @@ in ``info["full_obs"]`` / ``full_obs()``: a learned worker sees only its masked 
   distance, per world) and each agent steers to its landmark with a proportional-derivative law
   that brakes before it arrives. With N > L the agents left over head for their nearest landmark.
 * ``random_actions``: uniform in [-1, 1]^2, the floor.
-* ``masked_coordination_actions`` (SPEC §7) acts on the MASKED observation only: each agent
+* ``masked_coordination_actions`` (design.md §7) acts on the MASKED observation only: each agent
   solves the assignment among itself and the agents it sees over the landmarks it sees. It is the
   fair ceiling for learned workers and shows what each resource is worth to a worker that uses it.
 """
@@ -61,7 +61,7 @@ def random_actions(rng: np.random.Generator, num_worlds: int, num_agents: int) -
     return rng.uniform(-1.0, 1.0, size=(num_worlds, num_agents, 2))
 
 
-# -- the masked coordinating worker (SPEC §7) ------------------------------------------------
+# -- the masked coordinating worker (design.md §7) ------------------------------------------------
 def _permutations(p: int) -> np.ndarray:
     """(p!, p) every permutation of range(p)."""
 

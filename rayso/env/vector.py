@@ -1,6 +1,6 @@
 """B lockstep SoS worlds behind a Gymnasium-like reset/step, with the resource option per world.
 
-Order within one step (SPEC section 1): the option for step t is decided first, the workers'
+Order within one step (design.md §1): the option for step t is decided first, the workers'
 observation for step t is built under it, the workers act, the world steps, regret and cost are
 booked. So the observation that ``reset``/``step`` return is already built under the option of
 the NEXT step, ``next_options``. Who decides that option:

@@ -170,7 +170,7 @@ def phases_per_setting(option_by_step: pd.DataFrame, manager: str = "learned", *
     rows = option_by_step[option_by_step["manager"] == manager]
     keys = ["grid", *SETTING_KEYS]
     settings = rows[keys].drop_duplicates()
-    # The figures' order: the weight grid by w, then the cost pairs in SPEC order.
+    # The figures' order: the weight grid by w, then the cost pairs in the paper's order.
     grids = [g for g in (WEIGHT_GRID, COSTS_GRID) if g in set(settings["grid"])]
     grids += sorted(set(settings["grid"]) - set(grids))
     ordered = pd.concat([order_settings(settings[settings["grid"] == g], g) for g in grids]) \

@@ -1,7 +1,7 @@
 """A rule tree distilled from the learned manager: interpretable state features -> option.
 
 ``state_features`` turns the manager's full observation (the concatenation of every worker's
-unmasked observation, SPEC §1) into a handful of quantities a person can reason about;
+unmasked observation, design.md §1) into a handful of quantities a person can reason about;
 ``fit_rule_tree`` fits shallow decision trees to the learned manager's decisions and measures
 their *fidelity* (agreement with the manager) on games held out of the fit; ``TreeManager``
 plays the chosen tree as a manager, with the evaluator's calling convention.

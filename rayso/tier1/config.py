@@ -93,6 +93,6 @@ class Tier1Config:
 
     @property
     def train_env(self) -> EnvConfig:
-        """The env the workers train in: free resources (SPEC §2), `both` or `random`."""
+        """The env the workers train in: free resources (design.md §2), `both` or `random`."""
         return dataclasses.replace(self.env, resource=self.tier1.resources)
 

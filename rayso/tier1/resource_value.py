@@ -1,4 +1,4 @@
-"""Resource value: what each static option is worth to a set of workers (SPEC §7).
+"""Resource value: what each static option is worth to a set of workers (design.md §7).
 
 On the same held-out games, a policy plays every game once under each of the four static
 options (``rayso.schema.OPTIONS``). ``value(o) = regret(none) - regret(o)`` is what the resource

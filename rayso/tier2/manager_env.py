@@ -3,7 +3,7 @@
 The manager (Tier II) sees every worker's unmasked observation, concatenated (Box(N * D),
 42 dims for N = L = 3), picks one of four resource options for all workers (Discrete(4):
 none, vision, comm, both), and is paid ``-(sum_i regret_i + w * c(option))`` per step
-(SPEC section 1). One manager step is one world step, in the SPEC's order:
+(design.md §1). One manager step is one world step, in the order of design.md §1.8:
 
     option a_t from the full state -> workers' observation under a_t -> workers act (one
     batched forward over all B worlds) -> world steps -> regret and cost are booked.
@@ -45,7 +45,7 @@ ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
 RANDOM_INIT = "random_init"
 GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
-COORDINATED = "coordinated"  # scripted masked coordinating workers (SPEC §7; rayso/policies.py)
+COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md §7; rayso/policies.py)
 SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
@@ -174,7 +174,7 @@ class GreedyWorkers:
 
 
 class CoordinatedWorkers:
-    """Scripted workers on their MASKED observation that coordinate (SPEC §7): each solves the
+    """Scripted workers on their MASKED observation that coordinate (design.md §7): each solves the
     landmark assignment among itself and the agents it sees over the landmarks it sees, and steers
     (PD law) to its own landmark, or toward the centre while it sees none. The fair ceiling of a
     learned worker: what vision and communication are worth to a worker that uses them."""
