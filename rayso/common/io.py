@@ -65,9 +65,40 @@ def write_csv(path: str | os.PathLike, frame) -> Path:
 
 def display_path(path: str | os.PathLike) -> str:
     """``path`` relative to the working directory when it lies under it (a report written from
-    the repository root then names ``results/quick``, not this machine's absolute path)."""
+    the repository root then names ``results/quick``, not an absolute path)."""
     p = Path(path)
     try:
         return str(p.resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
         return str(p)
+
+
+# The folders a run's artifacts live under: an absolute path outside the working directory is
+# published from the last of these on (``/x/y/checkpoints/paper/tier1`` -> ``checkpoints/paper/tier1``).
+_ANCHORS = ("checkpoints", "results", "tune")
+
+
+def portable_path(raw: str) -> str:
+    """An absolute path as a published record names it: relative to the working directory when
+    it lies under it, else from its last ``checkpoints``/``results``/``tune`` folder on, else
+    its last component. Relative paths and other strings are returned unchanged."""
+    p = Path(raw)
+    if not p.is_absolute():
+        return raw
+    try:
+        return str(p.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        pass
+    anchors = [i for i, part in enumerate(p.parts) if part in _ANCHORS]
+    return str(Path(*p.parts[anchors[-1]:])) if anchors else p.name
+
+
+def portable_paths(data: Any) -> Any:
+    """``data`` (parsed JSON) with every absolute path string made ``portable_path``."""
+    if isinstance(data, dict):
+        return {k: portable_paths(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [portable_paths(v) for v in data]
+    if isinstance(data, str) and data.startswith("/"):
+        return portable_path(data)
+    return data

@@ -5,7 +5,8 @@ PNG, summary.csv, games.csv, option_by_step.csv, heuristics.json, trials.json, m
 (git commit and package versions), the Tier I ``tier1_eval.json`` (found through manifest.json's
 ``workers_checkpoint``) and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
 is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
-decisions and the checkpoints stay out. Everything is read and checked before anything is
+decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
+(``rayso.common.io.portable_path``). Everything is read and checked before anything is
 written; a missing or incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
 
@@ -18,7 +19,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rayso.common.io import atomic_write
+from rayso.common.io import atomic_write, portable_paths
 
 MAX_BYTES = 5 * 1024 * 1024
 COPIED = ("report.md", "summary.csv", "games.csv", "option_by_step.csv", "heuristics.json",
@@ -33,6 +34,11 @@ def _json(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise ValueError(f"`{path}` is not readable JSON ({err})") from None
+
+
+def _portable_json(data: dict) -> bytes:
+    """``data`` as ``write_json`` writes it, its absolute paths made portable."""
+    return (json.dumps(portable_paths(data), indent=2, sort_keys=True, default=str) + "\n").encode()
 
 
 def _workers_dir(manifest: dict, results: Path) -> Path:
@@ -98,12 +104,13 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
         raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
     workers = _workers_dir(manifest, results)
     files = {name: (results / name).read_bytes() for name in COPIED}
+    # A published record names no machine's absolute paths.
+    files["manifest.json"] = _portable_json(manifest)
     _json(results / "heuristics.json"), _json(results / "trials.json")
     files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs},
                                          results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
-    files[TIER1_EVAL] = (workers / TIER1_EVAL).read_bytes()
-    _json(workers / TIER1_EVAL)
+    files[TIER1_EVAL] = _portable_json(_json(workers / TIER1_EVAL))
     files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
     return files
 
