@@ -144,60 +144,40 @@ def _trial_statuses(state: Path) -> dict[str, str]:
     return {meta["relative_logdir"]: meta["status"] for meta in (json.loads(t[0]) for t in data["trial_data"])}
 
 
-def _trials_handed_out(exp: Path) -> int:
-    """How many trials the grid searcher's saved state (Tune's basic-variant-state) has created."""
-    import ray.cloudpickle as cloudpickle
-
-    counts = [0]
-    for path in exp.glob("basic-variant-state-*.json"):
-        try:
-            counts.append(sum(it.counter for it in cloudpickle.loads(path.read_bytes())["_iterators"]))
-        except Exception:  # a file Tune is copying just now: read it at the next poll
-            pass
-    return max(counts)
-
-
 @pytest.mark.slow  # ~2 min: a driver killed with SIGKILL while its second trial runs, then rerun
 def test_search_killed_with_sigkill_resumes_without_rerunning_its_finished_trial(tmp_path):
     import os
     import signal
     import subprocess
     import sys
-    import time
+
+    from rayso.common.faults import ENV_VAR as KILL_ENV
 
     repo = Path(__file__).resolve().parents[1]
     path = _write(tmp_path, {**TINY, "storage_path": str(tmp_path / "st"), "results": str(tmp_path / "res")}, "killed")
     exp = tmp_path / "st" / "search_killed"
     cmd = [sys.executable, "-m", "rayso.cli", "search", "--config", str(path)]
     env = {**{k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}, "TUNE_GLOBAL_CHECKPOINT_S": "1"}
+    # The driver kills itself (SIGKILL) once Tune's saved state marks the first trial TERMINATED
+    # and holds the second. Tune saves its experiment state, then (a separate file) the grid
+    # searcher's: a kill between the two leaves a searcher that has not yet handed out trial 2,
+    # which a rerun would start again under a new name; so the searcher must have handed out both.
     log = tmp_path / "run1.log"
     with log.open("w") as f:
-        proc = subprocess.Popen(cmd, cwd=repo, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
-    finished, t0 = None, time.time()
+        proc = subprocess.Popen(cmd, cwd=repo, env={**env, KILL_ENV: "finished>=1, trials>=2, handed_out>=2"},
+                                stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        # Kill once Tune's saved state marks the first trial TERMINATED and the second one exists.
-        while time.time() - t0 < 300 and proc.poll() is None:
-            states = sorted(exp.glob("experiment_state-*.json"), key=lambda p: p.stat().st_mtime)
-            trials = sorted(p.parent for p in exp.glob("*/result.json"))
-            status = _trial_statuses(states[-1]) if states else {}
-            # Tune saves its experiment state, then (a separate file) the grid searcher's: a kill
-            # between the two leaves a searcher that has not yet handed out trial 2, which a rerun
-            # would start again under a new name. Kill only once the saved searcher has handed out both.
-            if (len(trials) == 2 and len(status) == 2 and list(status.values()).count("TERMINATED") == 1
-                    and _trials_handed_out(exp) == 2):
-                finished = {p.name: len((p / "result.json").read_text().splitlines()) for p in trials}
-                done = [name for name, st in status.items() if st == "TERMINATED"]
-                break
-            time.sleep(0.3)
-        first_exit = proc.poll()
+        first_exit = proc.wait(timeout=300)
     finally:
-        for kill in (lambda: os.killpg(proc.pid, signal.SIGKILL),):  # the driver and the Ray it started
-            try:
-                kill()
-            except (ProcessLookupError, PermissionError):
-                pass
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # the driver and the Ray it started
+        except (ProcessLookupError, PermissionError):
+            pass
         proc.wait(timeout=30)
-    assert first_exit is None and finished, f"no kill point within 300 s:\n{log.read_text()[-3000:]}"
+    assert first_exit == -signal.SIGKILL, f"the first run was not killed ({first_exit}):\n{log.read_text()[-3000:]}"
+    status = _trial_statuses(sorted(exp.glob("experiment_state-*.json"))[-1])
+    done = [name for name, st in status.items() if st == "TERMINATED"]
+    finished = {p.parent.name: len(p.read_text().splitlines()) for p in exp.glob("*/result.json")}
     assert not (tmp_path / "res" / "killed" / "trials.csv").exists()
 
     run2 = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True, timeout=300)

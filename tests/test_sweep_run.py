@@ -4,11 +4,13 @@ One module-scoped run serves every test here (it is the expensive part):
 
 1. ``rayso sweep`` on a tiny config: 3 trials over a random-init Tier I checkpoint, Tier II at a
    one-iteration budget, 40 evaluation games. ``weight_ratio_01`` raises on every attempt (it
-   ends errored), ``costs_00`` (w = 2, costs (0.5, 0.1)) raises once (Tune retries it). While it runs, the dashboard is
-   fetched on loopback; once ``weight_ratio_00`` has finished, the driver is SIGKILLed.
+   ends errored), ``costs_00`` (w = 2, costs (0.5, 0.1)) raises once (Tune retries it). Once
+   Tune's saved state marks ``weight_ratio_00`` finished, the driver SIGKILLs itself
+   (``rayso.common.faults``).
 2. The same command again: it must resume both Tune experiments, keep ``weight_ratio_00``
    untouched, run the rest, and write the summary, the tables, Figs 3-8 and the report even
-   though one trial stayed errored (exit status 1, one line naming it).
+   though one trial stayed errored (exit status 1, one line naming it). While it runs, the
+   dashboard is fetched on loopback.
 
 Budget: about 3 minutes on 2 cores (two Ray start-ups with the dashboard, 3 short trials).
 """
@@ -31,6 +33,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from rayso.common.faults import ENV_VAR as KILL_ENV
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, SUMMARY_COLUMNS
 from rayso.sweep.trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, option_names
 
@@ -70,18 +73,25 @@ def _snapshot(ckpt: Path) -> dict[str, float]:
 
 
 def _kill_tree(proc: subprocess.Popen) -> None:
-    """SIGKILL the driver (the interruption under test), then whatever of its session survived
-    (the local Ray it started), so no orphan outlives the test."""
-    try:
-        os.kill(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-    proc.wait(timeout=30)
-    time.sleep(2)
+    """SIGKILL whatever of the driver's session survived (the local Ray it started), so no
+    orphan outlives the test."""
     try:
         os.killpg(proc.pid, signal.SIGKILL)
     except (ProcessLookupError, PermissionError):
         pass
+    proc.wait(timeout=30)
+
+
+def _dashboard(port: int, token: str, attempts: int = 60) -> dict[str, object]:
+    """The dashboard's /api/version with the token, and the status code without it. The URL is
+    printed once Ray is up; its HTTP server, another process, may answer a moment later, and it
+    has no event to wait on: up to ``attempts`` tries half a second apart."""
+    for _ in range(attempts):
+        status, body = _fetch(f"http://127.0.0.1:{port}/api/version", token)
+        if status == 200:
+            return {"version": json.loads(body), "without_token": _fetch(f"http://127.0.0.1:{port}/api/version")[0]}
+        time.sleep(0.5)
+    return {}
 
 
 @pytest.fixture(scope="module")
@@ -97,37 +107,36 @@ def sweep(tmp_path_factory):
     env = {**sweep_env(), "RAY_AUTH_TOKEN": token}
     storage = root / "checkpoints" / "tiny" / "sweep"
 
+    # Run 1 kills itself (SIGKILL) once Tune's saved state marks weight_ratio_00 finished.
     log1 = root / "run1.log"
     with log1.open("w") as out:
-        proc = subprocess.Popen(sweep_command(config), cwd=REPO, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                start_new_session=True, umask=0o022)
-    dashboard: dict[str, object] = {}
-    finished = None
-    t0 = time.time()
+        proc = subprocess.Popen(sweep_command(config), cwd=REPO, env={**env, KILL_ENV: "finished>=1"}, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True, umask=0o022)
     try:
-        while time.time() - t0 < RUN_TIMEOUT_S and proc.poll() is None:
-            if "version" not in dashboard:
-                status, body = _fetch(f"http://127.0.0.1:{port}/api/version", token)
-                if status == 200:
-                    dashboard["version"] = json.loads(body)
-                    dashboard["without_token"] = _fetch(f"http://127.0.0.1:{port}/api/version")[0]
-            finished = _finished_checkpoint(storage, "weight_ratio_00")
-            if finished is not None and "version" in dashboard:
-                break
-            time.sleep(0.5)
-        first_exit = proc.poll()
+        first_exit = proc.wait(timeout=RUN_TIMEOUT_S)
     finally:
         _kill_tree(proc)
-    assert first_exit is None, f"the first run ended by itself ({first_exit}):\n{log1.read_text()[-3000:]}"
-    assert finished is not None, f"no finished trial within {RUN_TIMEOUT_S} s:\n{log1.read_text()[-3000:]}"
+    assert first_exit == -signal.SIGKILL, f"the first run was not killed ({first_exit}):\n{log1.read_text()[-3000:]}"
+    finished = _finished_checkpoint(storage, "weight_ratio_00")
+    assert finished is not None, f"weight_ratio_00 has no finished checkpoint:\n{log1.read_text()[-3000:]}"
     before = {"trial.json": (finished / TRIAL_FILE).read_text(), "files": _snapshot(finished), "path": finished}
 
-    t1 = time.time()
-    run2 = subprocess.run(sweep_command(config), cwd=REPO, env=env, capture_output=True, text=True,
-                          timeout=RUN_TIMEOUT_S, start_new_session=True, umask=0o022)
+    # Run 2 resumes; the dashboard is fetched once its URL is printed (the first lines of the run).
+    proc = subprocess.Popen(sweep_command(config), cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, umask=0o022)
+    try:
+        head = []
+        for line in proc.stdout:
+            head.append(line)
+            if line.startswith("Ray dashboard:"):
+                break
+        dashboard = _dashboard(port, token)
+        stdout, stderr = proc.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        _kill_tree(proc)
+    run2 = SimpleNamespace(returncode=proc.returncode, stdout="".join(head) + stdout, stderr=stderr)
     return SimpleNamespace(root=root, storage=storage, results=root / "results" / "tiny", port=port,
-                           dashboard=dashboard, log1=log1.read_text(), before=before, run2=run2,
-                           wall=(t1 - t0, time.time() - t1))
+                           dashboard=dashboard, log1=log1.read_text(), before=before, run2=run2)
 
 
 def test_trial_count_then_dashboard_url_come_first(sweep):
@@ -173,7 +182,7 @@ def test_failing_trials_are_retried_and_reported(sweep):
     log = Path(err[0].split("(full log: ")[1].rstrip(")"))
     text = log.read_text()
     assert log.name == "error.txt" and ALWAYS_FAILS in str(log)
-    assert "InjectedFailure" in text and "sweep_trial.py" in text  # the traceback, not one line
+    assert "InjectedFailure" in text and "sweep/trial.py" in text  # the traceback, not one line
     record = json.loads((sweep.results / "sweep.json").read_text())
     assert [e["trial"] for e in record["errored"]] == [ALWAYS_FAILS]
     assert record["finished"] == 2
@@ -283,7 +292,7 @@ def test_every_figure_is_a_readable_image_with_data(sweep):
 
 
 def test_report_agrees_with_the_csvs_and_claims_follow_from_them(sweep):
-    """Issue 6 on a tiny trained pipeline: the report's manager table is games.csv's means, the
+    """On a tiny trained pipeline: the report's manager table is games.csv's means, the
     rule tree is scored by the same evaluator on the same games, and claim 1's verdict is the
     comparison of the numbers shown beside it."""
     content = json.loads((sweep.results / "heuristics.json").read_text())

@@ -2,8 +2,9 @@
 latest checkpoint on the same command and does not start over; Tune experiments are per
 ``--out`` folder.
 
-Budget: about a minute on 2 cores (two Ray start-ups, 40 tiny iterations in all: enough that a
-fast machine cannot finish the first run before the kill).
+The driver kills itself at a point of Tune's saved experiment state (``rayso.common.faults``),
+so the kill lands where a resume has checkpoints to restore, on a busy machine as on an idle one.
+Budget: about a minute on 2 cores (two Ray start-ups, 40 tiny iterations in all).
 """
 
 from __future__ import annotations
@@ -13,19 +14,18 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from rayso.common.faults import ENV_VAR as KILL_ENV
+from rayso.common.faults import saved_measures
 from rayso.tier1.train import experiment_name
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT_S = 300
 # 1 env x 10 games per iteration (500 env steps), 40 iterations, a checkpoint every 3 iterations.
-# Not every iteration: on an idle machine an iteration takes about 1 s, so a checkpoint every
-# iteration was never 1 s older than Tune's latest experiment state (saved every second), the
-# kill below never came, and the first run finished by itself.
+EVERY = 3
 TINY = """\
 defaults:
   tier1: {games: 400, num_envs: 1, checkpoint_games: 30, torch_threads: 1}
@@ -44,6 +44,17 @@ def test_experiment_name_is_per_out_folder(tmp_path):
     assert experiment_name(tmp_path / "x" / "runs" / "a") != a
 
 
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL whatever of the driver's session is left (the local Ray it started)."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(timeout=30)
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 def _results(trial: Path) -> list[dict]:
     path = trial / "result.json"
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
@@ -60,37 +71,22 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
            "TUNE_GLOBAL_CHECKPOINT_S": "1"}
     experiment = tmp_path / "runs" / "tune" / experiment_name(out)
 
+    # The driver kills itself (SIGKILL) once Tune's saved experiment state has reached iteration
+    # 7: the checkpoints of iterations 3 and 6 are then in the state a rerun restores from.
     log1 = tmp_path / "run1.log"
     with log1.open("w") as f:
-        proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
-    t0, trial = time.time(), None
+        proc = subprocess.Popen(cmd, cwd=REPO, env={**env, KILL_ENV: f"iteration>={2 * EVERY + 1}"}, stdout=f,
+                                stderr=subprocess.STDOUT, start_new_session=True)
     try:
-        # Kill once two checkpoints exist and Tune's experiment state was saved after them.
-        while time.time() - t0 < TIMEOUT_S and proc.poll() is None:
-            trials = list(experiment.glob("DDPG_*"))
-            states = list(experiment.glob("experiment_state-*.json"))
-            if trials and states:
-                trial = trials[0]
-                ckpts = sorted(trial.glob("checkpoint_*"))
-                if len(ckpts) >= 2 and max(s.stat().st_mtime for s in states) > ckpts[1].stat().st_mtime + 1.0:
-                    break
-            time.sleep(0.2)
-        first_exit = proc.poll()
+        first_exit = proc.wait(timeout=TIMEOUT_S)
     finally:
-        if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-        time.sleep(2)
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # the local Ray the driver started
-        except (ProcessLookupError, PermissionError):
-            pass
-    assert first_exit is None, f"the first run ended by itself ({first_exit}):\n{log1.read_text()[-3000:]}"
-    assert trial is not None, f"no checkpoint within {TIMEOUT_S} s:\n{log1.read_text()[-3000:]}"
+        _kill_group(proc)
+    assert first_exit == -signal.SIGKILL, f"the first run was not killed ({first_exit}):\n{log1.read_text()[-3000:]}"
+    (trial,) = experiment.glob("DDPG_*")
+    killed_at = saved_measures(experiment)["iteration"]
     before = _results(trial)
     assert not (out / "workers.json").exists()
-    killed_at = before[-1]["training_iteration"]
-    assert 2 <= killed_at < 40
+    assert 2 * EVERY + 1 <= killed_at < 40
 
     run2 = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
     assert run2.returncode == 0, run2.stdout[-3000:] + run2.stderr[-3000:]
@@ -99,9 +95,9 @@ def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
     after = _results(trial)
     resumed = after[len(before):]
     assert resumed, "the rerun reported nothing into the same trial"
-    # Continued from a checkpoint (iteration >= 2 done before the kill), not from scratch.
+    # Continued from a checkpoint the saved state held (iteration 6 or later), not from scratch.
     first = resumed[0]
-    assert 3 <= first["training_iteration"] <= killed_at + 1
+    assert 2 * EVERY + 1 <= first["training_iteration"] <= killed_at + 1
     assert first["env_runners"]["num_env_steps_sampled_lifetime"] == 500 * first["training_iteration"]
     # The learner's counters came back with the checkpoint: more trained than at the checkpoint.
     trained = {r["training_iteration"]: r["learners"]["worker_0"]["num_module_steps_trained_lifetime"]

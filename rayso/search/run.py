@@ -15,6 +15,7 @@ import argparse
 import os
 from pathlib import Path
 
+from rayso.common.faults import kill_switch
 from rayso.search.config import SearchConfig, load_search
 from rayso.tier2.manager_env import SCRIPTED, RANDOM_INIT
 from ray import tune
@@ -79,7 +80,7 @@ def tuner_for(search: SearchConfig, data: dict):
                                     max_concurrent_trials=s.concurrency,
                                     time_budget_s=s.time_budget_s or None),
         run_config=tune.RunConfig(name=Path(path).name, storage_path=str(Path(path).parent), verbose=1,
-                                  failure_config=tune.FailureConfig(max_failures=0)),
+                                  failure_config=tune.FailureConfig(max_failures=0), callbacks=kill_switch(path)),
     )
 
 

@@ -36,6 +36,7 @@ from typing import Any
 import pandas as pd
 
 from rayso.env.config import EnvConfig
+from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import SUMMARY_COLUMNS
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
@@ -217,9 +218,9 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
 
     t = p.config.tune
     tune_verbose = max(t.verbose, 1) if verbose else t.verbose
-    callbacks = [TrialsProgress(grid, len(p.points[grid]))]
     name = p.experiment_name(grid)
     path = f"{p.storage_path.rstrip('/')}/{name}"
+    callbacks = [TrialsProgress(grid, len(p.points[grid])), *kill_switch(path)]
     trainable = tune.with_resources(run_trial, {"cpu": t.cpus_per_trial})
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)

@@ -19,6 +19,7 @@ from typing import Any
 
 
 from rayso.common.config import to_dict
+from rayso.common.faults import kill_switch
 from rayso.tier1.config import Tier1Config
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import evaluate_workers, progress_fraction
@@ -222,13 +223,13 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
     t0 = time.time()
     name = experiment_name(out)
     path = storage / name
+    callbacks = [*(callbacks or []), *kill_switch(path)]
     if tune.Tuner.can_restore(path):
         # A cut-off run: continue the trial from its latest checkpoint (a finished one is kept).
         # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
         print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
         tuner = tune.Tuner.restore(str(path), trainable=DDPG, param_space=config, resume_unfinished=True,
                                    resume_errored=True)
-
         rerun_config(tuner, callbacks, verbose)
     else:
         tuner = tune.Tuner(

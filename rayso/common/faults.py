@@ -1,0 +1,96 @@
+"""A test hook: SIGKILL this driver at a deterministic point of a Tune run.
+
+The kill-and-resume tests must interrupt a run where a resumed run has something to resume
+from, and nowhere else. Timing cannot find that point on a busy machine; Tune's saved
+experiment state can: it is the file a resumed run restores from. ``RAYSO_KILL_WHEN`` holds
+conditions on that saved state, joined by commas, each ``<measure> >= <n>``:
+
+    iteration   the largest ``training_iteration`` that a trial of the saved state reached
+    finished    how many trials the saved state marks TERMINATED
+    trials      how many trials the saved state holds
+    handed_out  how many trials the saved grid/random searcher has handed out
+
+After every step of the Tune loop the callback reads the saved state; once every condition holds
+it kills its own process with SIGKILL (no cleanup, as a crash). Unset, which it always is outside
+the tests, ``kill_switch`` adds nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+from pathlib import Path
+from typing import Any
+
+import cloudpickle
+from ray import tune
+
+ENV_VAR = "RAYSO_KILL_WHEN"
+MEASURES = ("iteration", "finished", "trials", "handed_out")
+_CONDITION = re.compile(r"\s*([a-z_]+)\s*>=\s*(\d+)\s*")
+
+
+def parse_conditions(text: str) -> dict[str, int]:
+    """``"finished>=1, trials>=2"`` -> ``{"finished": 1, "trials": 2}``; ValueError naming the part."""
+    out = {}
+    for part in text.split(","):
+        m = _CONDITION.fullmatch(part)
+        if m is None or m.group(1) not in MEASURES:
+            raise ValueError(f"`{ENV_VAR}`: {part.strip()!r} is not `<measure> >= <n>` with a measure of "
+                             f"{', '.join(MEASURES)}")
+        out[m.group(1)] = int(m.group(2))
+    return out
+
+
+def _latest(folder: Path, pattern: str) -> Path | None:
+    files = sorted(folder.glob(pattern))  # names carry the experiment's start time
+    return files[-1] if files else None
+
+
+def saved_measures(experiment: str | os.PathLike) -> dict[str, int] | None:
+    """The measures of the experiment state saved under ``experiment``, or None while there is
+    none or it is being written."""
+    folder = Path(experiment)
+    state_file = _latest(folder, "experiment_state-*.json")
+    if state_file is None:
+        return None
+    try:
+        trials = [[json.loads(part) if isinstance(part, str) else part for part in entry]
+                  for entry in json.loads(state_file.read_text())["trial_data"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    measures = {
+        "trials": len(trials),
+        "finished": sum(state.get("status") == "TERMINATED" for state, _ in trials),
+        "iteration": max([int((meta.get("last_result") or {}).get("training_iteration", 0)) for _, meta in trials]
+                         or [0]),
+        "handed_out": 0,
+    }
+    searcher = _latest(folder, "basic-variant-state-*.json")
+    if searcher is not None:
+        try:
+            measures["handed_out"] = sum(it.counter for it in cloudpickle.loads(searcher.read_bytes())["_iterators"])
+        except Exception:  # being written now: read it at the next step
+            return None
+    return measures
+
+
+class KillWhenSaved(tune.Callback):
+    """SIGKILL this process once the experiment state saved under ``experiment`` meets
+    ``conditions`` (see the module docstring)."""
+
+    def __init__(self, experiment: str | os.PathLike, conditions: dict[str, int]):
+        self.experiment, self.conditions = Path(experiment), conditions
+
+    def on_step_end(self, iteration: int, trials: list, **info: Any) -> None:
+        measures = saved_measures(self.experiment)
+        if measures is not None and all(measures[k] >= n for k, n in self.conditions.items()):
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def kill_switch(experiment: str | os.PathLike) -> list[tune.Callback]:
+    """``[KillWhenSaved]`` when ``RAYSO_KILL_WHEN`` is set, else ``[]``."""
+    text = os.environ.get(ENV_VAR)
+    return [KillWhenSaved(experiment, parse_conditions(text))] if text else []
