@@ -4,7 +4,7 @@ PYTHON  ?= python3
 PROFILE ?= quick
 BIN     := $(VENV)/bin
 
-.PHONY: install test sweep results search bench clean
+.PHONY: install test test-all lint format sweep results search bench clean
 SEARCH  ?= tier1
 
 install: $(VENV)/.installed
@@ -18,8 +18,22 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
+# The fast tests (CI); `make test-all` adds the learning and long end-to-end tests (mark `slow`).
+# pytest exits 5 when it collects nothing, and make fails on it.
 test: install
+	$(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 -m "not slow" tests
+
+test-all: install
 	$(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 tests
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports
+
+format: install
+	$(BIN)/ruff check --fix .
+	$(BIN)/ruff format .
 
 sweep: install
 	$(BIN)/rayso sweep --profile $(PROFILE)
