@@ -1,0 +1,46 @@
+"""rayso.common.stats: verdicts and seeded, paired bootstrap CIs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+
+def test_stats_verdicts_never_read_undecided_as_pass():
+    from rayso.common import stats as rstats
+
+    ci = lambda lo, hi: rstats.Interval((lo + hi) / 2, lo, hi, 10, "test")  # noqa: E731
+    assert rstats.below(ci(-3, -1)) == "pass" and rstats.below(ci(1, 3)) == "fail"
+    assert rstats.below(ci(-1, 1)) == "not decidable" and rstats.above(ci(-1, 1), 0.5) == "not decidable"
+    assert rstats.below(ci(float("nan"), float("nan"))) == "not decidable"
+    assert rstats.above(ci(2, 3), 1) == "pass" and rstats.above(ci(2, 3), 4) == "fail"
+    assert rstats.combine(["pass", "not decidable"]) == "not decidable"
+    assert rstats.combine(["pass", "not decidable", "fail"]) == "fail"
+    assert rstats.combine(["pass", "pass"]) == "pass" and rstats.combine([]) == "not decidable"
+
+
+def test_stats_bootstrap_is_seeded_and_pairs_on_seed():
+    from rayso.common import stats as rstats
+
+    x = np.random.default_rng(1).exponential(5, 300)
+    a, b = rstats.bootstrap_ci(x), rstats.bootstrap_ci(x)
+    assert a == b and a.low < x.mean() < a.high  # reproducible: the report's numbers are stable
+    assert rstats.bootstrap_ci(x, seed=1) != a
+    # the 95% CI of a mean of 300 exponential(5) draws: about +-1.96 * 5 / sqrt(300) = +-0.57
+    assert 0.9 < a.high - a.low < 1.4
+    assert rstats.bootstrap_ci([4.0] * 5)[1:3] == (4.0, 4.0) and np.isnan(rstats.bootstrap_ci([4.0]).low)
+    t = rstats.t_ci([1.0, 2.0, 6.0])
+    assert t.high - t.mean == pytest.approx(stats.t.ppf(0.975, 2) * np.std([1, 2, 6], ddof=1) / np.sqrt(3))
+    games = pd.DataFrame(
+        {
+            "manager": ["a"] * 3 + ["b"] * 4,
+            "seed": [1, 2, 3, 3, 2, 1, 9],
+            "score": [10.0, 20.0, 30.0, 31.0, 22.0, 13.0, 99.0],
+        }
+    )
+    wide = rstats.paired(games, ["a", "b"])
+    assert list(wide.index) == [1, 2, 3] and list(wide["a"] - wide["b"]) == [-3.0, -2.0, -1.0]
+    with pytest.raises(ValueError, match="share no"):
+        rstats.paired(games.assign(seed=[1, 2, 3, 4, 5, 6, 7]), ["a", "b"])

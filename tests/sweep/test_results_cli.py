@@ -1,0 +1,188 @@
+"""`rayso results`: a planted finished sweep is published whole and checkable; an incomplete one
+is refused with one line, exit 2 and nothing written."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+from support.published import check_report
+from support.synthetic import write_results
+
+from analysis.report import write_report
+from rayso.cli import main
+from rayso.common.io import write_json
+from rayso.sweep import publish as results_mod
+
+PUBLISHED = {
+    "report.md",
+    "summary.csv",
+    "games.csv",
+    "option_by_step.csv",
+    "heuristics.json",
+    "manifest.json",
+    "trials.json",
+    "tier1_eval.json",
+    "timings.json",
+}
+OPTS = ("none", "vision", "comm", "both")
+TIER1_EVAL = {
+    "wall_s": 77.7,
+    "resource_value": {
+        "games": 10,
+        "seed": 1,
+        "price": dict(zip(OPTS, (0.0, 10.0, 5.0, 15.0))),
+        "rows": {
+            "learned": {
+                "regret": dict(zip(OPTS, (78.3, 72.0, 74.0, 63.6))),
+                "value": dict(zip(OPTS, (0.0, 6.3, 4.3, 14.7))),
+            }
+        },
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def planted(tmp_path_factory) -> Path:
+    """repo/results/planted/ as a finished (pre-timings.json) sweep leaves it, with its Tier I
+    checkpoint at repo/checkpoints/planted/tier1 named relatively in manifest.json."""
+    repo = tmp_path_factory.mktemp("repo")
+    res = repo / "results" / "planted"
+    res.mkdir(parents=True)
+    workers = repo / "checkpoints" / "planted" / "tier1"
+    workers.mkdir(parents=True)
+    write_json(workers / "tier1_eval.json", TIER1_EVAL)
+    write_json(workers / "workers.json", {"wall_s": 123.4})
+    write_results(res, with_tree=False)
+    write_json(res / "trials.json", {"trials": []})
+    write_json(
+        res / "manifest.json",
+        {
+            "workers_checkpoint": "checkpoints/planted/tier1",
+            "wall_s": 45.6,
+            "git_commit": "abc123",
+            "packages": {"ray": "2.60"},
+        },
+    )
+    write_json(res / "sweep.json", {"grid_wall_s": {"weight_ratio": 10.0, "costs": 20.0}, "wall_s": 300.0})
+    cwd = os.getcwd()
+    os.chdir(repo)  # the sweep runs from the repository root: the report finds the Tier I table
+    try:
+        write_report(res, draw_figures=True)
+    finally:
+        os.chdir(cwd)
+    assert "| learned |" in (res / "report.md").read_text().split("## Tier I")[1]
+    return repo
+
+
+@pytest.fixture
+def repo(planted, tmp_path, monkeypatch) -> Path:
+    """A fresh copy of ``planted``, the working directory of the test."""
+    copy = Path(shutil.copytree(planted, tmp_path / "repo"))
+    monkeypatch.chdir(copy)
+    return copy
+
+
+def _run(*extra: str) -> int:
+    return main(["results", "--profile", "planted", *extra])
+
+
+def test_publishes_the_folder_with_resolving_links_and_checkable_tables(repo, capsys):
+    assert _run() == 0
+    out = repo / "docs" / "results" / "planted"
+    assert "-> docs/results/planted" in capsys.readouterr().out
+    files = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
+    pngs = {f for f in files if f.startswith("figures/")}
+    assert files - pngs == PUBLISHED  # steps.csv and the PDFs stay out
+    assert pngs == {f"figures/{p.name}" for p in (repo / "results/planted/figures").glob("*.png")} and pngs
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (out / "report.md").read_text())
+    assert links and all((out / link).is_file() for link in links)
+    for name in ("games.csv", "summary.csv", "heuristics.json"):
+        assert (out / name).read_bytes() == (repo / "results/planted" / name).read_bytes()
+    assert json.loads((out / "tier1_eval.json").read_text()) == TIER1_EVAL
+    assert json.loads((out / "manifest.json").read_text())["git_commit"] == "abc123"
+    timings = json.loads((out / "timings.json").read_text())
+    assert (timings["tier1_train_s"], timings["eval_fig3_4_s"], timings["total_s"]) == (123.4, 45.6, 300.0)
+    assert timings["grids_s"] == {"weight_ratio": 10.0, "costs": 20.0} and timings["figures_s"] is None
+    assert check_report(out) == []  # the published report follows from the published CSVs
+
+
+def test_the_sweeps_timings_json_is_copied_and_stale_figures_go(repo):
+    res = repo / "results" / "planted"
+    write_json(
+        res / "timings.json",
+        {
+            "tier1_s": 1.5,
+            "grids_s": {"costs": 2.0},
+            "figures_s": 3.0,
+            "report_s": 4.0,
+            "eval_fig3_4_s": 5.0,
+            "total_s": 9.0,
+        },
+    )
+    stale = repo / "docs/results/planted/figures/old_figure.png"
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"x")
+    assert _run("--results", str(res), "--out", "docs/results/planted") == 0
+    timings = json.loads((repo / "docs/results/planted/timings.json").read_text())
+    assert timings["figures_s"] == 3.0 and timings["report_s"] == 4.0 and timings["source"].startswith("timings")
+    # The sweep reused its Tier I (tier1_s ~0): the checkpoint's own training time comes along.
+    assert timings["tier1_s"] == 1.5 and timings["tier1_train_s"] == TIER1_EVAL["wall_s"]
+    assert not stale.exists()
+    # A tier1_eval.json with train_s (Tune's training time over every resume) gives that instead.
+    workers = repo / "checkpoints/planted/tier1/tier1_eval.json"
+    write_json(workers, {**json.loads(workers.read_text()), "train_s": 4321.0})
+    assert _run("--results", str(res), "--out", "docs/results/planted") == 0
+    assert json.loads((repo / "docs/results/planted/timings.json").read_text())["tier1_train_s"] == 4321.0
+
+
+def test_absolute_figure_links_are_rewritten(repo):
+    report = repo / "results/planted/report.md"
+    figures = (repo / "results/planted/figures").resolve()
+    report.write_text(report.read_text().replace("](figures/", f"]({figures}/"))
+    assert str(figures) in report.read_text()
+    assert _run() == 0
+    text = (repo / "docs/results/planted/report.md").read_text()
+    assert str(figures) not in text and "](figures/fig3_scores.png)" in text
+
+
+def _break_missing(repo, name):
+    target = repo / "results/planted" / name
+    shutil.rmtree(target) if target.is_dir() else target.unlink()
+
+
+@pytest.mark.parametrize(
+    "damage, culprit",
+    [
+        (lambda r: shutil.rmtree(r / "results/planted"), "does not exist"),
+        (lambda r: _break_missing(r, "games.csv"), "incomplete: no games.csv"),
+        (lambda r: _break_missing(r, "trials.json"), "incomplete: no trials.json"),
+        (lambda r: _break_missing(r, "figures"), "incomplete: no figures/*.png"),
+        (lambda r: _break_missing(r, "sweep.json"), "stage times are unknown"),
+        (
+            lambda r: write_json(
+                r / "results/planted/manifest.json", {"workers_checkpoint": "checkpoints/planted/tier1"}
+            ),
+            "lacks git_commit, packages",
+        ),
+        (lambda r: (r / "checkpoints/planted/tier1/tier1_eval.json").unlink(), "holds no tier1_eval.json"),
+        (lambda r: (r / "results/planted/heuristics.json").write_text("{"), "heuristics.json` is not readable JSON"),
+    ],
+)
+def test_an_incomplete_folder_is_refused_and_nothing_written(repo, capsys, damage, culprit):
+    damage(repo)
+    assert _run() == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and culprit in err, err
+    assert not (repo / "docs").exists()
+
+
+def test_an_output_over_the_size_limit_is_refused(repo, capsys, monkeypatch):
+    monkeypatch.setattr(results_mod, "MAX_BYTES", 10_000)
+    assert _run() == 2
+    assert "over the limit of 10000 bytes" in capsys.readouterr().err
+    assert not (repo / "docs").exists()

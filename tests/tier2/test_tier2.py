@@ -1,0 +1,127 @@
+"""Tier II: config as data, the flat n-step replay, and a short learning run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rayso.algorithms.dqn.replay import TransitionReplay
+from rayso.common.config import CONFIG_DIR
+from rayso.tier2.config import Tier2Config
+
+
+def test_profiles_load_and_every_key_is_commented():
+    quick, paper = Tier2Config.load("quick"), Tier2Config.load("paper")
+    assert paper.tier2.games == 30_000 and paper.dqn.hiddens == (256, 128) and paper.dqn.lr == 1e-4
+    assert quick.tier2.games < paper.tier2.games
+    assert quick.eval.games == 1000 and quick.eval.seed == 10**9
+    for line in (CONFIG_DIR / "tier2.yaml").read_text().splitlines():
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#") and not stripped.endswith(":"):
+            assert "#" in line, f"uncommented key: {line!r}"
+
+
+def test_overrides_nested_and_flat():
+    cfg = Tier2Config.load(
+        "quick", overrides={"w": 10.0, "vision_cost": 0.5, "comm_cost": 0.3, "seed": 4, "dqn": {"lr": 3e-4}}
+    )
+    assert (cfg.env.weight, cfg.env.vision_cost, cfg.env.comm_cost) == (10.0, 0.5, 0.3)
+    assert cfg.tier2.seed == 4 and cfg.dqn.lr == 3e-4
+
+
+@pytest.mark.parametrize(
+    "overrides, key",
+    [
+        ({"dqn": {"lrr": 1.0}}, "dqn.lrr"),
+        ({"dqn": {"lr": -1.0}}, "dqn.lr"),
+        ({"eval": {"seed": 5}}, "eval.seed"),
+        ({"tier2": {"games": 0}}, "tier2.games"),
+        ({"bogus": 1}, "bogus"),
+        ({"env": {"weight": -1.0}}, "weight"),
+    ],
+)
+def test_bad_config_names_the_key(overrides, key):
+    with pytest.raises(ValueError, match=f"`{key}`"):
+        Tier2Config.load("quick", overrides=overrides)
+
+
+def test_unknown_profile_is_named():
+    with pytest.raises(ValueError, match="`huge`"):
+        Tier2Config.load("huge")
+
+
+def test_replay_n_step_returns_and_bootstrap():
+    buf = TransitionReplay(capacity=100, obs_dim=1, n_step=3, gamma=0.5, seed=0)
+    obs = np.arange(6, dtype=np.float32)[:, None]  # obs 0..5, 5 transitions
+    buf.add_chunk(obs, np.arange(5), np.array([1.0, 2.0, 3.0, 4.0, 5.0]), terminated=True)
+    assert buf.size == 5
+    # t=0: 1 + .5*2 + .25*3 = 2.75, bootstrap from obs 3 after 3 steps
+    np.testing.assert_allclose(buf.rewards[:5], [2.75, 2 + 1.5 + 1.0, 3 + 2 + 1.25, 4 + 2.5, 5])
+    np.testing.assert_array_equal(buf.next_obs[:5, 0], [3, 4, 5, 5, 5])
+    np.testing.assert_array_equal(buf.steps[:5], [3, 3, 3, 2, 1])
+    # Only transitions whose bootstrap is the terminal observation are terminal.
+    np.testing.assert_array_equal(buf.terminateds[:5], [False, False, True, True, True])
+
+
+def test_replay_ring_wraps_and_samples_reproducibly():
+    a, b = (TransitionReplay(capacity=8, obs_dim=2, n_step=1, gamma=0.9, seed=1) for _ in range(2))
+    for buf in (a, b):
+        for k in range(3):
+            obs = np.full((6, 2), k, np.float32)
+            buf.add_chunk(obs, np.zeros(5, np.int64), np.ones(5), terminated=False)
+    assert a.size == 8 and a.pos == 15 % 8
+    assert set(a.obs[:, 0]) == {1.0, 2.0}  # the oldest chunk was overwritten
+    sa, sb = a.sample(16), b.sample(16)
+    for key in sa:
+        np.testing.assert_array_equal(sa[key], sb[key])
+    assert sa["n_step"].tolist() == [1.0] * 16 and sa["weights"].sum() == 16
+
+
+@pytest.mark.learning
+def test_quick_dqn_beats_random_and_always_both(tmp_path):
+    """Budget: 1,200 games of the quick profile (lr 1e-3, epsilon over 600 games; ~1 minute on 2
+    free cores, up to ~3 under load) over the scripted resource-sensitive `greedy` workers, in a
+    world where the option matters: base vision 0.3 (boosted 1.2), c_v = 0.5, c_c = 0.1, w = 1.
+    There no static manager is good: vision pays off while some worker sees no landmark, not
+    once all see one (a hand-written state rule scores ~69 against always-vision's ~81).
+    Threshold: on 500 held-out games the learned manager beats every static manager and random:
+    the 95% paired bootstrap CI (rayso.stats.paired_diff) of its per-game score difference lies
+    below 0 (two runs: -11 and -13.5 vs always-vision, -6 and -8 vs random, CI half-widths < 3.5;
+    63-112 s wall under load 15-20). A manager that collapsed to a constant option cannot pass (it
+    ties a static one)."""
+    import ray
+
+    from rayso.common.schema import STATIC_MANAGERS
+    from rayso.common.stats import paired_diff
+    from rayso.tier2.evaluate import evaluate
+    from rayso.tier2.manager_env import GREEDY, GreedyWorkers
+    from rayso.tier2.managers import make_manager
+    from rayso.tier2.train import load_manager, train
+
+    cfg = Tier2Config.load(
+        "quick",
+        overrides={
+            "games": 1200,
+            "env": {"base_vision": 0.3, "vision_cost": 0.5, "comm_cost": 0.1, "weight": 1.0},
+            "dqn": {"epsilon_games": 600, "lr": 1e-3},
+        },
+    )
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        seen = []
+        out = train(cfg, GREEDY, tmp_path / "tier2", progress=False, on_result=seen.append)
+    finally:
+        ray.shutdown()
+    assert seen and seen[-1]["games"] >= 1200
+    assert (out / "manager").is_dir() and (out / "tier2.json").is_file()
+    managers = {
+        "learned": load_manager(out),
+        "random": make_manager("random", seed=cfg.eval.seed),
+        **{name: make_manager(name) for name in STATIC_MANAGERS},
+    }
+    games, _ = evaluate(managers, GreedyWorkers(cfg.env), cfg.env, 500, cfg.eval.seed)
+    # learned - other per game on the shared world seeds, with rayso.stats' seeded bootstrap CI
+    gaps = {m: paired_diff(games, "learned", m) for m in managers if m != "learned"}
+    shown = {m: ci.text(3) for m, ci in gaps.items()}
+    print("learned - other: mean [95% paired bootstrap CI]", shown)
+    assert all(ci.high < 0 for ci in gaps.values()), shown
