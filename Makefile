@@ -18,10 +18,11 @@ $(VENV)/.installed: pyproject.toml
 	$(BIN)/pip install -q -e '.[test]'
 	touch $@
 
-# The fast tests (CI); `make test-all` adds the learning and long end-to-end tests (mark `slow`).
+# The fast tests (CI); `make test-all` adds the learning tests and the long end-to-end runs
+# (marks `learning` and `slow`).
 # pytest exits 5 when it collects nothing, and make fails on it.
 test: install
-	$(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 -m "not slow" tests
+	$(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 -m "not slow and not learning" tests
 
 test-all: install
 	$(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 tests

@@ -1,4 +1,5 @@
 """Ships tune_configs/ inside the installed package as rayso/tune_configs/."""
+
 import shutil
 from pathlib import Path
 

@@ -51,13 +51,12 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from rayso.common.grids import paper_cost_pairs, paper_weights
-from rayso.common.schema import COSTS_GRID, WEIGHT_GRID
-from rayso.heuristics.settings import aggregate_settings
 from rayso.common import stats
+from rayso.common.grids import paper_cost_pairs, paper_weights
+from rayso.common.schema import COSTS_GRID, STATIC_MANAGERS, WEIGHT_GRID
 from rayso.heuristics import phases as phases_mod
+from rayso.heuristics.settings import aggregate_settings
 from rayso.heuristics.static import shares_by_setting
-from rayso.common.schema import STATIC_MANAGERS
 
 PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
 
@@ -95,7 +94,7 @@ CLAIM7_SHOWN = ("vision", "comm", "both")
 # The constants above in a JSON-ready form, for the report.
 THRESHOLDS = {
     "CI": f"{stats.CONFIDENCE:.0%}; over games: {stats.BOOTSTRAP_KIND}, {stats.N_RESAMPLES} resamples; "
-          f"over seeds: {stats.T_KIND}",
+    f"over seeds: {stats.T_KIND}",
     "CLAIM_W_GRID": [round(w, 6) for w in CLAIM_W_GRID],
     "CLAIM_COST_PAIRS": [list(p) for p in CLAIM_COST_PAIRS],
     "CLAIM1_BASELINES": list(CLAIM1_BASELINES),
@@ -123,10 +122,10 @@ CLAIM_TEXT = {
     3: "Early steps favour vision and both; later steps favour none and communication (Fig 4).",
     4: "Resource use falls as w rises; at the largest w the manager uses almost none (Fig 6).",
     5: "The learned manager beats random at every w and every cost pair (Figs 5, 7); the margin "
-       "grows as the two costs diverge (Fig 7).",
+    "grows as the two costs diverge (Fig 7).",
     6: "At a 100x cost ratio the manager uses the cheap resource almost only (Fig 8).",
     7: "The costs are set so that choosing the same option during the game gives similar overall "
-       "performance: value(vision) >= 0.5 price(vision), value(both) >= 0.5 price(both).",
+    "performance: value(vision) >= 0.5 price(vision), value(both) >= 0.5 price(both).",
 }
 
 
@@ -143,8 +142,14 @@ class ClaimResult(NamedTuple):
         return {PASS: True, FAIL: False}.get(self.status)
 
     def to_dict(self) -> dict:
-        return {"id": self.claim_id, "text": self.text, "status": self.status, "passed": self.passed,
-                "numbers": self.numbers, "details": self.details}
+        return {
+            "id": self.claim_id,
+            "text": self.text,
+            "status": self.status,
+            "passed": self.passed,
+            "numbers": self.numbers,
+            "details": self.details,
+        }
 
 
 def _result(claim_id: int, status: str, numbers: str, **details) -> ClaimResult:
@@ -160,7 +165,7 @@ def _ci_text(ci: stats.Interval, limit: float, verdict: str) -> str:
     """``mean [low, high]`` and, when the CI cannot decide, that it contains the limit."""
     text = ci.text()
     if verdict == UNDECIDED:
-        text += (" (CI undefined)" if not ci.defined else f" (CI contains {_f(limit)}: too wide)")
+        text += " (CI undefined)" if not ci.defined else f" (CI contains {_f(limit)}: too wide)"
     return text
 
 
@@ -187,11 +192,15 @@ def claim1(games: pd.DataFrame | None) -> ClaimResult:
     diffs = {m: stats.bootstrap_ci(wide["learned"] - wide[m]) for m in CLAIM1_BASELINES}
     verdict = stats.below(diffs[best])
     others = "; ".join(f"{m} {diffs[m].text()}" for m in CLAIM1_BASELINES if m != best)
-    return _result(1, verdict,
-                   f"learned - best ({best}, mean score {_f(means[best])}) = "
-                   f"{_ci_text(diffs[best], 0, verdict)} over {len(wide)} paired games (must lie "
-                   f"below 0); learned - others: {others}",
-                   best=best, diff={m: d.to_dict() for m, d in diffs.items()})
+    return _result(
+        1,
+        verdict,
+        f"learned - best ({best}, mean score {_f(means[best])}) = "
+        f"{_ci_text(diffs[best], 0, verdict)} over {len(wide)} paired games (must lie "
+        f"below 0); learned - others: {others}",
+        best=best,
+        diff={m: d.to_dict() for m, d in diffs.items()},
+    )
 
 
 def claim2(games: pd.DataFrame | None) -> ClaimResult:
@@ -207,23 +216,33 @@ def claim2(games: pd.DataFrame | None) -> ClaimResult:
     except ValueError as err:
         return _result(2, UNDECIDED, f"games.csv cannot be paired: {err}")
     value = stats.bootstrap_ci(regret["always_none"] - regret["always_both"])
-    excess = stats.bootstrap_ci(regret["learned"] - regret["always_both"]
-                                - CLAIM2_VALUE_FRACTION * (regret["always_none"] - regret["always_both"]))
+    excess = stats.bootstrap_ci(
+        regret["learned"]
+        - regret["always_both"]
+        - CLAIM2_VALUE_FRACTION * (regret["always_none"] - regret["always_both"])
+    )
     spend = stats.bootstrap_ci(cost["learned"] - CLAIM2_COST_FRACTION * cost["always_both"])
     v_regret, v_cost = stats.below(excess), stats.below(spend)
     value_decided = not value.contains(0.0)
     verdict = stats.combine([v_regret, v_cost]) if value_decided else UNDECIDED
-    numbers = (f"value(both) = regret(none) - regret(both) = {value.text()}"
-               + ("" if value_decided else " (CI contains 0: the resources' worth is not established, "
-                  "so 'close to always-both' cannot be decided)")
-               + f"; regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both) = "
-               f"{_ci_text(excess, 0, v_regret)} (must be <= 0; regret learned "
-               f"{_f(regret['learned'].mean())}, both {_f(regret['always_both'].mean())}); "
-               f"cost(learned) - {CLAIM2_COST_FRACTION:.0%} cost(both) = {_ci_text(spend, 0, v_cost)} "
-               f"(must be <= 0; cost learned {_f(cost['learned'].mean())}, both "
-               f"{_f(cost['always_both'].mean())})")
-    return _result(2, verdict, numbers, value_both=value.to_dict(), regret_excess=excess.to_dict(),
-                   cost_excess=spend.to_dict())
+    numbers = (
+        f"value(both) = regret(none) - regret(both) = {value.text()}"
+        + (
+            ""
+            if value_decided
+            else " (CI contains 0: the resources' worth is not established, "
+            "so 'close to always-both' cannot be decided)"
+        )
+        + f"; regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both) = "
+        f"{_ci_text(excess, 0, v_regret)} (must be <= 0; regret learned "
+        f"{_f(regret['learned'].mean())}, both {_f(regret['always_both'].mean())}); "
+        f"cost(learned) - {CLAIM2_COST_FRACTION:.0%} cost(both) = {_ci_text(spend, 0, v_cost)} "
+        f"(must be <= 0; cost learned {_f(cost['learned'].mean())}, both "
+        f"{_f(cost['always_both'].mean())})"
+    )
+    return _result(
+        2, verdict, numbers, value_both=value.to_dict(), regret_excess=excess.to_dict(), cost_excess=spend.to_dict()
+    )
 
 
 def resource_values(games: pd.DataFrame | None) -> list[dict] | None:
@@ -245,12 +264,20 @@ def resource_values(games: pd.DataFrame | None) -> list[dict] | None:
         value = stats.bootstrap_ci(regret["always_none"] - regret[f"always_{o}"])
         price = float(cost[f"always_{o}"].mean())
         limit = CLAIM7_MIN_VALUE_FRACTION * price
-        rows.append({"option": o, "value": value.mean, "value_ci_low": value.low,
-                     "value_ci_high": value.high, "price": price,
-                     "value_over_price": value.mean / price if price > 0 else math.nan,
-                     "limit": limit, "judged": o in CLAIM7_JUDGED,
-                     "verdict": stats.above(value, limit) if o in CLAIM7_JUDGED else "shown",
-                     "games": value.n})
+        rows.append(
+            {
+                "option": o,
+                "value": value.mean,
+                "value_ci_low": value.low,
+                "value_ci_high": value.high,
+                "price": price,
+                "value_over_price": value.mean / price if price > 0 else math.nan,
+                "limit": limit,
+                "judged": o in CLAIM7_JUDGED,
+                "verdict": stats.above(value, limit) if o in CLAIM7_JUDGED else "shown",
+                "games": value.n,
+            }
+        )
     return rows
 
 
@@ -291,8 +318,11 @@ def claim3(steps: pd.DataFrame | None) -> ClaimResult:
     (e0, e1), (l0, l1) = CLAIM3_EARLY_STEPS, CLAIM3_LATE_STEPS
     early, late = rows[rows["t"].between(e0, e1)], rows[rows["t"].between(l0, l1)]
     if early.empty or late.empty:
-        return _result(3, UNDECIDED, f"steps.csv has no learned steps in {e0}-{e1} or in {l0}-{l1} "
-                                     f"(steps {rows['t'].min()}-{rows['t'].max()})")
+        return _result(
+            3,
+            UNDECIDED,
+            f"steps.csv has no learned steps in {e0}-{e1} or in {l0}-{l1} (steps {rows['t'].min()}-{rows['t'].max()})",
+        )
     share = lambda frame: float(frame["option"].isin(("vision", "both")).mean())  # noqa: E731
     ve, vl = share(early), share(late)
     split = phases_mod.segment_phases(phases_mod.counts_from_steps(steps))
@@ -303,14 +333,20 @@ def claim3(steps: pd.DataFrame | None) -> ClaimResult:
         "phases": n_phases >= CLAIM3_MIN_PHASES and first_end <= CLAIM3_FIRST_PHASE_END,
     }
     verdict = PASS if all(conditions.values()) else FAIL
-    return _result(3, verdict,
-                   f"vision+both share steps {e0}-{e1}: {ve:.3f} (must be >= {CLAIM3_MIN_EARLY_SHARE}); "
-                   f"steps {l0}-{l1}: {vl:.3f} (early must be >= {CLAIM3_MIN_RATIO} x late = "
-                   f"{CLAIM3_MIN_RATIO * vl:.3f}); phase detector: {n_phases} phase(s), the first ending "
-                   f"at step {first_end} (need >= {CLAIM3_MIN_PHASES}, first ending by step "
-                   f"{CLAIM3_FIRST_PHASE_END}): {split.rule}",
-                   early_share=ve, late_share=vl, phases=n_phases, first_phase_end=first_end,
-                   conditions=conditions)
+    return _result(
+        3,
+        verdict,
+        f"vision+both share steps {e0}-{e1}: {ve:.3f} (must be >= {CLAIM3_MIN_EARLY_SHARE}); "
+        f"steps {l0}-{l1}: {vl:.3f} (early must be >= {CLAIM3_MIN_RATIO} x late = "
+        f"{CLAIM3_MIN_RATIO * vl:.3f}); phase detector: {n_phases} phase(s), the first ending "
+        f"at step {first_end} (need >= {CLAIM3_MIN_PHASES}, first ending by step "
+        f"{CLAIM3_FIRST_PHASE_END}): {split.rule}",
+        early_share=ve,
+        late_share=vl,
+        phases=n_phases,
+        first_phase_end=first_end,
+        conditions=conditions,
+    )
 
 
 # ---------------------------------------------------------------- claims 4-6 (summary.csv)
@@ -344,21 +380,36 @@ def claim4(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = N
         else:
             rows.append(hit.iloc[0])
     if missing:
-        return _result(4, UNDECIDED, f"weight_ratio grid lacks {len(missing)} of {len(CLAIM_W_GRID)} "
-                                     f"settings: {', '.join(missing)}", missing=missing)
+        return _result(
+            4,
+            UNDECIDED,
+            f"weight_ratio grid lacks {len(missing)} of {len(CLAIM_W_GRID)} settings: {', '.join(missing)}",
+            missing=missing,
+        )
     t = pd.DataFrame(rows)
-    use = (t["share_vision"] * t["vision_cost"] + t["share_comm"] * t["comm_cost"]
-           + t["share_both"] * (t["vision_cost"] + t["comm_cost"]))
+    use = (
+        t["share_vision"] * t["vision_cost"]
+        + t["share_comm"] * t["comm_cost"]
+        + t["share_both"] * (t["vision_cost"] + t["comm_cost"])
+    )
     rho = float(spearmanr(t["w"], use).statistic) if use.nunique() > 1 else math.nan
     none_at_max = float(t["share_none"].iloc[-1])
-    verdict = PASS if (math.isfinite(rho) and rho <= CLAIM4_MAX_SPEARMAN
-                       and none_at_max >= CLAIM4_MIN_NONE_AT_MAX_W) else FAIL
+    verdict = (
+        PASS
+        if (math.isfinite(rho) and rho <= CLAIM4_MAX_SPEARMAN and none_at_max >= CLAIM4_MIN_NONE_AT_MAX_W)
+        else FAIL
+    )
     rho_text = "undefined (constant use)" if not math.isfinite(rho) else f"{rho:.3f}"
-    return _result(4, verdict,
-                   f"Spearman(w, sum share(o) c(o)) = {rho_text} over {len(t)} settings (must be <= "
-                   f"{CLAIM4_MAX_SPEARMAN}); share_none at w={t['w'].iloc[-1]:g}: {none_at_max:.3f} "
-                   f"(must be >= {CLAIM4_MIN_NONE_AT_MAX_W})",
-                   spearman=rho, none_at_max_w=none_at_max, cost_weighted_use=list(map(float, use)))
+    return _result(
+        4,
+        verdict,
+        f"Spearman(w, sum share(o) c(o)) = {rho_text} over {len(t)} settings (must be <= "
+        f"{CLAIM4_MAX_SPEARMAN}); share_none at w={t['w'].iloc[-1]:g}: {none_at_max:.3f} "
+        f"(must be >= {CLAIM4_MIN_NONE_AT_MAX_W})",
+        spearman=rho,
+        none_at_max_w=none_at_max,
+        cost_weighted_use=list(map(float, use)),
+    )
 
 
 def _errored(trials: pd.DataFrame | None) -> pd.DataFrame:
@@ -371,8 +422,9 @@ def _errored(trials: pd.DataFrame | None) -> pd.DataFrame:
 def _relative_margins(summary: pd.DataFrame) -> pd.DataFrame:
     """Per costs-grid trial: (random - learned) / |random|, from the trial's two summary rows."""
     rows = summary[summary["grid"] == COSTS_GRID]
-    wide = rows.pivot_table(index=["trial", "vision_cost", "comm_cost"], columns="manager",
-                            values="score").reset_index()
+    wide = rows.pivot_table(
+        index=["trial", "vision_cost", "comm_cost"], columns="manager", values="score"
+    ).reset_index()
     if not {"learned", "random"} <= set(wide.columns):
         return pd.DataFrame(columns=["vision_cost", "comm_cost", "margin"])
     wide["margin"] = (wide["random"] - wide["learned"]) / wide["random"].abs()
@@ -393,8 +445,12 @@ def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame) -> li
     trial off the study's grid is named too)."""
     settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in CLAIM_COST_PAIRS]
     for grid in (WEIGHT_GRID, COSTS_GRID):
-        seen = pd.concat([aggs[grid][aggs[grid]["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
-                          errored[errored["grid"] == grid][["w", "vision_cost", "comm_cost"]]])
+        seen = pd.concat(
+            [
+                aggs[grid][aggs[grid]["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
+                errored[errored["grid"] == grid][["w", "vision_cost", "comm_cost"]],
+            ]
+        )
         for w, cv, cc in seen.itertuples(index=False):
             key = (grid, float(w), None) if grid == WEIGHT_GRID else (grid, None, (float(cv), float(cc)))
             if not any(_same_setting(key, other) for other in settings):
@@ -418,8 +474,9 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
         else:
             learned, bad = _pair_rows(agg[agg["manager"] == "learned"], pair), _pair_rows(err, pair)
         if len(bad):
-            failed_trials.append(f"{label}: trial {', '.join(map(str, bad['trial']))} errored "
-                                 f"({str(bad['error'].iloc[0])[:80]})")
+            failed_trials.append(
+                f"{label}: trial {', '.join(map(str, bad['trial']))} errored ({str(bad['error'].iloc[0])[:80]})"
+            )
             verdicts.append(FAIL)
             continue
         if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
@@ -427,8 +484,13 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
             verdicts.append(FAIL)
             continue
         r = learned.iloc[0]
-        ci = stats.Interval(float(r["diff_random"]), float(r["diff_random_ci_low"]),
-                            float(r["diff_random_ci_high"]), int(r["seeds"]), str(r["err_kind"]))
+        ci = stats.Interval(
+            float(r["diff_random"]),
+            float(r["diff_random_ci_low"]),
+            float(r["diff_random_ci_high"]),
+            int(r["seeds"]),
+            str(r["err_kind"]),
+        )
         v = stats.below(ci)
         verdicts.append(v)
         per_setting.append({"setting": label, "seeds": int(r["seeds"]), **ci.to_dict(), "verdict": v})
@@ -462,13 +524,22 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
     if undecided:
         parts.append("CI contains 0 (too wide): " + "; ".join(undecided))
     margin_text = ", ".join(f"({p[0]:g}, {p[1]:g}) {m:.1%}" for _, m, p in points)
-    rho_text = f"{rho:.3f}" if math.isfinite(rho) else (
-        f"undefined ({len(points)} of {len(CLAIM_COST_PAIRS)} pairs)" if len(points) < len(CLAIM_COST_PAIRS)
-        else "undefined (constant margin)")
-    parts.append(f"Spearman(|log(c_v/c_c)|, relative margin) = {rho_text} (must be >= "
-                 f"{CLAIM5_MIN_MARGIN_SPEARMAN}); margins (random - learned)/random: {margin_text}")
-    return _result(5, verdict, "; ".join(parts), settings=per_setting, errored=failed_trials,
-                   missing=missing, margin_spearman=rho)
+    rho_text = (
+        f"{rho:.3f}"
+        if math.isfinite(rho)
+        else (
+            f"undefined ({len(points)} of {len(CLAIM_COST_PAIRS)} pairs)"
+            if len(points) < len(CLAIM_COST_PAIRS)
+            else "undefined (constant margin)"
+        )
+    )
+    parts.append(
+        f"Spearman(|log(c_v/c_c)|, relative margin) = {rho_text} (must be >= "
+        f"{CLAIM5_MIN_MARGIN_SPEARMAN}); margins (random - learned)/random: {margin_text}"
+    )
+    return _result(
+        5, verdict, "; ".join(parts), settings=per_setting, errored=failed_trials, missing=missing, margin_spearman=rho
+    )
 
 
 def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
@@ -486,14 +557,21 @@ def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = N
         share = float(row[f"resource_{cheap}"].iloc[0])
         ok = used >= CLAIM6_MIN_RESOURCE_SHARE and math.isfinite(share) and share >= CLAIM6_MIN_CHEAP_SHARE
         verdicts.append(PASS if ok else FAIL)
-        share_text = "no resource used at all" if not math.isfinite(share) else \
-            f"{cheap} alone {share:.3f} of the resource steps"
+        share_text = (
+            "no resource used at all"
+            if not math.isfinite(share)
+            else f"{cheap} alone {share:.3f} of the resource steps"
+        )
         parts.append(f"{_pair_label(pair)}: {share_text}, resource steps {used:.4f} of all steps")
         details[f"{pair[0]:g},{pair[1]:g}"] = {"cheap": cheap, "cheap_share": share, "resource_share": used}
     verdict = stats.combine(verdicts)
-    return _result(6, verdict, "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
-                                                  f"resource steps >= {CLAIM6_MIN_RESOURCE_SHARE})",
-                   **details)
+    return _result(
+        6,
+        verdict,
+        "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
+        f"resource steps >= {CLAIM6_MIN_RESOURCE_SHARE})",
+        **details,
+    )
 
 
 def check_claims(tables: dict[str, pd.DataFrame]) -> list[ClaimResult]:
@@ -501,5 +579,12 @@ def check_claims(tables: dict[str, pd.DataFrame]) -> list[ClaimResult]:
     plus ``trials`` (``trials.json``'s rows: which sweep trials errored)."""
     games, steps = tables.get("games"), tables.get("steps")
     summary, obs = tables.get("summary"), tables.get("option_by_step")
-    return [claim1(games), claim2(games), claim3(steps), claim4(summary, obs),
-            claim5(summary, tables.get("trials")), claim6(summary, obs), claim7(games)]
+    return [
+        claim1(games),
+        claim2(games),
+        claim3(steps),
+        claim4(summary, obs),
+        claim5(summary, tables.get("trials")),
+        claim6(summary, obs),
+        claim7(games),
+    ]

@@ -38,8 +38,6 @@ COST_COLOR = "#dd8452"
 CI_Z = 1.96  # error bars of Fig 3: normal 95% confidence interval of the mean over games
 
 
-
-
 def infer_weight(games: pd.DataFrame) -> float | None:
     """The weight ratio w behind ``score = regret + w * cost``, or None if no game paid a cost."""
     paid = games["cost"] > 0
@@ -71,25 +69,32 @@ def plot_scores(table: pd.DataFrame, w: float | None = None) -> plt.Figure:
     x = np.arange(len(table))
     fig, ax = plt.subplots(figsize=(10.0, 5.0), layout="constrained")
     ax.bar(x, table["regret"], color=REGRET_COLOR, label="regret (workers)")
-    ax.bar(x, table["weighted_cost"], bottom=table["regret"], color=COST_COLOR,
-           label="w × resource cost")
+    ax.bar(x, table["weighted_cost"], bottom=table["regret"], color=COST_COLOR, label="w × resource cost")
     # Two error bars per bar: one on the regret segment, one on the total score.
-    ax.errorbar(x - 0.12, table["regret"], yerr=table["regret_ci95"], fmt="none", ecolor="black",
-                capsize=3, lw=1)
-    ax.errorbar(x + 0.12, table["score"], yerr=table["score_ci95"], fmt="none", ecolor="black",
-                capsize=3, lw=1, label="95% CI of the mean over games")
+    ax.errorbar(x - 0.12, table["regret"], yerr=table["regret_ci95"], fmt="none", ecolor="black", capsize=3, lw=1)
+    ax.errorbar(
+        x + 0.12,
+        table["score"],
+        yerr=table["score_ci95"],
+        fmt="none",
+        ecolor="black",
+        capsize=3,
+        lw=1,
+        label="95% CI of the mean over games",
+    )
     top = float((table["score"] + table["score_ci95"]).max())
     for xi, score in zip(x, table["score"]):
-        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points",
-                    ha="center", fontsize=8)
+        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points", ha="center", fontsize=8)
     ax.set_ylim(0, top * 1.12 if top > 0 else 1)
     ax.set_xticks(x, [MANAGER_LABELS.get(m, m) for m in table["manager"]], rotation=20, ha="right")
     ax.set_xlabel("manager")
     ax.set_ylabel("mean loss per game (lower is better)")
     w_text = f"w = {w:.3g}" if w is not None else "w unknown (no cost paid)"
     games = int(table["games"].min()) if len(table) else 0
-    ax.set_title(f"Fig 3 — score = regret + w·cost per manager ({w_text}, ≥{games} games each)\n"
-                 "stacked: regret + weighted resource cost; number = mean score; lower is better")
+    ax.set_title(
+        f"Fig 3 — score = regret + w·cost per manager ({w_text}, ≥{games} games each)\n"
+        "stacked: regret + weighted resource cost; number = mean score; lower is better"
+    )
     ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     return fig
@@ -105,20 +110,25 @@ def option_shares_by_step(steps: pd.DataFrame, manager: str = "learned") -> pd.D
     return counts.div(counts.sum(axis=1), axis=0)
 
 
-def plot_option_by_step(shares: pd.DataFrame, games: int | None = None,
-                        manager: str = "learned") -> plt.Figure:
+def plot_option_by_step(shares: pd.DataFrame, games: int | None = None, manager: str = "learned") -> plt.Figure:
     """Fig 4: stacked area of the option shares over the steps of a game."""
     fig, ax = plt.subplots(figsize=(8.5, 4.5), layout="constrained")
     t = shares.index.to_numpy()
-    ax.stackplot(t, *[shares[o].to_numpy() for o in OPTIONS],
-                 labels=[OPTION_LABELS[o] for o in OPTIONS],
-                 colors=[OPTION_COLORS[o] for o in OPTIONS], alpha=0.9)
+    ax.stackplot(
+        t,
+        *[shares[o].to_numpy() for o in OPTIONS],
+        labels=[OPTION_LABELS[o] for o in OPTIONS],
+        colors=[OPTION_COLORS[o] for o in OPTIONS],
+        alpha=0.9,
+    )
     ax.set_xlim(t.min(), t.max())
     ax.set_ylim(0, 1)
     ax.set_xlabel("time step t of the game")
     ax.set_ylabel("share of games choosing the option")
     over = f" over {games} games" if games else ""
-    ax.set_title(f"Fig 4 — {MANAGER_LABELS.get(manager, manager)} manager: option ratio at each "
-                 f"step{over}\n(shares at each step sum to 1)")
+    ax.set_title(
+        f"Fig 4 — {MANAGER_LABELS.get(manager, manager)} manager: option ratio at each "
+        f"step{over}\n(shares at each step sum to 1)"
+    )
     ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="option")
     return fig

@@ -35,22 +35,12 @@ LEARNED_STYLE = dict(color="#1f77b4", marker="o", ms=6, lw=1.5, capsize=3)
 RANDOM_STYLE = dict(color="#d62728", marker="*", ms=11, lw=0, elinewidth=1, capsize=3)
 
 
-
-
-
-
-
-
 def error_bars(rows: pd.DataFrame) -> np.ndarray:
     """``yerr`` of the score's CI as drawn: (2, n) distances below and above the mean (0 where
     the CI is undefined, e.g. one seed and one game)."""
     low = (rows["score"] - rows["score_ci_low"]).to_numpy(float)
     high = (rows["score_ci_high"] - rows["score"]).to_numpy(float)
     return np.nan_to_num(np.clip(np.vstack([low, high]), 0, None))
-
-
-
-
 
 
 def _err_note(rows: pd.DataFrame) -> str:
@@ -81,11 +71,21 @@ def plot_score_vs_w(agg: pd.DataFrame) -> plt.Figure:
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
     learned, random = _manager_rows(agg, "learned"), _manager_rows(agg, "random")
     if len(learned):
-        ax.errorbar(learned["w"], learned["score"], yerr=error_bars(learned),
-                    label=f"learned manager ({_err_note(learned)})", **LEARNED_STYLE)
+        ax.errorbar(
+            learned["w"],
+            learned["score"],
+            yerr=error_bars(learned),
+            label=f"learned manager ({_err_note(learned)})",
+            **LEARNED_STYLE,
+        )
     if len(random):
-        ax.errorbar(random["w"], random["score"], yerr=error_bars(random),
-                    label=f"random manager ({_err_note(random)})", **RANDOM_STYLE)
+        ax.errorbar(
+            random["w"],
+            random["score"],
+            yerr=error_bars(random),
+            label=f"random manager ({_err_note(random)})",
+            **RANDOM_STYLE,
+        )
     ax.set_xscale("log")
     _loss_axis(ax, agg["score"])
     ax.set_xlabel("weight ratio w (loss = regret + w·cost)")
@@ -112,8 +112,7 @@ def plot_shares_vs_w(agg: pd.DataFrame) -> plt.Figure:
     """Fig 6: the learned manager's option shares at each w (stacked, mean over seeds)."""
     learned = _manager_rows(agg, "learned")
     fig, ax = plt.subplots(figsize=(8.5, 4.8), layout="constrained")
-    _stacked_share_bars(ax, [f"{w:.3g}" for w in learned["w"]],
-                        {o: learned[f"share_{o}"].to_numpy() for o in OPTIONS})
+    _stacked_share_bars(ax, [f"{w:.3g}" for w in learned["w"]], {o: learned[f"share_{o}"].to_numpy() for o in OPTIONS})
     ax.set_xlabel("weight ratio w (loss = regret + w·cost)")
     ax.set_ylabel("share of steps (mean over seeds)")
     ax.set_title("Fig 6 — learned manager's option usage vs weight ratio w")
@@ -125,12 +124,19 @@ def plot_score_vs_costs(agg: pd.DataFrame) -> plt.Figure:
     labels = list(dict.fromkeys(agg["label"]))
     pos = {label: i for i, label in enumerate(labels)}
     fig, ax = plt.subplots(figsize=(9.0, 5.0), layout="constrained")
-    for manager, style, name in (("learned", LEARNED_STYLE, "learned manager"),
-                                 ("random", RANDOM_STYLE, "random manager")):
+    for manager, style, name in (
+        ("learned", LEARNED_STYLE, "learned manager"),
+        ("random", RANDOM_STYLE, "random manager"),
+    ):
         rows = _manager_rows(agg, manager)
         if len(rows):
-            ax.errorbar([pos[label] for label in rows["label"]], rows["score"],
-                        yerr=error_bars(rows), label=f"{name} ({_err_note(rows)})", **style)
+            ax.errorbar(
+                [pos[label] for label in rows["label"]],
+                rows["score"],
+                yerr=error_bars(rows),
+                label=f"{name} ({_err_note(rows)})",
+                **style,
+            )
     ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right")
     _loss_axis(ax, agg["score"])
     ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")
@@ -152,6 +158,8 @@ def plot_shares_vs_costs(agg: pd.DataFrame) -> plt.Figure:
             ax.annotate("no resource\nused", (i, 0.5), ha="center", fontsize=7)
     ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")
     ax.set_ylabel("share among steps that used a resource\n(mean over seeds)")
-    ax.set_title("Fig 8 — learned manager's resource usage vs cost pair\n"
-                 "(\"none\" excluded, the other options renormalised to sum to 1)")
+    ax.set_title(
+        "Fig 8 — learned manager's resource usage vs cost pair\n"
+        '("none" excluded, the other options renormalised to sum to 1)'
+    )
     return fig

@@ -22,12 +22,12 @@ import pandas as pd  # noqa: E402
 from analysis import fig_managers, fig_sweeps  # noqa: E402
 from rayso.common import schema  # noqa: E402
 from rayso.common.io import atomic_write  # noqa: E402
-from rayso.heuristics import settings  # noqa: E402
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS  # noqa: E402
+from rayso.heuristics import settings  # noqa: E402
 
 # results/<profile>/option_by_step.csv: per sweep trial, manager and step, how many evaluation
 # games chose each option. The trial keys are those of summary.csv.
-OPTION_BY_STEP_COLUMNS = (*SUMMARY_COLUMNS[:SUMMARY_COLUMNS.index("manager") + 1], "t", "option", "count")
+OPTION_BY_STEP_COLUMNS = (*SUMMARY_COLUMNS[: SUMMARY_COLUMNS.index("manager") + 1], "t", "option", "count")
 TABLES = {
     "games": ("games.csv", GAME_COLUMNS),
     "steps": ("steps.csv", STEP_COLUMNS),
@@ -35,8 +35,12 @@ TABLES = {
     "option_by_step": ("option_by_step.csv", OPTION_BY_STEP_COLUMNS),
 }
 FIGURES = (
-    "fig3_scores", "fig4_option_by_step", "fig5_score_vs_w", "fig6_shares_vs_w",
-    "fig7_score_vs_costs", "fig8_shares_vs_costs",
+    "fig3_scores",
+    "fig4_option_by_step",
+    "fig5_score_vs_w",
+    "fig6_shares_vs_w",
+    "fig7_score_vs_costs",
+    "fig8_shares_vs_costs",
 )
 FORMATS = ("png", "pdf")
 DPI = 150
@@ -49,13 +53,15 @@ def read_table(path: str | os.PathLike, columns) -> pd.DataFrame:
     frame = pd.read_csv(path)
     missing = [c for c in columns if c not in frame.columns]
     if missing:
-        raise ValueError(f"`{path}` is missing column(s) {', '.join(f'`{c}`' for c in missing)} "
-                         f"(expected {', '.join(columns)})")
+        raise ValueError(
+            f"`{path}` is missing column(s) {', '.join(f'`{c}`' for c in missing)} (expected {', '.join(columns)})"
+        )
     if "option" in frame.columns:
         if pd.api.types.is_numeric_dtype(frame["option"]):
             frame["option"] = frame["option"].map(dict(enumerate(OPTIONS)))
         bad = sorted(set(frame["option"].dropna()) - set(OPTIONS)) + (
-            ["<empty>"] if frame["option"].isna().any() else [])
+            ["<empty>"] if frame["option"].isna().any() else []
+        )
         if bad:
             raise ValueError(f"`{path}` column `option` holds {bad[:3]}, not one of {OPTIONS}")
     return frame
@@ -66,17 +72,21 @@ def load_results(results: str | os.PathLike) -> dict[str, pd.DataFrame]:
     results = Path(results)
     if not results.is_dir():
         raise FileNotFoundError(f"results folder `{results}` does not exist")
-    return {name: read_table(results / file, columns)
-            for name, (file, columns) in TABLES.items() if (results / file).is_file()}
+    return {
+        name: read_table(results / file, columns)
+        for name, (file, columns) in TABLES.items()
+        if (results / file).is_file()
+    }
 
 
 def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
     """Write ``fig`` as ``<stem>.png`` and ``<stem>.pdf`` atomically and close it."""
     stem = Path(stem)
     try:
-        return [atomic_write(stem.with_suffix(f".{fmt}"),
-                             lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=DPI))
-                for fmt in FORMATS]
+        return [
+            atomic_write(stem.with_suffix(f".{fmt}"), lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=DPI))
+            for fmt in FORMATS
+        ]
     finally:
         plt.close(fig)
 
@@ -87,12 +97,14 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
     games = tables.get("games")
     if games is not None and len(games):
         figs["fig3_scores"] = fig_managers.plot_scores(
-            fig_managers.score_table(games), w=fig_managers.infer_weight(games))
+            fig_managers.score_table(games), w=fig_managers.infer_weight(games)
+        )
     steps = tables.get("steps")
     if steps is not None and (steps["manager"] == "learned").any():
         learned = steps[steps["manager"] == "learned"]
         figs["fig4_option_by_step"] = fig_managers.plot_option_by_step(
-            fig_managers.option_shares_by_step(steps), games=learned["game"].nunique())
+            fig_managers.option_shares_by_step(steps), games=learned["game"].nunique()
+        )
     summary = tables.get("summary")
     if summary is not None:
         weights = settings.aggregate_settings(summary, schema.WEIGHT_GRID)
@@ -108,8 +120,7 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
     return figs
 
 
-def draw_figures(results: str | os.PathLike,
-                 tables: dict[str, pd.DataFrame] | None = None) -> list[Path]:
+def draw_figures(results: str | os.PathLike, tables: dict[str, pd.DataFrame] | None = None) -> list[Path]:
     """Draw every figure the CSVs in ``results`` allow into ``results/figures/``; the paths."""
     results = Path(results)
     tables = load_results(results) if tables is None else tables

@@ -20,18 +20,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import figures as figs
-from analysis.fig_managers import MANAGER_LABELS, score_table
-from rayso.common.schema import COSTS_GRID, RESOURCE_OPTIONS
-from rayso.heuristics.settings import aggregate_settings, cost_pair_label
-from rayso.common import stats
 from analysis import claims as claims_mod
-from rayso.heuristics import phases as phases_mod
-from rayso.heuristics.static import shares_by_manager, shares_by_setting
+from analysis import figures as figs
 from analysis import tier1_section as resource_value  # the Tier I resource-value table
-from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
+from analysis.fig_managers import MANAGER_LABELS, score_table
+from rayso.common import stats
 from rayso.common.io import atomic_write, display_path, write_json, write_text
-from rayso.common.schema import OPTIONS
+from rayso.common.schema import COSTS_GRID, OPTIONS, RESOURCE_OPTIONS
+from rayso.heuristics import phases as phases_mod
+from rayso.heuristics.settings import aggregate_settings, cost_pair_label
+from rayso.heuristics.static import shares_by_manager, shares_by_setting
+from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
 
 DECISIONS_FILE = "decisions.npz"
 DECISION_ARRAYS = ("full_obs", "t", "option", "game")
@@ -62,8 +61,11 @@ def load_decisions(path: str | os.PathLike) -> dict[str, Any]:
         if missing:
             raise ValueError(f"`{path}` is missing array(s) {', '.join(f'`{k}`' for k in missing)}")
         out = {k: data[k] for k in DECISION_ARRAYS}
-        out.update(num_agents=int(data["num_agents"]), num_landmarks=int(data["num_landmarks"]),
-                   base_vision=float(data["base_vision"]))
+        out.update(
+            num_agents=int(data["num_agents"]),
+            num_landmarks=int(data["num_landmarks"]),
+            base_vision=float(data["base_vision"]),
+        )
     m = len(out["full_obs"])
     for k in DECISION_ARRAYS[1:]:
         if len(out[k]) != m:
@@ -119,17 +121,26 @@ def _sweep_scores(summary: pd.DataFrame | None) -> dict[str, list[dict]]:
             continue
         rows = []
         for key, g in agg.groupby(["w", "vision_cost", "comm_cost"], sort=False):
-            row = {"w": key[0], "vision_cost": key[1], "comm_cost": key[2],
-                   "label": _setting_label(grid, *key)}
+            row = {"w": key[0], "vision_cost": key[1], "comm_cost": key[2], "label": _setting_label(grid, *key)}
             for _, r in g.iterrows():
                 m = r["manager"]
-                row.update({f"{m}_score": r["score"], f"{m}_ci_low": r["score_ci_low"],
-                            f"{m}_ci_high": r["score_ci_high"], f"{m}_seeds": r["seeds"],
-                            f"{m}_ci_kind": r["err_kind"]})
+                row.update(
+                    {
+                        f"{m}_score": r["score"],
+                        f"{m}_ci_low": r["score_ci_low"],
+                        f"{m}_ci_high": r["score_ci_high"],
+                        f"{m}_seeds": r["seeds"],
+                        f"{m}_ci_kind": r["err_kind"],
+                    }
+                )
                 if m == "learned":
-                    row.update(diff_random=r["diff_random"], diff_random_ci_low=r["diff_random_ci_low"],
-                               diff_random_ci_high=r["diff_random_ci_high"], ci=r["err_kind"],
-                               seeds=r["seeds"])
+                    row.update(
+                        diff_random=r["diff_random"],
+                        diff_random_ci_low=r["diff_random_ci_low"],
+                        diff_random_ci_high=r["diff_random_ci_high"],
+                        ci=r["err_kind"],
+                        seeds=r["seeds"],
+                    )
             rows.append(row)
         out[grid] = _clean(rows)
     return out
@@ -162,22 +173,37 @@ def _setting_label(grid: str, w: float, vision_cost: float, comm_cost: float) ->
 
 def _tree_section(results: Path, decisions: dict | None, seed: int) -> dict:
     if decisions is None:
-        return {"skipped": f"no `{DECISIONS_FILE}` in the results folder: the rule tree needs the "
-                           "learned manager's decisions with full observations"}
-    features = state_features(decisions["full_obs"], decisions["t"], decisions["num_agents"],
-                              decisions["num_landmarks"], decisions["base_vision"])
+        return {
+            "skipped": f"no `{DECISIONS_FILE}` in the results folder: the rule tree needs the "
+            "learned manager's decisions with full observations"
+        }
+    features = state_features(
+        decisions["full_obs"],
+        decisions["t"],
+        decisions["num_agents"],
+        decisions["num_landmarks"],
+        decisions["base_vision"],
+    )
     raw = np.column_stack([decisions["full_obs"], decisions["t"]])  # (M, N*D + 1)
     fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed, raw_state=raw)
-    manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"],
-                                   decisions["base_vision"])
+    manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"], decisions["base_vision"])
     atomic_write(results / TREE_FILE, lambda tmp: Path(tmp).write_bytes(pickle.dumps(manager)))
-    return {**fit.to_dict(), "tree_manager": TREE_FILE,
-            "num_agents": decisions["num_agents"], "num_landmarks": decisions["num_landmarks"],
-            "base_vision": decisions["base_vision"]}
+    return {
+        **fit.to_dict(),
+        "tree_manager": TREE_FILE,
+        "num_agents": decisions["num_agents"],
+        "num_landmarks": decisions["num_landmarks"],
+        "base_vision": decisions["base_vision"],
+    }
 
 
-def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
-                 decisions: dict | None = None, figure_paths=(), seed: int = 0) -> dict:
+def build_report(
+    results: str | os.PathLike,
+    tables: dict[str, pd.DataFrame],
+    decisions: dict | None = None,
+    figure_paths=(),
+    seed: int = 0,
+) -> dict:
     """The report's content as one JSON-ready dict (the markdown renders exactly this)."""
     results = Path(results)
     content: dict[str, Any] = {
@@ -185,8 +211,7 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
         "sources": sorted(figs.TABLES[name][0] if name in figs.TABLES else f"{name}.json" for name in tables)
         + ([DECISIONS_FILE] if decisions is not None else []),
         "score_convention": "every number is a loss: score = regret + w * cost, lower is better",
-        "figures": {Path(p).stem: os.path.relpath(p, results) for p in figure_paths
-                    if Path(p).suffix == ".png"},
+        "figures": {Path(p).stem: os.path.relpath(p, results) for p in figure_paths if Path(p).suffix == ".png"},
     }
     games, steps = tables.get("games"), tables.get("steps")
     summary, option_by_step = tables.get("summary"), tables.get("option_by_step")
@@ -205,19 +230,25 @@ def build_report(results: str | os.PathLike, tables: dict[str, pd.DataFrame],
     if option_by_step is not None:
         for item in phases_mod.phases_per_setting(option_by_step):
             split = item.pop("split")
-            settings.append({**item, "label": _setting_label(item["grid"], item["w"], item["vision_cost"],
-                                                             item["comm_cost"]),
-                             **split.to_dict()})
-    content["phases"] = {"criterion": phases_mod.CRITERION, "main": _clean(main),
-                         "settings": _clean(settings)}
+            settings.append(
+                {
+                    **item,
+                    "label": _setting_label(item["grid"], item["w"], item["vision_cost"], item["comm_cost"]),
+                    **split.to_dict(),
+                }
+            )
+    content["phases"] = {"criterion": phases_mod.CRITERION, "main": _clean(main), "settings": _clean(settings)}
     content["tree"] = _clean(_tree_section(results, decisions, seed))
     content["resource_value"] = _clean(resource_value.tier1_section(results))
     content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
-        "phases": {"MAX_PHASES": phases_mod.MAX_PHASES, "MIN_SHIFT": phases_mod.MIN_SHIFT,
-                   "MIN_PHASE_STEPS": phases_mod.MIN_PHASE_STEPS,
-                   "DOMINANT_MIN_SHARE": phases_mod.DOMINANT_MIN_SHARE},
+        "phases": {
+            "MAX_PHASES": phases_mod.MAX_PHASES,
+            "MIN_SHIFT": phases_mod.MIN_SHIFT,
+            "MIN_PHASE_STEPS": phases_mod.MIN_PHASE_STEPS,
+            "DOMINANT_MIN_SHARE": phases_mod.DOMINANT_MIN_SHARE,
+        },
         "tree": {"depth_rule": DEPTH_RULE},
     }
     return _clean(content)
@@ -259,33 +290,56 @@ RESOURCE = [f"resource_{o}" for o in RESOURCE_OPTIONS]
 
 def claims_table(claims: list[dict]) -> str:
     """The claims table of report.md (``check_claims``' dicts)."""
-    return md_table(claims, ["id", "status", "text", "numbers"],
-                    ["claim", "result", "claim text", "deciding numbers"])
+    return md_table(claims, ["id", "status", "text", "numbers"], ["claim", "result", "claim text", "deciding numbers"])
 
 
 def managers_table(managers: list[dict]) -> str:
     """The Fig 3 managers table of report.md (``_managers_table``' rows)."""
-    rows = [{**r, "name": MANAGER_LABELS.get(r["manager"], r["manager"]),
-             "diff": "–" if r.get("diff_learned") is None else
-             f"{fmt(r['diff_learned'])} [{fmt(r['diff_learned_ci_low'])}, {fmt(r['diff_learned_ci_high'])}]"}
-            for r in managers]
-    return md_table(rows, ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95", "diff"],
-                    ["manager", "games", "regret", "cost (unweighted)", "w × cost", "score", "score CI",
-                     "score − learned [95% CI]"])
+    rows = [
+        {
+            **r,
+            "name": MANAGER_LABELS.get(r["manager"], r["manager"]),
+            "diff": "–"
+            if r.get("diff_learned") is None
+            else f"{fmt(r['diff_learned'])} [{fmt(r['diff_learned_ci_low'])}, {fmt(r['diff_learned_ci_high'])}]",
+        }
+        for r in managers
+    ]
+    return md_table(
+        rows,
+        ["manager", "games", "regret", "cost", "weighted_cost", "score", "score_ci95", "diff"],
+        [
+            "manager",
+            "games",
+            "regret",
+            "cost (unweighted)",
+            "w × cost",
+            "score",
+            "score CI",
+            "score − learned [95% CI]",
+        ],
+    )
 
 
 def render_markdown(content: dict) -> str:
-    out = [f"# rayso heuristics report: `{content['results']}`", "",
-           f"Read: {', '.join(content['sources']) or 'nothing'}. "
-           f"Score convention: {content['score_convention']}.", ""]
+    out = [
+        f"# rayso heuristics report: `{content['results']}`",
+        "",
+        f"Read: {', '.join(content['sources']) or 'nothing'}. Score convention: {content['score_convention']}.",
+        "",
+    ]
 
-    out += ["## Claims of the paper (design.md §6)", "",
-            "Verdicts: **pass** (every condition decided for the claim), **fail** (a condition decided "
-            "against it, or a setting it needs errored or missing), **not decidable** (a CI that contains "
-            "its limit, shown with the CI that is too wide, or absent data); not decidable is never a pass. "
-            "Managers are compared on the same held-out seeds: paired per-game differences, mean "
-            f"[95% CI]; CIs: {content['thresholds']['claims']['CI']}. Thresholds are the `CLAIM*` "
-            "constants of `rayso/heuristics/claims.py` (listed at the end).", ""]
+    out += [
+        "## Claims of the paper (design.md §6)",
+        "",
+        "Verdicts: **pass** (every condition decided for the claim), **fail** (a condition decided "
+        "against it, or a setting it needs errored or missing), **not decidable** (a CI that contains "
+        "its limit, shown with the CI that is too wide, or absent data); not decidable is never a pass. "
+        "Managers are compared on the same held-out seeds: paired per-game differences, mean "
+        f"[95% CI]; CIs: {content['thresholds']['claims']['CI']}. Thresholds are the `CLAIM*` "
+        "constants of `rayso/heuristics/claims.py` (listed at the end).",
+        "",
+    ]
     out += [claims_table(content["claims"]), ""]
 
     out += ["### Claim 7: what each resource is worth against its price", ""]
@@ -293,24 +347,38 @@ def render_markdown(content: dict) -> str:
     if not values:
         out += ["*games.csv lacks the static managers always_none/vision/comm/both.*", ""]
     else:
-        out += ["From the Figs 3-4 games of the static schemes: value(o) = regret(always none) - "
-                "regret(always o), paired per game, mean [95% bootstrap CI]; price(o) = max_steps × c(o) "
-                "(the cost of an always-o game). Judged: value >= 0.5 price for vision and both; "
-                "communication is shown.", ""]
-        rows = [{**r, "value_ci": f"{fmt(r['value'])} [{fmt(r['value_ci_low'])}, {fmt(r['value_ci_high'])}]"}
-                for r in values]
-        out += [md_table(rows, ["option", "value_ci", "price", "value_over_price", "limit", "verdict"],
-                         ["option", "value [95% CI]", "price", "value / price", "0.5 × price", "verdict"]), ""]
+        out += [
+            "From the Figs 3-4 games of the static schemes: value(o) = regret(always none) - "
+            "regret(always o), paired per game, mean [95% bootstrap CI]; price(o) = max_steps × c(o) "
+            "(the cost of an always-o game). Judged: value >= 0.5 price for vision and both; "
+            "communication is shown.",
+            "",
+        ]
+        rows = [
+            {**r, "value_ci": f"{fmt(r['value'])} [{fmt(r['value_ci_low'])}, {fmt(r['value_ci_high'])}]"}
+            for r in values
+        ]
+        out += [
+            md_table(
+                rows,
+                ["option", "value_ci", "price", "value_over_price", "limit", "verdict"],
+                ["option", "value [95% CI]", "price", "value / price", "0.5 × price", "verdict"],
+            ),
+            "",
+        ]
 
     out += ["## Managers (Fig 3)", ""]
     out += _figure(content, "fig3_scores")
     if content["managers"] is None:
         out += ["*games.csv absent.*", ""]
     else:
-        out += ["Means over games; CI = half-width of the 95% confidence interval of the mean "
-                "(1.96 sd / sqrt(games)). `score − learned`: the paired per-game difference on the shared "
-                "seeds, mean [95% bootstrap CI] (positive: the learned manager is better). `tree` is the "
-                "distilled rule manager when games.csv has it.", ""]
+        out += [
+            "Means over games; CI = half-width of the 95% confidence interval of the mean "
+            "(1.96 sd / sqrt(games)). `score − learned`: the paired per-game difference on the shared "
+            "seeds, mean [95% bootstrap CI] (positive: the learned manager is better). `tree` is the "
+            "distilled rule manager when games.csv has it.",
+            "",
+        ]
         out += [managers_table(content["managers"]), ""]
 
     out += resource_value.render(content.get("resource_value"))
@@ -318,10 +386,16 @@ def render_markdown(content: dict) -> str:
     out += ["## Static heuristics: option shares", ""]
     static = content["static"]
     if static.get("by_manager"):
-        out += ["Share of all steps of `steps.csv`, per manager:", "",
-                md_table(static["by_manager"], ["manager", *SHARES]), ""]
-    for grid, fig_score, fig_share in (("weight_ratio", "fig5_score_vs_w", "fig6_shares_vs_w"),
-                                       ("costs", "fig7_score_vs_costs", "fig8_shares_vs_costs")):
+        out += [
+            "Share of all steps of `steps.csv`, per manager:",
+            "",
+            md_table(static["by_manager"], ["manager", *SHARES]),
+            "",
+        ]
+    for grid, fig_score, fig_share in (
+        ("weight_ratio", "fig5_score_vs_w", "fig6_shares_vs_w"),
+        ("costs", "fig7_score_vs_costs", "fig8_shares_vs_costs"),
+    ):
         out += [f"### Grid `{grid}`", ""]
         out += _figure(content, fig_score) + _figure(content, fig_share)
         table = static.get(grid)
@@ -331,41 +405,80 @@ def render_markdown(content: dict) -> str:
         scores = content.get("sweep_scores", {}).get(grid)
         if scores:
             ci = lambda r, m: f"{fmt(r.get(m + '_score'))} [{fmt(r.get(m + '_ci_low'))}, {fmt(r.get(m + '_ci_high'))}]"  # noqa: E731
-            rows = [{**r, "learned": ci(r, "learned"), "random": ci(r, "random"),
-                     "diff": f"{fmt(r.get('diff_random'))} [{fmt(r.get('diff_random_ci_low'))}, "
-                             f"{fmt(r.get('diff_random_ci_high'))}]"} for r in scores]
-            kinds = lambda key: " / ".join(sorted({str(r.get(key)) for r in scores if r.get(key)}))  # noqa: E731
+            rows = [
+                {
+                    **r,
+                    "learned": ci(r, "learned"),
+                    "random": ci(r, "random"),
+                    "diff": f"{fmt(r.get('diff_random'))} [{fmt(r.get('diff_random_ci_low'))}, "
+                    f"{fmt(r.get('diff_random_ci_high'))}]",
+                }
+                for r in scores
+            ]
+            kinds = lambda key: " / ".join(sorted({str(r.get(key)) for r in scores if r.get(key)}))  # noqa: E731, B023
             learned_ci, random_ci = kinds("ci"), kinds("random_ci_kind")
-            ci_text = (f"CI: {learned_ci}." if random_ci in ("", learned_ci) else
-                       f"CI: {learned_ci} (learned, learned − random); {random_ci} (random: every "
-                       "trial plays it on the same evaluation seeds, so its seeds agree exactly).")
-            out += ["Scores per setting, mean [95% CI]; `learned − random` is paired on the evaluation "
-                    "seeds. " + ci_text, "",
-                    md_table(rows, ["label", "seeds", "learned", "random", "diff"],
-                             ["setting", "seeds", "learned score", "random score", "learned − random"]), ""]
-        out += [f"Learned manager, mean over seeds (source: {table[0]['source']}); `resource_*` = "
-                "share among the steps that used any resource.", "",
-                md_table(table, ["w", "vision_cost", "comm_cost", "seeds", *SHARES, *RESOURCE]), ""]
+            ci_text = (
+                f"CI: {learned_ci}."
+                if random_ci in ("", learned_ci)
+                else f"CI: {learned_ci} (learned, learned − random); {random_ci} (random: every "
+                "trial plays it on the same evaluation seeds, so its seeds agree exactly)."
+            )
+            out += [
+                "Scores per setting, mean [95% CI]; `learned − random` is paired on the evaluation seeds. " + ci_text,
+                "",
+                md_table(
+                    rows,
+                    ["label", "seeds", "learned", "random", "diff"],
+                    ["setting", "seeds", "learned score", "random score", "learned − random"],
+                ),
+                "",
+            ]
+        out += [
+            f"Learned manager, mean over seeds (source: {table[0]['source']}); `resource_*` = "
+            "share among the steps that used any resource.",
+            "",
+            md_table(table, ["w", "vision_cost", "comm_cost", "seeds", *SHARES, *RESOURCE]),
+            "",
+        ]
 
     phases = content["phases"]
-    out += ["## Dynamic heuristics: phases of the mission", "",
-            f"Criterion: {phases['criterion']}.", ""]
+    out += ["## Dynamic heuristics: phases of the mission", "", f"Criterion: {phases['criterion']}.", ""]
     out += _figure(content, "fig4_option_by_step")
     main = phases["main"]
     if main is None:
         out += ["*Main run: no learned-manager steps in steps.csv.*", ""]
     else:
-        out += [f"**Main run (steps.csv):** {main['rule']}", "",
-                f"beta = {fmt(main['penalty'])}; C(K) for K = 1..{len(main['cost_by_phases'])}: "
-                + ", ".join(fmt(c) for c in main["cost_by_phases"]), ""]
-        rows = [{"start": p["start"], "end": p["end"], **{f"share_{o}": p["shares"][o] for o in OPTIONS},
-                 "dominant": ", ".join(p["dominant"])} for p in main["phases"]]
-        out += [md_table(rows, ["start", "end", *SHARES, "dominant"],
-                         ["first step", "last step", *SHARES, "dominant"]), ""]
+        out += [
+            f"**Main run (steps.csv):** {main['rule']}",
+            "",
+            f"beta = {fmt(main['penalty'])}; C(K) for K = 1..{len(main['cost_by_phases'])}: "
+            + ", ".join(fmt(c) for c in main["cost_by_phases"]),
+            "",
+        ]
+        rows = [
+            {
+                "start": p["start"],
+                "end": p["end"],
+                **{f"share_{o}": p["shares"][o] for o in OPTIONS},
+                "dominant": ", ".join(p["dominant"]),
+            }
+            for p in main["phases"]
+        ]
+        out += [
+            md_table(rows, ["start", "end", *SHARES, "dominant"], ["first step", "last step", *SHARES, "dominant"]),
+            "",
+        ]
     if phases["settings"]:
-        out += ["**Per sweep setting (option_by_step.csv, seeds pooled):**", "",
-                md_table([{**s, "n": len(s["phases"])} for s in phases["settings"]],
-                         ["grid", "label", "seeds", "n", "rule"], ["grid", "setting", "seeds", "phases", "rule"]), ""]
+        out += [
+            "**Per sweep setting (option_by_step.csv, seeds pooled):**",
+            "",
+            md_table(
+                [{**s, "n": len(s["phases"])} for s in phases["settings"]],
+                ["grid", "label", "seeds", "n", "rule"],
+                ["grid", "setting", "seeds", "phases", "rule"],
+            ),
+            "",
+        ]
     else:
         out += ["*Per setting: option_by_step.csv absent.*", ""]
 
@@ -374,18 +487,26 @@ def render_markdown(content: dict) -> str:
     if "skipped" in tree:
         out += [f"*Skipped: {tree['skipped']}.*", ""]
     else:
-        out += [f"{tree['decisions']} decisions; fidelity = agreement with the learned manager on "
-                f"{tree['holdout_games']} held-out games (split by game; {tree['train_games']} games fit). "
-                f"Depth rule: {tree['depth_rule']}. Chosen depth: **{tree['depth']}**. Majority-option "
-                f"baseline: {fmt(tree['majority_fidelity'])}. Pickled as `{tree['tree_manager']}` "
-                "(a `TreeManager`; evaluate it as manager `tree`).", ""]
+        out += [
+            f"{tree['decisions']} decisions; fidelity = agreement with the learned manager on "
+            f"{tree['holdout_games']} held-out games (split by game; {tree['train_games']} games fit). "
+            f"Depth rule: {tree['depth_rule']}. Chosen depth: **{tree['depth']}**. Majority-option "
+            f"baseline: {fmt(tree['majority_fidelity'])}. Pickled as `{tree['tree_manager']}` "
+            "(a `TreeManager`; evaluate it as manager `tree`).",
+            "",
+        ]
         if tree.get("forest_fidelity") is not None:
-            out += [f"Ceiling: a random forest on the raw observation and t (not interpretable; same split) "
-                    f"reaches {fmt(tree['forest_fidelity'])} held-out fidelity. The gap between it and "
-                    "the tree is what the interpretable features and the depth limit cost; the gap "
-                    "above it is choice the state does not explain.", ""]
-        rows = [{"depth": int(d), "holdout": f, "train": tree["train_fidelity_by_depth"][d]}
-                for d, f in tree["fidelity_by_depth"].items()]
+            out += [
+                f"Ceiling: a random forest on the raw observation and t (not interpretable; same split) "
+                f"reaches {fmt(tree['forest_fidelity'])} held-out fidelity. The gap between it and "
+                "the tree is what the interpretable features and the depth limit cost; the gap "
+                "above it is choice the state does not explain.",
+                "",
+            ]
+        rows = [
+            {"depth": int(d), "holdout": f, "train": tree["train_fidelity_by_depth"][d]}
+            for d, f in tree["fidelity_by_depth"].items()
+        ]
         out += [md_table(rows, ["depth", "holdout", "train"], ["depth", "held-out fidelity", "train fidelity"]), ""]
         out += ["```", tree["rules"].rstrip(), "```", ""]
         if content["managers"] and any(r["manager"] == "tree" for r in content["managers"]):
@@ -393,17 +514,29 @@ def render_markdown(content: dict) -> str:
         else:
             out += ["games.csv has no `tree` manager yet: evaluate the pickled tree to compare its score.", ""]
 
-    out += ["## Thresholds", "", "```", *(f"{k} = {v}" for k, v in content["thresholds"]["claims"].items()),
-            *(f"{k} = {v}" for k, v in content["thresholds"]["phases"].items()),
-            f"tree depth rule: {content['thresholds']['tree']['depth_rule']}", "```", ""]
+    out += [
+        "## Thresholds",
+        "",
+        "```",
+        *(f"{k} = {v}" for k, v in content["thresholds"]["claims"].items()),
+        *(f"{k} = {v}" for k, v in content["thresholds"]["phases"].items()),
+        f"tree depth rule: {content['thresholds']['tree']['depth_rule']}",
+        "```",
+        "",
+    ]
     return "\n".join(out)
 
 
 # ---------------------------------------------------------------- files
 
 
-def write_report(results_dir: str | os.PathLike, *, draw_figures: bool = True,
-                 decisions_path: str | os.PathLike | None = None, seed: int = 0) -> tuple[Path, Path]:
+def write_report(
+    results_dir: str | os.PathLike,
+    *,
+    draw_figures: bool = True,
+    decisions_path: str | os.PathLike | None = None,
+    seed: int = 0,
+) -> tuple[Path, Path]:
     """Build the report from whatever ``results_dir`` holds and write report.md and
     heuristics.json (and tree_manager.pkl when decisions are there); returns the two paths."""
     results = Path(results_dir)
@@ -418,8 +551,7 @@ def write_report(results_dir: str | os.PathLike, *, draw_figures: bool = True,
     if draw_figures:
         figure_paths = figs.draw_figures(results, tables)
     else:
-        figure_paths = [p for name in figs.FIGURES
-                        if (p := results / "figures" / f"{name}.png").is_file()]
+        figure_paths = [p for name in figs.FIGURES if (p := results / "figures" / f"{name}.png").is_file()]
     content = build_report(results, tables, decisions, figure_paths, seed)
     report = write_text(results / REPORT_FILE, render_markdown(content))
     data = write_json(results / JSON_FILE, content)

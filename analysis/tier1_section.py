@@ -44,13 +44,15 @@ def render(section: dict[str, Any] | None) -> list[str]:
     if not section:
         return out + ["*No resource-value table: the workers' tier1_eval.json is absent or predates it.*", ""]
 
-    out += [f"Mean episode regret of each set of workers under each static option on {section['games']} "
-            f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "
-            "regret(none) − regret(option); price = max_steps × cost, what the manager pays over a game. "
-            "`reference`: full-information assignment (a ceiling); `coordinated`: the masked "
-            "coordinating worker (design.md §7)."
-            + (f" `95% CI` rows: {section['ci']} of the row above (values paired per game)." if section.get("ci") else ""),
-            ""]
+    out += [
+        f"Mean episode regret of each set of workers under each static option on {section['games']} "
+        f"held-out games (seeds {section['seed']}..; source `{section['source']}`). value = "
+        "regret(none) − regret(option); price = max_steps × cost, what the manager pays over a game. "
+        "`reference`: full-information assignment (a ceiling); `coordinated`: the masked "
+        "coordinating worker (design.md §7)."
+        + (f" `95% CI` rows: {section['ci']} of the row above (values paired per game)." if section.get("ci") else ""),
+        "",
+    ]
     return out + [format_table(section, markdown=True), ""]
 
 

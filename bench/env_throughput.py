@@ -100,12 +100,11 @@ def main() -> None:
     b = args.worlds
     rows = [("mpe2 simple_spread parallel_env (N=3, continuous)", mpe2_parallel(args.seconds))]
     rows.append(("rayso SoSParallelEnv (B=1)", rayso_parallel(args.seconds, config)))
-    rows.append((f"rayso SoSVectorEnv (B={b}, resource=both)",
-                 rayso_vector(args.seconds, config, b)))
-    rows.append((f"rayso SoSVectorEnv (B={b}, resource=random)",
-                 rayso_vector(args.seconds, EnvConfig(resource="random"), b)))
-    rows.append((f"rayso SoSCore (B={b}, option=both, no validation)",
-                 rayso_core(args.seconds, config, b)))
+    rows.append((f"rayso SoSVectorEnv (B={b}, resource=both)", rayso_vector(args.seconds, config, b)))
+    rows.append(
+        (f"rayso SoSVectorEnv (B={b}, resource=random)", rayso_vector(args.seconds, EnvConfig(resource="random"), b))
+    )
+    rows.append((f"rayso SoSCore (B={b}, option=both, no validation)", rayso_core(args.seconds, config, b)))
     base = rows[0][1]
     print(f"{'env':<56} {'world-steps/s':>14} {'x mpe2':>8}")
     for name, r in rows:

@@ -33,7 +33,6 @@ import time
 
 import numpy as np
 
-
 CLOCK = {"cpu": time.process_time, "wall": time.perf_counter}
 clock = time.process_time
 
@@ -87,8 +86,12 @@ def env_parts(env, worlds: int, games: int) -> dict[str, tuple]:
             core.observe(state, both)
 
     per = reps * worlds / T  # games' worth of steps in one call of a piece
-    return {"env step": (play, games * worlds), "geometry": (geometry, per), "contact": (contact, per),
-            "vision+relay": (vision, per)}
+    return {
+        "env step": (play, games * worlds),
+        "geometry": (geometry, per),
+        "contact": (contact, per),
+        "vision+relay": (vision, per),
+    }
 
 
 def ddpg_update(env):
@@ -103,9 +106,11 @@ def ddpg_update(env):
     for shared in (False, True):
         cfg = Tier1Config.load("paper")
         cfg = dataclasses.replace(
-            cfg, env=dataclasses.replace(cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks),
+            cfg,
+            env=dataclasses.replace(cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks),
             tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
-            ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0))
+            ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0),
+        )
         algo = build_ddpg_config(cfg).build_algo()
         size = cfg.ddpg.batch_size
         while not algo.transitions.ready(size):
@@ -116,6 +121,7 @@ def ddpg_update(env):
             cols = algo.transitions.sample(size, joint=algo.config.centralised_critic)
             batch = MultiAgentBatch({m: SampleBatch(c) for m, c in cols.items()}, env_steps=size)
             algo.learner_group.update(batch=batch, timesteps=ts, _no_metrics_reduce=True)
+
         calls.append(update)
     return tuple(calls)
 
@@ -124,11 +130,11 @@ def tier2_parts(env, steps: int, updates: int):
     """(sample, update, games per sample, updates per game): callables of a Tier II trial."""
     from ray.rllib.core import DEFAULT_MODULE_ID
 
-    from rayso.common.config import to_dict
     from rayso.algorithms.dqn.torch.dqn_step import DQNStep
+    from rayso.common.config import to_dict
+    from rayso.tier2.config import Tier2Config
     from rayso.tier2.manager_env import manager_spaces
     from rayso.tier2.runner import ManagerEnvRunner
-    from rayso.tier2.config import Tier2Config
     from rayso.tier2.train import build_dqn_config
 
     cfg = Tier2Config.load("paper", overrides={"env": to_dict(env)})
@@ -140,13 +146,23 @@ def tier2_parts(env, steps: int, updates: int):
     step = DQNStep(group._learner, DEFAULT_MODULE_ID)
     rng = np.random.default_rng(0)
     K, B = env.manager_obs_dim, cfg.dqn.batch_size
-    batch = {"obs": rng.normal(size=(B, K)).astype(np.float32), "new_obs": rng.normal(size=(B, K)).astype(np.float32),
-             "actions": rng.integers(0, 4, B), "rewards": rng.normal(size=B).astype(np.float32),
-             "terminateds": np.zeros(B, bool), "n_step": np.ones(B, np.float32), "weights": np.ones(B, np.float32)}
+    batch = {
+        "obs": rng.normal(size=(B, K)).astype(np.float32),
+        "new_obs": rng.normal(size=(B, K)).astype(np.float32),
+        "actions": rng.integers(0, 4, B),
+        "rewards": rng.normal(size=B).astype(np.float32),
+        "terminateds": np.zeros(B, bool),
+        "n_step": np.ones(B, np.float32),
+        "weights": np.ones(B, np.float32),
+    }
     ts = {"num_env_steps_sampled_lifetime": 0}
     per_game = cfg.dqn.training_intensity * env.max_steps / cfg.dqn.batch_size
-    return (lambda: runner.sample(num_timesteps=n, explore=True), lambda: [step.step(batch, ts) for _ in range(updates)],
-            n / env.max_steps, per_game)
+    return (
+        lambda: runner.sample(num_timesteps=n, explore=True),
+        lambda: [step.step(batch, ts) for _ in range(updates)],
+        n / env.max_steps,
+        per_game,
+    )
 
 
 def main() -> None:
@@ -156,8 +172,12 @@ def main() -> None:
     parser.add_argument("--tier2-steps", type=int, default=6400, help="env steps per Tier II sampling timing")
     parser.add_argument("--tier2-updates", type=int, default=40, help="DQN updates per timing")
     parser.add_argument("--rounds", type=int, default=4, help="timing rounds over N (best of)")
-    parser.add_argument("--clock", choices=CLOCK, default="cpu",
-                        help="cpu (default): this process's CPU time, robust to other jobs on the cores; wall")
+    parser.add_argument(
+        "--clock",
+        choices=CLOCK,
+        default="cpu",
+        help="cpu (default): this process's CPU time, robust to other jobs on the cores; wall",
+    )
     args = parser.parse_args()
     global clock
     clock = CLOCK[args.clock]
@@ -171,30 +191,53 @@ def main() -> None:
     for n in sizes:
         env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n)
         rows[n] = {}
-        parts[n] = (ddpg_update(env), *tier2_parts(env, args.tier2_steps, args.tier2_updates),
-                    env_parts(env, 64, args.games))
+        parts[n] = (
+            ddpg_update(env),
+            *tier2_parts(env, args.tier2_steps, args.tier2_updates),
+            env_parts(env, 64, args.games),
+        )
     # The torch-heavy parts in rounds over N (best of the rounds): load swings hit every N alike.
     best: dict[tuple[int, str], float] = {}
     for _ in range(args.rounds):
         for n in sizes:
             (ddpg, ddpg_shared), sample, update, games_per_sample, _, pieces = parts[n]
-            for key, fn, per in (("ddpg", ddpg, 1), ("ddpg shared", ddpg_shared, 1),
-                                 ("sample", sample, games_per_sample),
-                                 ("update", update, args.tier2_updates),
-                                 *((name, fn, g) for name, (fn, g) in pieces.items())):
+            for key, fn, per in (
+                ("ddpg", ddpg, 1),
+                ("ddpg shared", ddpg_shared, 1),
+                ("sample", sample, games_per_sample),
+                ("update", update, args.tier2_updates),
+                *((name, fn, g) for name, (fn, g) in pieces.items()),
+            ):
                 t = best_s(fn, 1) / per
                 best[n, key] = min(best.get((n, key), float("inf")), t)
     for n in sizes:
         per_game = parts[n][4]
         rows[n].update({name: best[n, name] for name in parts[n][5]})
-        rows[n].update({"tier1 independent": best[n, "ddpg"], "tier1 shared": best[n, "ddpg shared"],
-                        "tier2 sampling": best[n, "sample"], "tier2 updates": best[n, "update"] * per_game})
+        rows[n].update(
+            {
+                "tier1 independent": best[n, "ddpg"],
+                "tier1 shared": best[n, "ddpg shared"],
+                "tier2 sampling": best[n, "sample"],
+                "tier2 updates": best[n, "update"] * per_game,
+            }
+        )
         rows[n]["tier2 trial"] = rows[n]["tier2 sampling"] + rows[n]["tier2 updates"]
-    cols = ["env step", "geometry", "contact", "vision+relay", "tier1 independent", "tier1 shared",
-            "tier2 sampling", "tier2 updates", "tier2 trial"]
+    cols = [
+        "env step",
+        "geometry",
+        "contact",
+        "vision+relay",
+        "tier1 independent",
+        "tier1 shared",
+        "tier2 sampling",
+        "tier2 updates",
+        "tier2 trial",
+    ]
     base = rows[sizes[0]]
-    print(f"\nms per 50-step game, {args.clock} time (64 worlds together; one torch thread; {os.cpu_count()} cores, "
-          f"load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end)")
+    print(
+        f"\nms per 50-step game, {args.clock} time (64 worlds together; one torch thread; {os.cpu_count()} cores, "
+        f"load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end)"
+    )
     print(f"{'':<18}" + "".join(f"{'N=' + str(n):>10}{'x':>7}" for n in sizes) + f"{'exp':>7}")
     for c in cols:
         line = f"{c:<18}"
@@ -206,9 +249,11 @@ def main() -> None:
     for n in sizes:
         r = rows[n]
         quad = r["contact"] + r["vision+relay"]
-        print(f"N = L = {n}: pairwise pieces (contact + vision/relay) {quad / r['env step']:.0%} of the env step "
-              f"(geometry {r['geometry'] / r['env step']:.0%}); env step {r['env step'] / r['tier2 trial']:.0%} of "
-              f"a Tier II training game; Tier I independent / shared {r['tier1 independent'] / r['tier1 shared']:.0f}x")
+        print(
+            f"N = L = {n}: pairwise pieces (contact + vision/relay) {quad / r['env step']:.0%} of the env step "
+            f"(geometry {r['geometry'] / r['env step']:.0%}); env step {r['env step'] / r['tier2 trial']:.0%} of "
+            f"a Tier II training game; Tier I independent / shared {r['tier1 independent'] / r['tier1 shared']:.0f}x"
+        )
 
 
 if __name__ == "__main__":

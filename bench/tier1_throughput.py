@@ -54,8 +54,11 @@ def measure(name: str, algo, steps: int, batch: int) -> dict[str, float]:
     env_steps = result["env_runners"]["num_env_steps_sampled_lifetime"] - before
     group.update = update
     row = {"sampling": sampling, "training": env_steps / wall, "updates": calls[0] / max(spent[0], 1e-9)}
-    print(f"{name:<24} sampling {row['sampling']:8.0f} env steps/s | training {row['training']:7.0f} env steps/s "
-          f"| {row['updates']:6.1f} updates/s ({calls[0]} updates of {batch} per module)", flush=True)
+    print(
+        f"{name:<24} sampling {row['sampling']:8.0f} env steps/s | training {row['training']:7.0f} env steps/s "
+        f"| {row['updates']:6.1f} updates/s ({calls[0]} updates of {batch} per module)",
+        flush=True,
+    )
     return row
 
 
@@ -65,29 +68,37 @@ def sac_config(ddpg_config, cfg):
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
-    from rayso.tier1.train import ENV_NAME
     from rayso.tier1.modules import _map_agent_to_worker, module_ids
+    from rayso.tier1.train import ENV_NAME
 
     mids = module_ids(cfg.env, False)
     d = cfg.ddpg
     return (
         SACConfig()
         .environment(ENV_NAME, env_config=ddpg_config.env_config)
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=cfg.tier1.num_envs,
-                     rollout_fragment_length=cfg.env.max_steps)
+        .env_runners(
+            num_env_runners=0, num_envs_per_env_runner=cfg.tier1.num_envs, rollout_fragment_length=cfg.env.max_steps
+        )
         .multi_agent(policies=set(mids), policy_mapping_fn=_map_agent_to_worker)
         .rl_module(
             model_config={"fcnet_hiddens": [512, 512], "head_fcnet_hiddens": [256]},
             rl_module_spec=MultiRLModuleSpec(rl_module_specs={m: RLModuleSpec() for m in mids}),
         )
         .training(
-            twin_q=False, actor_lr=d.actor_lr, critic_lr=d.critic_lr, gamma=d.gamma, tau=d.tau,
+            twin_q=False,
+            actor_lr=d.actor_lr,
+            critic_lr=d.critic_lr,
+            gamma=d.gamma,
+            tau=d.tau,
             train_batch_size_per_learner=d.batch_size,
             replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
             num_steps_sampled_before_learning_starts=d.learning_starts,
             training_intensity=ddpg_config.training_intensity,
         )
-        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=ddpg_config.min_sample_timesteps_per_iteration)
+        .reporting(
+            min_time_s_per_iteration=0,
+            min_sample_timesteps_per_iteration=ddpg_config.min_sample_timesteps_per_iteration,
+        )
         .debugging(seed=0, log_level="ERROR")
     )
 
@@ -111,18 +122,26 @@ def main() -> None:
     ddpg.validate()
     stock_runner = build_ddpg_config(dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, fast_runner=False)))
     stock_runner = stock_runner.reporting(min_sample_timesteps_per_iteration=2000)
-    print(f"Tier I throughput, N = L = 3, {cfg.tier1.num_envs} envs, batch {cfg.ddpg.batch_size}, "
-          f"{cfg.ddpg.updates_per_step} updates per env step")
+    print(
+        f"Tier I throughput, N = L = 3, {cfg.tier1.num_envs} envs, batch {cfg.ddpg.batch_size}, "
+        f"{cfg.ddpg.updates_per_step} updates per env step"
+    )
     rows = {}
-    for name, config in (("rayso DDPG (Tier I)", ddpg), ("DDPG + stock runner", stock_runner),
-                         ("stock RLlib SAC", sac_config(ddpg, cfg))):
+    for name, config in (
+        ("rayso DDPG (Tier I)", ddpg),
+        ("DDPG + stock runner", stock_runner),
+        ("stock RLlib SAC", sac_config(ddpg, cfg)),
+    ):
         algo = config.build_algo()
         rows[name] = measure(name, algo, args.steps, cfg.ddpg.batch_size)
         algo.stop()
     a, b, c = rows["rayso DDPG (Tier I)"], rows["stock RLlib SAC"], rows["DDPG + stock runner"]
     print(f"ratio batched / stock runner (both DDPG): sampling {a['sampling'] / c['sampling']:.2f}x")
-    print(f"ratio rayso / SAC: sampling {a['sampling'] / b['sampling']:.2f}x, training {a['training'] / b['training']:.2f}x, "
-          f"updates {a['updates'] / b['updates']:.2f}x; sampling vs the 813 env steps/s reference: {a['sampling'] / 813:.2f}x")
+    print(
+        f"ratio rayso / SAC: sampling {a['sampling'] / b['sampling']:.2f}x, "
+        f"training {a['training'] / b['training']:.2f}x, updates {a['updates'] / b['updates']:.2f}x; "
+        f"sampling vs the 813 env steps/s reference: {a['sampling'] / 813:.2f}x"
+    )
 
 
 if __name__ == "__main__":

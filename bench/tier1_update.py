@@ -34,7 +34,6 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import gc
 import os
 import time
 import uuid
@@ -135,9 +134,13 @@ class FloorStacked:
 def floor_batch():
     """One (N, B, ...) batch of random transitions: the floor is pure compute."""
     g = torch.Generator().manual_seed(0)
-    return (torch.randn(N, BATCH, OBS, generator=g), torch.rand(N, BATCH, ACT, generator=g) * 2 - 1,
-            torch.randn(N, BATCH, generator=g), torch.randn(N, BATCH, OBS, generator=g),
-            (torch.rand(N, BATCH, generator=g) < 0.02).float())
+    return (
+        torch.randn(N, BATCH, OBS, generator=g),
+        torch.rand(N, BATCH, ACT, generator=g) * 2 - 1,
+        torch.randn(N, BATCH, generator=g),
+        torch.randn(N, BATCH, OBS, generator=g),
+        (torch.rand(N, BATCH, generator=g) < 0.02).float(),
+    )
 
 
 # -- the RLlib paths ---------------------------------------------------------------------------
@@ -147,8 +150,10 @@ def build_algo(fast: bool):
 
     cfg = Tier1Config.load("paper")
     cfg = dataclasses.replace(
-        cfg, tier1=dataclasses.replace(cfg.tier1, torch_threads=1),
-        ddpg=dataclasses.replace(cfg.ddpg, fast_path=fast, learning_starts=0, initial_random_steps=0))
+        cfg,
+        tier1=dataclasses.replace(cfg.tier1, torch_threads=1),
+        ddpg=dataclasses.replace(cfg.ddpg, fast_path=fast, learning_starts=0, initial_random_steps=0),
+    )
     return build_ddpg_config(cfg).build_algo(), cfg
 
 
@@ -194,12 +199,24 @@ def sample_fn(algo, fast: bool):
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
     if fast:
-        return lambda: {"batch": MultiAgentBatch(
-            {m: SampleBatch(c) for m, c in algo.transitions.sample(BATCH).items()}, env_steps=BATCH)}
+        return lambda: {
+            "batch": MultiAgentBatch(
+                {m: SampleBatch(c) for m, c in algo.transitions.sample(BATCH).items()}, env_steps=BATCH
+            )
+        }
     cfg = algo.config
-    return lambda: {"episodes": algo.local_replay_buffer.sample(
-        num_items=cfg.total_train_batch_size, n_step=cfg.n_step, batch_length_T=0, lookback=0,
-        min_batch_length_T=0, gamma=cfg.gamma, beta=cfg.replay_buffer_config.get("beta"), sample_episodes=True)}
+    return lambda: {
+        "episodes": algo.local_replay_buffer.sample(
+            num_items=cfg.total_train_batch_size,
+            n_step=cfg.n_step,
+            batch_length_T=0,
+            lookback=0,
+            min_batch_length_T=0,
+            gamma=cfg.gamma,
+            beta=cfg.replay_buffer_config.get("beta"),
+            sample_episodes=True,
+        )
+    }
 
 
 def timesteps(algo) -> dict:
@@ -227,6 +244,7 @@ def interleaved(algos: dict, updates: int) -> dict[str, tuple[float, float]]:
             t1 = time.perf_counter()
             group.update(**data, timesteps=ts, **({"_no_metrics_reduce": True} if (k + 1) % per_round else {}))
             return t1 - t0, time.perf_counter() - t1
+
         steps[name] = step
     for kind in ("separate", "stacked"):
         model = FloorStacked() if kind == "stacked" else [FloorModule() for _ in range(N)]
@@ -240,6 +258,7 @@ def interleaved(algos: dict, updates: int) -> dict[str, tuple[float, float]]:
             else:
                 model.update(*batch)
             return 0.0, time.perf_counter() - t0
+
         steps[f"floor ({kind})"] = fstep
     for name, step in steps.items():  # warm-up
         step(0), step(1)
@@ -253,8 +272,12 @@ def interleaved(algos: dict, updates: int) -> dict[str, tuple[float, float]]:
 def real_iteration(algo, fast: bool, floor_step) -> dict:
     """One algo.train() at the paper's ratio; its sample and update calls timed in place, and
     after each update one floor update (`floor_step`), timed too: same moment, same load."""
-    from ray.rllib.utils.metrics import (LEARNER_UPDATE_TIMER, REPLAY_BUFFER_ADD_DATA_TIMER,
-                                         REPLAY_BUFFER_SAMPLE_TIMER, TIMERS)
+    from ray.rllib.utils.metrics import (
+        LEARNER_UPDATE_TIMER,
+        REPLAY_BUFFER_ADD_DATA_TIMER,
+        REPLAY_BUFFER_SAMPLE_TIMER,
+        TIMERS,
+    )
 
     owner, name = (algo.transitions, "sample") if fast else (algo.local_replay_buffer, "sample")
     group = algo.learner_group
@@ -269,6 +292,7 @@ def real_iteration(algo, fast: bool, floor_step) -> dict:
             if key == "update":
                 calls["floor"].append(floor_step(len(calls["floor"]))[1])
             return out
+
         return wrapper
 
     # RLlib's timers are EMAs over the algorithm's whole life: start them afresh, so they
@@ -283,14 +307,19 @@ def real_iteration(algo, fast: bool, floor_step) -> dict:
     setattr(owner, name, orig_sample)
     group.update = orig_update
     timers = result.get(TIMERS, {})
-    return {"wall": wall, "updates": len(calls["update"]),
-            "sample": float(np.mean(calls["sample"])), "update": float(np.mean(calls["update"])),
-            "floor": float(np.mean(calls["floor"])), "ema_sample": ema(calls["sample"]),
-            # RLlib's learner_update_timer wraps the update call and so the floor step run in it.
-            "ema_update": ema([u + f for u, f in zip(calls["update"], calls["floor"])]),
-            "rl_sample": timers.get(REPLAY_BUFFER_SAMPLE_TIMER, float("nan")),
-            "rl_update": timers.get(LEARNER_UPDATE_TIMER, float("nan")),
-            "rl_add": timers.get(REPLAY_BUFFER_ADD_DATA_TIMER, float("nan"))}
+    return {
+        "wall": wall,
+        "updates": len(calls["update"]),
+        "sample": float(np.mean(calls["sample"])),
+        "update": float(np.mean(calls["update"])),
+        "floor": float(np.mean(calls["floor"])),
+        "ema_sample": ema(calls["sample"]),
+        # RLlib's learner_update_timer wraps the update call and so the floor step run in it.
+        "ema_update": ema([u + f for u, f in zip(calls["update"], calls["floor"])]),
+        "rl_sample": timers.get(REPLAY_BUFFER_SAMPLE_TIMER, float("nan")),
+        "rl_update": timers.get(LEARNER_UPDATE_TIMER, float("nan")),
+        "rl_add": timers.get(REPLAY_BUFFER_ADD_DATA_TIMER, float("nan")),
+    }
 
 
 def ema(xs: list[float], coeff: float = 0.01) -> float:
@@ -313,9 +342,12 @@ def main() -> None:
     args = parser.parse_args()
     import ray
 
-    print(f"Tier I update bench: N = {N} modules, actor 256x128, critic 512x512x256, batch {BATCH}, "
-          f"replay filled to {args.fill:,} env steps; load average {os.getloadavg()[0]:.2f} "
-          f"on {os.cpu_count()} cores", flush=True)
+    print(
+        f"Tier I update bench: N = {N} modules, actor 256x128, critic 512x512x256, batch {BATCH}, "
+        f"replay filled to {args.fill:,} env steps; load average {os.getloadavg()[0]:.2f} "
+        f"on {os.cpu_count()} cores",
+        flush=True,
+    )
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     torch.set_num_threads(1)
     algos = {}
@@ -335,28 +367,42 @@ def main() -> None:
         best = max(("floor (separate)", "floor (stacked)"), key=lambda k: 1.0 / sum(med[k]))
         for name, (s, u) in med.items():
             rates[(name, t)] = 1.0 / (s + u)
-            print(f"  {t} thread(s)  {name:<17} {rates[(name, t)]:6.1f} updates/s"
-                  + (f"  (replay sample {1e3 * s:6.1f} ms + learner update {1e3 * u:6.1f} ms)" if s else
-                     f"  ({1e3 * u:6.1f} ms)"), flush=True)
+            print(
+                f"  {t} thread(s)  {name:<17} {rates[(name, t)]:6.1f} updates/s"
+                + (
+                    f"  (replay sample {1e3 * s:6.1f} ms + learner update {1e3 * u:6.1f} ms)"
+                    if s
+                    else f"  ({1e3 * u:6.1f} ms)"
+                ),
+                flush=True,
+            )
         for label, (algo, fast) in algos.items():
             s, u = med[label]
             it = real_iteration(algo, fast, steps[best])
-            real, rl, rl_ema = it["sample"] + it["update"], it["rl_sample"] + it["rl_update"], it["ema_sample"] + it["ema_update"]
+            real, rl, rl_ema = (
+                it["sample"] + it["update"],
+                it["rl_sample"] + it["rl_update"],
+                it["ema_sample"] + it["ema_update"],
+            )
             # The load drifts between the loop and the iteration: compare each in units of
             # the floor update measured beside it.
             loop_cost, real_cost = (s + u) / sum(med[best]), real / it["floor"]
             checks += [within(loop_cost, real_cost), within(rl, rl_ema)]
             rates[(f"{label} (iteration)", t)] = 1.0 / real
             rates[(f"floor beside {label} (iteration)", t)] = 1.0 / it["floor"]
-            print(f"  {t} thread(s)  {label} in a real iteration ({it['updates']} updates, {it['wall']:.1f} s wall): "
-                  f"sample {1e3 * it['sample']:.1f} + update {1e3 * it['update']:.1f} ms per update (mean), "
-                  f"{real_cost:.2f} floor updates vs the bench's {loop_cost:.2f} -> {within(loop_cost, real_cost)}; "
-                  f"RLlib's timers replay_buffer_sampling_timer {1e3 * it['rl_sample']:.1f} ms, "
-                  f"learner_update_timer {1e3 * it['rl_update']:.1f} ms (replay_buffer_add_data_timer "
-                  f"{1e3 * it['rl_add']:.1f} ms) vs the same EMA of the calls timed in place (update + the floor step inside it) "
-                  f"{1e3 * it['ema_sample']:.1f} + {1e3 * it['ema_update']:.1f} ms -> {within(rl, rl_ema)}; "
-                  f"{best} beside it {1e3 * it['floor']:.1f} ms; "
-                  f"load {os.getloadavg()[0]:.1f}", flush=True)
+            print(
+                f"  {t} thread(s)  {label} in a real iteration ({it['updates']} updates, {it['wall']:.1f} s wall): "
+                f"sample {1e3 * it['sample']:.1f} + update {1e3 * it['update']:.1f} ms per update (mean), "
+                f"{real_cost:.2f} floor updates vs the bench's {loop_cost:.2f} -> {within(loop_cost, real_cost)}; "
+                f"RLlib's timers replay_buffer_sampling_timer {1e3 * it['rl_sample']:.1f} ms, "
+                f"learner_update_timer {1e3 * it['rl_update']:.1f} ms (replay_buffer_add_data_timer "
+                f"{1e3 * it['rl_add']:.1f} ms) vs the same EMA of the calls timed in place "
+                f"(update + the floor step inside it) "
+                f"{1e3 * it['ema_sample']:.1f} + {1e3 * it['ema_update']:.1f} ms -> {within(rl, rl_ema)}; "
+                f"{best} beside it {1e3 * it['floor']:.1f} ms; "
+                f"load {os.getloadavg()[0]:.1f}",
+                flush=True,
+            )
     for algo, _ in algos.values():
         algo.stop()
 
@@ -364,18 +410,27 @@ def main() -> None:
     for t in args.threads:
         floor = max(rates[("floor (separate)", t)], rates[("floor (stacked)", t)])
         fast, today = rates[("fast path", t)], rates[("today", t)]
-        print(f"  {t} thread(s): fast path / floor {fast / floor:.0%} (target >= 80%; floor = the faster pure-torch "
-              f"row, {floor:.1f} updates/s), fast path / today {fast / today:.2f}x (target >= 2x), "
-              f"today / floor {today / floor:.0%}")
+        print(
+            f"  {t} thread(s): fast path / floor {fast / floor:.0%} (target >= 80%; floor = the faster pure-torch "
+            f"row, {floor:.1f} updates/s), fast path / today {fast / today:.2f}x (target >= 2x), "
+            f"today / floor {today / floor:.0%}"
+        )
         fi, ti = rates[("fast path (iteration)", t)], rates[("today (iteration)", t)]
-        fr, tr = fi / rates[("floor beside fast path (iteration)", t)], ti / rates[("floor beside today (iteration)", t)]
-        print(f"  {t} thread(s), inside real iterations (a floor update beside each update): fast path / floor "
-              f"{fr:.0%}, today / floor {tr:.0%}, fast path / today {fr / tr:.2f}x in floor units "
-              f"({fi:.1f} vs {ti:.1f} updates/s raw, the two iterations at different loads)")
+        fr, tr = (
+            fi / rates[("floor beside fast path (iteration)", t)],
+            ti / rates[("floor beside today (iteration)", t)],
+        )
+        print(
+            f"  {t} thread(s), inside real iterations (a floor update beside each update): fast path / floor "
+            f"{fr:.0%}, today / floor {tr:.0%}, fast path / today {fr / tr:.2f}x in floor units "
+            f"({fi:.1f} vs {ti:.1f} updates/s raw, the two iterations at different loads)"
+        )
     if len(args.threads) > 1:
         a, b = args.threads[:2]
-        print(f"  threads {b} vs {a}: fast path {rates[('fast path', b)] / rates[('fast path', a)]:.2f}x, "
-              f"floor {rates[('floor (stacked)', b)] / rates[('floor (stacked)', a)]:.2f}x")
+        print(
+            f"  threads {b} vs {a}: fast path {rates[('fast path', b)] / rates[('fast path', a)]:.2f}x, "
+            f"floor {rates[('floor (stacked)', b)] / rates[('floor (stacked)', a)]:.2f}x"
+        )
     print(f"timer checks (within 20%): {checks.count('ok')}/{len(checks)} ok")
 
 

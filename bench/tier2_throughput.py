@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from rayso.algorithms.adam import adam
-from rayso.tier2.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
 from rayso.tier2.config import Tier2Config
+from rayso.tier2.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
 from rayso.tier2.train import build_dqn_config
 
 # Sections 1-3 time with this clock (--clock): CPU time of this process by default, since on a
@@ -82,8 +82,13 @@ class NullVectorEnv:
                 if self.t >= 50:
                     return self.reset()[0], np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), {}
                 self.t += 1
-                return (np.zeros((n, obs_space.shape[0]), np.float32), np.zeros(n), np.zeros(n, bool),
-                        np.full(n, self.t >= 50), {})
+                return (
+                    np.zeros((n, obs_space.shape[0]), np.float32),
+                    np.zeros(n),
+                    np.zeros(n, bool),
+                    np.full(n, self.t >= 50),
+                    {},
+                )
 
         return _Null()
 
@@ -107,8 +112,13 @@ def _ma_env_class():
 
         def step(self, actions):
             obs, r, term, trunc, info = self._env.step(actions["manager"])
-            return ({"manager": obs}, {"manager": r}, {"manager": term, "__all__": term},
-                    {"manager": trunc, "__all__": trunc}, {"manager": info})
+            return (
+                {"manager": obs},
+                {"manager": r},
+                {"manager": term, "__all__": term},
+                {"manager": trunc, "__all__": trunc},
+                {"manager": info},
+            )
 
     return ManagerMultiAgentEnv
 
@@ -138,10 +148,12 @@ def multi_agent_runner(cfg: Tier2Config, workers: str, num_envs: int):
 
     cls = _ma_env_class()
     register_env(MA_ENV, lambda c: cls(c))
-    config = (build_dqn_config(cfg, workers)
-              .environment(MA_ENV)
-              .env_runners(num_envs_per_env_runner=num_envs, gym_env_vectorize_mode="sync")
-              .multi_agent(policies={"manager"}, policy_mapping_fn=lambda aid, *a, **k: "manager"))
+    config = (
+        build_dqn_config(cfg, workers)
+        .environment(MA_ENV)
+        .env_runners(num_envs_per_env_runner=num_envs, gym_env_vectorize_mode="sync")
+        .multi_agent(policies={"manager"}, policy_mapping_fn=lambda aid, *a, **k: "manager")
+    )
     return MultiAgentEnvRunner(config=config)
 
 
@@ -161,10 +173,15 @@ def lean_runner(cfg: Tier2Config, workers: str, num_envs: int):
 
 
 def _batch(rng, n: int, obs_dim: int) -> dict:
-    return {"obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
-            "new_obs": rng.normal(size=(n, obs_dim)).astype(np.float32), "actions": rng.integers(0, 4, n),
-            "rewards": rng.normal(size=n).astype(np.float32), "terminateds": rng.random(n) < 0.02,
-            "n_step": np.ones(n, np.float32), "weights": np.ones(n, np.float32)}
+    return {
+        "obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "new_obs": rng.normal(size=(n, obs_dim)).astype(np.float32),
+        "actions": rng.integers(0, 4, n),
+        "rewards": rng.normal(size=n).astype(np.float32),
+        "terminateds": rng.random(n) < 0.02,
+        "n_step": np.ones(n, np.float32),
+        "weights": np.ones(n, np.float32),
+    }
 
 
 def _ms_per_call(fn, n: int, repeats: int = 3, timer=None) -> float:
@@ -234,8 +251,9 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
 
     def rllib():
         batch = batches[next(k) % 8]
-        group.update(batch=MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(batch)}, env_steps=len(batch["obs"])),
-                     timesteps=ts)
+        group.update(
+            batch=MultiAgentBatch({DEFAULT_MODULE_ID: SampleBatch(batch)}, env_steps=len(batch["obs"])), timesteps=ts
+        )
 
     out = {"LearnerGroup.update": _ms_per_call(rllib, n)}
     step = DQNStep(group._learner, DEFAULT_MODULE_ID)
@@ -302,23 +320,41 @@ def trial_child(games: int, workers: str, out: str) -> None:
     import resource
 
     usage = resource.getrusage(resource.RUSAGE_SELF)
-    print("RESULT " + json.dumps({"wall_s": time.time() - t0, "cpu_s": usage.ru_utime + usage.ru_stime,
-                                   "train_s": info["train_s"],
-                                   "eval_s": info["wall_s"] - info["train_s"], **timers}), flush=True)
+    print(
+        "RESULT "
+        + json.dumps(
+            {
+                "wall_s": time.time() - t0,
+                "cpu_s": usage.ru_utime + usage.ru_stime,
+                "train_s": info["train_s"],
+                "eval_s": info["wall_s"] - info["train_s"],
+                **timers,
+            }
+        ),
+        flush=True,
+    )
 
 
 def run_trials(n: int, games: int, workers: str, concurrent: bool) -> tuple[float, list[dict]]:
     """Wall time of ``n`` short trials (separate processes), all at once or one after another."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join(
-        [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]),
+    }
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, __file__, "--workers", workers, "--child-trial", str(games)]
         t0 = time.perf_counter()
         results: list[dict] = []
         procs = []
         for i in range(n):
-            p = subprocess.Popen([*cmd, "--child-out", f"{tmp}/t{i}"], stdout=subprocess.PIPE,
-                                 stderr=subprocess.DEVNULL, text=True, env=env)
+            p = subprocess.Popen(
+                [*cmd, "--child-out", f"{tmp}/t{i}"],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+                env=env,
+            )
             if concurrent:
                 procs.append(p)
             else:
@@ -332,7 +368,7 @@ def _result(p: subprocess.Popen) -> dict:
     lines = [line for line in out.splitlines() if line.startswith("RESULT ")]
     if p.returncode != 0 or not lines:
         raise RuntimeError(f"bench trial failed (exit {p.returncode}): {out[-2000:]}")
-    return json.loads(lines[-1][len("RESULT "):])
+    return json.loads(lines[-1][len("RESULT ") :])
 
 
 def main() -> None:
@@ -355,17 +391,21 @@ def main() -> None:
         return trial_child(args.child_trial, workers, args.child_out)
     cfg = Tier2Config.load("paper")
     load = [os.getloadavg()[0]]
-    print(f"Tier II trial costs (paper profile; workers: {workers}; sections 1-3 in {args.clock} time; "
-          "one torch thread unless said; "
-          f"{os.cpu_count()} cores, load average {load[0]:.1f} at start)")
+    print(
+        f"Tier II trial costs (paper profile; workers: {workers}; sections 1-3 in {args.clock} time; "
+        "one torch thread unless said; "
+        f"{os.cpu_count()} cores, load average {load[0]:.1f} at start)"
+    )
 
     # 1. sampling
     num_envs = cfg.tier2.num_envs
     rates = {}
-    for name, make in (("multi-agent runner", lambda: multi_agent_runner(cfg, workers, num_envs)),
-                       ("RLlib single-agent runner (before)", lambda: single_agent_runner(cfg, workers, num_envs)),
-                       ("ManagerEnvRunner (now)", lambda: lean_runner(cfg, workers, num_envs)),
-                       ("RLlib ceiling (null env)", lambda: null_runner(cfg, num_envs))):
+    for name, make in (
+        ("multi-agent runner", lambda: multi_agent_runner(cfg, workers, num_envs)),
+        ("RLlib single-agent runner (before)", lambda: single_agent_runner(cfg, workers, num_envs)),
+        ("ManagerEnvRunner (now)", lambda: lean_runner(cfg, workers, num_envs)),
+        ("RLlib ceiling (null env)", lambda: null_runner(cfg, num_envs)),
+    ):
         runner = make()
         rates[name] = rate(runner, args.steps)
         runner.stop()
@@ -377,8 +417,10 @@ def main() -> None:
     # 2. updates
     costs = update_costs(cfg, args.updates)
     floor = costs["torch floor, 1 thread"]
-    print(f"\n2. DQN update, batch {cfg.dqn.batch_size}, Q {list(cfg.dqn.hiddens)} (ms/update; ratio to the "
-          "1-thread pure-torch floor)")
+    print(
+        f"\n2. DQN update, batch {cfg.dqn.batch_size}, Q {list(cfg.dqn.hiddens)} (ms/update; ratio to the "
+        "1-thread pure-torch floor)"
+    )
     for name, ms in costs.items():
         print(f"   {name:<36} {ms:>10.2f}  {ms / floor:5.2f}x")
     load.append(os.getloadavg()[0])
@@ -390,8 +432,11 @@ def main() -> None:
     from rayso.tier2.train import manager_module_spec
 
     frozen = resolve_workers(workers, cfg.env)
-    learned = (make_manager("learned", checkpoint=args.manager) if args.manager
-               else LearnedManager(manager_module_spec(cfg).build()))  # untrained: same forward cost
+    learned = (
+        make_manager("learned", checkpoint=args.manager)
+        if args.manager
+        else LearnedManager(manager_module_spec(cfg).build())
+    )  # untrained: same forward cost
     games, seed = cfg.eval.games, cfg.eval.seed
     evaluate({"learned": learned}, frozen, cfg.env, 10, seed)  # warm-up
     t0 = clock()
@@ -401,16 +446,20 @@ def main() -> None:
     t0 = clock()
     evaluate(managers, frozen, cfg.env, games, seed)
     six = clock() - t0
-    print(f"\n3. evaluation, {games} games x {cfg.env.max_steps} steps: learned + random {trial_eval:.2f} s, "
-          f"all {len(managers)} managers {six:.2f} s")
+    print(
+        f"\n3. evaluation, {games} games x {cfg.env.max_steps} steps: learned + random {trial_eval:.2f} s, "
+        f"all {len(managers)} managers {six:.2f} s"
+    )
 
     # 4. a paper trial from its parts
     steps, updates = trial_schedule(cfg)
     now = (steps / rates["ManagerEnvRunner (now)"], updates * costs["DQNStep"] / 1e3, trial_eval)
     old = (steps / before, updates * costs["LearnerGroup.update"] / 1e3, trial_eval)
     floor_s = (now[0], updates * floor / 1e3, trial_eval)
-    print(f"\n4. a paper trial ({cfg.tier2.games:,} games = {steps:,} env steps, {updates:,} updates, one "
-          "evaluation), from the parts (s)")
+    print(
+        f"\n4. a paper trial ({cfg.tier2.games:,} games = {steps:,} env steps, {updates:,} updates, one "
+        "evaluation), from the parts (s)"
+    )
     print(f"   {'':<26} {'sampling':>9} {'updates':>9} {'eval':>7} {'total':>8}")
     for name, parts in (("before", old), ("now", now), ("now, torch-floor updates", floor_s)):
         print(f"   {name:<26} {parts[0]:>9.1f} {parts[1]:>9.1f} {parts[2]:>7.1f} {sum(parts):>8.1f}")
@@ -421,12 +470,18 @@ def main() -> None:
     need = flops * updates / max(budget, 1e-9) / 1e9
     cores = os.cpu_count() or 1
     grid_s = 44 * sum(floor_s) / cores
-    print(f"   arithmetic: {flops / 1e6:.0f} MFLOP per update; the floor runs at {achieved:.0f} GFLOP/s, "
-          f"{achieved / peak:.0%} of this core's sgemm rate ({peak:.0f} GFLOP/s, 1024^3, same run)")
-    print(f"   a 180-s trial leaves {budget:.0f} s for {updates:,} updates: {budget / updates * 1e3:.2f} ms each, "
-          f"{need:.0f} GFLOP/s = {need / peak:.2f}x this core's sgemm rate")
-    print(f"   the paper profile's 44 trials at the floor on {cores} cores, perfectly packed: "
-          f"{grid_s / 60:.0f} min (Tier I comes on top: bench/tier1_update.py)")
+    print(
+        f"   arithmetic: {flops / 1e6:.0f} MFLOP per update; the floor runs at {achieved:.0f} GFLOP/s, "
+        f"{achieved / peak:.0%} of this core's sgemm rate ({peak:.0f} GFLOP/s, 1024^3, same run)"
+    )
+    print(
+        f"   a 180-s trial leaves {budget:.0f} s for {updates:,} updates: {budget / updates * 1e3:.2f} ms each, "
+        f"{need:.0f} GFLOP/s = {need / peak:.2f}x this core's sgemm rate"
+    )
+    print(
+        f"   the paper profile's 44 trials at the floor on {cores} cores, perfectly packed: "
+        f"{grid_s / 60:.0f} min (Tier I comes on top: bench/tier1_update.py)"
+    )
 
     # 5. 1 vs 2 trials at once
     if args.no_trials:
@@ -436,22 +491,32 @@ def main() -> None:
     load.append(os.getloadavg()[0])
     par_s, par = run_trials(2, g, workers, concurrent=True)
     load.append(os.getloadavg()[0])
-    print(f"\n5. two short trials ({g} games + 1,000-game evaluation each, separate processes, one torch "
-          "thread each; wall time)")
+    print(
+        f"\n5. two short trials ({g} games + 1,000-game evaluation each, separate processes, one torch "
+        "thread each; wall time)"
+    )
     for name, wall, res in (("one after the other", seq_s, seq), ("both at once", par_s, par)):
-        parts = "; ".join(f"cpu {r['cpu_s']:.1f} s, train {r['train_s']:.1f} s (sampling {r['sample_s']:.1f}, {r['updates']} updates "
-                          f"{r['update_s']:.1f}), eval {r['eval_s']:.1f} s" for r in res)
+        parts = "; ".join(
+            f"cpu {r['cpu_s']:.1f} s, train {r['train_s']:.1f} s (sampling {r['sample_s']:.1f}, {r['updates']} updates "
+            f"{r['update_s']:.1f}), eval {r['eval_s']:.1f} s"
+            for r in res
+        )
         print(f"   {name:<20} {wall:7.1f} s wall   [{parts}]")
     best = 2 if par_s < seq_s else 1
     print(f"   2 at once / 1 at a time: {par_s / seq_s:.2f} -> faster: max_concurrent_trials = {best}")
     r = seq[0]
     pred = r["sample_s"] / (g * cfg.env.max_steps) * steps + r["update_s"] / max(r["updates"], 1) * updates
-    print(f"   a trial's own (wall) timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
-          f"(section 2's DQNStep / this: {costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f}), "
-          f"{g * cfg.env.max_steps / r['sample_s']:,.0f} env steps/s incl. replay inserts; paper-scale "
-          f"training from them: {pred:.0f} s")
-    print(f"load average (1 min) at start / after 2 / after 5 (sequential) / after 5 (concurrent): "
-          + " / ".join(f"{x:.1f}" for x in load) + f" on {os.cpu_count()} cores")
+    print(
+        f"   a trial's own (wall) timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
+        f"(section 2's DQNStep / this: {costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f}), "
+        f"{g * cfg.env.max_steps / r['sample_s']:,.0f} env steps/s incl. replay inserts; paper-scale "
+        f"training from them: {pred:.0f} s"
+    )
+    print(
+        "load average (1 min) at start / after 2 / after 5 (sequential) / after 5 (concurrent): "
+        + " / ".join(f"{x:.1f}" for x in load)
+        + f" on {os.cpu_count()} cores"
+    )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import argparse
 import sys
 
 
+# Each handler imports its stage when it runs: see the module docstring.
 def _env_check(args: argparse.Namespace) -> None:
     from rayso.env.check import main as env_check
 
@@ -109,12 +110,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="existing Ray cluster (default: $RAY_ADDRESS or local)")
     p.add_argument("--storage-path", default=None, help="Tune storage path (shared FS or URI)")
     p.add_argument("--grids", default=None, help="comma-separated subset of grids")
-    p.add_argument("--config", default=None,
-                   help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it")
-    p.add_argument("--verbose", action="store_true",
-                   help="also print Tune's status tables and each trial's config (RLlib's for Tier I)")
-    p.add_argument("--max-concurrent-trials", type=int, default=None, metavar="N",
-                   help="trials at once, over tune.max_concurrent_trials (0: as many as the cluster's CPUs allow)")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it",
+    )
+    p.add_argument(
+        "--verbose",
+        action="store_true",
+        help="also print Tune's status tables and each trial's config (RLlib's for Tier I)",
+    )
+    p.add_argument(
+        "--max-concurrent-trials",
+        type=int,
+        default=None,
+        metavar="N",
+        help="trials at once, over tune.max_concurrent_trials (0: as many as the cluster's CPUs allow)",
+    )
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")

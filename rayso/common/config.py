@@ -19,8 +19,9 @@ import dataclasses
 import os
 import types
 import typing
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import Any, TypeVar
 
 import yaml
 
@@ -69,8 +70,11 @@ def yaml_error_line(path: str | os.PathLike, err: yaml.YAMLError) -> str:
     where = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else "somewhere"
     problem = getattr(err, "problem", None) or str(err).splitlines()[0]
     context, cmark = getattr(err, "context", None), getattr(err, "context_mark", None)
-    opened = (f" ({context} at line {cmark.line + 1}, column {cmark.column + 1})"
-              if context and cmark is not None and cmark is not mark else "")
+    opened = (
+        f" ({context} at line {cmark.line + 1}, column {cmark.column + 1})"
+        if context and cmark is not None and cmark is not mark
+        else ""
+    )
     return f"config file `{path}` does not parse at {where}: {problem}{opened}"
 
 
@@ -85,9 +89,7 @@ def load_profile(path: str | os.PathLike, profile: str) -> dict[str, Any]:
     # A profile may start from another one (`extends: quick`), which starts from `defaults`.
     while True:
         if profile not in profiles:
-            raise ValueError(
-                f"unknown profile `{profile}` in `{path}` (known: {', '.join(sorted(profiles))})"
-            )
+            raise ValueError(f"unknown profile `{profile}` in `{path}` (known: {', '.join(sorted(profiles))})")
         if profile in seen:
             raise ValueError(f"`{path}`: profiles extend each other in a loop: {' -> '.join([*seen, profile])}")
         seen.append(profile)
@@ -114,9 +116,7 @@ def _check_type(value: Any, tp: Any, key: str) -> Any:
         raise ValueError(f"`{key}` = {value!r} has the wrong type (expected {tp})")
     if origin is typing.Literal:
         if value not in typing.get_args(tp):
-            raise ValueError(
-                f"`{key}` = {value!r} must be one of {', '.join(map(repr, typing.get_args(tp)))}"
-            )
+            raise ValueError(f"`{key}` = {value!r} must be one of {', '.join(map(repr, typing.get_args(tp)))}")
         return value
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
@@ -169,8 +169,7 @@ def build(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") -> T:
         if key not in names:
             raise ValueError(f"unknown config key `{prefix + '.' if prefix else ''}{key}`")
     kwargs = {
-        key: _check_type(value, hints[key], f"{prefix + '.' if prefix else ''}{key}")
-        for key, value in data.items()
+        key: _check_type(value, hints[key], f"{prefix + '.' if prefix else ''}{key}") for key, value in data.items()
     }
     return cls(**kwargs)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, TextIO
 
 from ray.tune import Callback
@@ -21,25 +22,48 @@ BAR_FORMAT = "{desc}: {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}]{postfix
 class Progress:
     """``done/total`` with elapsed time and an ETA; a bar on a TTY, else a line every ``every``
     units (and at the end). ``initial`` counts work done before this run (a resumed grid): it is
-    shown but not used for the rate."""
+    shown but not used for the rate. ``clock``: seconds now (a test passes a fake one)."""
 
-    def __init__(self, desc: str, total: int, unit: str, initial: int = 0, every: int = 1,
-                 file: TextIO | None = None) -> None:
+    def __init__(
+        self,
+        desc: str,
+        total: int,
+        unit: str,
+        initial: int = 0,
+        every: int = 1,
+        file: TextIO | None = None,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
         self.desc, self.total, self.unit, self.every = desc, int(total), unit, max(1, int(every))
         self.file = file or sys.stdout
         self.n = self.initial = int(initial)
         self.postfix = ""
-        self.t0 = time.time()
+        self.clock = clock
+        self.t0 = clock()
         self._printed = None
         self._bar = None
         if self.file.isatty():
-            self._bar = tqdm(total=self.total, initial=self.initial, desc=desc, unit=unit, file=self.file,
-                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}]{postfix}",
-                             dynamic_ncols=True)
+            self._bar = tqdm(
+                total=self.total,
+                initial=self.initial,
+                desc=desc,
+                unit=unit,
+                file=self.file,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}]{postfix}",
+                dynamic_ncols=True,
+            )
 
     def line(self) -> str:
-        return tqdm.format_meter(self.n, self.total, time.time() - self.t0, prefix=self.desc, unit=self.unit,
-                                 initial=self.initial, bar_format=BAR_FORMAT, postfix=self.postfix or None)
+        return tqdm.format_meter(
+            self.n,
+            self.total,
+            self.clock() - self.t0,
+            prefix=self.desc,
+            unit=self.unit,
+            initial=self.initial,
+            bar_format=BAR_FORMAT,
+            postfix=self.postfix or None,
+        )
 
     def update(self, n: int, postfix: str = "") -> None:
         n = min(int(n), self.total)

@@ -38,8 +38,9 @@ def parse_conditions(text: str) -> dict[str, int]:
     for part in text.split(","):
         m = _CONDITION.fullmatch(part)
         if m is None or m.group(1) not in MEASURES:
-            raise ValueError(f"`{ENV_VAR}`: {part.strip()!r} is not `<measure> >= <n>` with a measure of "
-                             f"{', '.join(MEASURES)}")
+            raise ValueError(
+                f"`{ENV_VAR}`: {part.strip()!r} is not `<measure> >= <n>` with a measure of {', '.join(MEASURES)}"
+            )
         out[m.group(1)] = int(m.group(2))
     return out
 
@@ -57,15 +58,18 @@ def saved_measures(experiment: str | os.PathLike) -> dict[str, int] | None:
     if state_file is None:
         return None
     try:
-        trials = [[json.loads(part) if isinstance(part, str) else part for part in entry]
-                  for entry in json.loads(state_file.read_text())["trial_data"]]
+        trials = [
+            [json.loads(part) if isinstance(part, str) else part for part in entry]
+            for entry in json.loads(state_file.read_text())["trial_data"]
+        ]
     except (OSError, ValueError, KeyError, TypeError):
         return None
     measures = {
         "trials": len(trials),
         "finished": sum(state.get("status") == "TERMINATED" for state, _ in trials),
-        "iteration": max([int((meta.get("last_result") or {}).get("training_iteration", 0)) for _, meta in trials]
-                         or [0]),
+        "iteration": max(
+            [int((meta.get("last_result") or {}).get("training_iteration", 0)) for _, meta in trials] or [0]
+        ),
         "handed_out": 0,
     }
     searcher = _latest(folder, "basic-variant-state-*.json")
@@ -78,19 +82,30 @@ def saved_measures(experiment: str | os.PathLike) -> dict[str, int] | None:
 
 
 class KillWhenSaved(tune.Callback):
-    """SIGKILL this process once the experiment state saved under ``experiment`` meets
-    ``conditions`` (see the module docstring)."""
+    """SIGKILL this process once the experiment state saved under ``experiment`` meets the
+    conditions of ``RAYSO_KILL_WHEN`` (see the module docstring). The conditions are read from
+    this process's environment at every step: a restored Tuner unpickles its callbacks with
+    it, and a rerun without the variable must not die."""
 
-    def __init__(self, experiment: str | os.PathLike, conditions: dict[str, int]):
-        self.experiment, self.conditions = Path(experiment), conditions
+    def __init__(self, experiment: str | os.PathLike):
+        self.experiment = Path(experiment)
 
     def on_step_end(self, iteration: int, trials: list, **info: Any) -> None:
+        text = os.environ.get(ENV_VAR)
+        if not text:
+            return
         measures = saved_measures(self.experiment)
-        if measures is not None and all(measures[k] >= n for k, n in self.conditions.items()):
+        if measures is not None and all(measures[k] >= n for k, n in parse_conditions(text).items()):
             os.kill(os.getpid(), signal.SIGKILL)
 
 
 def kill_switch(experiment: str | os.PathLike) -> list[tune.Callback]:
-    """``[KillWhenSaved]`` when ``RAYSO_KILL_WHEN`` is set, else ``[]``."""
+    """``[KillWhenSaved]`` when ``RAYSO_KILL_WHEN`` is set, else ``[]``. Set, Tune saves its
+    experiment state every second (unless ``TUNE_GLOBAL_CHECKPOINT_S`` says otherwise), so the
+    saved state follows the run closely."""
     text = os.environ.get(ENV_VAR)
-    return [KillWhenSaved(experiment, parse_conditions(text))] if text else []
+    if not text:
+        return []
+    parse_conditions(text)  # a bad value fails now, naming the variable
+    os.environ.setdefault("TUNE_GLOBAL_CHECKPOINT_S", "1")
+    return [KillWhenSaved(experiment)]

@@ -39,8 +39,11 @@ class GridConfig:
     note: str = ""
 
     def __post_init__(self) -> None:
-        require((self.w is None) != (self.w_logspace is None), "w",
-                "or `w_logspace` must be given, not both and not neither")
+        require(
+            (self.w is None) != (self.w_logspace is None),
+            "w",
+            "or `w_logspace` must be given, not both and not neither",
+        )
         if self.w_logspace is not None:
             require(len(self.w_logspace) == 3, "w_logspace", f"= {list(self.w_logspace)} must be [start, stop, num]")
             start, stop, num = self.w_logspace
@@ -58,7 +61,9 @@ class GridConfig:
                 require(math.isfinite(c) and c >= 0, f"cost_pairs[{i}][{j}]", f"= {c} must be >= 0 and finite")
         require(len(self.seeds) >= 1, "seeds", "must hold at least one seed")
         for i, s in enumerate(self.seeds):
-            require(0 <= s < EVAL_SEED_BASE, f"seeds[{i}]", f"= {s} must lie in [0, {EVAL_SEED_BASE}) (as `tier2.seed`)")
+            require(
+                0 <= s < EVAL_SEED_BASE, f"seeds[{i}]", f"= {s} must lie in [0, {EVAL_SEED_BASE}) (as `tier2.seed`)"
+            )
         require(len(set(self.seeds)) == len(self.seeds), "seeds", f"= {list(self.seeds)} has duplicates")
 
     @property

@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 
 def current_umask() -> int:
@@ -90,7 +91,7 @@ def portable_path(raw: str) -> str:
     except ValueError:
         pass
     anchors = [i for i, part in enumerate(p.parts) if part in _ANCHORS]
-    return str(Path(*p.parts[anchors[-1]:])) if anchors else p.name
+    return str(Path(*p.parts[anchors[-1] :])) if anchors else p.name
 
 
 def portable_paths(data: Any) -> Any:

@@ -16,10 +16,27 @@ STEP_COLUMNS = ("manager", "game", "t", "option", "regret", "cost")
 # score difference to the random manager on the same seeds (mean, 95% bootstrap CI), empty on
 # the random manager's own row (rayso.stats).
 SUMMARY_COLUMNS = (
-    "grid", "trial", "w", "vision_cost", "comm_cost", "seed", "manager",
-    "score", "score_sd", "score_ci_low", "score_ci_high", "diff_random", "diff_random_ci_low",
-    "diff_random_ci_high", "regret", "cost", "share_none", "share_vision", "share_comm",
-    "share_both", "iterations",
+    "grid",
+    "trial",
+    "w",
+    "vision_cost",
+    "comm_cost",
+    "seed",
+    "manager",
+    "score",
+    "score_sd",
+    "score_ci_low",
+    "score_ci_high",
+    "diff_random",
+    "diff_random_ci_low",
+    "diff_random_ci_high",
+    "regret",
+    "cost",
+    "share_none",
+    "share_vision",
+    "share_comm",
+    "share_both",
+    "iterations",
 )
 
 # Managers the evaluator knows by name; "learned" is the trained DQN, "tree" the distilled rules.

@@ -9,7 +9,7 @@ of one run) never share a stream. Child i does not depend on how many sub-envs t
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

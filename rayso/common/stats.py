@@ -24,7 +24,8 @@ never pass.
 from __future__ import annotations
 
 import math
-from typing import Iterable, NamedTuple
+from collections.abc import Iterable
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -60,7 +61,7 @@ class Interval(NamedTuple):
         f = lambda x: f"{x:.{digits}g}" if math.isfinite(x) else "nan"  # noqa: E731
         return f"{f(self.mean)} [{f(self.low)}, {f(self.high)}]"
 
-    def shift(self, by: float) -> "Interval":
+    def shift(self, by: float) -> Interval:
         return self._replace(mean=self.mean + by, low=self.low + by, high=self.high + by)
 
     def to_dict(self) -> dict:
@@ -82,8 +83,9 @@ def _finite(values, kind: str) -> tuple[np.ndarray, Interval | None]:
     return x, None
 
 
-def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES,
-                 seed: int = BOOTSTRAP_SEED) -> Interval:
+def bootstrap_ci(
+    values, *, confidence: float = CONFIDENCE, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> Interval:
     """Mean of ``values`` with its seeded bootstrap CI (see the module docstring)."""
     x, short = _finite(values, BOOTSTRAP_KIND)
     if short is not None:
@@ -91,13 +93,26 @@ def bootstrap_ci(values, *, confidence: float = CONFIDENCE, n_resamples: int = N
     n, mean = len(x), float(x.mean())
     if np.ptp(x) <= 1e-12 * max(1.0, abs(mean)):
         return Interval(mean, mean, mean, n, BOOTSTRAP_KIND)
-    res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
-                        method=BOOTSTRAP_METHOD, vectorized=True,
-                        random_state=np.random.default_rng(seed))
+    res = sps.bootstrap(
+        (x,),
+        np.mean,
+        confidence_level=confidence,
+        n_resamples=n_resamples,
+        method=BOOTSTRAP_METHOD,
+        vectorized=True,
+        random_state=np.random.default_rng(seed),
+    )
     low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     if not (math.isfinite(low) and math.isfinite(high)):  # BCa can fail on near-degenerate data
-        res = sps.bootstrap((x,), np.mean, confidence_level=confidence, n_resamples=n_resamples,
-                            method="percentile", vectorized=True, random_state=np.random.default_rng(seed))
+        res = sps.bootstrap(
+            (x,),
+            np.mean,
+            confidence_level=confidence,
+            n_resamples=n_resamples,
+            method="percentile",
+            vectorized=True,
+            random_state=np.random.default_rng(seed),
+        )
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
     return Interval(mean, low, high, n, BOOTSTRAP_KIND)
 

@@ -5,11 +5,11 @@ Layers, as in MPE: ``config`` (the knobs), ``core`` (physics + scenario over a b
 parallel API).
 """
 
+from rayso.common.schema import OPTIONS
 from rayso.env.config import EnvConfig
 from rayso.env.core import SoSCore, WorldState
 from rayso.env.pettingzoo_env import SoSParallelEnv, parallel_env
 from rayso.env.vector import SoSVectorEnv
-from rayso.common.schema import OPTIONS
 
 __all__ = [
     "EnvConfig",

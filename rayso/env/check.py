@@ -13,8 +13,7 @@ from rayso.env.policies import random_actions
 
 def main(args: argparse.Namespace) -> None:
     config = EnvConfig.from_dict(
-        {"num_agents": args.num_agents, "num_landmarks": args.num_landmarks,
-         "resource": args.resource}
+        {"num_agents": args.num_agents, "num_landmarks": args.num_landmarks, "resource": args.resource}
     )
     env = SoSParallelEnv(config)
     rng = np.random.default_rng(args.seed)
@@ -26,8 +25,7 @@ def main(args: argparse.Namespace) -> None:
         regret += sum(info["regret"] for info in infos.values())
         cost += next(iter(infos.values()))["cost"]
         steps += 1
-    print(f"agents {config.num_agents}, landmarks {config.num_landmarks}, "
-          f"resource {config.resource}, seed {args.seed}")
+    print(f"agents {config.num_agents}, landmarks {config.num_landmarks}, resource {config.resource}, seed {args.seed}")
     print(f"obs dim {config.obs_dim} (manager {config.manager_obs_dim}), steps {steps}")
     print(f"mean regret per agent-step {regret / (steps * config.num_agents):.4f} (random actions)")
     print(f"total cost {cost:.4f} (unweighted; score = regret + {config.weight} * cost)")

@@ -7,7 +7,8 @@ The MPE physics constants (dt, damping, sizes, contact force) are not knobs: the
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Literal, Mapping
+from collections.abc import Mapping
+from typing import Any, Literal
 
 import numpy as np
 
@@ -45,14 +46,16 @@ class EnvConfig:
             value = getattr(self, key)
             require(
                 isinstance(value, int) and not isinstance(value, bool),
-                key, f"must be an integer, got {value!r}",
+                key,
+                f"must be an integer, got {value!r}",
             )
             require(value >= 1, key, f"must be >= 1, got {value}")
         for key in ("base_vision", "boosted_vision", "vision_cost", "comm_cost", "weight"):
             value = getattr(self, key)
             require(
                 isinstance(value, (int, float)) and not isinstance(value, bool),
-                key, f"must be a number, got {value!r}",
+                key,
+                f"must be a number, got {value!r}",
             )
             require(bool(np.isfinite(value)), key, f"must be finite, got {value}")
             require(value >= 0, key, f"must be >= 0, got {value}")
@@ -61,13 +64,17 @@ class EnvConfig:
             "boosted_vision",
             f"must be >= `base_vision` ({self.base_vision}), got {self.boosted_vision}",
         )
-        require(self.reward in ("nearest", "coverage"), "reward",
-                f"must be 'nearest' or 'coverage', got {self.reward!r}")
-        require(self.resource in ("none", "vision", "comm", "both", "random"), "resource",
-                f"must be one of 'none', 'vision', 'comm', 'both', 'random', got {self.resource!r}")
+        require(
+            self.reward in ("nearest", "coverage"), "reward", f"must be 'nearest' or 'coverage', got {self.reward!r}"
+        )
+        require(
+            self.resource in ("none", "vision", "comm", "both", "random"),
+            "resource",
+            f"must be one of 'none', 'vision', 'comm', 'both', 'random', got {self.resource!r}",
+        )
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, prefix: str = "") -> "EnvConfig":
+    def from_dict(cls, data: Mapping[str, Any] | None, prefix: str = "") -> EnvConfig:
         """Build from a plain mapping; unknown keys and wrong types raise ``ValueError``."""
         if isinstance(data, cls):
             return data

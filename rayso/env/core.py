@@ -18,12 +18,13 @@ check them.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from rayso.env.config import EnvConfig
 from rayso.common.schema import OPTIONS
+from rayso.env.config import EnvConfig
 
 # MPE's constants (design.md §1; mpe2 World / simple_spread.Scenario defaults).
 DT = 0.1
@@ -55,9 +56,7 @@ class WorldState:
     vel: np.ndarray
     landmarks: np.ndarray
     t: np.ndarray
-    _cache: dict[str, Any] = dataclasses.field(
-        default_factory=dict, init=False, repr=False, compare=False
-    )
+    _cache: dict[str, Any] = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("pos", "vel", "landmarks"):
@@ -204,9 +203,7 @@ class SoSCore:
     def collisions(self, state: WorldState) -> np.ndarray:
         """(B, N) number of other agents each agent overlaps."""
         _, dist = self._geometry(state)
-        return np.ascontiguousarray(
-            ((dist[:, self.num_landmarks:] < COLLISION_DIST).sum(axis=1) - 1).T
-        )
+        return np.ascontiguousarray(((dist[:, self.num_landmarks :] < COLLISION_DIST).sum(axis=1) - 1).T)
 
     def cost(self, options: np.ndarray) -> np.ndarray:
         """(B,) resource cost of one step under ``options``."""
@@ -245,9 +242,7 @@ class SoSCore:
             full = np.empty((n, k + 2, 2, b))
             full[:, 0] = _batch_last(state.vel)
             full[:, 1] = _batch_last(state.pos)
-            full[:, 2:] = rel.reshape(n * (l + n), 2, b).take(self._obs_index, axis=0).reshape(
-                n, k, 2, b
-            )
+            full[:, 2:] = rel.reshape(n * (l + n), 2, b).take(self._obs_index, axis=0).reshape(n, k, 2, b)
             state._cache["full"] = full
         return full
 

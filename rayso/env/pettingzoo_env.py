@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from rayso.common.schema import OPTIONS
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.common.schema import OPTIONS
 
 
 class SoSParallelEnv(ParallelEnv):
@@ -83,8 +84,7 @@ class SoSParallelEnv(ParallelEnv):
         agents = self.agents
         rew = {a: float(rewards[0, i]) for i, a in enumerate(agents)}
         infos = {
-            a: {"regret": float(info["regret"][0, i]), "cost": cost, "option": option,
-                "next_option": next_option}
+            a: {"regret": float(info["regret"][0, i]), "cost": cost, "option": option, "next_option": next_option}
             for i, a in enumerate(agents)
         }
         terms = {a: bool(terminated[0]) for a in agents}

@@ -15,11 +15,12 @@ in ``info["full_obs"]`` / ``full_obs()``: a learned worker sees only its masked 
 
 from __future__ import annotations
 
+from itertools import permutations
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from rayso.env.config import EnvConfig
-from itertools import permutations
 
 # PD gains from a grid search on 500 N = L = 3 worlds (seeds 0..499), minimising the mean
 # regret per agent-step over 50 steps: 0.12 at (4, 1), against 0.88 for random actions; the
@@ -34,7 +35,7 @@ def assign_landmarks(full_obs: np.ndarray, config: EnvConfig) -> np.ndarray:
     """(B, N) landmark index per agent: optimal assignment of min(N, L) pairs, rest nearest."""
     b, n, _ = full_obs.shape
     l = config.num_landmarks
-    rel = full_obs[..., 4:4 + 2 * l].reshape(b, n, l, 2)  # (B, N, L, 2) landmark - own pos
+    rel = full_obs[..., 4 : 4 + 2 * l].reshape(b, n, l, 2)  # (B, N, L, 2) landmark - own pos
     dist = np.sqrt((rel * rel).sum(axis=-1))  # (B, N, L)
     target = dist.argmin(axis=-1)  # agents left unassigned when N > L keep their nearest
     for w in range(b):  # scipy solves one world at a time
@@ -43,14 +44,12 @@ def assign_landmarks(full_obs: np.ndarray, config: EnvConfig) -> np.ndarray:
     return target
 
 
-def reference_actions(
-    full_obs: np.ndarray, config: EnvConfig, k_p: float = K_P, k_d: float = K_D
-) -> np.ndarray:
+def reference_actions(full_obs: np.ndarray, config: EnvConfig, k_p: float = K_P, k_d: float = K_D) -> np.ndarray:
     """(B, N, 2) reference actions from full observations (B, N, D)."""
     b, n, _ = full_obs.shape
     l = config.num_landmarks
     target = assign_landmarks(full_obs, config)
-    rel = full_obs[..., 4:4 + 2 * l].reshape(b, n, l, 2)
+    rel = full_obs[..., 4 : 4 + 2 * l].reshape(b, n, l, 2)
     to_target = np.take_along_axis(rel, target[:, :, None, None], axis=2)[:, :, 0]  # (B, N, 2)
     vel = full_obs[..., 0:2]
     return np.clip(k_p * to_target - k_d * vel, -1.0, 1.0)
@@ -64,7 +63,6 @@ def random_actions(rng: np.random.Generator, num_worlds: int, num_agents: int) -
 # -- the masked coordinating worker (design.md §7) ------------------------------------------------
 def _permutations(p: int) -> np.ndarray:
     """(p!, p) every permutation of range(p)."""
-
     return np.array(list(permutations(range(p))), dtype=np.intp)
 
 
@@ -84,8 +82,8 @@ def masked_coordination_targets(obs: np.ndarray, config: EnvConfig) -> tuple[np.
     """
     b, n, _ = obs.shape
     l = config.num_landmarks
-    lm = obs[..., 4:4 + 2 * l].reshape(b, n, l, 2)  # (B, N, L, 2) landmark - own pos
-    others = obs[..., 4 + 2 * l:4 + 2 * (l + n - 1)].reshape(b, n, n - 1, 2)  # other - own pos
+    lm = obs[..., 4 : 4 + 2 * l].reshape(b, n, l, 2)  # (B, N, L, 2) landmark - own pos
+    others = obs[..., 4 + 2 * l : 4 + 2 * (l + n - 1)].reshape(b, n, n - 1, 2)  # other - own pos
     lm_seen = (lm != 0).any(axis=-1)  # (B, N, L)
     ag_seen = (others != 0).any(axis=-1)  # (B, N, N-1)
     # Rows: self (at the origin of its own frame), then the others it may see.
@@ -118,9 +116,7 @@ def masked_coordination_targets(obs: np.ndarray, config: EnvConfig) -> tuple[np.
     return target, lm_seen.any(axis=-1)
 
 
-def masked_coordination_actions(
-    obs: np.ndarray, config: EnvConfig, k_p: float = K_P, k_d: float = K_D
-) -> np.ndarray:
+def masked_coordination_actions(obs: np.ndarray, config: EnvConfig, k_p: float = K_P, k_d: float = K_D) -> np.ndarray:
     """(B, N, 2) actions of the masked coordinating worker from masked observations (B, N, D):
     the same PD law as ``reference_actions``; toward the centre while no landmark is seen."""
     target, has = masked_coordination_targets(obs, config)

@@ -15,13 +15,14 @@ the NEXT step, ``next_options``. Who decides that option:
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from rayso.common.schema import OPTIONS
 from rayso.env.config import EnvConfig
 from rayso.env.core import SoSCore, WorldState
-from rayso.common.schema import OPTIONS
 
 # SplitMix64 constants: the "random" resource is a hash of (reset seed, step).
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -168,8 +169,7 @@ class SoSVectorEnv:
         if self._state is None:
             raise ValueError("call reset() before step()")
         if int(self._state.t[0]) >= self.config.max_steps:
-            raise ValueError(f"the episode ended after `max_steps` = {self.config.max_steps} "
-                             "steps; call reset()")
+            raise ValueError(f"the episode ended after `max_steps` = {self.config.max_steps} steps; call reset()")
         return self._state
 
     def _check_seeds(self, seeds: Sequence[int] | np.ndarray) -> np.ndarray:
@@ -186,8 +186,7 @@ class SoSVectorEnv:
             arr = np.full(self.num_worlds, arr)
         if arr.shape != (self.num_worlds,) or arr.dtype.kind not in "iu":
             raise ValueError(
-                f"`options` must be {self.num_worlds} integer option ids, got {arr.dtype} "
-                f"array of shape {arr.shape}"
+                f"`options` must be {self.num_worlds} integer option ids, got {arr.dtype} array of shape {arr.shape}"
             )
         if ((arr < 0) | (arr >= len(OPTIONS))).any():
             raise ValueError(f"`options` must lie in 0..{len(OPTIONS) - 1} ({', '.join(OPTIONS)})")
@@ -199,8 +198,7 @@ class SoSVectorEnv:
         arr = np.asarray(actions, dtype=np.float64)
         if arr.shape != self._action_shape:
             raise ValueError(
-                f"`actions` must have shape (num_worlds, num_agents, 2) = {self._action_shape}, "
-                f"got {arr.shape}"
+                f"`actions` must have shape (num_worlds, num_agents, 2) = {self._action_shape}, got {arr.shape}"
             )
         finite = np.isfinite(arr)
         if not finite.all():

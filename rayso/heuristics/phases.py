@@ -28,17 +28,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from rayso.common.schema import COSTS_GRID, SETTING_KEYS, WEIGHT_GRID
+from rayso.common.schema import COSTS_GRID, OPTIONS, SETTING_KEYS, WEIGHT_GRID
 from rayso.heuristics.settings import order_settings
-from rayso.common.schema import OPTIONS
 
 MAX_PHASES = 8
 MIN_SHIFT = 0.2  # L2 norm of a share-vector change: 0.2 ~ 14 points moving between two options
 MIN_PHASE_STEPS = 5  # 10% of a 50-step mission
 BIC_PARAMS_PER_PHASE = 4  # 3 free shares (they sum to 1) + 1 change point
 DOMINANT_MIN_SHARE = 0.15  # an option is named in a phase's rule from this share on
-OPTION_WORDS = {"none": "no resource", "vision": "vision only", "comm": "communication only",
-                "both": "both resources"}
+OPTION_WORDS = {"none": "no resource", "vision": "vision only", "comm": "communication only", "both": "both resources"}
 CRITERION = (
     "exact DP minimising sum of squared deviations of the per-step option-share vectors from "
     f"their phase mean + beta * (number of phases), K <= {MAX_PHASES}; "
@@ -87,11 +85,11 @@ def _segment_costs(x: np.ndarray) -> np.ndarray:
     """cost[a, b] = sum of squared deviations of rows a..b-1 of x from their mean."""
     T = len(x)
     s1 = np.vstack([np.zeros(x.shape[1]), np.cumsum(x, axis=0)])  # (T+1, d)
-    s2 = np.concatenate([[0.0], np.cumsum((x ** 2).sum(axis=1))])  # (T+1,)
+    s2 = np.concatenate([[0.0], np.cumsum((x**2).sum(axis=1))])  # (T+1,)
     a, b = np.triu_indices(T + 1, k=1)
     cost = np.full((T + 1, T + 1), np.inf)
     diff = s1[b] - s1[a]
-    cost[a, b] = np.maximum(s2[b] - s2[a] - (diff ** 2).sum(axis=1) / (b - a), 0.0)
+    cost[a, b] = np.maximum(s2[b] - s2[a] - (diff**2).sum(axis=1) / (b - a), 0.0)
     return cost
 
 
@@ -120,8 +118,14 @@ def optimal_splits(x: np.ndarray, max_phases: int) -> tuple[list[float], list[li
     return costs, ends
 
 
-def segment_phases(counts, steps=None, *, max_phases: int = MAX_PHASES, min_shift: float = MIN_SHIFT,
-                   min_phase_steps: int = MIN_PHASE_STEPS) -> PhaseSplit:
+def segment_phases(
+    counts,
+    steps=None,
+    *,
+    max_phases: int = MAX_PHASES,
+    min_shift: float = MIN_SHIFT,
+    min_phase_steps: int = MIN_PHASE_STEPS,
+) -> PhaseSplit:
     """Phases of a (T, 4) table of option counts per step (columns in ``OPTIONS`` order; a
     DataFrame indexed by step works too). ``steps`` labels the rows (default 0..T-1)."""
     if isinstance(counts, pd.DataFrame):
@@ -137,7 +141,7 @@ def segment_phases(counts, steps=None, *, max_phases: int = MAX_PHASES, min_shif
     T = len(counts)
     shares = counts / totals[:, None]  # (T, 4)
     sigma2 = float(np.mean(shares * (1 - shares) / totals[:, None]))
-    penalty = max(min_phase_steps * min_shift ** 2, BIC_PARAMS_PER_PHASE * sigma2 * np.log(T))
+    penalty = max(min_phase_steps * min_shift**2, BIC_PARAMS_PER_PHASE * sigma2 * np.log(T))
     costs, ends = optimal_splits(shares, max_phases)
     k = int(np.argmin([c + penalty * (i + 1) for i, c in enumerate(costs)]))
     phases, start = [], 0
@@ -148,8 +152,7 @@ def segment_phases(counts, steps=None, *, max_phases: int = MAX_PHASES, min_shif
         dominant, rule = phase_rule(first, last, share)
         phases.append(Phase(first, last, share, dominant, rule))
         start = end
-    return PhaseSplit(tuple(phases), "; ".join(p.rule for p in phases), float(penalty), sigma2,
-                      tuple(costs))
+    return PhaseSplit(tuple(phases), "; ".join(p.rule for p in phases), float(penalty), sigma2, tuple(costs))
 
 
 def counts_from_steps(steps: pd.DataFrame, manager: str = "learned") -> pd.DataFrame:
@@ -173,13 +176,21 @@ def phases_per_setting(option_by_step: pd.DataFrame, manager: str = "learned", *
     # The figures' order: the weight grid by w, then the cost pairs in the paper's order.
     grids = [g for g in (WEIGHT_GRID, COSTS_GRID) if g in set(settings["grid"])]
     grids += sorted(set(settings["grid"]) - set(grids))
-    ordered = pd.concat([order_settings(settings[settings["grid"] == g], g) for g in grids]) \
-        if len(settings) else settings
+    ordered = (
+        pd.concat([order_settings(settings[settings["grid"] == g], g) for g in grids]) if len(settings) else settings
+    )
     groups = rows.groupby(keys, sort=False)
     out = []
     for grid, w, cv, cc in ordered.itertuples(index=False):
         g = groups.get_group((grid, w, cv, cc))
-        out.append({"grid": grid, "w": float(w), "vision_cost": float(cv), "comm_cost": float(cc),
-                    "seeds": int(g["seed"].nunique()),
-                    "split": segment_phases(counts_from_option_by_step(g), **kwargs)})
+        out.append(
+            {
+                "grid": grid,
+                "w": float(w),
+                "vision_cost": float(cv),
+                "comm_cost": float(cc),
+                "seeds": int(g["seed"].nunique()),
+                "split": segment_phases(counts_from_option_by_step(g), **kwargs),
+            }
+        )
     return out

@@ -55,17 +55,31 @@ def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
     out = []
     for (w, cv, cc, manager), g in rows.groupby([*SETTING_KEYS, "manager"], sort=False):
         n = len(g)
-        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager,
-               "seeds": n}
+        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager, "seeds": n}
         for col in ("regret", "cost", *SHARE_COLUMNS, "iterations"):
             row[col] = float(g[col].mean())
         row["score"], row["score_ci_low"], row["score_ci_high"], row["err_kind"] = _over_seeds(g, "score")
         row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"], _ = _over_seeds(g, "diff_random")
         row["label"] = cost_pair_label(cv, cc) if grid == COSTS_GRID else f"w={w:.3g}"
         out.append(row)
-    columns = ["grid", *SETTING_KEYS, "manager", "seeds", "score", "score_ci_low", "score_ci_high",
-               "err_kind", "diff_random", "diff_random_ci_low", "diff_random_ci_high",
-               "regret", "cost", *SHARE_COLUMNS, "iterations", "label"]
+    columns = [
+        "grid",
+        *SETTING_KEYS,
+        "manager",
+        "seeds",
+        "score",
+        "score_ci_low",
+        "score_ci_high",
+        "err_kind",
+        "diff_random",
+        "diff_random_ci_low",
+        "diff_random_ci_high",
+        "regret",
+        "cost",
+        *SHARE_COLUMNS,
+        "iterations",
+        "label",
+    ]
     return order_settings(pd.DataFrame(out, columns=columns), grid)
 
 

@@ -11,14 +11,18 @@ from __future__ import annotations
 
 import pandas as pd
 
-from rayso.heuristics.settings import manager_order
-from rayso.common.schema import COSTS_GRID, RESOURCE_OPTIONS, SETTING_KEYS, SHARE_COLUMNS, WEIGHT_GRID
-from rayso.heuristics.settings import aggregate_settings, order_settings, resource_shares
-from rayso.common.schema import OPTIONS
+from rayso.common.schema import COSTS_GRID, OPTIONS, RESOURCE_OPTIONS, SETTING_KEYS, SHARE_COLUMNS, WEIGHT_GRID
+from rayso.heuristics.settings import aggregate_settings, manager_order, order_settings, resource_shares
 
 GRIDS = (WEIGHT_GRID, COSTS_GRID)
-STATIC_COLUMNS = ("grid", *SETTING_KEYS, "seeds", *SHARE_COLUMNS,
-                  *(f"resource_{o}" for o in RESOURCE_OPTIONS), "source")
+STATIC_COLUMNS = (
+    "grid",
+    *SETTING_KEYS,
+    "seeds",
+    *SHARE_COLUMNS,
+    *(f"resource_{o}" for o in RESOURCE_OPTIONS),
+    "source",
+)
 
 
 def _with_resource_shares(table: pd.DataFrame) -> pd.DataFrame:
@@ -35,14 +39,14 @@ def shares_from_summary(summary: pd.DataFrame, grid: str, manager: str = "learne
     return table.loc[:, list(STATIC_COLUMNS)]
 
 
-def shares_from_option_by_step(option_by_step: pd.DataFrame, grid: str,
-                               manager: str = "learned") -> pd.DataFrame:
+def shares_from_option_by_step(option_by_step: pd.DataFrame, grid: str, manager: str = "learned") -> pd.DataFrame:
     rows = option_by_step[(option_by_step["grid"] == grid) & (option_by_step["manager"] == manager)]
     out = []
     for key, g in rows.groupby(list(SETTING_KEYS), sort=False):
         # Mean over seeds of each seed's shares, as summary.csv's columns are averaged.
-        per_seed = g.pivot_table(index="seed", columns="option", values="count", aggfunc="sum",
-                                 fill_value=0).reindex(columns=list(OPTIONS), fill_value=0)
+        per_seed = g.pivot_table(index="seed", columns="option", values="count", aggfunc="sum", fill_value=0).reindex(
+            columns=list(OPTIONS), fill_value=0
+        )
         per_seed = per_seed.div(per_seed.sum(axis=1), axis=0)
         row = dict(zip(SETTING_KEYS, key), grid=grid, seeds=len(per_seed))
         row.update({f"share_{o}": float(per_seed[o].mean()) for o in OPTIONS})
@@ -52,9 +56,9 @@ def shares_from_option_by_step(option_by_step: pd.DataFrame, grid: str,
     return table.loc[:, list(STATIC_COLUMNS)].reset_index(drop=True)
 
 
-def shares_by_setting(summary: pd.DataFrame | None = None,
-                      option_by_step: pd.DataFrame | None = None,
-                      manager: str = "learned") -> dict[str, pd.DataFrame]:
+def shares_by_setting(
+    summary: pd.DataFrame | None = None, option_by_step: pd.DataFrame | None = None, manager: str = "learned"
+) -> dict[str, pd.DataFrame]:
     """``{grid: table}`` for every grid with data; ``summary`` preferred over ``option_by_step``."""
     tables = {}
     for grid in GRIDS:

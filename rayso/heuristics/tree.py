@@ -19,18 +19,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from sklearn.ensemble import RandomForestClassifier
 from sklearn.tree import DecisionTreeClassifier, export_text
 
 from rayso.common.schema import OPTIONS
-from sklearn.ensemble import RandomForestClassifier
 
 FIDELITY_TOLERANCE = 0.01
 DEPTHS = range(1, 6)
 HOLDOUT_FRACTION = 0.3
 MIN_SAMPLES_LEAF = 10  # no rule rests on fewer than 10 decisions
 FOREST_TREES = 50  # the fidelity ceiling: a random forest on the raw state (not interpretable)
-DEPTH_RULE = (f"smallest depth whose held-out fidelity is within {FIDELITY_TOLERANCE:.0%} "
-              "(absolute) of the best held-out fidelity over the depths tried")
+DEPTH_RULE = (
+    f"smallest depth whose held-out fidelity is within {FIDELITY_TOLERANCE:.0%} "
+    "(absolute) of the best held-out fidelity over the depths tried"
+)
 
 
 def obs_dim(num_agents: int, num_landmarks: int) -> int:
@@ -40,10 +42,8 @@ def obs_dim(num_agents: int, num_landmarks: int) -> int:
 
 def feature_names(num_agents: int) -> list[str]:
     names = ["t"]
-    names += [f"seen_{i}" for i in range(num_agents)] + ["seen_min", "seen_mean", "blind_agents",
-                                                         "unseen_landmarks"]
-    names += [f"nearest_{i}" for i in range(num_agents)] + ["nearest_max", "nearest_mean",
-                                                            "coverage", "speed_mean"]
+    names += [f"seen_{i}" for i in range(num_agents)] + ["seen_min", "seen_mean", "blind_agents", "unseen_landmarks"]
+    names += [f"nearest_{i}" for i in range(num_agents)] + ["nearest_max", "nearest_mean", "coverage", "speed_mean"]
     if num_agents > 1:
         names += ["closest_pair", "comm_gain"]
     return names
@@ -68,12 +68,11 @@ def state_features(full_obs, t, num_agents: int, num_landmarks: int, base_vision
     if obs.ndim == 3 and obs.shape[1:] == (N, D):
         obs = obs.reshape(len(obs), N * D)  # (M, N, D) as the env returns it -> (M, N * D)
     if obs.ndim != 2 or obs.shape[1] != N * D:
-        raise ValueError(f"`full_obs` must have shape (M, {N * D}) for {N} agents and {L} "
-                         f"landmarks, got {obs.shape}")
+        raise ValueError(f"`full_obs` must have shape (M, {N * D}) for {N} agents and {L} landmarks, got {obs.shape}")
     M = len(obs)
     blocks = obs.reshape(M, N, D)  # (M, N, D)
     vel = blocks[:, :, 0:2]  # (M, N, 2)
-    landmark_rel = blocks[:, :, 4:4 + 2 * L].reshape(M, N, L, 2)
+    landmark_rel = blocks[:, :, 4 : 4 + 2 * L].reshape(M, N, L, 2)
     landmark_dist = np.linalg.norm(landmark_rel, axis=-1)  # (M, N, L)
     sees = landmark_dist <= base_vision  # (M, N, L)
     seen = sees.sum(axis=2)  # (M, N)
@@ -92,7 +91,7 @@ def state_features(full_obs, t, num_agents: int, num_landmarks: int, base_vision
     cols["coverage"] = landmark_dist.min(axis=1).sum(axis=1)
     cols["speed_mean"] = np.linalg.norm(vel, axis=-1).mean(axis=1)
     if N > 1:
-        other_rel = blocks[:, :, 4 + 2 * L:].reshape(M, N, N - 1, 2)
+        other_rel = blocks[:, :, 4 + 2 * L :].reshape(M, N, N - 1, 2)
         other_dist = np.linalg.norm(other_rel, axis=-1)  # (M, N, N-1)
         cols["closest_pair"] = other_dist.min(axis=(1, 2))
         # dist[m, i, j] between agents i and j, from i's block (others in index order, i skipped).
@@ -141,20 +140,30 @@ class RuleTreeFit:
 
     def to_dict(self) -> dict:
         return {
-            "depth": self.depth, "depth_rule": self.depth_rule,
+            "depth": self.depth,
+            "depth_rule": self.depth_rule,
             "fidelity_by_depth": {int(d): f for d, f in self.fidelity.items()},
             "train_fidelity_by_depth": {int(d): f for d, f in self.train_fidelity.items()},
-            "majority_fidelity": self.majority_fidelity, "forest_fidelity": self.forest_fidelity,
+            "majority_fidelity": self.majority_fidelity,
+            "forest_fidelity": self.forest_fidelity,
             "decisions": self.decisions,
-            "train_games": len(self.train_games), "holdout_games": len(self.holdout_games),
+            "train_games": len(self.train_games),
+            "holdout_games": len(self.holdout_games),
             "features": list(self.feature_names),
             "rules": tree_rules_text(self.tree, self.feature_names),
         }
 
 
-def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
-                  holdout_fraction: float = HOLDOUT_FRACTION, seed: int = 0, games=None,
-                  min_samples_leaf: int = MIN_SAMPLES_LEAF, raw_state=None) -> RuleTreeFit:
+def fit_rule_tree(
+    features_df: pd.DataFrame,
+    options,
+    depths=DEPTHS,
+    holdout_fraction: float = HOLDOUT_FRACTION,
+    seed: int = 0,
+    games=None,
+    min_samples_leaf: int = MIN_SAMPLES_LEAF,
+    raw_state=None,
+) -> RuleTreeFit:
     """Fit one tree per depth to (features -> option) and score it on held-out *games*.
 
     The split is by game (``games``, or a ``game`` column of ``features_df``): the steps of one
@@ -183,8 +192,7 @@ def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
     train = ~test
     trees, fidelity, train_fidelity = {}, {}, {}
     for depth in depths:
-        tree = DecisionTreeClassifier(max_depth=depth, min_samples_leaf=min_samples_leaf,
-                                      random_state=seed)
+        tree = DecisionTreeClassifier(max_depth=depth, min_samples_leaf=min_samples_leaf, random_state=seed)
         tree.fit(x[train], y[train])
         trees[depth] = tree
         fidelity[depth] = float(np.mean(tree.predict(x[test]) == y[test]))
@@ -193,16 +201,24 @@ def fit_rule_tree(features_df: pd.DataFrame, options, depths=DEPTHS,
     depth = choose_depth(fidelity)
     forest = None
     if raw_state is not None:
-
         raw_state = np.asarray(raw_state)
-        rf = RandomForestClassifier(n_estimators=FOREST_TREES, min_samples_leaf=min_samples_leaf,
-                                    random_state=seed, n_jobs=2)
+        rf = RandomForestClassifier(
+            n_estimators=FOREST_TREES, min_samples_leaf=min_samples_leaf, random_state=seed, n_jobs=2
+        )
         rf.fit(raw_state[train], y[train])
         forest = float(np.mean(rf.predict(raw_state[test]) == y[test]))
-    return RuleTreeFit(trees[depth], list(x.columns), depth, fidelity, train_fidelity,
-                       float(np.mean(y[test] == majority)),
-                       sorted(np.unique(games[train]).tolist()), sorted(holdout.tolist()), len(y),
-                       forest_fidelity=forest)
+    return RuleTreeFit(
+        trees[depth],
+        list(x.columns),
+        depth,
+        fidelity,
+        train_fidelity,
+        float(np.mean(y[test] == majority)),
+        sorted(np.unique(games[train]).tolist()),
+        sorted(holdout.tolist()),
+        len(y),
+        forest_fidelity=forest,
+    )
 
 
 def tree_rules_text(tree: DecisionTreeClassifier, feature_names) -> str:
@@ -217,8 +233,9 @@ class TreeManager:
     Plain attributes only, so it pickles (the evaluator loads it as manager ``tree``).
     """
 
-    def __init__(self, tree: DecisionTreeClassifier, feature_names, num_agents: int,
-                 num_landmarks: int, base_vision: float):
+    def __init__(
+        self, tree: DecisionTreeClassifier, feature_names, num_agents: int, num_landmarks: int, base_vision: float
+    ):
         self.tree = tree
         self.feature_names = list(feature_names)
         self.num_agents = int(num_agents)
@@ -226,8 +243,7 @@ class TreeManager:
         self.base_vision = float(base_vision)
 
     @classmethod
-    def from_fit(cls, fit: RuleTreeFit, num_agents: int, num_landmarks: int,
-                 base_vision: float) -> "TreeManager":
+    def from_fit(cls, fit: RuleTreeFit, num_agents: int, num_landmarks: int, base_vision: float) -> TreeManager:
         return cls(fit.tree, fit.feature_names, num_agents, num_landmarks, base_vision)
 
     def __call__(self, full_obs, t) -> np.ndarray:

@@ -10,21 +10,30 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
-from rayso.common.config import config_path, build, deep_merge, load_yaml, require
-from rayso.common.config import load_profile
 from ray import tune
+
+from rayso.common.config import build, config_path, deep_merge, load_profile, load_yaml, require
 from rayso.tier1.config import Tier1Config
 from rayso.tier2.config import Tier2Config
 
 KINDS = ("grid", "choice", "uniform", "loguniform")
 STAGES = ("tier1", "tier2")
 METRICS = {  # what a trial reports (lower is better for all regrets/scores)
-    "tier1": ("mean_regret", "regret_none", "regret_vision", "regret_comm", "regret_both",
-              "value_vision", "value_comm", "value_both"),
+    "tier1": (
+        "mean_regret",
+        "regret_none",
+        "regret_vision",
+        "regret_comm",
+        "regret_both",
+        "value_vision",
+        "value_comm",
+        "value_both",
+    ),
     "tier2": ("score", "regret", "cost", "random_score"),
 }
 
@@ -40,7 +49,6 @@ class Dimension:
         return self.values
 
     def tune(self):
-
         # List values (network sizes) travel as JSON strings: Optuna's categoricals take scalars.
         values = [json.dumps(list(v)) if isinstance(v, tuple) else v for v in self.values]
         if self.kind == "grid":
@@ -97,8 +105,11 @@ class SearchSettings:
         require(self.report_every >= 1, "report_every", f"must be >= 1, got {self.report_every}")
         require(self.eval_games >= 1, "eval_games", f"must be >= 1, got {self.eval_games}")
         require(self.time_budget_s >= 0, "time_budget_s", f"must be >= 0, got {self.time_budget_s}")
-        require(self.metric in METRICS[self.stage], "metric",
-                f"= {self.metric!r} is not reported by a {self.stage} trial (one of {', '.join(METRICS[self.stage])})")
+        require(
+            self.metric in METRICS[self.stage],
+            "metric",
+            f"= {self.metric!r} is not reported by a {self.stage} trial (one of {', '.join(METRICS[self.stage])})",
+        )
         require(bool(self.space), "space", "must name at least one key to search")
 
 
@@ -144,8 +155,11 @@ def stage_config(stage: str, profile: str, dotted: Mapping[str, Any]):
     """``Tier1Config`` / ``Tier2Config`` of ``profile`` with dotted overrides (validated)."""
     cls = Tier1Config if stage == "tier1" else Tier2Config
     for key in dotted:
-        require(bool(re.fullmatch(r"[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)+", key)), key,
-                "is not a dotted key of a config section (e.g. ddpg.actor_lr)")
+        require(
+            bool(re.fullmatch(r"[a-z_][a-z0-9_]*(\.[a-z_][a-z0-9_]*)+", key)),
+            key,
+            "is not a dotted key of a config section (e.g. ddpg.actor_lr)",
+        )
     data = load_profile(config_path(f"{stage}.yaml"), profile)
     return build(cls, deep_merge(data, nest(dotted)))
 
@@ -198,8 +212,10 @@ def load_search(path: str | Path) -> SearchConfig:
         if not isinstance(point, Mapping) or set(point) != names:
             missing = sorted(names - set(point)) if isinstance(point, Mapping) else sorted(names)
             extra = sorted(set(point) - names) if isinstance(point, Mapping) else []
-            raise ValueError(f"`{where}` must give every searched key and no other "
-                             f"({'missing ' + missing[0] if missing else 'unknown ' + extra[0]})")
+            raise ValueError(
+                f"`{where}` must give every searched key and no other "
+                f"({'missing ' + missing[0] if missing else 'unknown ' + extra[0]})"
+            )
         for d in dims:
             v = point[d.key]
             allowed = [list(x) if isinstance(x, tuple) else x for x in d.values]

@@ -14,14 +14,14 @@ import math
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import yaml
 
 from rayso.common.io import atomic_write, write_csv, write_text
 from rayso.search.config import METRICS, SearchConfig, nest, sampled_value
-import matplotlib
-import matplotlib.pyplot as plt
 
 TRIALS = "trials.csv"
 FIGURE = "metric_by_key.png"
@@ -42,20 +42,24 @@ def trials_frame(search: SearchConfig, results) -> pd.DataFrame:
         for key in METRICS[search.settings.stage]:
             row[key] = m.get(key, float("nan"))
         games = int(m.get("games", 0) or 0)
-        row.update({
-            "games_trained": games,
-            "env_steps": int(m.get("env_steps", 0) or 0),
-            "reports": int(m.get("training_iteration", 0) or 0),
-            "wall_s": float(m.get("wall_s", float("nan"))),
-            "stopped_early": bool(r.error is None and 0 < games < budget),
-            "status": "error" if r.error is not None else ("done" if games >= budget else
-                                                           ("stopped" if games else "no report")),
-        })
+        row.update(
+            {
+                "games_trained": games,
+                "env_steps": int(m.get("env_steps", 0) or 0),
+                "reports": int(m.get("training_iteration", 0) or 0),
+                "wall_s": float(m.get("wall_s", float("nan"))),
+                "stopped_early": bool(r.error is None and 0 < games < budget),
+                "status": "error"
+                if r.error is not None
+                else ("done" if games >= budget else ("stopped" if games else "no report")),
+            }
+        )
         rows.append(row)
     frame = pd.DataFrame(rows)
     if len(frame):
-        frame = frame.sort_values(search.settings.metric, ascending=search.settings.mode == "min",
-                                  na_position="last", kind="stable").reset_index(drop=True)
+        frame = frame.sort_values(
+            search.settings.metric, ascending=search.settings.mode == "min", na_position="last", kind="stable"
+        ).reset_index(drop=True)
     return frame
 
 
@@ -88,15 +92,16 @@ def best_profile(search: SearchConfig, row: pd.Series) -> str:
     parts = [f"{s.metric} {row[s.metric]:.2f}"]
     if s.stage == "tier1":
         parts.append("values " + " / ".join(f"{o} {row[f'value_{o}']:+.1f}" for o in ("vision", "comm", "both")))
-    header = (f"# best of search `{search.name}` (trial {row['trial']}, {int(row['games_trained'])} games, "
-              f"{row['wall_s']:.0f} s): {', '.join(parts)} on {s.eval_games} held-out games\n")
+    header = (
+        f"# best of search `{search.name}` (trial {row['trial']}, {int(row['games_trained'])} games, "
+        f"{row['wall_s']:.0f} s): {', '.join(parts)} on {s.eval_games} held-out games\n"
+    )
     body = yaml.safe_dump({f"search_{search.name}": nest(values)}, sort_keys=False, default_flow_style=False)
     return header + body
 
 
 def draw(search: SearchConfig, frame: pd.DataFrame, path: Path) -> Path:
     """The metric against each searched key; early-stopped trials hollow."""
-
     matplotlib.use("Agg")
 
     metric = search.settings.metric
@@ -119,8 +124,7 @@ def draw(search: SearchConfig, frame: pd.DataFrame, path: Path) -> Path:
             ax.set_xlabel(d.key, fontsize=8)
             continue
         ax.scatter(xs[done], frame.loc[done, metric], color="C0", s=22, label="full budget")
-        ax.scatter(xs[~done], frame.loc[~done, metric], facecolors="none", edgecolors="C3", s=22,
-                   label="stopped early")
+        ax.scatter(xs[~done], frame.loc[~done, metric], facecolors="none", edgecolors="C3", s=22, label="stopped early")
         if numeric and d.log and (xs[frame[metric].notna()] > 0).all():
             ax.set_xscale("log")
         ax.set_xlabel(d.key, fontsize=8)

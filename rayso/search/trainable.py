@@ -18,21 +18,22 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
-
-from rayso.search.config import SearchConfig, from_data, sampled_value
-from rayso.common.schema import OPTIONS
-from rayso.tier1.resource_value import mean_regret, resource_table
-from rayso.tier1.modules import module_ids, policy_mapping
-from rayso.tier1.workers import FrozenWorkers
+import torch
 from ray import tune
+
+from rayso.common.schema import OPTIONS
+from rayso.search.config import SearchConfig, from_data, sampled_value
+from rayso.tier1.modules import module_ids, policy_mapping
+from rayso.tier1.resource_value import mean_regret, resource_table
 from rayso.tier1.train import build_ddpg_config, run_counters
+from rayso.tier1.workers import FrozenWorkers
 from rayso.tier2.evaluate import play
 from rayso.tier2.manager_env import resolve_workers, single_thread_torch
 from rayso.tier2.managers import LearnedManager, RandomManager
 from rayso.tier2.train import build_dqn_config, workers_spec
-import torch
 
 
 def sampled(search: SearchConfig, config: Mapping[str, Any]) -> dict[str, Any]:
@@ -103,8 +104,17 @@ def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
             games = steps // cfg.env.max_steps
             if games >= next_report or games >= budget:
                 sc, r, c = score(LearnedManager(copy.deepcopy(algo.get_module())))
-                tune.report({"games": games, "env_steps": steps, "wall_s": round(time.time() - t0, 1),
-                             "score": sc, "regret": r, "cost": c, "random_score": random_score})
+                tune.report(
+                    {
+                        "games": games,
+                        "env_steps": steps,
+                        "wall_s": round(time.time() - t0, 1),
+                        "score": sc,
+                        "regret": r,
+                        "cost": c,
+                        "random_score": random_score,
+                    }
+                )
                 next_report = (games // s.report_every + 1) * s.report_every
             if games >= budget:
                 break
@@ -114,7 +124,6 @@ def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
 
 def trial(config: dict[str, Any], search_data: Mapping[str, Any]) -> None:
     """The Tune function trainable (``search_data``: the search's name and YAML mapping)."""
-
     torch.set_num_threads(1)  # one CPU per trial; torch's pool would spin against the others
     search = from_data(search_data["name"], search_data["data"])
     values = sampled(search, config)

@@ -22,17 +22,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rayso.common.config import config_path, build, deep_merge, load_profile, require, to_dict
-from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.common.config import build, config_path, deep_merge, load_profile, require
 from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS
+from rayso.common.seeding import EVAL_SEED_BASE
 
 SWEEP_FILE = "sweep.yaml"
 
 
 # ---------------------------------------------------------------- the trials
-
-
 
 
 @dataclass(frozen=True)
@@ -62,8 +60,6 @@ def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
     return points
 
 
-
-
 # ---------------------------------------------------------------- the sweep
 
 
@@ -91,8 +87,11 @@ class SweepEvalSettings:
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "eval.games", f"= {self.games} must be >= 1")
-        require(self.seed is None or self.seed >= EVAL_SEED_BASE, "eval.seed",
-                f"= {self.seed} must be >= {EVAL_SEED_BASE} (training worlds use seeds below it) or null")
+        require(
+            self.seed is None or self.seed >= EVAL_SEED_BASE,
+            "eval.seed",
+            f"= {self.seed} must be >= {EVAL_SEED_BASE} (training worlds use seeds below it) or null",
+        )
         for i, m in enumerate(self.managers):
             require(m in MANAGERS, f"eval.managers[{i}]", f"= {m!r} is not one of {', '.join(MANAGERS)}")
 
@@ -122,8 +121,11 @@ class TuneSettings:
 
     def __post_init__(self) -> None:
         require(self.cpus_per_trial > 0, "tune.cpus_per_trial", f"= {self.cpus_per_trial} must be > 0")
-        require(self.max_concurrent_trials is None or self.max_concurrent_trials >= 1,
-                "tune.max_concurrent_trials", f"= {self.max_concurrent_trials} must be >= 1")
+        require(
+            self.max_concurrent_trials is None or self.max_concurrent_trials >= 1,
+            "tune.max_concurrent_trials",
+            f"= {self.max_concurrent_trials} must be >= 1",
+        )
         require(self.max_failures >= -1, "tune.max_failures", f"= {self.max_failures} must be >= -1")
         for trial, n in self.fail_attempts.items():
             require(isinstance(n, int) and n >= 0, f"tune.fail_attempts.{trial}", f"= {n!r} must be an integer >= 0")
@@ -204,8 +206,9 @@ def _is_uri(path: str) -> bool:
     return "://" in path
 
 
-def plan(profile: str, config: str | os.PathLike | None = None, grids: str | None = None,
-         storage_path: str | None = None) -> SweepPlan:
+def plan(
+    profile: str, config: str | os.PathLike | None = None, grids: str | None = None, storage_path: str | None = None
+) -> SweepPlan:
     """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
     profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset."""
     path = Path(config) if config else config_path(SWEEP_FILE)
@@ -224,8 +227,7 @@ def plan(profile: str, config: str | os.PathLike | None = None, grids: str | Non
     if not _is_uri(storage):
         storage = str(Path(storage).resolve())  # Tune wants an absolute local path
     workers = Path(cfg.tier1.workers or Path(cfg.checkpoints) / profile / "tier1").resolve()
-    return SweepPlan(profile, cfg, config_dir, loaded, points, Path(cfg.results).resolve() / profile,
-                     storage, workers)
+    return SweepPlan(profile, cfg, config_dir, loaded, points, Path(cfg.results).resolve() / profile, storage, workers)
 
 
 def describe(p: SweepPlan) -> str:

@@ -22,8 +22,15 @@ from typing import Any
 from rayso.common.io import atomic_write, portable_paths
 
 MAX_BYTES = 5 * 1024 * 1024
-COPIED = ("report.md", "summary.csv", "games.csv", "option_by_step.csv", "heuristics.json",
-          "manifest.json", "trials.json")
+COPIED = (
+    "report.md",
+    "summary.csv",
+    "games.csv",
+    "option_by_step.csv",
+    "heuristics.json",
+    "manifest.json",
+    "trials.json",
+)
 TIER1_EVAL = "tier1_eval.json"
 TIMINGS = "timings.json"
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
@@ -70,19 +77,26 @@ def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
         raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")
     sweep = _json(results / "sweep.json")
     train = _json(workers / "workers.json").get("wall_s") if (workers / "workers.json").is_file() else None
-    return {"source": "sweep.json, workers.json and manifest.json (this sweep predates timings.json)",
-            "tier1_train_s": train, "grids_s": sweep.get("grid_wall_s"),
-            "eval_fig3_4_s": manifest.get("wall_s"), "figures_s": None, "report_s": None,
-            "total_s": sweep.get("wall_s")}
+    return {
+        "source": "sweep.json, workers.json and manifest.json (this sweep predates timings.json)",
+        "tier1_train_s": train,
+        "grids_s": sweep.get("grid_wall_s"),
+        "eval_fig3_4_s": manifest.get("wall_s"),
+        "figures_s": None,
+        "report_s": None,
+        "total_s": sweep.get("wall_s"),
+    }
 
 
 def _rewrite_images(report: str, figures: set[str], results: Path) -> str:
     """Point every image link at figures/<name>.png, which the published folder holds."""
+
     def fix(m: re.Match) -> str:
         name = Path(m.group(2)).name
         if name not in figures:
             raise ValueError(f"`{results / 'report.md'}` links `{m.group(2)}`, which is not in figures/")
         return f"![{m.group(1)}](figures/{name})"
+
     return IMAGE.sub(fix, report)
 
 
@@ -107,8 +121,7 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     # A published record names no machine's absolute paths.
     files["manifest.json"] = _portable_json(manifest)
     _json(results / "heuristics.json"), _json(results / "trials.json")
-    files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs},
-                                         results).encode()
+    files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
     files[TIER1_EVAL] = _portable_json(_json(workers / TIER1_EVAL))
     files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
@@ -120,8 +133,10 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     files = collect(results)
     size = sum(len(b) for b in files.values())
     if size > MAX_BYTES:
-        raise ValueError(f"the published folder would hold {size} bytes, over the limit of {MAX_BYTES} bytes"
-                         " (5 MB): drop figures or rows before publishing")
+        raise ValueError(
+            f"the published folder would hold {size} bytes, over the limit of {MAX_BYTES} bytes"
+            " (5 MB): drop figures or rows before publishing"
+        )
     out = Path(out)
     written = []
     for rel, data in files.items():

@@ -24,8 +24,8 @@ cluster's token (``RAY_AUTH_TOKEN`` or ``~/.ray/auth_token``) before connecting.
 from __future__ import annotations
 
 import argparse
-import json
 import dataclasses
+import json
 import os
 import socket
 import sys
@@ -34,33 +34,34 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import pyarrow.fs as pafs
+import ray
+from ray import tune
 
-from rayso.env.config import EnvConfig
+from analysis.figures import draw_figures
+from analysis.report import TREE_FILE, write_report
+from rayso.common.console import GamesProgress, TrialsProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import SUMMARY_COLUMNS
+from rayso.env.config import EnvConfig
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
-from rayso.sweep.trial import (MANAGER_DIR,
-                               OPTION_BY_STEP_COLUMNS,
-                               TRIAL_FILE,
-                               check_workers,
-                               is_finished,
-                               run_trial,
-                               train_and_evaluate)
-import ray
-from rayso.sweep.trial import tier2_overrides
-from rayso.tier2.config import Tier2Config
+from rayso.sweep.trial import (
+    MANAGER_DIR,
+    OPTION_BY_STEP_COLUMNS,
+    TRIAL_FILE,
+    check_workers,
+    is_finished,
+    run_trial,
+    tier2_overrides,
+    train_and_evaluate,
+)
 from rayso.tier1 import train as tier1
-from rayso.common.console import GamesProgress
-from ray import tune
-from rayso.common.console import TrialsProgress, rerun_config
-import pyarrow.fs as pafs
+from rayso.tier1.config import Tier1Config
+from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import make_manager
-from analysis.report import TREE_FILE, write_report
-from analysis.figures import draw_figures
-from rayso.tier1.config import Tier1Config
 
 DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
 
@@ -68,14 +69,15 @@ DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid tri
 class SweepError(RuntimeError):
     """Trials that stayed errored after Tune's retries (the summary of the others is written)."""
 
-    def __init__(self, failures: list["TrialFailure"]) -> None:
+    def __init__(self, failures: list[TrialFailure]) -> None:
         super().__init__("; ".join(f"trial `{f.trial}` failed" for f in failures))
         self.failures = failures
 
     def lines(self) -> list[str]:
         """One line per failed trial: its name, its error's last line, its full log."""
-        return [f"trial `{f.trial}` failed: {f.error}" + (f" (full log: {f.log})" if f.log else "")
-                for f in self.failures]
+        return [
+            f"trial `{f.trial}` failed: {f.error}" + (f" (full log: {f.log})" if f.log else "") for f in self.failures
+        ]
 
 
 # ---------------------------------------------------------------- Ray
@@ -118,7 +120,6 @@ def _free_port(host: str, preferred: int) -> int:
 
 def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
     """Connect to ``address`` or start a local Ray with the dashboard on loopback; the URL."""
-
     settings = p.config.ray
     if ray.is_initialized():
         ray.shutdown()
@@ -127,23 +128,35 @@ def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
         try:
             ctx = ray.init(address=address, log_to_driver=False)
         except (ConnectionError, RuntimeError) as err:
-            hint = "" if os.environ.get("RAY_AUTH_MODE") == "token" else (
-                " (a cluster with token authentication needs RAY_AUTH_MODE=token and its token in "
-                "RAY_AUTH_TOKEN or ~/.ray/auth_token)")
-            raise ValueError(f"Ray cluster `{address}` (from {source}) refused the connection: "
-                             f"{str(err).splitlines()[0] if str(err) else type(err).__name__}{hint}") from None
+            hint = (
+                ""
+                if os.environ.get("RAY_AUTH_MODE") == "token"
+                else (
+                    " (a cluster with token authentication needs RAY_AUTH_MODE=token and its token in "
+                    "RAY_AUTH_TOKEN or ~/.ray/auth_token)"
+                )
+            )
+            raise ValueError(
+                f"Ray cluster `{address}` (from {source}) refused the connection: "
+                f"{str(err).splitlines()[0] if str(err) else type(err).__name__}{hint}"
+            ) from None
         print(f"Ray: connected to the cluster at {address} (from {source})", flush=True)
     else:
         port = _free_port(settings.dashboard_host, settings.dashboard_port)
-        ctx = ray.init(address="local", num_cpus=settings.num_cpus, include_dashboard=True,
-                       dashboard_host=settings.dashboard_host, dashboard_port=port, log_to_driver=False)
+        ctx = ray.init(
+            address="local",
+            num_cpus=settings.num_cpus,
+            include_dashboard=True,
+            dashboard_host=settings.dashboard_host,
+            dashboard_port=port,
+            log_to_driver=False,
+        )
     url = getattr(ctx, "dashboard_url", None)
     url = f"http://{url}" if url and not url.startswith("http") else url
     print(f"Ray dashboard: {url or '(not running)'}", flush=True)
     if url and not address:
         # Ray 2.60 starts local clusters with token authentication: API clients send the token.
-        print(f"  API check: curl -H \"Authorization: Bearer $(ray get-auth-token)\" {url}/api/version",
-              flush=True)
+        print(f'  API check: curl -H "Authorization: Bearer $(ray get-auth-token)" {url}/api/version', flush=True)
     return url
 
 
@@ -152,12 +165,10 @@ def start_ray(p: SweepPlan, address: str | None, source: str) -> str | None:
 
 def validate(p: SweepPlan) -> None:
     """Every Tier II config a trial will build, and the Tier I config if it must be trained."""
-
     for grid, points in p.points.items():
         for point in points:
             Tier2Config.load(p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid)))
     if not (p.workers / "workers.json").is_file():
-
         Tier1Config.load(p.config.tier1.profile)
 
 
@@ -169,12 +180,12 @@ def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
         return p.workers
 
     cfg = tier1.Tier1Config.load(p.config.tier1.profile)
-    print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)",
-          flush=True)
+    print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)", flush=True)
 
     t0 = time.time()
-    out = tier1.train(cfg, p.workers, verbose=1 if verbose else 0,
-                      callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
+    out = tier1.train(
+        cfg, p.workers, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)]
+    )
     print(f"Tier I: trained in {time.time() - t0:.0f} s -> {out}", flush=True)
     return Path(out)
 
@@ -197,7 +208,6 @@ def trial_name(trial) -> str:
 def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
     """Tune searches over the trial ids only (so its status table reads ``weight_ratio_03``);
     each id's setting is looked up in ``points``."""
-
     return {
         "trial": tune.grid_search([pt.trial for pt in p.points[grid]]),
         "points": {pt.trial: dataclasses.asdict(pt) for pt in p.points[grid]},
@@ -215,7 +225,6 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
 def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     """Fit (or resume) the grid's Tune experiment; its ``ResultGrid``. Progress is one line per
     finished trial with an ETA; Tune's own table (``tune.verbose``) is raised to 1 by ``verbose``."""
-
     t = p.config.tune
     tune_verbose = max(t.verbose, 1) if verbose else t.verbose
     name = p.experiment_name(grid)
@@ -231,10 +240,16 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
         tuner = tune.Tuner(
             trainable,
             param_space=param_space(p, grid),
-            tune_config=tune.TuneConfig(max_concurrent_trials=t.max_concurrent_trials,
-                                        trial_name_creator=trial_name, trial_dirname_creator=trial_dirname),
+            tune_config=tune.TuneConfig(
+                max_concurrent_trials=t.max_concurrent_trials,
+                trial_name_creator=trial_name,
+                trial_dirname_creator=trial_dirname,
+            ),
             run_config=tune.RunConfig(
-                name=name, storage_path=p.storage_path, verbose=tune_verbose, callbacks=callbacks,
+                name=name,
+                storage_path=p.storage_path,
+                verbose=tune_verbose,
+                callbacks=callbacks,
                 failure_config=tune.FailureConfig(max_failures=t.max_failures),
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             ),
@@ -245,13 +260,15 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
 def _trial_checkpoint(result):
     """The finished checkpoint of a result: Tune's, or the trial folder's newest one that holds
     ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint)."""
-
     fs = result.filesystem if hasattr(result, "filesystem") else result._storage_filesystem
     candidates = [result.checkpoint] if result.checkpoint is not None else []
     if result.path:
         infos = fs.get_file_info(pafs.FileSelector(result.path, allow_not_found=True))
-        candidates += [tune.Checkpoint(i.path, filesystem=fs) for i in sorted(infos, key=lambda i: i.path, reverse=True)
-                       if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")]
+        candidates += [
+            tune.Checkpoint(i.path, filesystem=fs)
+            for i in sorted(infos, key=lambda i: i.path, reverse=True)
+            if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")
+        ]
     for c in candidates:
         if is_finished(c):
             return c
@@ -288,8 +305,15 @@ def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
     for result in results:
         if result.config is None:  # a trial Tune holds no result for (a sweep stopped by Ctrl-C)
             name = Path(result.path).name if result.path else "a trial"
-            errors.append(TrialFailure(name, _error_line(result.error) if result.error else
-                                       "no result: stopped before its first report (rerun to resume it)", None))
+            errors.append(
+                TrialFailure(
+                    name,
+                    _error_line(result.error)
+                    if result.error
+                    else "no result: stopped before its first report (rerun to resume it)",
+                    None,
+                )
+            )
             continue
         point = trial_point(result.config)
         ckpt = _trial_checkpoint(result)
@@ -298,9 +322,16 @@ def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
             errors.append(TrialFailure(point.trial, _error_line(result.error), log))
             continue
         with ckpt.as_directory() as d:
-            done.append(TrialOutput(point, ckpt, pd.read_csv(Path(d) / "summary.csv"),
-                                    pd.read_csv(Path(d) / "option_by_step.csv"),
-                                    json.loads((Path(d) / TRIAL_FILE).read_text()), result.path))
+            done.append(
+                TrialOutput(
+                    point,
+                    ckpt,
+                    pd.read_csv(Path(d) / "summary.csv"),
+                    pd.read_csv(Path(d) / "option_by_step.csv"),
+                    json.loads((Path(d) / TRIAL_FILE).read_text()),
+                    result.path,
+                )
+            )
     return done, errors
 
 
@@ -310,8 +341,16 @@ def trial_records(outputs: list[TrialOutput]) -> list[dict[str, Any]]:
     records = []
     for o in sorted(outputs, key=lambda o: (o.point.grid, o.point.trial)):
         node = o.info.get("node") or {}
-        records.append({"grid": o.point.grid, "trial": o.point.trial, "node_id": node.get("node_id"),
-                        "node_ip": node.get("node_ip"), "hostname": node.get("hostname"), "path": o.path})
+        records.append(
+            {
+                "grid": o.point.grid,
+                "trial": o.point.trial,
+                "node_id": node.get("node_id"),
+                "node_ip": node.get("node_ip"),
+                "hostname": node.get("hostname"),
+                "path": o.path,
+            }
+        )
     return records
 
 
@@ -335,15 +374,22 @@ def tensorboard_command(p: SweepPlan) -> str:
 # ---------------------------------------------------------------- aggregation
 
 
-def aggregate(outputs: list[TrialOutput], previous: Path | None = None,
-              grids: set[str] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+def aggregate(
+    outputs: list[TrialOutput], previous: Path | None = None, grids: set[str] | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """summary and option_by_step over all trials: one row per (grid, trial, manager). Rows of
     other grids than ``grids`` (those run this time; default: those in ``outputs``) are kept
     from ``previous`` (an earlier results folder), so ``--grids costs`` keeps the w sweep."""
-    summary = pd.concat([o.summary for o in outputs], ignore_index=True) if outputs else \
-        pd.DataFrame(columns=list(SUMMARY_COLUMNS))
-    obs = pd.concat([o.option_by_step for o in outputs], ignore_index=True) if outputs else \
-        pd.DataFrame(columns=list(OPTION_BY_STEP_COLUMNS))
+    summary = (
+        pd.concat([o.summary for o in outputs], ignore_index=True)
+        if outputs
+        else pd.DataFrame(columns=list(SUMMARY_COLUMNS))
+    )
+    obs = (
+        pd.concat([o.option_by_step for o in outputs], ignore_index=True)
+        if outputs
+        else pd.DataFrame(columns=list(OPTION_BY_STEP_COLUMNS))
+    )
     grids = set(summary["grid"]) if grids is None else set(grids)
     if previous is not None:
         for name, frame in (("summary", summary), ("option_by_step", obs)):
@@ -383,8 +429,9 @@ def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig
     return {**merged, "runs": [*history, run]}
 
 
-def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[str, str]],
-                 previous: Path | None = None) -> dict[str, Any]:
+def trial_status(
+    p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[str, str]], previous: Path | None = None
+) -> dict[str, Any]:
     """The content of ``trials.json``: each planned trial's point and ``status`` (``finished`` or
     ``errored``, with the error), so the claims can name a setting whose trial errored instead
     of silently missing it. Trials of grids not run this time are kept from ``previous``."""
@@ -413,7 +460,6 @@ def trial_status(p: SweepPlan, outputs: list[TrialOutput], errors: list[tuple[st
 def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any, str, str | None]:
     """(manager folder, env of the default setting, where it came from, its grid): the default-setting
     trial of ``eval.default_grid`` (then any grid), else a dedicated run trained once."""
-
     grid = p.config.eval.default_grid
     base = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
     env = base.env
@@ -423,8 +469,10 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
         pt = o.point
         return (pt.w, pt.vision_cost, pt.comm_cost) == (env.weight, env.vision_cost, env.comm_cost)
 
-    ranked = sorted((o for o in outputs if matches(o)),
-                    key=lambda o: (o.point.grid != grid, o.point.seed != seed0, o.point.seed, o.point.trial))
+    ranked = sorted(
+        (o for o in outputs if matches(o)),
+        key=lambda o: (o.point.grid != grid, o.point.seed != seed0, o.point.seed, o.point.trial),
+    )
     if ranked:
         o = ranked[0]
         local = Path(o.checkpoint.to_directory()) if "://" in str(o.checkpoint.path) else Path(o.checkpoint.path)
@@ -433,9 +481,16 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
     if not (out / TRIAL_FILE).is_file():
         point = TrialPoint("default", "default_00", env.weight, env.vision_cost, env.comm_cost, seed0)
         print(f"Figs 3-4: no trial at the default setting; training a manager for it -> {out}", flush=True)
-        train_and_evaluate(point, p.config.tier2.profile, p.config.tier2.overrides, str(p.workers),
-                           p.config.eval.games, p.config.eval.seed, out,
-                           workers_fingerprint=workers_fingerprint(p.workers))
+        train_and_evaluate(
+            point,
+            p.config.tier2.profile,
+            p.config.tier2.overrides,
+            str(p.workers),
+            p.config.eval.games,
+            p.config.eval.seed,
+            out,
+            workers_fingerprint=workers_fingerprint(p.workers),
+        )
     return out / MANAGER_DIR, env, f"dedicated run {out}", None
 
 
@@ -465,7 +520,6 @@ def kept_default(p: SweepPlan) -> str | None:
 
 def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str | None) -> pd.DataFrame:
     """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
-
     manager_path, env, source, manager_grid = default_manager(p, outputs)
     check_workers(str(p.workers), fingerprint)
     cfg = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
@@ -475,14 +529,24 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     managers = {n: make_manager(n, checkpoint=manager_path, seed=seed) for n in names}
     t0 = time.time()
     games_df, steps_df = evaluate(managers, workers, env, p.config.eval.games, seed)
-    manifest = build_manifest(profile=p.profile, env=dataclasses.asdict(env), games=p.config.eval.games,
-                              seed=seed, managers=names, workers_checkpoint=str(p.workers),
-                              manager_checkpoint=str(manager_path), manager_source=source,
-                              manager_grid=manager_grid,
-                              wall_s=round(time.time() - t0, 2))
+    manifest = build_manifest(
+        profile=p.profile,
+        env=dataclasses.asdict(env),
+        games=p.config.eval.games,
+        seed=seed,
+        managers=names,
+        workers_checkpoint=str(p.workers),
+        manager_checkpoint=str(manager_path),
+        manager_source=source,
+        manager_grid=manager_grid,
+        wall_s=round(time.time() - t0, 2),
+    )
     write_results(p.results, games_df, steps_df, manifest, env=env)
-    print(f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
-          f"c_v={env.vision_cost:g}, c_c={env.comm_cost:g}; learned manager from {source}", flush=True)
+    print(
+        f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
+        f"c_v={env.vision_cost:g}, c_c={env.comm_cost:g}; learned manager from {source}",
+        flush=True,
+    )
     return summarize(games_df)
 
 
@@ -490,7 +554,6 @@ def evaluate_tree(p: SweepPlan) -> pd.DataFrame | None:
     """Play the distilled rule tree (``tree_manager.pkl``, written by the report) on the same
     held-out games as the Figs 3-4 managers and add it to games.csv / steps.csv as manager
     ``tree``, so it is scored side by side with them. None if there is no tree."""
-
     tree = p.results / TREE_FILE
     manifest_path = p.results / "manifest.json"
     if not tree.is_file() or not manifest_path.is_file():
@@ -519,7 +582,6 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     The console: the dashboard URL, then one line per stage (Tier I, each grid, Figs 3-4, the
     figures, the report) with progress lines and an ETA for Tier I (games) and the grids
     (trials), the TensorBoard command, and last the trials that failed for good."""
-
     t0 = time.time()
     timings: dict[str, Any] = {}  # wall seconds of each stage -> results/<profile>/timings.json
     url = start_ray(p, address, source)
@@ -542,19 +604,26 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
             # the nodes of an earlier Ray session.
             known = {n["NodeID"] for n in ray.nodes()} if ray.is_initialized() else set()
             nodes = {(o.info.get("node") or {}).get("node_id") for o in done} & known
-            print(f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s"
-                  f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}", flush=True)
+            print(
+                f"{grid}: {len(done)} finished, {len(failed)} errored, {grid_wall[grid]:.0f} s"
+                f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}",
+                flush=True,
+            )
         summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
-        write_json(p.results / TRIALS_FILE,
-                   trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results))
+        write_json(
+            p.results / TRIALS_FILE, trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results)
+        )
         fig3 = None
         ts = time.time()
         kept = kept_default(p)
         if kept:
-            print(f"Figs 3-4: kept from the previous run (learned manager from {kept}); the "
-                  f"{p.config.eval.default_grid} grid did not run this time", flush=True)
+            print(
+                f"Figs 3-4: kept from the previous run (learned manager from {kept}); the "
+                f"{p.config.eval.default_grid} grid did not run this time",
+                flush=True,
+            )
             games = pd.read_csv(p.results / "games.csv")
             fig3 = summarize(games[games["manager"] != "tree"])
         elif outputs or p.config.eval.default_grid not in p.points:
@@ -566,8 +635,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     ts = time.time()
     figures = draw_figures(p.results)
     timings["figures_s"] = round(time.time() - ts, 1)
-    print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}",
-          flush=True)
+    print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}", flush=True)
     report = None
     ts = time.time()
     try:
@@ -585,18 +653,33 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     timings["report_s"] = round(time.time() - ts, 1)  # report + tree evaluation + redrawn figures
     if report:
         print(f"report: {report}", flush=True)
-    record = {"profile": p.profile, "trials": p.num_trials, "finished": len(outputs),
-              "errored": [dataclasses.asdict(e) for e in errors], "grid_wall_s": grid_wall,
-              "trial_nodes": trial_records(outputs),
-              "wall_s": round(time.time() - t0, 1), "dashboard": url, "storage_path": p.storage_path,
-              "experiments": {g: p.experiment_name(g) for g in p.points}, "workers": str(p.workers),
-              "workers_fingerprint": fingerprint, "figures": [str(f) for f in figures], "report": str(report) if report else None}
+    record = {
+        "profile": p.profile,
+        "trials": p.num_trials,
+        "finished": len(outputs),
+        "errored": [dataclasses.asdict(e) for e in errors],
+        "grid_wall_s": grid_wall,
+        "trial_nodes": trial_records(outputs),
+        "wall_s": round(time.time() - t0, 1),
+        "dashboard": url,
+        "storage_path": p.storage_path,
+        "experiments": {g: p.experiment_name(g) for g in p.points},
+        "workers": str(p.workers),
+        "workers_fingerprint": fingerprint,
+        "figures": [str(f) for f in figures],
+        "report": str(report) if report else None,
+    }
     record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
     timings_path = p.results / TIMINGS_FILE
-    write_json(timings_path, merge_timings(
-        json.loads(timings_path.read_text()) if timings_path.is_file() else None,
-        {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]}, kept_fig3_4=bool(kept)))
+    write_json(
+        timings_path,
+        merge_timings(
+            json.loads(timings_path.read_text()) if timings_path.is_file() else None,
+            {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]},
+            kept_fig3_4=bool(kept),
+        ),
+    )
     if fig3 is not None:
         print(fig3.round(2).to_string())
     print(f"summary: {p.results / 'summary.csv'} ({len(summary)} rows)")
@@ -614,8 +697,9 @@ def with_concurrency(p: SweepPlan, max_concurrent_trials: int | None) -> SweepPl
     if max_concurrent_trials is None:
         return p
     if max_concurrent_trials < 0:
-        raise ValueError(f"`--max-concurrent-trials` = {max_concurrent_trials} must be >= 0 "
-                         "(0: as many as the cluster's CPUs allow)")
+        raise ValueError(
+            f"`--max-concurrent-trials` = {max_concurrent_trials} must be >= 0 (0: as many as the cluster's CPUs allow)"
+        )
     tune_settings = dataclasses.replace(p.config.tune, max_concurrent_trials=max_concurrent_trials or None)
     return dataclasses.replace(p, config=dataclasses.replace(p.config, tune=tune_settings))
 
@@ -627,8 +711,15 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    p = with_concurrency(plan(args.profile, getattr(args, "config", None), getattr(args, "grids", None),
-                              getattr(args, "storage_path", None)), getattr(args, "max_concurrent_trials", None))
+    p = with_concurrency(
+        plan(
+            args.profile,
+            getattr(args, "config", None),
+            getattr(args, "grids", None),
+            getattr(args, "storage_path", None),
+        ),
+        getattr(args, "max_concurrent_trials", None),
+    )
     print(describe(p), flush=True)
     address, source = _address_source(args)
     if address:

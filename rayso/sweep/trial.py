@@ -22,40 +22,34 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
-import torch
 import pandas as pd
+import pyarrow.fs as pafs
+import ray
+import torch
+from ray import tune
 
-from rayso.common.io import write_csv, write_json
-from rayso.common.schema import (EVAL_COST,
-                                 EVAL_REGRET,
-                                 EVAL_SCORE,
-                                 EVAL_SHARE,
-                                 OPTIONS,
-                                 RANDOM_SCORE,
-                                 SUMMARY_COLUMNS)
-from rayso.sweep.config import TrialPoint
 from rayso.common import stats
 from rayso.common.config import deep_merge
-from rayso.sweep.config import workers_fingerprint
+from rayso.common.io import write_csv, write_json
+from rayso.common.schema import EVAL_COST, EVAL_REGRET, EVAL_SCORE, EVAL_SHARE, OPTIONS, RANDOM_SCORE, SUMMARY_COLUMNS
+from rayso.sweep.config import TrialPoint, workers_fingerprint
 from rayso.tier2 import train as tier2
 from rayso.tier2.evaluate import evaluate
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import make_manager
-from ray import tune
-import pyarrow.fs as pafs
-import socket
-import ray
 
 TRIAL_FILE = "trial.json"
 MANAGER_DIR = "manager"
 TRIAL_MANAGERS = ("learned", "random")
-TRIAL_KEYS = SUMMARY_COLUMNS[:SUMMARY_COLUMNS.index("manager")]  # grid, trial, w, costs, seed
+TRIAL_KEYS = SUMMARY_COLUMNS[: SUMMARY_COLUMNS.index("manager")]  # grid, trial, w, costs, seed
 OPTION_BY_STEP_COLUMNS = (*TRIAL_KEYS, "manager", "t", "option", "count")
 ATTEMPTS_FILE = ".rayso_attempts"
 TABLES = ("games.csv", "steps.csv", "summary.csv", "option_by_step.csv")
@@ -82,7 +76,6 @@ def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, it
     score over games, the paired score difference to the random manager on the shared game
     seeds with its CI (``rayso.stats``; NaN on random's own row or without random), the share of
     steps spent on each option."""
-
     keys = {k: getattr(point, k) for k in TRIAL_KEYS}
     options = option_names(steps["option"])
     rows = []
@@ -91,21 +84,28 @@ def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, it
         opts = options[steps["manager"] == manager]
         shares = opts.value_counts(normalize=True)
         score = stats.bootstrap_ci(g["score"])
-        diff = (stats.paired_diff(games, manager, "random") if manager != "random"
-                and (games["manager"] == "random").any() else None)
-        rows.append({
-            **keys, "manager": manager,
-            "score": float(g["score"].mean()),
-            "score_sd": float(g["score"].std(ddof=1)) if len(g) > 1 else 0.0,
-            "score_ci_low": score.low, "score_ci_high": score.high,
-            "diff_random": diff.mean if diff else np.nan,
-            "diff_random_ci_low": diff.low if diff else np.nan,
-            "diff_random_ci_high": diff.high if diff else np.nan,
-            "regret": float(g["regret"].mean()),
-            "cost": float(g["cost"].mean()),
-            **{f"share_{o}": float(shares.get(o, 0.0)) for o in OPTIONS},
-            "iterations": int(iterations),
-        })
+        diff = (
+            stats.paired_diff(games, manager, "random")
+            if manager != "random" and (games["manager"] == "random").any()
+            else None
+        )
+        rows.append(
+            {
+                **keys,
+                "manager": manager,
+                "score": float(g["score"].mean()),
+                "score_sd": float(g["score"].std(ddof=1)) if len(g) > 1 else 0.0,
+                "score_ci_low": score.low,
+                "score_ci_high": score.high,
+                "diff_random": diff.mean if diff else np.nan,
+                "diff_random_ci_low": diff.low if diff else np.nan,
+                "diff_random_ci_high": diff.high if diff else np.nan,
+                "regret": float(g["regret"].mean()),
+                "cost": float(g["cost"].mean()),
+                **{f"share_{o}": float(shares.get(o, 0.0)) for o in OPTIONS},
+                "iterations": int(iterations),
+            }
+        )
     return pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
 
 
@@ -114,8 +114,9 @@ def option_by_step_rows(point: TrialPoint, steps: pd.DataFrame) -> pd.DataFrame:
     frame = steps.assign(option=option_names(steps["option"]))
     counts = frame.groupby(["manager", "t", "option"]).size()
     managers = list(dict.fromkeys(frame["manager"]))
-    full = pd.MultiIndex.from_product([managers, sorted(frame["t"].unique()), list(OPTIONS)],
-                                      names=["manager", "t", "option"])
+    full = pd.MultiIndex.from_product(
+        [managers, sorted(frame["t"].unique()), list(OPTIONS)], names=["manager", "t", "option"]
+    )
     counts = counts.reindex(full, fill_value=0).rename("count").reset_index()
     for k in reversed(TRIAL_KEYS):
         counts.insert(0, k, getattr(point, k))
@@ -125,8 +126,12 @@ def option_by_step_rows(point: TrialPoint, steps: pd.DataFrame) -> pd.DataFrame:
 def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
     """The Tune metrics of a finished trial (schema names), from its summary rows."""
     learned = summary[summary["manager"] == "learned"].iloc[0]
-    metrics = {EVAL_SCORE: learned["score"], EVAL_REGRET: learned["regret"], EVAL_COST: learned["cost"],
-               **{EVAL_SHARE.format(o): learned[f"share_{o}"] for o in OPTIONS}}
+    metrics = {
+        EVAL_SCORE: learned["score"],
+        EVAL_REGRET: learned["regret"],
+        EVAL_COST: learned["cost"],
+        **{EVAL_SHARE.format(o): learned[f"share_{o}"] for o in OPTIONS},
+    }
     random = summary[summary["manager"] == "random"]
     if len(random):
         metrics[RANDOM_SCORE] = random["score"].iloc[0]
@@ -138,24 +143,34 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
 
 def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str, Any]:
     """The trial's setting on top of the sweep's Tier II overrides."""
-
-    setting = {"env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
-               "tier2": {"seed": point.seed}}
+    setting = {
+        "env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
+        "tier2": {"seed": point.seed},
+    }
     return deep_merge(dict(overrides), setting)
 
 
 def check_workers(workers_path: str, fingerprint: str | None) -> None:
     """``ValueError`` if the Tier I checkpoint is no longer the one the sweep started with (it
     was retrained under a running sweep: its trials would mix two sets of workers)."""
-
     if fingerprint is not None and workers_fingerprint(workers_path) != fingerprint:
-        raise ValueError(f"Tier I checkpoint `{workers_path}` changed while the sweep ran "
-                         f"(fingerprint {fingerprint} -> {workers_fingerprint(workers_path)}); rerun the sweep")
+        raise ValueError(
+            f"Tier I checkpoint `{workers_path}` changed while the sweep ran "
+            f"(fingerprint {fingerprint} -> {workers_fingerprint(workers_path)}); rerun the sweep"
+        )
 
 
-def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping[str, Any], workers_path: str,
-                       games: int, eval_seed: int | None, out: Path, on_result=None,
-                       workers_fingerprint: str | None = None) -> dict[str, Any]:
+def train_and_evaluate(
+    point: TrialPoint,
+    tier2_profile: str,
+    overrides: Mapping[str, Any],
+    workers_path: str,
+    games: int,
+    eval_seed: int | None,
+    out: Path,
+    on_result=None,
+    workers_fingerprint: str | None = None,
+) -> dict[str, Any]:
     """Train a manager at ``point`` into ``out/manager``, evaluate learned + random, write the
     trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too.
     With ``workers_fingerprint``, the Tier I checkpoint is checked before training and before
@@ -179,18 +194,30 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
     workers = resolve_workers(str(workers_path), env)
     seed = eval_seed if eval_seed is not None else cfg.eval.seed
     # The random manager draws from the evaluation seed, like `rayso evaluate`'s.
-    managers = {"learned": make_manager("learned", checkpoint=manager_path),
-                "random": make_manager("random", seed=seed)}
+    managers = {
+        "learned": make_manager("learned", checkpoint=manager_path),
+        "random": make_manager("random", seed=seed),
+    }
     games_df, steps_df = evaluate(managers, workers, env, games, seed)
     summary = summary_rows(point, games_df, steps_df, iterations)
     write_csv(out / "games.csv", games_df)
     write_csv(out / "steps.csv", steps_df)
     write_csv(out / "summary.csv", summary)
     write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps_df))
-    info = {"point": point.__dict__, "metrics": trial_metrics(summary), "iterations": iterations,
-            "train_s": round(train_s, 2), "wall_s": round(time.time() - t0, 2), "eval_games": games,
-            "eval_seed": seed, "manager": MANAGER_DIR, "workers": str(workers_path),
-            "workers_fingerprint": workers_fingerprint, "pid": os.getpid(), "finished_at": time.time()}
+    info = {
+        "point": point.__dict__,
+        "metrics": trial_metrics(summary),
+        "iterations": iterations,
+        "train_s": round(train_s, 2),
+        "wall_s": round(time.time() - t0, 2),
+        "eval_games": games,
+        "eval_seed": seed,
+        "manager": MANAGER_DIR,
+        "workers": str(workers_path),
+        "workers_fingerprint": workers_fingerprint,
+        "pid": os.getpid(),
+        "finished_at": time.time(),
+    }
     write_json(out / TRIAL_FILE, info)
     return info
 
@@ -201,19 +228,23 @@ def train_and_evaluate(point: TrialPoint, tier2_profile: str, overrides: Mapping
 def _finished_checkpoint():
     """The trial's checkpoint that holds ``trial.json``, if any: Tune's own, or (when the driver
     died before Tune recorded it) the newest ``checkpoint_*`` folder in the trial's storage."""
-
     ckpt = tune.get_checkpoint()
     candidates = [ckpt] if ckpt is not None else []
     storage = tune.get_context().get_storage()
     if storage is not None:
-
         fs = storage.storage_filesystem
         try:
             infos = fs.get_file_info(pafs.FileSelector(storage.trial_fs_path, allow_not_found=True))
         except OSError:
             infos = []
-        dirs = sorted((i.path for i in infos if i.type == pafs.FileType.Directory
-                       and Path(i.path).name.startswith("checkpoint_")), reverse=True)
+        dirs = sorted(
+            (
+                i.path
+                for i in infos
+                if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")
+            ),
+            reverse=True,
+        )
         candidates += [tune.Checkpoint(path, filesystem=fs) for path in dirs]
     for candidate in candidates:
         if is_finished(candidate):
@@ -224,7 +255,6 @@ def _finished_checkpoint():
 def is_finished(checkpoint) -> bool:
     """Whether a checkpoint holds every file a finished trial writes (a driver killed while Tune
     was persisting it leaves a partial one: that trial is not finished and runs again)."""
-
     fs, path = checkpoint.filesystem, checkpoint.path
     infos = fs.get_file_info([f"{path}/{name}" for name in FINISHED_FILES])
     return all(i.type != pafs.FileType.NotFound for i in infos)
@@ -246,7 +276,6 @@ def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:
 
 def run_trial(config: dict[str, Any]) -> None:
     """The Tune function trainable of every sweep trial (see the module docstring)."""
-
     point = TrialPoint(**config["points"][config["trial"]])
     finished = _finished_checkpoint()
     if finished is not None:
@@ -260,27 +289,42 @@ def run_trial(config: dict[str, Any]) -> None:
     torch.set_num_threads(max(1, int(config.get("cpus", 1))))
 
     def on_result(iteration: int, metrics: Mapping[str, Any]) -> None:
-        numbers = {f"train/{k}": float(v) for k, v in _flat(metrics).items()
-                   if isinstance(v, (int, float, np.number)) and not isinstance(v, bool)}
+        numbers = {
+            f"train/{k}": float(v)
+            for k, v in _flat(metrics).items()
+            if isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
+        }
         tune.report({**numbers, "train/iterations": iteration})
 
     with tempfile.TemporaryDirectory(prefix="rayso_trial_") as tmp:
         out = Path(tmp)
-        info = train_and_evaluate(point, config["tier2_profile"], config.get("tier2_overrides") or {},
-                                  config["workers"], int(config["eval_games"]), config.get("eval_seed"),
-                                  out, on_result=on_result, workers_fingerprint=config.get("workers_fingerprint"))
+        info = train_and_evaluate(
+            point,
+            config["tier2_profile"],
+            config.get("tier2_overrides") or {},
+            config["workers"],
+            int(config["eval_games"]),
+            config.get("eval_seed"),
+            out,
+            on_result=on_result,
+            workers_fingerprint=config.get("workers_fingerprint"),
+        )
         # Where it ran: the sweep's trial records (sweep.json) and a multi-node test read it.
         info["node"] = node_info()
         write_json(out / TRIAL_FILE, info)
-        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
-                    checkpoint=tune.Checkpoint.from_directory(str(out)))
+        tune.report(
+            {**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
+            checkpoint=tune.Checkpoint.from_directory(str(out)),
+        )
 
 
 def node_info() -> dict[str, Any]:
     """The Ray node this process runs on (id, IP, hostname)."""
-
-    return {"node_id": ray.get_runtime_context().get_node_id(), "node_ip": ray.util.get_node_ip_address(),
-            "hostname": socket.gethostname()}
+    return {
+        "node_id": ray.get_runtime_context().get_node_id(),
+        "node_ip": ray.util.get_node_ip_address(),
+        "hostname": socket.gethostname(),
+    }
 
 
 def _flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from rayso.common.config import config_path, build, load_profile, require
+from rayso.common.config import build, config_path, load_profile, require
 from rayso.common.seeding import TIER1_EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 
@@ -58,8 +58,11 @@ class DDPGSettings:
     centralised_critic: bool = False
 
     def __post_init__(self) -> None:
-        require(not self.centralised_critic or self.fast_path, "ddpg.centralised_critic",
-                "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)")
+        require(
+            not self.centralised_critic or self.fast_path,
+            "ddpg.centralised_critic",
+            "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)",
+        )
         require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
         require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
         require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
@@ -84,15 +87,17 @@ class Tier1Config:
     eval: Tier1EvalSettings = field(default_factory=Tier1EvalSettings)
 
     @classmethod
-    def load(cls, profile: str = "quick", path: str | Path | None = None) -> "Tier1Config":
+    def load(cls, profile: str = "quick", path: str | Path | None = None) -> Tier1Config:
         return build(cls, load_profile(path or config_path("tier1.yaml"), profile))
 
     def __post_init__(self) -> None:
-        require(not (self.ddpg.centralised_critic and self.tier1.shared), "ddpg.centralised_critic",
-                "needs tier1.shared: false (one critic per worker, each reading all workers)")
+        require(
+            not (self.ddpg.centralised_critic and self.tier1.shared),
+            "ddpg.centralised_critic",
+            "needs tier1.shared: false (one critic per worker, each reading all workers)",
+        )
 
     @property
     def train_env(self) -> EnvConfig:
         """The env the workers train in: free resources (design.md §2), `both` or `random`."""
         return dataclasses.replace(self.env, resource=self.tier1.resources)
-

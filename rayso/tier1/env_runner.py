@@ -20,11 +20,9 @@ evaluation game; each world of the runner draws from its own stream of the run s
 from __future__ import annotations
 
 import math
-from typing import List, Optional
 
 import numpy as np
 import torch
-
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
@@ -41,9 +39,9 @@ from ray.rllib.utils.metrics import (
     WEIGHTS_SEQ_NO,
 )
 
+from rayso.common.seeding import TIER1_EVAL_SEED_BASE, spawn_generators
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
-from rayso.common.seeding import TIER1_EVAL_SEED_BASE, spawn_generators
 
 WORLD_STREAMS = "rayso_world_streams"  # runner state key: the worlds' seed-stream states
 
@@ -102,21 +100,25 @@ class SoSEnvRunner(MultiAgentEnvRunner):
     def _sample(
         self,
         *,
-        num_timesteps: Optional[int] = None,
-        num_episodes: Optional[int] = None,
+        num_timesteps: int | None = None,
+        num_episodes: int | None = None,
         explore: bool,
         random_actions: bool = False,
         force_reset: bool = False,
-    ) -> List[MultiAgentEpisode]:
+    ) -> list[MultiAgentEpisode]:
         B, T = self.num_envs, self._world.max_steps
-        rounds = math.ceil(num_episodes / B) if num_episodes is not None else max(1, math.ceil((num_timesteps or 0) / (B * T)))
-        episodes: List[MultiAgentEpisode] = []
+        rounds = (
+            math.ceil(num_episodes / B)
+            if num_episodes is not None
+            else max(1, math.ceil((num_timesteps or 0) / (B * T)))
+        )
+        episodes: list[MultiAgentEpisode] = []
         for _ in range(rounds):
             episodes += self._play(explore, random_actions)
         self._done_episodes_for_metrics.extend(episodes)
         return episodes
 
-    def _play(self, explore: bool, random_actions: bool) -> List[MultiAgentEpisode]:
+    def _play(self, explore: bool, random_actions: bool) -> list[MultiAgentEpisode]:
         """B complete games in lockstep, returned as numpy'd MultiAgentEpisodes."""
         B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
         groups = self._groups
@@ -128,8 +130,10 @@ class SoSEnvRunner(MultiAgentEnvRunner):
             self._new_episode(b)
             ep = self._ongoing_episodes[b]
             # The game's seed rides in the reset infos: any episode can be replayed exactly.
-            ep.add_env_reset(observations={a: obs[b, i] for i, a in enumerate(agents)},
-                             infos={a: {"seed": int(seeds[b])} for a in agents})
+            ep.add_env_reset(
+                observations={a: obs[b, i] for i, a in enumerate(agents)},
+                infos={a: {"seed": int(seeds[b])} for a in agents},
+            )
             episodes.append(ep)
 
         # RLlib's forward_exploration/forward_inference switch the module to eval() and back
@@ -143,17 +147,21 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         not_done = {a: False for a in agents} | {"__all__": False}
         extra = {a: {WEIGHTS_SEQ_NO: self._weights_seq_no} for a in agents}  # weights fixed per game
         for t in range(T):
-            steps_so_far = (self.num_env_steps_sampled_lifetime // (self.config.num_env_runners or 1) + t * B) \
-                * (self.config.num_env_runners or 1)
+            steps_so_far = (self.num_env_steps_sampled_lifetime // (self.config.num_env_runners or 1) + t * B) * (
+                self.config.num_env_runners or 1
+            )
             if random_actions:
                 actions[:] = np.random.uniform(-1.0, 1.0, size=actions.shape)
             else:
                 x = torch.from_numpy(np.ascontiguousarray(obs, dtype=np.float32))
                 with torch.no_grad():
-                    for (mid, idx), module in zip(groups, modules):
+                    for (_mid, idx), module in zip(groups, modules):
                         batch = {Columns.OBS: x[:, idx].reshape(B * len(idx), -1)}  # (B, k, D) -> (B*k, D)
-                        out = module._forward_exploration(batch, t=steps_so_far) if explore \
+                        out = (
+                            module._forward_exploration(batch, t=steps_so_far)
+                            if explore
                             else module._forward_inference(batch)
+                        )
                         actions[:, idx] = out[Columns.ACTIONS].reshape(B, len(idx), -1).numpy()
             obs, rewards, _, _, _ = self._venv.step(actions)
             last = t == T - 1

@@ -10,6 +10,7 @@ from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import DefaultDDPG
 from rayso.env.config import EnvConfig
 from rayso.tier1.config import ACTOR_HIDDENS, CRITIC_HIDDENS
 
+
 def module_ids(env: EnvConfig, shared: bool) -> list[str]:
     return ["worker"] if shared else [f"worker_{i}" for i in range(env.num_agents)]
 
@@ -27,13 +28,18 @@ def _map_all_to_worker(agent_id: str, episode=None, **kwargs) -> str:
     return "worker"
 
 
-def worker_module_spec(env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hiddens=CRITIC_HIDDENS, inference_only: bool = True):
+def worker_module_spec(
+    env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hiddens=CRITIC_HIDDENS, inference_only: bool = True
+):
     """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,))."""
     return RLModuleSpec(
         module_class=DefaultDDPGTorchRLModule,
         observation_space=gym.spaces.Box(-np.inf, np.inf, (env.obs_dim,), np.float32),
         action_space=gym.spaces.Box(-1.0, 1.0, (2,), np.float32),
         inference_only=inference_only,
-        model_config={"actor_hiddens": list(actor_hiddens), "critic_hiddens": list(critic_hiddens), "activation": "relu"},
+        model_config={
+            "actor_hiddens": list(actor_hiddens),
+            "critic_hiddens": list(critic_hiddens),
+            "activation": "relu",
+        },
     )
-

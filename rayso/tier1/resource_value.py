@@ -13,30 +13,39 @@ ceiling) and ``coordinated`` (the masked coordinating worker, ``rayso.policies``
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from rayso.env.config import EnvConfig
-from rayso.common.schema import OPTIONS
 from rayso.common import stats
-from rayso.env.policies import masked_coordination_actions, reference_actions
-from rayso.env.vector import SoSVectorEnv
-from rayso.env.policies import random_actions
+from rayso.common.schema import OPTIONS
 from rayso.common.stats import BOOTSTRAP_KIND
+from rayso.env.config import EnvConfig
+from rayso.env.policies import masked_coordination_actions, random_actions, reference_actions
+from rayso.env.vector import SoSVectorEnv
 
 GAMES = 1000  # held-out games of the Tier I resource-value table
 
 
-def option_game_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int,
-                        seed: int, options: tuple[str, ...] = OPTIONS) -> dict[str, np.ndarray]:
+def option_game_regrets(
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    env: EnvConfig,
+    games: int,
+    seed: int,
+    options: tuple[str, ...] = OPTIONS,
+) -> dict[str, np.ndarray]:
     """Per-game episode regret under each static option, the same games under every option:
     ``policy(obs, full_obs) -> actions``."""
     return {o: rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed) for o in options}
 
 
-def option_regrets(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int,
-                   options: tuple[str, ...] = OPTIONS) -> dict[str, float]:
+def option_regrets(
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    env: EnvConfig,
+    games: int,
+    seed: int,
+    options: tuple[str, ...] = OPTIONS,
+) -> dict[str, float]:
     """Mean episode regret under each static option."""
     return {o: float(r.mean()) for o, r in option_game_regrets(policy, env, games, seed, options).items()}
 
@@ -49,8 +58,10 @@ def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[fl
         interval = stats.bootstrap_ci(x)
         return [interval.low, interval.high]
 
-    return {"regret_ci": {o: ci(r) for o, r in per_game.items()},
-            "value_ci": {o: ci(per_game["none"] - r) for o, r in per_game.items() if o != "none"}}
+    return {
+        "regret_ci": {o: ci(r) for o, r in per_game.items()},
+        "value_ci": {o: ci(per_game["none"] - r) for o, r in per_game.items() if o != "none"},
+    }
 
 
 def prices(env: EnvConfig) -> dict[str, float]:
@@ -70,8 +81,14 @@ def reference_policies(env: EnvConfig) -> dict[str, Callable]:
     }
 
 
-def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvConfig, games: int = GAMES,
-                   seed: int = 10**9, references: bool = True, cis: bool = True) -> dict:
+def resource_table(
+    workers: Callable[[np.ndarray], np.ndarray] | None,
+    env: EnvConfig,
+    games: int = GAMES,
+    seed: int = 10**9,
+    references: bool = True,
+    cis: bool = True,
+) -> dict:
     """``{"games", "seed", "price": {o}, "rows": {name: {"regret": {o}, "value": {o}}}}``; with
     ``cis``, each row that the option changes also has ``regret_ci`` / ``value_ci`` (``{o: [low,
     high]}``, see ``intervals``) and the table names their kind in ``ci``."""
@@ -92,7 +109,6 @@ def resource_table(workers: Callable[[np.ndarray], np.ndarray] | None, env: EnvC
         rows[name]["value"] = values(rows[name]["regret"])
     table = {"games": games, "seed": seed, "price": prices(env), "rows": rows}
     if cis:
-
         table["ci"] = BOOTSTRAP_KIND
     return table
 
@@ -112,10 +128,17 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
     names = sorted(table["rows"], key=lambda n: (order.index(n) if n in order else len(order), n))
     span = lambda ci: f"[{ci[0]:.1f}, {ci[1]:.1f}]"  # noqa: E731
     for name, row in ((n, table["rows"][n]) for n in names):
-        body.append([name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]])
+        body.append(
+            [name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]]
+        )
         if "regret_ci" in row:  # the row's 95% CIs over games, beneath it
-            body.append(["  95% CI", *[span(row["regret_ci"][o]) for o in OPTIONS],
-                         *[span(row["value_ci"][o]) for o in OPTIONS[1:]]])
+            body.append(
+                [
+                    "  95% CI",
+                    *[span(row["regret_ci"][o]) for o in OPTIONS],
+                    *[span(row["value_ci"][o]) for o in OPTIONS[1:]],
+                ]
+            )
     body.append(["price", "", "", "", "", *[f"{price[o]:.1f}" for o in OPTIONS[1:]]])
     if markdown:
         lines.append("| " + " | ".join(head) + " |")
@@ -126,7 +149,11 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
         for r in [head, *body]:
             lines.append("  ".join(c.rjust(w) if k else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))))
     return "\n".join(lines)
-def rollout_regret(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int) -> np.ndarray:
+
+
+def rollout_regret(
+    policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: EnvConfig, games: int, seed: int
+) -> np.ndarray:
     """Per-game episode regret (summed over steps and agents) of a batched policy.
 
     ``policy(obs (B,N,D), full_obs (B,N,D)) -> actions (B,N,2)``; learned workers read only the
@@ -144,13 +171,16 @@ def rollout_regret(policy: Callable[[np.ndarray, np.ndarray], np.ndarray], env: 
 
 def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str, float]:
     """Mean episode regret of random, learned (under `both` and `none`) and reference."""
-
     rng = np.random.default_rng(seed)
     both = dataclasses.replace(env, resource="both")
     return {
-        "random": float(rollout_regret(lambda o, f: random_actions(rng, o.shape[0], o.shape[1]), both, games, seed).mean()),
+        "random": float(
+            rollout_regret(lambda o, f: random_actions(rng, o.shape[0], o.shape[1]), both, games, seed).mean()
+        ),
         "learned_both": float(rollout_regret(lambda o, f: workers(o), both, games, seed).mean()),
-        "learned_none": float(rollout_regret(lambda o, f: workers(o), dataclasses.replace(env, resource="none"), games, seed).mean()),
+        "learned_none": float(
+            rollout_regret(lambda o, f: workers(o), dataclasses.replace(env, resource="none"), games, seed).mean()
+        ),
         "reference": float(rollout_regret(lambda o, f: reference_actions(f, env), both, games, seed).mean()),
     }
 
@@ -158,4 +188,3 @@ def evaluate_workers(workers, env: EnvConfig, games: int, seed: int) -> dict[str
 def progress_fraction(scores: dict[str, float]) -> float:
     """How far the learned workers (with `both`) got from random (0) to the reference (1)."""
     return (scores["random"] - scores["learned_both"]) / (scores["random"] - scores["reference"])
-

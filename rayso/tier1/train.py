@@ -11,46 +11,33 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import shutil
 import time
 from pathlib import Path
 from typing import Any
 
-
-from rayso.common.config import to_dict
-from rayso.common.faults import kill_switch
-from rayso.tier1.config import Tier1Config
-from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
-from rayso.tier1.resource_value import evaluate_workers, progress_fraction
-from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
-from rayso.env import parallel_env
-from ray.tune.registry import register_env as _register
-from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-from ray.rllib.core.rl_module.rl_module import RLModuleSpec
-from rayso.algorithms.ddpg import DDPGConfig
-from rayso.tier1.env_runner import SoSEnvRunner
-from rayso.tier1.workers import write_manifest
 import ray
 from ray import tune
-from rayso.algorithms.ddpg import DDPG
+from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+from ray.tune.registry import register_env as _register
+
+from rayso.algorithms.ddpg import DDPG, DDPGConfig
+from rayso.common.config import to_dict
+from rayso.common.console import GamesProgress, rerun_config
+from rayso.common.faults import kill_switch
 from rayso.common.io import write_json
-from rayso.tier1.resource_value import resource_table
-from rayso.tier1.workers import load_workers
-from rayso.common.console import GamesProgress
-import json
-from rayso.tier1.resource_value import format_table
-from rayso.common.console import rerun_config
+from rayso.env import parallel_env
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.env_runner import SoSEnvRunner
+from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
+from rayso.tier1.resource_value import evaluate_workers, format_table, progress_fraction, resource_table
+from rayso.tier1.workers import load_workers, write_manifest
 
 ENV_NAME = "rayso_sos"
-
-
-
-
-
-
-
-
 
 
 # -- the RLlib side -------------------------------------------------------------------------
@@ -84,16 +71,7 @@ def torch_threads(setting: int) -> int:
     return max(1, min(cores, int(idle_cores() + 0.5)))
 
 
-
-
-
-
-
-
-
-
 def _make_env(env_config: dict[str, Any]):
-
     return ParallelPettingZooEnv(parallel_env(**env_config))
 
 
@@ -102,11 +80,8 @@ def register_env() -> None:
     _register(ENV_NAME, _make_env)
 
 
-
-
 def build_ddpg_config(cfg: Tier1Config):
     """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE."""
-
     register_env()
     env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
     threads = torch_threads(run.torch_threads)
@@ -164,7 +139,6 @@ def build_ddpg_config(cfg: Tier1Config):
 # -- export and evaluation -----------------------------------------------------------------
 def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
     """Save the full algorithm checkpoint and the workers' manifest under ``out``."""
-
     out = Path(out)
     algo_dir = out / "algorithm"
     if algo_dir.exists():
@@ -176,10 +150,6 @@ def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
     return out
 
 
-
-
-
-
 def run_counters(metrics: dict) -> tuple[int, int]:
     """(games, env steps) the run actually sampled, from RLlib's lifetime counters (a run stops
     after the iteration that crosses its budget, so it trains a little more than configured)."""
@@ -187,8 +157,6 @@ def run_counters(metrics: dict) -> tuple[int, int]:
     steps = metrics.get("num_env_steps_sampled_lifetime", runners.get("num_env_steps_sampled_lifetime", 0))
     games = runners.get("num_episodes_lifetime", metrics.get("num_episodes_lifetime", 0))
     return int(games), int(steps)
-
-
 
 
 # -- the run -------------------------------------------------------------------------------
@@ -206,8 +174,13 @@ def iterations_per_checkpoint(cfg: Tier1Config) -> int:
     return max(1, round(cfg.tier1.checkpoint_games / games_per_iteration))
 
 
-def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = None, verbose: int = 1,
-          callbacks: list | None = None) -> Path:
+def train(
+    cfg: Tier1Config,
+    out: str | Path,
+    storage_path: str | Path | None = None,
+    verbose: int = 1,
+    callbacks: list | None = None,
+) -> Path:
     """Train the workers through Tune (progress + TensorBoard), export them to ``out``;
     ``callbacks``: extra Tune callbacks (the sweep's progress line)."""
 
@@ -228,8 +201,9 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
         # A cut-off run: continue the trial from its latest checkpoint (a finished one is kept).
         # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
         print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
-        tuner = tune.Tuner.restore(str(path), trainable=DDPG, param_space=config, resume_unfinished=True,
-                                   resume_errored=True)
+        tuner = tune.Tuner.restore(
+            str(path), trainable=DDPG, param_space=config, resume_unfinished=True, resume_errored=True
+        )
         rerun_config(tuner, callbacks, verbose)
     else:
         tuner = tune.Tuner(
@@ -239,8 +213,9 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
                 name=name,
                 storage_path=str(storage),
                 stop={"num_env_steps_sampled_lifetime": steps},
-                checkpoint_config=tune.CheckpointConfig(checkpoint_frequency=iterations_per_checkpoint(cfg),
-                                                        checkpoint_at_end=True, num_to_keep=2),
+                checkpoint_config=tune.CheckpointConfig(
+                    checkpoint_frequency=iterations_per_checkpoint(cfg), checkpoint_at_end=True, num_to_keep=2
+                ),
                 verbose=verbose,
                 callbacks=callbacks,
             ),
@@ -278,9 +253,11 @@ def train(cfg: Tier1Config, out: str | Path, storage_path: str | Path | None = N
 def banner(profile: str, cfg: Tier1Config) -> str:
     """The run's first console line: what is trained, and how (shared or not, which critic)."""
     critic = " with a centralised critic (MADDPG; execution decentralised)" if cfg.ddpg.centralised_critic else ""
-    return (f"Tier I ({profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "
-            f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
-            f"{'shared' if cfg.tier1.shared else 'independent'} DDPG{critic}")
+    return (
+        f"Tier I ({profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "
+        f"{cfg.env.max_steps} steps, resources={cfg.tier1.resources}, "
+        f"{'shared' if cfg.tier1.shared else 'independent'} DDPG{critic}"
+    )
 
 
 def main(args: argparse.Namespace) -> None:
@@ -304,7 +281,10 @@ def main(args: argparse.Namespace) -> None:
     )
 
     rv = report["resource_value"]
-    print(f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): value = regret(none) - regret(option), "
-          f"price = max_steps x cost" + (f"; 95% CI rows: {rv['ci']}, values paired per game" if rv.get("ci") else ""))
+    print(
+        f"resource value on {rv['games']} held-out games (seeds {rv['seed']}..): "
+        f"value = regret(none) - regret(option), price = max_steps x cost"
+        + (f"; 95% CI rows: {rv['ci']}, values paired per game" if rv.get("ci") else "")
+    )
     print(format_table(rv))
     print(f"workers checkpoint: {out.resolve()}")

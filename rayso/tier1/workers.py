@@ -14,16 +14,16 @@ all B worlds, never trained again.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 import torch
+from ray.rllib.core.rl_module.rl_module import RLModule
 
-from rayso.env.config import EnvConfig
 from rayso.common.config import to_dict
 from rayso.common.io import write_json
-from ray.rllib.core.rl_module.rl_module import RLModule
+from rayso.env.config import EnvConfig
 from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
 
 MANIFEST = "workers.json"
@@ -32,7 +32,7 @@ MANIFEST = "workers.json"
 class FrozenWorkers:
     """``workers(obs)``: obs (B, N, D) -> greedy actions (B, N, 2) in [-1, 1]."""
 
-    def __init__(self, modules: Mapping[str, "torch.nn.Module"], policy_mapping: Mapping[str, str], env: EnvConfig):
+    def __init__(self, modules: Mapping[str, torch.nn.Module], policy_mapping: Mapping[str, str], env: EnvConfig):
         self.env = env
         self.modules = dict(modules)
         self.policy_mapping = dict(policy_mapping)
@@ -60,9 +60,8 @@ class FrozenWorkers:
         return actions
 
     @classmethod
-    def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> "FrozenWorkers":
+    def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> FrozenWorkers:
         """Untrained actors with the Tier I architecture (for tests and smoke runs)."""
-
         torch.manual_seed(seed)
         modules = {mid: worker_module_spec(env).build() for mid in module_ids(env, shared)}
         return cls(modules, policy_mapping(env, shared), env)
@@ -83,7 +82,6 @@ def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str],
 
 def load_workers(path: str | Path) -> FrozenWorkers:
     """Restore the frozen workers of a Tier I run folder (or fail naming what is wrong)."""
-
     path = Path(path).resolve()  # RLlib restores modules from absolute paths only
     manifest = path / MANIFEST
     if not manifest.is_file():

@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
-from rayso.common.config import config_path, build, deep_merge, load_profile, require, to_dict
+from rayso.common.config import build, config_path, deep_merge, load_profile, require, to_dict
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 
 # Flat override shortcuts (what a sweep varies) -> their place in the config.
 SHORTCUTS = {
-    "w": ("env", "weight"), "weight": ("env", "weight"),
-    "vision_cost": ("env", "vision_cost"), "comm_cost": ("env", "comm_cost"),
-    "seed": ("tier2", "seed"), "games": ("tier2", "games"),
+    "w": ("env", "weight"),
+    "weight": ("env", "weight"),
+    "vision_cost": ("env", "vision_cost"),
+    "comm_cost": ("env", "comm_cost"),
+    "seed": ("tier2", "seed"),
+    "games": ("tier2", "games"),
 }
 
 
@@ -51,8 +55,11 @@ class DQNSettings:
     grad_clip: float = 10.0
 
     def __post_init__(self) -> None:
-        require(len(self.hiddens) >= 1 and all(h >= 1 for h in self.hiddens), "dqn.hiddens",
-                f"must be a non-empty list of positive sizes, got {list(self.hiddens)}")
+        require(
+            len(self.hiddens) >= 1 and all(h >= 1 for h in self.hiddens),
+            "dqn.hiddens",
+            f"must be a non-empty list of positive sizes, got {list(self.hiddens)}",
+        )
         require(self.lr > 0, "dqn.lr", f"must be > 0, got {self.lr}")
         require(0 < self.gamma <= 1, "dqn.gamma", f"must lie in (0, 1], got {self.gamma}")
         for key in ("epsilon_start", "epsilon_floor"):
@@ -60,7 +67,9 @@ class DQNSettings:
             require(0 <= v <= 1, f"dqn.{key}", f"must lie in [0, 1], got {v}")
         require(self.epsilon_floor <= self.epsilon_start, "dqn.epsilon_floor", "must be <= `dqn.epsilon_start`")
         require(self.epsilon_games >= 1, "dqn.epsilon_games", f"must be >= 1, got {self.epsilon_games}")
-        require(self.target_update_steps >= 1, "dqn.target_update_steps", f"must be >= 1, got {self.target_update_steps}")
+        require(
+            self.target_update_steps >= 1, "dqn.target_update_steps", f"must be >= 1, got {self.target_update_steps}"
+        )
         require(0 < self.tau <= 1, "dqn.tau", f"must lie in (0, 1], got {self.tau}")
         require(self.batch_size >= 1, "dqn.batch_size", f"must be >= 1, got {self.batch_size}")
         require(self.buffer_size >= self.batch_size, "dqn.buffer_size", "must be >= `dqn.batch_size`")
@@ -77,8 +86,11 @@ class Tier2EvalSettings:
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
-        require(self.seed >= EVAL_SEED_BASE, "eval.seed",
-                f"must be >= {EVAL_SEED_BASE} (training worlds use seeds below it), got {self.seed}")
+        require(
+            self.seed >= EVAL_SEED_BASE,
+            "eval.seed",
+            f"must be >= {EVAL_SEED_BASE} (training worlds use seeds below it), got {self.seed}",
+        )
 
 
 @dataclass(frozen=True)
@@ -89,8 +101,9 @@ class Tier2Config:
     eval: Tier2EvalSettings = field(default_factory=Tier2EvalSettings)
 
     @classmethod
-    def load(cls, profile: str = "quick", path: str | Path | None = None,
-             overrides: Mapping[str, Any] | None = None) -> "Tier2Config":
+    def load(
+        cls, profile: str = "quick", path: str | Path | None = None, overrides: Mapping[str, Any] | None = None
+    ) -> Tier2Config:
         """A profile of tier2.yaml with ``overrides`` merged over it.
 
         ``overrides`` is nested like the YAML (``{"env": {"weight": 10}}``) or uses the flat
@@ -115,7 +128,5 @@ def expand_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
         elif isinstance(value, Mapping):
             nested = deep_merge(nested, {key: dict(value)})
         else:
-            raise ValueError(f"unknown override `{key}` (use a section mapping or one of "
-                             f"{', '.join(SHORTCUTS)})")
+            raise ValueError(f"unknown override `{key}` (use a section mapping or one of {', '.join(SHORTCUTS)})")
     return nested
-

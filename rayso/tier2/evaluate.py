@@ -25,20 +25,20 @@ import io
 import platform
 import subprocess
 import time
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from rayso.env.config import EnvConfig
-from rayso.env.vector import SoSVectorEnv
 from rayso.common.io import atomic_write, write_json
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
-from rayso.tier2.manager_env import single_thread_torch
-from rayso.tier2.managers import make_manager, parse_names
-from rayso.tier2.manager_env import resolve_workers
+from rayso.env.config import EnvConfig
+from rayso.env.vector import SoSVectorEnv
 from rayso.tier2.config import Tier2Config
+from rayso.tier2.manager_env import resolve_workers, single_thread_torch
+from rayso.tier2.managers import make_manager, parse_names
 from rayso.tier2.train import default_paths, read_run_info, workers_spec
 
 DEFAULT_MANAGERS = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
@@ -55,13 +55,15 @@ class Decisions:
     option: np.ndarray
     game: np.ndarray
 
-    def __deepcopy__(self, memo) -> "Decisions":
+    def __deepcopy__(self, memo) -> Decisions:
         # pandas deep-copies DataFrame.attrs into every derived frame; the arrays are never
         # written after play(), so sharing them is safe and saves copying ~8 MB each time.
         return self
 
 
-def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def play(
+    manager, workers, env: EnvConfig, games: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All ``games`` games of one manager as one batch.
 
     Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32."""
@@ -88,8 +90,9 @@ def play(manager, workers, env: EnvConfig, games: int, seed: int) -> tuple[np.nd
     return options, regret, cost, full
 
 
-def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
-             games: int, seed: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+def evaluate(
+    managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any], games: int, seed: int
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Play ``games`` held-out games (world seeds ``seed .. seed + games - 1``) with each manager
     of ``managers`` (name -> callable, in the mapping's order) -> (games_df, steps_df).
 
@@ -101,8 +104,14 @@ def evaluate(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mappi
     return games_df, steps_df
 
 
-def evaluate_with_decisions(managers: Mapping[str, Any], workers, env_config: EnvConfig | Mapping[str, Any],
-                            games: int, seed: int, keep: str | None = "learned"):
+def evaluate_with_decisions(
+    managers: Mapping[str, Any],
+    workers,
+    env_config: EnvConfig | Mapping[str, Any],
+    games: int,
+    seed: int,
+    keep: str | None = "learned",
+):
     """``evaluate`` plus the decisions of manager ``keep`` (a ``Decisions``, or None if ``keep``
     is not among ``managers``) for ``write_results``' decisions.npz."""
     env = env_config if isinstance(env_config, EnvConfig) else EnvConfig.from_dict(env_config)
@@ -119,20 +128,37 @@ def evaluate_with_decisions(managers: Mapping[str, Any], workers, env_config: En
     for name, manager in managers.items():
         options, regret, cost, full = play(manager, workers, env, G, seed)
         g_regret, g_cost = regret.sum(axis=0), cost.sum(axis=0)
-        game_frames.append(pd.DataFrame({
-            "manager": name, "game": np.arange(G), "seed": np.arange(seed, seed + G),
-            "regret": g_regret, "cost": g_cost, "score": g_regret + w * g_cost,
-        }))
+        game_frames.append(
+            pd.DataFrame(
+                {
+                    "manager": name,
+                    "game": np.arange(G),
+                    "seed": np.arange(seed, seed + G),
+                    "regret": g_regret,
+                    "cost": g_cost,
+                    "score": g_regret + w * g_cost,
+                }
+            )
+        )
         # (T, G) -> game-major rows: game 0 steps 0..T-1, game 1 ...
-        step_frames.append(pd.DataFrame({
-            "manager": name, "game": np.repeat(np.arange(G), T), "t": np.tile(np.arange(T), G),
-            "option": np.asarray(OPTIONS)[options.T.ravel()],
-            "regret": regret.T.ravel(), "cost": cost.T.ravel(),
-        }))
+        step_frames.append(
+            pd.DataFrame(
+                {
+                    "manager": name,
+                    "game": np.repeat(np.arange(G), T),
+                    "t": np.tile(np.arange(T), G),
+                    "option": np.asarray(OPTIONS)[options.T.ravel()],
+                    "regret": regret.T.ravel(),
+                    "cost": cost.T.ravel(),
+                }
+            )
+        )
         if name == keep:
             decisions = Decisions(
                 full_obs=full.transpose(1, 0, 2).reshape(G * T, -1),  # (T, G, K) -> (G*T, K)
-                t=np.tile(np.arange(T), G), option=options.T.ravel(), game=np.repeat(np.arange(G), T),
+                t=np.tile(np.arange(T), G),
+                option=options.T.ravel(),
+                game=np.repeat(np.arange(G), T),
             )
     games_df = pd.concat(game_frames, ignore_index=True)[list(GAME_COLUMNS)]
     steps_df = pd.concat(step_frames, ignore_index=True)[list(STEP_COLUMNS)]
@@ -150,10 +176,16 @@ def summarize(games_df: pd.DataFrame) -> pd.DataFrame:
 # --------------------------------------------------------------------- provenance and writing
 def git_commit() -> str | None:
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=5, cwd=Path(__file__).resolve().parent)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5, cwd=Path(__file__).resolve().parent
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
         return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "") if out.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         return None
@@ -174,9 +206,14 @@ def build_manifest(**fields: Any) -> dict[str, Any]:
     return {**fields, "packages": package_versions(), "git_commit": git_commit()}
 
 
-def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.DataFrame,
-                  manifest: Mapping[str, Any], decisions: Decisions | None = None,
-                  env: EnvConfig | None = None) -> list[Path]:
+def write_results(
+    out_dir: str | Path,
+    games_df: pd.DataFrame,
+    steps_df: pd.DataFrame,
+    manifest: Mapping[str, Any],
+    decisions: Decisions | None = None,
+    env: EnvConfig | None = None,
+) -> list[Path]:
     """games.csv, steps.csv, manifest.json (+ decisions.npz from ``decisions``, else from
     ``games_df.attrs["decisions"]``; ``env`` or ``manifest["env"]`` gives its world scalars),
     each written atomically. Returns the paths."""
@@ -190,22 +227,32 @@ def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.Data
     if decisions is not None:
         env = env or EnvConfig.from_dict(manifest.get("env", {}))
         buf = io.BytesIO()
-        np.savez_compressed(buf, full_obs=decisions.full_obs, t=decisions.t, option=decisions.option,
-                            game=decisions.game, num_agents=env.num_agents,
-                            num_landmarks=env.num_landmarks, base_vision=env.base_vision)
+        np.savez_compressed(
+            buf,
+            full_obs=decisions.full_obs,
+            t=decisions.t,
+            option=decisions.option,
+            game=decisions.game,
+            num_agents=env.num_agents,
+            num_landmarks=env.num_landmarks,
+            base_vision=env.base_vision,
+        )
         npz = buf.getvalue()
 
     def _put(name: str, text: str) -> Path:
         def _w(tmp: str) -> None:
             with open(tmp, "w") as f:
                 f.write(text)
+
         return atomic_write(out / name, _w)
 
     paths = [_put("games.csv", games_csv), _put("steps.csv", steps_csv)]
     if npz is not None:
+
         def _wb(tmp: str) -> None:
             with open(tmp, "wb") as f:
                 f.write(npz)
+
         paths.append(atomic_write(out / DECISIONS_FILE, _wb))
     paths.append(write_json(out / "manifest.json", dict(manifest)))
     return paths
@@ -214,16 +261,17 @@ def write_results(out_dir: str | Path, games_df: pd.DataFrame, steps_df: pd.Data
 def format_table(table: pd.DataFrame) -> str:
     lines = [f"{'manager':<14} {'regret':>16} {'cost':>14} {'score':>16}"]
     for name, r in table.iterrows():
-        lines.append(f"{name:<14} {r.regret:8.2f} ± {r.regret_sd:5.2f} {r.cost:7.2f} ± {r.cost_sd:4.2f} "
-                     f"{r.score:8.2f} ± {r.score_sd:5.2f}")
+        lines.append(
+            f"{name:<14} {r.regret:8.2f} ± {r.regret_sd:5.2f} {r.cost:7.2f} ± {r.cost_sd:4.2f} "
+            f"{r.score:8.2f} ± {r.score_sd:5.2f}"
+        )
     return "\n".join(lines)
 
 
 # --------------------------------------------------------------------- the `rayso evaluate` command
 def main(args: argparse.Namespace) -> Path:
     """``rayso evaluate``: validate every input, play, then write results/<run>/ (the command
-draws the figures from them)."""
-
+    draws the figures from them)."""
     cfg = Tier2Config.load(args.profile)
     games = cfg.eval.games if args.games is None else args.games
     if games < 1:
@@ -237,17 +285,28 @@ draws the figures from them)."""
         info = read_run_info(manager_path)  # the env the manager was trained in (w, costs)
         env = EnvConfig.from_dict(info["config"]["env"])
     workers = resolve_workers(workers_spec(workers_path), env)
-    managers = {n: make_manager(n, checkpoint=manager_path, seed=cfg.eval.seed,
-                                tree=Path("results") / (args.run or args.profile) / "tree_manager.pkl")
-                for n in names}
+    managers = {
+        n: make_manager(
+            n,
+            checkpoint=manager_path,
+            seed=cfg.eval.seed,
+            tree=Path("results") / (args.run or args.profile) / "tree_manager.pkl",
+        )
+        for n in names
+    }
     out = Path("results") / (args.run or args.profile)
     print(f"evaluate: {len(names)} managers x {games} games (seeds {cfg.eval.seed}..{cfg.eval.seed + games - 1})")
     t0 = time.perf_counter()
     games_df, steps_df, decisions = evaluate_with_decisions(managers, workers, env, games, cfg.eval.seed)
     wall = time.perf_counter() - t0
     manifest = build_manifest(
-        profile=args.profile, env=dataclasses.asdict(env), tier2=cfg.to_dict(), games=games,
-        seed=cfg.eval.seed, managers=names, workers_checkpoint=workers_spec(workers_path),
+        profile=args.profile,
+        env=dataclasses.asdict(env),
+        tier2=cfg.to_dict(),
+        games=games,
+        seed=cfg.eval.seed,
+        managers=names,
+        workers_checkpoint=workers_spec(workers_path),
         manager_checkpoint=str(manager_path.resolve()) if "learned" in names else None,
         wall_s=round(wall, 2),
     )

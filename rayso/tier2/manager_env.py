@@ -26,20 +26,21 @@ with one int ``s`` (a run seed) gives sub-env i the generator ``SeedSequence(s).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
-
-from rayso.env.config import EnvConfig
-from rayso.env.vector import SoSVectorEnv
-from rayso.common.schema import OPTIONS
-from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
-from rayso.tier1.workers import FrozenWorkers, load_workers
 import torch
 from ray.tune.registry import register_env
+
+from rayso.common.schema import OPTIONS
+from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
+from rayso.env.config import EnvConfig
 from rayso.env.policies import masked_coordination_actions
+from rayso.env.vector import SoSVectorEnv
+from rayso.tier1.workers import FrozenWorkers, load_workers
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
@@ -67,7 +68,6 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
 
     The workers' world (agents, landmarks, vision, reward) must be the manager's world; only the
     costs and the weight ratio may differ (they are Tier II's knobs)."""
-
     if isinstance(spec, (FrozenWorkers, GreedyWorkers, CoordinatedWorkers, StackedWorkers)):
         workers = spec
     elif spec == RANDOM_INIT:
@@ -91,7 +91,6 @@ def single_thread_torch() -> None:
     The worker and Q networks are tiny (batches of 64-3000 rows through 256x128 layers): on a
     shared 2-core machine torch's default thread pool spins against the other processes and a
     14x256 linear on 64 rows takes ~6 ms instead of ~12 us. One thread is never slower here."""
-
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
 
@@ -111,7 +110,6 @@ class StackedWorkers:
     @classmethod
     def from_frozen(cls, workers):
         """A ``StackedWorkers`` for ``workers``, or ``workers`` itself if its actors do not fit."""
-
         env = workers.env
         nets = []
         for i in range(env.num_agents):
@@ -163,7 +161,7 @@ class GreedyWorkers:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         L = self.env.num_landmarks
         vel, pos = obs[..., 0:2], obs[..., 2:4]
-        rel = obs[..., 4:4 + 2 * L].reshape(*obs.shape[:2], L, 2)  # (B, N, D) -> (B, N, L, 2)
+        rel = obs[..., 4 : 4 + 2 * L].reshape(*obs.shape[:2], L, 2)  # (B, N, D) -> (B, N, L, 2)
         dist = np.linalg.norm(rel, axis=-1)
         dist[(rel == 0).all(axis=-1)] = np.inf  # masked landmark: zeros
         near = dist.argmin(axis=-1)  # (B, N)
@@ -333,8 +331,12 @@ def make_manager_env(env_config: Mapping[str, Any] | None = None):
 def register_manager_env() -> None:
     """Register ``rayso_manager`` with Tune (RLlib's EnvRunner wraps it in ``gym.register(...,
     vector_entry_point=...)``) and ``rayso/Manager-v0`` with gymnasium."""
-
     register_env(ENV_NAME, make_manager_env)
     if GYM_ID not in gym.registry:
-        gym.register(GYM_ID, entry_point=ManagerEnv, vector_entry_point=ManagerVectorEnv,
-                     max_episode_steps=None, disable_env_checker=True)
+        gym.register(
+            GYM_ID,
+            entry_point=ManagerEnv,
+            vector_entry_point=ManagerVectorEnv,
+            max_episode_steps=None,
+            disable_env_checker=True,
+        )

@@ -13,14 +13,15 @@ each batch of games so that a stochastic manager replays the same draws every ru
 from __future__ import annotations
 
 import pickle
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
+import torch
+from ray.rllib.core.rl_module.rl_module import RLModule
 
 from rayso.common.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
-from ray.rllib.core.rl_module.rl_module import RLModule
-import torch
 from rayso.tier2.manager_env import single_thread_torch
 
 MODULE_DIR = "manager"  # the RLModule checkpoint inside a Tier II run folder
@@ -66,7 +67,6 @@ class LearnedManager:
 
     def q_values(self, full_obs: np.ndarray) -> np.ndarray:
         """(B, N*D) -> (B, 4) Q values."""
-
         single_thread_torch()
         with torch.no_grad():
             obs = torch.from_numpy(np.ascontiguousarray(full_obs, dtype=np.float32))
@@ -80,7 +80,6 @@ def load_learned(path: str | Path) -> LearnedManager:
     """A Tier II run folder (holding ``manager/``) or the module folder itself -> manager.
 
     ``ValueError`` naming the path if it is missing or not a restorable RLModule."""
-
     path = Path(path)
     module_dir = path / MODULE_DIR if (path / MODULE_DIR).is_dir() else path
     if not path.exists():
@@ -111,8 +110,9 @@ def load_tree(path: str | Path) -> Callable:
     return manager
 
 
-def make_manager(name: str, *, checkpoint: str | Path | None = None, seed: int = 0,
-                 tree: str | Path | None = None) -> Manager:
+def make_manager(
+    name: str, *, checkpoint: str | Path | None = None, seed: int = 0, tree: str | Path | None = None
+) -> Manager:
     """The manager called ``name`` (one of ``rayso.schema.MANAGERS``).
 
     ``checkpoint``: the Tier II run folder for ``learned``; ``tree``: the pickle for ``tree``;

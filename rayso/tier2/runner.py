@@ -24,14 +24,14 @@ import time
 import uuid
 
 import numpy as np
-
+import torch
 from ray.rllib.algorithms.dqn.default_dqn_rl_module import QF_PREDS
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.utils.annotations import override
+
 from rayso.tier2.manager_env import ManagerVectorEnv
-import torch
 
 # Episode ids: unique across processes (a prefix per process), cheap per game (a counter).
 _PREFIX = uuid.uuid4().hex[:12]
@@ -50,17 +50,28 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
 
     def _lean_applies(self, num_timesteps, num_episodes, explore, random_actions) -> bool:
 
-        return (num_timesteps is not None and num_episodes is None and explore and not random_actions
-                and self.module is not None and hasattr(self.module, "epsilon_schedule")
-                and isinstance(self.env.unwrapped, ManagerVectorEnv))
+        return (
+            num_timesteps is not None
+            and num_episodes is None
+            and explore
+            and not random_actions
+            and self.module is not None
+            and hasattr(self.module, "epsilon_schedule")
+            and isinstance(self.env.unwrapped, ManagerVectorEnv)
+        )
 
     @override(SingleAgentEnvRunner)
     def _sample(self, *, num_timesteps=None, num_episodes=None, explore, random_actions=False, force_reset=False):
         if not self._lean_applies(num_timesteps, num_episodes, explore, random_actions):
             if self._lean_obs is not None:  # RLlib's loop keeps its own episodes: start afresh
                 self._lean_obs, self._needs_initial_reset = None, True
-            return super()._sample(num_timesteps=num_timesteps, num_episodes=num_episodes, explore=explore,
-                                   random_actions=random_actions, force_reset=force_reset)
+            return super()._sample(
+                num_timesteps=num_timesteps,
+                num_episodes=num_episodes,
+                explore=explore,
+                random_actions=random_actions,
+                force_reset=force_reset,
+            )
         return self._lean_sample(num_timesteps, force_reset)
 
     def _lean_start(self, obs: np.ndarray) -> None:
@@ -68,7 +79,6 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         self._lean_t0 = time.perf_counter()
 
     def _lean_sample(self, num_timesteps: int, force_reset: bool):
-
         env, B = self.env.unwrapped, self.num_envs
         if force_reset or self._needs_initial_reset or self._lean_obs is None:
             # As RLlib's runner: seed only the very first reset.
@@ -122,13 +132,20 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         actions = np.stack(self._lean_actions)  # (T, B)
         rewards = np.stack(self._lean_rewards)  # (T, B)
         duration = time.perf_counter() - self._lean_t0
-        spaces = dict(observation_space=self.env.single_observation_space,
-                      action_space=self.env.single_action_space)
+        spaces = dict(observation_space=self.env.single_observation_space, action_space=self.env.single_action_space)
         chunks = []
         for i, eid in enumerate(self._lean_ids):
-            ep = SingleAgentEpisode(eid, observations=list(obs[:, i]), actions=list(actions[:, i]),
-                                    rewards=list(rewards[:, i]), terminated=terminated, truncated=truncated,
-                                    t_started=self._lean_started, len_lookback_buffer=0, **spaces)
+            ep = SingleAgentEpisode(
+                eid,
+                observations=list(obs[:, i]),
+                actions=list(actions[:, i]),
+                rewards=list(rewards[:, i]),
+                terminated=terminated,
+                truncated=truncated,
+                t_started=self._lean_started,
+                len_lookback_buffer=0,
+                **spaces,
+            )
             ep._start_time, ep._last_step_time = self._lean_t0, self._lean_t0 + duration
             chunks.append(ep.to_numpy())
         return chunks

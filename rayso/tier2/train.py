@@ -18,37 +18,33 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
-
-from rayso.common.config import to_dict
-from rayso.tier2.config import Tier2Config
-from rayso.tier2.manager_env import ENV_NAME, RANDOM_INIT, SCRIPTED, register_manager_env, resolve_workers
-from rayso.tier2.managers import MODULE_DIR
+import ray
 from ray.rllib.algorithms.dqn import DQNConfig
+from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+
 from rayso.algorithms.dqn.dqn import ManagerDQN
 from rayso.algorithms.dqn.torch.fused_adam_dqn_torch_learner import FusedAdamDQNTorchLearner
-from ray.rllib.core import DEFAULT_MODULE_ID
-from rayso.tier2.manager_env import manager_spaces
-from rayso.tier2.runner import ManagerEnvRunner
-import ray
+from rayso.common.config import to_dict
 from rayso.common.io import write_json
-from rayso.tier2.manager_env import single_thread_torch
-from rayso.tier2.managers import load_learned
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.manager_env import (
+    ENV_NAME,
+    RANDOM_INIT,
+    SCRIPTED,
+    manager_spaces,
+    register_manager_env,
+    resolve_workers,
+    single_thread_torch,
+)
+from rayso.tier2.managers import MODULE_DIR, load_learned
+from rayso.tier2.runner import ManagerEnvRunner
 
 RUN_INFO = "tier2.json"
-
-
-
-
-
-
-
-
-
-
 
 
 def default_paths(profile: str) -> tuple[Path, Path]:
@@ -69,7 +65,6 @@ def env_config(cfg: Tier2Config, workers: str | os.PathLike) -> dict[str, Any]:
 
 def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     """The DQNConfig of Tier II: single-agent runner over the native vector env."""
-
     register_manager_env()
     d, run, env = cfg.dqn, cfg.tier2, cfg.env
     # Only the capacity is read (by ManagerDQN's TransitionReplay); the type keeps DQN's
@@ -87,8 +82,11 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
             rollout_fragment_length=env.max_steps,  # whole games: n-step returns are never cut
         )
         .learners(num_learners=0, learner_class=FusedAdamDQNTorchLearner)  # RLlib's DQN learner, fused Adam
-        .rl_module(model_config=DefaultModelConfig(fcnet_hiddens=list(d.hiddens), fcnet_activation="relu",
-                                                   head_fcnet_hiddens=[]))
+        .rl_module(
+            model_config=DefaultModelConfig(
+                fcnet_hiddens=list(d.hiddens), fcnet_activation="relu", head_fcnet_hiddens=[]
+            )
+        )
         .training(
             lr=d.lr,
             gamma=d.gamma,
@@ -105,21 +103,21 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
             grad_clip=d.grad_clip,
         )
         # One iteration = 200 games: a progress line every few seconds.
-        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=200 * env.max_steps,
-                   metrics_num_episodes_for_smoothing=200)
+        .reporting(
+            min_time_s_per_iteration=0,
+            min_sample_timesteps_per_iteration=200 * env.max_steps,
+            metrics_num_episodes_for_smoothing=200,
+        )
         .debugging(seed=run.seed, log_level="ERROR")
     )
 
 
 def manager_module_spec(cfg: Tier2Config, inference_only: bool = True):
     """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), without an env."""
-
     spaces = manager_spaces(cfg.env)
     return build_dqn_config(cfg, RANDOM_INIT).get_rl_module_spec(
-        spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only)
-
-
-
+        spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only
+    )
 
 
 def _save_module(module, out: Path) -> Path:
@@ -140,8 +138,13 @@ def _save_module(module, out: Path) -> Path:
     return target
 
 
-def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.PathLike,
-          progress: bool = True, on_result: Callable[[dict], None] | None = None) -> Path:
+def train(
+    cfg: Tier2Config,
+    workers_path: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    progress: bool = True,
+    on_result: Callable[[dict], None] | None = None,
+) -> Path:
     """Train the manager for ``cfg.tier2.games`` games; returns ``out_dir`` (a Tier II checkpoint
     that ``load_manager`` reads). Validates the workers before anything starts."""
 
@@ -170,23 +173,29 @@ def train(cfg: Tier2Config, workers_path: str | os.PathLike, out_dir: str | os.P
             if on_result is not None:
                 on_result({**row, "training_iteration": row["iteration"]})
             if progress:
-                print(f"  iter {row['iteration']:4d}  games {row['games']:7d}/{cfg.tier2.games}  "
-                      f"return {row['episode_return_mean']:8.2f}  {row['time_s']:7.1f} s", flush=True)
+                print(
+                    f"  iter {row['iteration']:4d}  games {row['games']:7d}/{cfg.tier2.games}  "
+                    f"return {row['episode_return_mean']:8.2f}  {row['time_s']:7.1f} s",
+                    flush=True,
+                )
         out.mkdir(parents=True, exist_ok=True)
         _save_module(algo.get_module(), out)
         timers = {k: round(v, 2) for k, v in algo.timers.items()}
     finally:
         algo.stop()
-    write_json(out / RUN_INFO, {
-        "config": cfg.to_dict(),
-        "workers_checkpoint": workers_spec(workers_path),
-        "module": MODULE_DIR,
-        "rllib_module_id": "default_policy",
-        "games_trained": curve[-1]["games"] if curve else 0,
-        "wall_s": round(time.time() - t0, 1),
-        "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
-        "curve": curve,
-    })
+    write_json(
+        out / RUN_INFO,
+        {
+            "config": cfg.to_dict(),
+            "workers_checkpoint": workers_spec(workers_path),
+            "module": MODULE_DIR,
+            "rllib_module_id": "default_policy",
+            "games_trained": curve[-1]["games"] if curve else 0,
+            "wall_s": round(time.time() - t0, 1),
+            "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
+            "curve": curve,
+        },
+    )
     return out
 
 
@@ -206,7 +215,6 @@ def read_run_info(path: str | os.PathLike) -> dict[str, Any]:
 
 def load_manager(path: str | os.PathLike):
     """A Tier II checkpoint -> the greedy manager ``(full_obs (B, N*D), t (B,)) -> (B,)``."""
-
     return load_learned(path)
 
 
@@ -216,9 +224,11 @@ def main(args: argparse.Namespace) -> Path:
     workers_default, out_default = default_paths(args.profile)
     workers = args.workers or str(workers_default)
     out = Path(args.out) if args.out else out_default
-    print(f"Tier II ({args.profile}): DQN {list(cfg.dqn.hiddens)} over frozen workers `{workers}`, "
-          f"{cfg.tier2.games} games x {cfg.env.max_steps} steps in {cfg.tier2.num_envs} worlds, "
-          f"w = {cfg.env.weight}, c_v = {cfg.env.vision_cost}, c_c = {cfg.env.comm_cost}")
+    print(
+        f"Tier II ({args.profile}): DQN {list(cfg.dqn.hiddens)} over frozen workers `{workers}`, "
+        f"{cfg.tier2.games} games x {cfg.env.max_steps} steps in {cfg.tier2.num_envs} worlds, "
+        f"w = {cfg.env.weight}, c_v = {cfg.env.vision_cost}, c_c = {cfg.env.comm_cost}"
+    )
     train(cfg, workers, out, progress=True)
     print(f"manager checkpoint: {out.resolve()}")
     return out

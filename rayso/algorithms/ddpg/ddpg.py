@@ -29,31 +29,39 @@ Example:
 from __future__ import annotations
 
 import os
-from typing import Optional, Sequence, Type, Union
+from collections.abc import Sequence
 
+import torch
 from ray.rllib.algorithms.algorithm import Algorithm
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig, NotProvided
+from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
 from ray.rllib.algorithms.sac.sac import SAC, SACConfig
 from ray.rllib.core.learner import Learner
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.annotations import override
+from ray.rllib.utils.metrics import (
+    ENV_RUNNER_RESULTS,
+    ENV_RUNNER_SAMPLING_TIMER,
+    LEARNER_RESULTS,
+    LEARNER_UPDATE_TIMER,
+    NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME,
+    REPLAY_BUFFER_ADD_DATA_TIMER,
+    REPLAY_BUFFER_SAMPLE_TIMER,
+    SYNCH_WORKER_WEIGHTS_TIMER,
+    TD_ERROR_KEY,
+    TIMERS,
+)
 from ray.rllib.utils.typing import RLModuleSpecType
+
+from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
+from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
     DefaultDDPGTorchRLModule,
 )
-from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
-from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
-from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
-from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
-from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, ENV_RUNNER_SAMPLING_TIMER,
-                                     LEARNER_RESULTS, LEARNER_UPDATE_TIMER,
-                                     NUM_AGENT_STEPS_SAMPLED_LIFETIME,
-                                     NUM_ENV_STEPS_SAMPLED_LIFETIME,
-                                     REPLAY_BUFFER_ADD_DATA_TIMER, REPLAY_BUFFER_SAMPLE_TIMER,
-                                     SYNCH_WORKER_WEIGHTS_TIMER, TD_ERROR_KEY, TIMERS)
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
-import torch
-from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
 
 NOISE_TYPES = ("gaussian", "ou")
 
@@ -87,7 +95,7 @@ class DDPGConfig(SACConfig):
         self.num_steps_sampled_before_learning_starts = 1000
         # Gradient updates per sampled env step; None keeps RLlib's native ratio (one update
         # per `training_step`). Translated into RLlib's `training_intensity`.
-        self.updates_per_step: Optional[float] = None
+        self.updates_per_step: float | None = None
 
         # Exploration: std of the noise added to mu(o) in normalised action units, decayed
         # linearly from `exploration_noise` to `final_exploration_noise` over
@@ -104,7 +112,7 @@ class DDPGConfig(SACConfig):
         # the algorithm's process (None: leave torch's setting alone).
         self.flat_replay = False
         self.stacked_update = False
-        self.torch_threads: Optional[int] = None
+        self.torch_threads: int | None = None
         # MADDPG's critic (Lowe et al., 2017): each module's critic reads every module's
         # observation and action during training; the actors still read their own observation,
         # so execution stays decentralised. Needs the fast path (one group, joint replay rows).
@@ -114,22 +122,22 @@ class DDPGConfig(SACConfig):
     def training(
         self,
         *,
-        actor_hiddens: Optional[Sequence[int]] = NotProvided,
-        critic_hiddens: Optional[Sequence[int]] = NotProvided,
-        activation: Optional[str] = NotProvided,
-        updates_per_step: Optional[float] = NotProvided,
-        noise_type: Optional[str] = NotProvided,
-        exploration_noise: Optional[float] = NotProvided,
-        final_exploration_noise: Optional[float] = NotProvided,
-        exploration_noise_steps: Optional[int] = NotProvided,
-        ou_theta: Optional[float] = NotProvided,
-        initial_random_steps: Optional[int] = NotProvided,
-        flat_replay: Optional[bool] = NotProvided,
-        stacked_update: Optional[bool] = NotProvided,
-        torch_threads: Optional[int] = NotProvided,
-        centralised_critic: Optional[bool] = NotProvided,
+        actor_hiddens: Sequence[int] | None = NotProvided,
+        critic_hiddens: Sequence[int] | None = NotProvided,
+        activation: str | None = NotProvided,
+        updates_per_step: float | None = NotProvided,
+        noise_type: str | None = NotProvided,
+        exploration_noise: float | None = NotProvided,
+        final_exploration_noise: float | None = NotProvided,
+        exploration_noise_steps: int | None = NotProvided,
+        ou_theta: float | None = NotProvided,
+        initial_random_steps: int | None = NotProvided,
+        flat_replay: bool | None = NotProvided,
+        stacked_update: bool | None = NotProvided,
+        torch_threads: int | None = NotProvided,
+        centralised_critic: bool | None = NotProvided,
         **kwargs,
-    ) -> "DDPGConfig":
+    ) -> DDPGConfig:
         """Sets the training-related configuration.
 
         Args:
@@ -221,14 +229,14 @@ class DDPGConfig(SACConfig):
         if self.torch_threads is not None and not (isinstance(self.torch_threads, int) and self.torch_threads >= 1):
             raise ValueError(f"`torch_threads` must be None or an int >= 1, got {self.torch_threads!r}")
         if self.centralised_critic and not (self.flat_replay and self.stacked_update):
-            raise ValueError("`centralised_critic` needs `flat_replay` and `stacked_update` (the fast path): "
-                             "the critic trains on joint rows of all modules")
+            raise ValueError(
+                "`centralised_critic` needs `flat_replay` and `stacked_update` (the fast path): "
+                "the critic trains on joint rows of all modules"
+            )
         if self.stacked_update and self.grad_clip is not None:
             raise ValueError("`grad_clip` is not supported with `stacked_update=True`")
         if self.train_batch_size_per_learner < 1:
-            raise ValueError(
-                f"`train_batch_size_per_learner` must be >= 1, got {self.train_batch_size_per_learner}"
-            )
+            raise ValueError(f"`train_batch_size_per_learner` must be >= 1, got {self.train_batch_size_per_learner}")
 
     @override(SACConfig)
     def get_default_rl_module_spec(self) -> RLModuleSpecType:
@@ -238,11 +246,10 @@ class DDPGConfig(SACConfig):
         return RLModuleSpec(module_class=DefaultDDPGTorchRLModule)
 
     @override(SACConfig)
-    def get_default_learner_class(self) -> Union[Type["Learner"], str]:
+    def get_default_learner_class(self) -> type[Learner] | str:
         if self.framework_str != "torch":
             raise ValueError(f"`framework` {self.framework_str!r} is not supported; use torch")
         if self.stacked_update:
-
             return StackedDDPGTorchLearner
 
         return DDPGTorchLearner
@@ -274,11 +281,9 @@ class DDPG(SAC):
     @override(SAC)
     def setup(self, config) -> None:
         if config.torch_threads:
-
             torch.set_num_threads(config.torch_threads)
         super().setup(config)
         if config.flat_replay:
-
             self.transitions = FlatTransitionReplay(config.replay_buffer_config["capacity"], seed=config.seed)
 
     # The flat replay rides in the checkpoint (RLlib's own buffer is left out of it, as
@@ -308,13 +313,16 @@ class DDPG(SAC):
     def _training_step_flat(self) -> None:
         """DQN's new-API training step (same update ratio, timers and metrics) over the flat
         transition replay: the learner gets a ready MultiAgentBatch, no episodes."""
-
         store_weight, train_weight = calculate_rr_weights(self.config)
         for _ in range(store_weight):
             with self.metrics.log_time((TIMERS, ENV_RUNNER_SAMPLING_TIMER)):
                 episodes, runner_results = synchronous_parallel_sample(
-                    worker_set=self.env_runner_group, concat=True, sample_timeout_s=self.config.sample_timeout_s,
-                    _uses_new_env_runners=True, _return_metrics=True)
+                    worker_set=self.env_runner_group,
+                    concat=True,
+                    sample_timeout_s=self.config.sample_timeout_s,
+                    _uses_new_env_runners=True,
+                    _return_metrics=True,
+                )
             self.metrics.aggregate(runner_results, key=ENV_RUNNER_RESULTS)
             with self.metrics.log_time((TIMERS, REPLAY_BUFFER_ADD_DATA_TIMER)):
                 self.transitions.add_episodes(episodes)
@@ -329,7 +337,8 @@ class DDPG(SAC):
         timesteps = {
             NUM_ENV_STEPS_SAMPLED_LIFETIME: steps,
             NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
-                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}),
+                (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}
+            ),
         }
         for k in range(train_weight):
             with self.metrics.log_time((TIMERS, REPLAY_BUFFER_SAMPLE_TIMER)):
@@ -347,5 +356,6 @@ class DDPG(SAC):
                                 module_results.pop(TD_ERROR_KEY, None)
                     self.metrics.aggregate(results, key=LEARNER_RESULTS)
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
-            self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
-                                               policies=list(sampled), inference_only=True)
+            self.env_runner_group.sync_weights(
+                from_worker_or_learner_group=self.learner_group, policies=list(sampled), inference_only=True
+            )

@@ -16,15 +16,15 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any, Iterable
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
-
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.columns import Columns
 from ray.rllib.env.multi_agent_episode import MultiAgentEpisode
-from rayso.common.io import atomic_write
 
+from rayso.common.io import atomic_write
 
 _COLUMNS = ("obs", "next_obs", "actions", "rewards", "terminateds")
 
@@ -44,8 +44,8 @@ class _Ring:
     def put(self, obs, next_obs, actions, rewards, terminateds) -> None:
         n = len(obs)
         if n > self.capacity:  # keep only the newest `capacity`
-            obs, next_obs, actions = obs[-self.capacity:], next_obs[-self.capacity:], actions[-self.capacity:]
-            rewards, terminateds, n = rewards[-self.capacity:], terminateds[-self.capacity:], self.capacity
+            obs, next_obs, actions = obs[-self.capacity :], next_obs[-self.capacity :], actions[-self.capacity :]
+            rewards, terminateds, n = rewards[-self.capacity :], terminateds[-self.capacity :], self.capacity
         first = min(n, self.capacity - self.pos)
         for src, dst in ((slice(0, first), slice(self.pos, self.pos + first)), (slice(first, n), slice(0, n - first))):
             if src.stop > src.start:
@@ -127,10 +127,14 @@ class FlatTransitionReplay:
     def save(self, path: str | os.PathLike) -> None:
         """Every ring's filled rows, write position and the sampling stream, as one ``.npz``
         (so a resumed run replays what the killed one would have)."""
-
-        meta = {"capacity": self.capacity, "rng": self.rng.bit_generator.state,
-                "rings": [[mid, r.pos, r.size] for mid, r in self.rings.items()]}
-        arrays = {f"r{k}_{col}": getattr(r, col)[:r.size] for k, r in enumerate(self.rings.values()) for col in _COLUMNS}
+        meta = {
+            "capacity": self.capacity,
+            "rng": self.rng.bit_generator.state,
+            "rings": [[mid, r.pos, r.size] for mid, r in self.rings.items()],
+        }
+        arrays = {
+            f"r{k}_{col}": getattr(r, col)[: r.size] for k, r in enumerate(self.rings.values()) for col in _COLUMNS
+        }
         atomic_write(path, lambda tmp: np.savez(tmp, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8), **arrays))
 
     def load(self, path: str | os.PathLike) -> None:
@@ -138,8 +142,10 @@ class FlatTransitionReplay:
         with np.load(path) as z:
             meta = json.loads(z["meta"].tobytes().decode())
             if meta["capacity"] != self.capacity:
-                raise ValueError(f"`{path}`: a replay of capacity {meta['capacity']}, this run's is {self.capacity} "
-                                 "(ddpg.buffer_size changed since the checkpoint)")
+                raise ValueError(
+                    f"`{path}`: a replay of capacity {meta['capacity']}, this run's is {self.capacity} "
+                    "(ddpg.buffer_size changed since the checkpoint)"
+                )
             rings = {}
             for k, (mid, pos, size) in enumerate(meta["rings"]):
                 cols = {col: z[f"r{k}_{col}"] for col in _COLUMNS}

@@ -8,11 +8,16 @@ from ray.rllib.algorithms.dqn import DQN
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 from ray.rllib.utils.annotations import override
-from ray.rllib.utils.metrics import (ENV_RUNNER_RESULTS, LEARNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME,
-                                     NUM_ENV_STEPS_SAMPLED_LIFETIME)
+from ray.rllib.utils.metrics import (
+    ENV_RUNNER_RESULTS,
+    LEARNER_RESULTS,
+    NUM_AGENT_STEPS_SAMPLED_LIFETIME,
+    NUM_ENV_STEPS_SAMPLED_LIFETIME,
+)
 
 from rayso.algorithms.dqn.replay import TransitionReplay
 from rayso.algorithms.dqn.torch.dqn_step import DQNStep
+
 
 def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
     """The env-step stamp of update ``k`` (0-based) of ``updates`` made after a round that sampled
@@ -35,7 +40,8 @@ class ManagerDQN(DQN):
         super().setup(config)
         K = self.env_runner.env.single_observation_space.shape[0]
         self.transitions = TransitionReplay(
-            config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0)
+            config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0
+        )
         self._replay_credit = 0.0
         self._step = None  # DQNStep on the local learner, built on first use
         self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
@@ -44,8 +50,12 @@ class ManagerDQN(DQN):
     def training_step(self) -> None:
         t0 = time.perf_counter()
         episodes, runner_metrics = synchronous_parallel_sample(
-            worker_set=self.env_runner_group, concat=True, sample_timeout_s=self.config.sample_timeout_s,
-            _uses_new_env_runners=True, _return_metrics=True)
+            worker_set=self.env_runner_group,
+            concat=True,
+            sample_timeout_s=self.config.sample_timeout_s,
+            _uses_new_env_runners=True,
+            _return_metrics=True,
+        )
         self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
         sampled = self.transitions.add_episodes(episodes)
         self.timers["sample_s"] += time.perf_counter() - t0
@@ -69,7 +79,8 @@ class ManagerDQN(DQN):
             self._step.step(self.transitions.sample(batch_size), timesteps)
         if updates:
             self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
-            self.env_runner_group.sync_weights(from_worker_or_learner_group=self.learner_group,
-                                               policies=[DEFAULT_MODULE_ID], inference_only=True)
+            self.env_runner_group.sync_weights(
+                from_worker_or_learner_group=self.learner_group, policies=[DEFAULT_MODULE_ID], inference_only=True
+            )
         self.timers["update_s"] += time.perf_counter() - t0
         self.timers["updates"] += updates

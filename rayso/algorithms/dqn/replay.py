@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+
 # -- the algorithm: RLlib's DQN with a flat transition replay -----------------------------------
 class TransitionReplay:
     """Uniform replay of n-step transitions in flat NumPy arrays (a ring buffer).
@@ -35,7 +36,7 @@ class TransitionReplay:
         ret = np.zeros(T)
         for k in range(n):  # n-step discounted return, cut at the chunk's end
             valid = idx + k < T
-            ret[valid] += self.gamma ** k * rewards[(idx + k)[valid]]
+            ret[valid] += self.gamma**k * rewards[(idx + k)[valid]]
         self._put(obs[:T], obs[end], actions, ret, terminated & (end == T), end - idx)
 
     def _put(self, obs, next_obs, actions, rewards, terminateds, steps) -> None:
@@ -53,14 +54,23 @@ class TransitionReplay:
         added = 0
         for ep in episodes:
             actions = np.asarray(ep.get_actions(), dtype=np.int64)
-            self.add_chunk(np.asarray(ep.get_observations(), dtype=np.float32), actions,
-                           np.asarray(ep.get_rewards(), dtype=np.float64), bool(ep.is_terminated))
+            self.add_chunk(
+                np.asarray(ep.get_observations(), dtype=np.float32),
+                actions,
+                np.asarray(ep.get_rewards(), dtype=np.float64),
+                bool(ep.is_terminated),
+            )
             added += len(actions)
         return added
 
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         i = self.rng.integers(0, self.size, batch_size)
-        return {"obs": self.obs[i], "new_obs": self.next_obs[i], "actions": self.actions[i],
-                "rewards": self.rewards[i], "terminateds": self.terminateds[i],
-                "n_step": self.steps[i], "weights": np.ones(batch_size, np.float32)}
-
+        return {
+            "obs": self.obs[i],
+            "new_obs": self.next_obs[i],
+            "actions": self.actions[i],
+            "rewards": self.rewards[i],
+            "terminateds": self.terminateds[i],
+            "n_step": self.steps[i],
+            "weights": np.ones(batch_size, np.float32),
+        }

@@ -10,10 +10,9 @@ Polyak target update (tau) runs in `DQNLearner.after_gradient_based_update`.
 
 from __future__ import annotations
 
-from typing import Any, Dict
+from typing import Any
 
 import torch
-
 from ray.rllib.algorithms.algorithm_config import AlgorithmConfig
 from ray.rllib.algorithms.sac.torch.sac_torch_learner import SACTorchLearner
 from ray.rllib.core.columns import Columns
@@ -60,8 +59,8 @@ class DDPGTorchLearner(SACTorchLearner):
         *,
         module_id: ModuleID,
         config: AlgorithmConfig,
-        batch: Dict[str, Any],
-        fwd_out: Dict[str, TensorType],
+        batch: dict[str, Any],
+        fwd_out: dict[str, TensorType],
     ) -> TensorType:
         rewards = batch[Columns.REWARDS]
         n_step = batch.get("n_step", torch.ones_like(rewards))

@@ -10,12 +10,10 @@ onto the env's Box bounds, so the actor is bounded to the action space by constr
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Tuple
+from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
-
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.utils import make_target_network
 from ray.rllib.core.rl_module.apis import InferenceOnlyAPI, QNetAPI, TargetNetworkAPI
@@ -24,13 +22,14 @@ from ray.rllib.core.rl_module.torch.torch_rl_module import TorchRLModule
 from ray.rllib.utils.annotations import override
 from ray.rllib.utils.schedules.scheduler import Scheduler
 from ray.rllib.utils.typing import NetworkType
+from torch import nn
 
 from rayso.algorithms.ddpg.ddpg_learner import Q_CURR, QF_PREDS, QF_TARGET_NEXT
 
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
 
 
-def mlp(in_dim: int, hiddens: List[int], out_dim: int, activation: str) -> nn.Sequential:
+def mlp(in_dim: int, hiddens: list[int], out_dim: int, activation: str) -> nn.Sequential:
     layers: list[nn.Module] = []
     for size in hiddens:
         layers += [nn.Linear(in_dim, size), ACTIVATIONS[activation]()]
@@ -75,11 +74,11 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
 
     # -- forward passes ------------------------------------------------------------------
     @override(RLModule)
-    def _forward_inference(self, batch: Dict[str, Any], **kwargs) -> Dict[str, Any]:
+    def _forward_inference(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
         return {Columns.ACTIONS: self.actor(batch[Columns.OBS])}
 
     @override(RLModule)
-    def _forward_exploration(self, batch: Dict[str, Any], t: int = 0, **kwargs) -> Dict[str, Any]:
+    def _forward_exploration(self, batch: dict[str, Any], t: int = 0, **kwargs) -> dict[str, Any]:
         mu = self.actor(batch[Columns.OBS])
         if t < self.initial_random_steps:
             return {Columns.ACTIONS: torch.rand_like(mu) * 2.0 - 1.0}
@@ -96,7 +95,7 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         return {Columns.ACTIONS: torch.clamp(mu + noise, -1.0, 1.0)}
 
     @override(RLModule)
-    def _forward_train(self, batch: Dict[str, Any], **kwargs) -> Dict[str, Any]:
+    def _forward_train(self, batch: dict[str, Any], **kwargs) -> dict[str, Any]:
         obs, actions = batch[Columns.OBS], batch[Columns.ACTIONS]
         out = {QF_PREDS: self.critic(obs, actions)}
         with torch.no_grad():
@@ -117,21 +116,21 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         self.target_qf = make_target_network(self.qf)
 
     @override(TargetNetworkAPI)
-    def get_target_network_pairs(self) -> List[Tuple[NetworkType, NetworkType]]:
+    def get_target_network_pairs(self) -> list[tuple[NetworkType, NetworkType]]:
         return [(self.pi, self.target_pi), (self.qf, self.target_qf)]
 
     @override(TargetNetworkAPI)
-    def forward_target(self, batch: Dict[str, Any], **kwargs) -> torch.Tensor:
+    def forward_target(self, batch: dict[str, Any], **kwargs) -> torch.Tensor:
         """The bootstrap value Q'(o, mu'(o)) of each observation in `batch`; (B,)."""
         obs = batch[Columns.OBS]
         return self.critic(obs, self.actor(obs, target=True), target=True)
 
     @override(QNetAPI)
-    def compute_q_values(self, batch: Dict[str, Any]) -> torch.Tensor:
+    def compute_q_values(self, batch: dict[str, Any]) -> torch.Tensor:
         return self.critic(batch[Columns.OBS], batch[Columns.ACTIONS])
 
     @override(InferenceOnlyAPI)
-    def get_non_inference_attributes(self) -> List[str]:
+    def get_non_inference_attributes(self) -> list[str]:
         return ["qf", "target_qf", "target_pi"]
 
     @override(RLModule)

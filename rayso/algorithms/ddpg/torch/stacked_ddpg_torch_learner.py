@@ -21,22 +21,19 @@ must be in every batch (a module that skipped a batch would still see its Adam m
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, List, Tuple
+from typing import Any
 
 import torch
 import torch.nn.functional as F
-from torch import nn
-
 from ray.rllib.algorithms.dqn.dqn_learner import DQNLearner
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import POLICY_LOSS_KEY
 from ray.rllib.utils.annotations import override
-from ray.rllib.utils.metrics import (LAST_TARGET_UPDATE_TS, NUM_ENV_STEPS_SAMPLED_LIFETIME,
-                                     NUM_TARGET_UPDATES)
+from ray.rllib.utils.metrics import LAST_TARGET_UPDATE_TS, NUM_ENV_STEPS_SAMPLED_LIFETIME, NUM_TARGET_UPDATES
+from torch import nn
 
 from rayso.algorithms.adam import adam
-from rayso.algorithms.ddpg.ddpg_learner import (QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY,
-                                                TD_ERROR_MEAN_KEY)
+from rayso.algorithms.ddpg.ddpg_learner import QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 
 ACT_FNS = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu, "silu": F.silu}
@@ -47,19 +44,19 @@ NETS = ("pi", "qf", "target_pi", "target_qf")
 class _Group:
     """Modules of one architecture and their stacked layers: net name -> [(W, b), ...]."""
 
-    mids: List[str]
-    layers: Dict[str, List[Tuple[torch.Tensor, torch.Tensor]]]
+    mids: list[str]
+    layers: dict[str, list[tuple[torch.Tensor, torch.Tensor]]]
     act: Any
 
-    def params(self, net: str) -> List[torch.Tensor]:
+    def params(self, net: str) -> list[torch.Tensor]:
         return [t for layer in self.layers[net] for t in layer]
 
 
-def _linears(net: nn.Module) -> List[nn.Linear]:
+def _linears(net: nn.Module) -> list[nn.Linear]:
     return [m for m in net.modules() if isinstance(m, nn.Linear)]
 
 
-def _stack_net(nets: List[nn.Module], trainable: bool) -> List[Tuple[torch.Tensor, torch.Tensor]]:
+def _stack_net(nets: list[nn.Module], trainable: bool) -> list[tuple[torch.Tensor, torch.Tensor]]:
     """One (N, out, in) weight and (N, out) bias per layer; the modules' params become views."""
     layers = []
     for lins in zip(*[_linears(n) for n in nets]):
@@ -123,33 +120,38 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         pass
 
     def _stack_modules(self) -> None:
-        by_arch: Dict[tuple, List[str]] = {}
+        by_arch: dict[tuple, list[str]] = {}
         for mid in self.module.keys():
             m = self.module[mid].unwrapped()
             arch = (m.model_config.get("activation", "relu"),) + tuple(
-                (net, tuple(tuple(p.shape) for p in getattr(m, net).parameters())) for net in NETS)
+                (net, tuple(tuple(p.shape) for p in getattr(m, net).parameters())) for net in NETS
+            )
             by_arch.setdefault(arch, []).append(mid)
-        self._groups: List[_Group] = []
+        self._groups: list[_Group] = []
         for k, (arch, mids) in enumerate(sorted(by_arch.items(), key=lambda kv: kv[1])):
             mods = [self.module[mid].unwrapped() for mid in mids]
-            layers = {net: _stack_net([getattr(m, net) for m in mods], trainable=not net.startswith("target"))
-                      for net in NETS}
+            layers = {
+                net: _stack_net([getattr(m, net) for m in mods], trainable=not net.startswith("target")) for net in NETS
+            }
             group = _Group(mids, layers, ACT_FNS[arch[0]])
             self._groups.append(group)
             cfg = self.config.get_config_for_module(mids[0])
             for name, net, lr in (("qf", "qf", cfg.critic_lr), ("policy", "pi", cfg.actor_lr)):
                 params = group.params(net)
-                self.register_optimizer(optimizer_name=f"stacked{k}_{name}", optimizer=adam(params),
-                                        params=params, lr_or_lr_schedule=lr)
+                self.register_optimizer(
+                    optimizer_name=f"stacked{k}_{name}", optimizer=adam(params), params=params, lr_or_lr_schedule=lr
+                )
         self._stacked_optimizers = list(self._named_optimizers.values())
         first = self.config.get_config_for_module(next(iter(self.module.keys())))
         if first.centralised_critic and len(self._groups) != 1:
-            raise ValueError("`centralised_critic` needs every module in one stacked group (one architecture); "
-                             f"got {len(self._groups)} groups")
+            raise ValueError(
+                "`centralised_critic` needs every module in one stacked group (one architecture); "
+                f"got {len(self._groups)} groups"
+            )
 
     # -- the update ------------------------------------------------------------------------
     @override(DDPGTorchLearner)
-    def _update(self, batch: Dict[str, Any], **kwargs):
+    def _update(self, batch: dict[str, Any], **kwargs):
         losses, report = {}, []
         total = 0.0
         for g in self._groups:
@@ -176,7 +178,7 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
                 self.metrics.log_dict(dict(zip(keys, row)), key=mid, window=1)
         return {}, losses, {}
 
-    def _group_losses(self, g: _Group, batches: List[Dict[str, Any]]):
+    def _group_losses(self, g: _Group, batches: list[dict[str, Any]]):
         """Critic and actor losses (N,) and Q statistics of one group; the maths of
         ``DDPGTorchLearner.compute_loss_for_module`` with the module's forward_train."""
         N = len(batches)
@@ -204,13 +206,14 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         with torch.no_grad():
             mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act))
             q_next = stacked_mlp(L["target_qf"], critic_in(next_obs, mu_next), act).squeeze(-1)
-            y = rewards + (cfg.gamma ** n_step) * (1.0 - done) * q_next
+            y = rewards + (cfg.gamma**n_step) * (1.0 - done) * q_next
         q = stacked_mlp(L["qf"], critic_in(obs, actions), act).squeeze(-1)
         mu = torch.tanh(stacked_mlp(L["pi"], obs, act))
         # The actor's objective through a frozen critic: gradients reach the actor only. With a
         # centralised critic, module i's own action is mu_i(o_i), the others' the replayed ones.
-        q_mu = stacked_mlp(L["qf"], _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu),
-                           act, frozen=True).squeeze(-1)
+        q_mu = stacked_mlp(
+            L["qf"], _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu), act, frozen=True
+        ).squeeze(-1)
         critic_loss = torch.mean(weights * (q - y) ** 2, dim=1)
         actor_loss = -torch.mean(q_mu, dim=1)
         qd = q.detach()
@@ -219,7 +222,7 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
 
     # -- the targets -----------------------------------------------------------------------
     @override(DDPGTorchLearner)
-    def after_gradient_based_update(self, *, timesteps: Dict[str, Any]) -> None:
+    def after_gradient_based_update(self, *, timesteps: dict[str, Any]) -> None:
         # Learning-rate schedules (Learner/TorchLearner); DQNLearner's per-module Polyak
         # loop is replaced by one fused update per group.
         super(DQNLearner, self).after_gradient_based_update(timesteps=timesteps)

@@ -18,21 +18,36 @@ objects:
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import torch
-from torch import nn
-from ray.rllib.utils.torch_utils import clip_gradients
 from ray.rllib.algorithms.dqn.dqn_learner import QF_LOSS_KEY
+from ray.rllib.utils.torch_utils import clip_gradients
+from torch import nn
 
 # TransitionReplay.sample's keys -> RLlib's batch columns.
-_COLUMNS = {"obs": "obs", "new_obs": "new_obs", "actions": "actions", "rewards": "rewards",
-            "terminateds": "terminateds", "n_step": "n_step", "weights": "weights"}
+_COLUMNS = {
+    "obs": "obs",
+    "new_obs": "new_obs",
+    "actions": "actions",
+    "rewards": "rewards",
+    "terminateds": "terminateds",
+    "n_step": "n_step",
+    "weights": "weights",
+}
 
 
-def dqn_loss(q: torch.Tensor, q_next: torch.Tensor | None, q_target_next: torch.Tensor,
-             batch: Mapping[str, torch.Tensor], gamma: float, double_q: bool, huber: bool = True) -> torch.Tensor:
+def dqn_loss(
+    q: torch.Tensor,
+    q_next: torch.Tensor | None,
+    q_target_next: torch.Tensor,
+    batch: Mapping[str, torch.Tensor],
+    gamma: float,
+    double_q: bool,
+    huber: bool = True,
+) -> torch.Tensor:
     """RLlib's (non-distributional) DQN loss: ``mean(w * L(Q(s, a), r + gamma^n (1 - d) Q'(s', a*)))``
     with ``a* = argmax Q(s', .)`` (double Q) or ``argmax Q'(s', .)``; ``L`` Huber or squared."""
     q_selected = torch.nan_to_num(q.gather(-1, batch["actions"].long()[:, None]), neginf=0.0).squeeze(-1)
@@ -47,7 +62,6 @@ class DQNStep:
     """``step(batch, timesteps)``: one gradient step of ``learner``'s module ``module_id``."""
 
     def __init__(self, learner, module_id: str):
-
         self.learner, self.module_id = learner, module_id
         self.module = learner.module[module_id]
         self.config = learner.config.get_config_for_module(module_id)
@@ -89,10 +103,10 @@ class DQNStep:
 
     def results(self) -> dict:
         """The learner's metrics since the last call (target updates, lr) plus the mean loss."""
-
         if self.losses:
-            self.learner.metrics.log_value((self.module_id, QF_LOSS_KEY), float(torch.stack(self.losses).mean()),
-                                           window=1)
+            self.learner.metrics.log_value(
+                (self.module_id, QF_LOSS_KEY), float(torch.stack(self.losses).mean()), window=1
+            )
             self.losses = []
         return self.learner.metrics.reduce()
 

@@ -14,5 +14,4 @@ class FusedAdamDQNTorchLearner(DQNTorchLearner):
     @override(DQNTorchLearner)
     def configure_optimizers_for_module(self, module_id, config=None) -> None:
         params = self.get_parameters(self._module[module_id])
-        self.register_optimizer(module_id=module_id, optimizer=adam(params), params=params,
-                                lr_or_lr_schedule=config.lr)
+        self.register_optimizer(module_id=module_id, optimizer=adam(params), params=params, lr_or_lr_schedule=config.lr)
