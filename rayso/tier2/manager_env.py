@@ -186,16 +186,30 @@ class CoordinatedWorkers:
 
 
 class ManagerWorlds:
-    """B worlds with the workers inside: ``step(options (B,))`` plays one manager step."""
+    """B worlds with the workers inside: ``step(options (B,))`` plays one manager step.
 
-    def __init__(self, env: EnvConfig, workers, num_worlds: int):
+    ``settings`` (optional, (B, 3)): each world's own (w, c_v, c_c), so that the worlds of
+    several grid settings (a bundle) step together and share one worker forward; default, every
+    world at ``env``'s weight and costs. The costs only enter the booking: the workers and the
+    physics do not see them."""
+
+    def __init__(self, env: EnvConfig, workers, num_worlds: int, settings: np.ndarray | None = None):
         single_thread_torch()
         # The vector env's own resource is irrelevant: every step's option comes from set_options.
         self.env = dataclasses.replace(env, resource="none")
         self.workers = StackedWorkers.from_frozen(workers) if hasattr(workers, "modules") else workers
         self.worlds = SoSVectorEnv(self.env, num_worlds)
         self.num_worlds = num_worlds
-        self._cost = self.env.cost_table * self.env.weight  # (4,) weighted cost per option
+        if settings is None:
+            settings = np.tile([env.weight, env.vision_cost, env.comm_cost], (num_worlds, 1))
+        settings = np.asarray(settings, dtype=np.float64)
+        if settings.shape != (num_worlds, 3):
+            raise ValueError(f"`settings` must be (num_worlds, 3) = ({num_worlds}, 3) rows of (w, c_v, c_c), "
+                             f"got {settings.shape}")  # fmt: skip
+        w, cv, cc = settings.T  # (B,) each
+        self._costs = np.stack([np.zeros_like(cv), cv, cc, cv + cc], axis=1)  # (B, 4) c(option), unweighted
+        self._weighted = w[:, None] * self._costs  # (B, 4) w * c(option)
+        self._rows = np.arange(num_worlds)
 
     def reset(self, world_seeds: np.ndarray) -> np.ndarray:
         self.worlds.reset(world_seeds)
@@ -211,8 +225,9 @@ class ManagerWorlds:
         actions = self.workers(obs)  # (B, N, 2), one batched forward
         _, _, _, truncated, info = self.worlds.step(actions)
         regret = info["regret"].sum(axis=1)  # (B, N) -> (B,)
-        cost = info["cost"]  # (B,) unweighted
-        reward = -(regret + self._cost[info["option"]])
+        option = info["option"]  # (B,) the option each world played
+        cost = self._costs[self._rows, option]  # (B,) unweighted
+        reward = -(regret + self._weighted[self._rows, option])
         return self.observation(), reward, truncated, regret, cost
 
 

@@ -182,3 +182,36 @@ def test_gymnasium_registry_makes_both_forms():
     )
     assert isinstance(vec.unwrapped, ManagerVectorEnv) and vec.reset(seed=0)[0].shape == (4, 42)
     assert gym.make("rayso/Manager-v0", config={"workers": "random_init"}).reset(seed=0)[0].shape == (42,)
+
+
+def test_worlds_of_several_settings_step_as_their_own_settings_would(workers):
+    """A bundle's worlds: K settings x E worlds in one ManagerWorlds (per-world (w, c_v, c_c), one
+    worker forward) give each world exactly the observations, rewards, costs and regrets that a
+    ManagerWorlds of its own setting gives on the same seeds and options."""
+    from rayso.tier2.manager_env import ManagerWorlds
+
+    settings = [(1.0, 0.2, 0.1), (10.0, 0.5, 0.1), (0.01, 0.1, 10.0)]
+    E, rng = 4, np.random.default_rng(5)
+    seeds = np.arange(100, 100 + E)
+    rows = np.repeat(np.array(settings), E, axis=0)  # (K*E, 3), member-major
+    bundle = ManagerWorlds(EnvConfig(), workers, len(rows), settings=rows)
+    alone = [ManagerWorlds(EnvConfig(weight=w, vision_cost=cv, comm_cost=cc), workers, E) for w, cv, cc in settings]
+    got, want = bundle.reset(np.tile(seeds, len(settings))), np.concatenate([a.reset(seeds) for a in alone])
+    np.testing.assert_array_equal(got, want)
+    paid = set()
+    for _ in range(EnvConfig().max_steps):
+        options = rng.integers(0, 4, len(rows))
+        got = bundle.step(options)  # obs, reward, truncated, regret, cost
+        parts = [a.step(options[k * E : (k + 1) * E]) for k, a in enumerate(alone)]
+        for i, name in enumerate(("obs", "reward", "truncated", "regret", "cost")):
+            np.testing.assert_array_equal(got[i], np.concatenate([part[i] for part in parts]), err_msg=name)
+        paid |= set(np.round(got[4], 6))
+    assert {0.5, 10.0, 10.1} <= paid  # the settings' own costs were booked (c_v of 0.5, c_c of 10, both)
+    assert not np.array_equal(*[rows[:E, 0], rows[E : 2 * E, 0]])  # and the worlds' weights differ
+
+
+def test_worlds_refuse_settings_of_the_wrong_shape(workers):
+    from rayso.tier2.manager_env import ManagerWorlds
+
+    with pytest.raises(ValueError, match="settings"):
+        ManagerWorlds(EnvConfig(), workers, 4, settings=np.ones((3, 3)))
