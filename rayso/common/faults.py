@@ -8,6 +8,7 @@ conditions on that saved state, joined by commas, each ``<measure> >= <n>``:
     iteration   the largest ``training_iteration`` that a trial of the saved state reached
     finished    how many trials the saved state marks TERMINATED
     trials      how many trials the saved state holds
+    reported    how many of them have reported a result (their folder and name are fixed)
     handed_out  how many trials the saved grid/random searcher has handed out
 
 After every step of the Tune loop the callback reads the saved state; once every condition holds
@@ -28,7 +29,7 @@ import cloudpickle
 from ray import tune
 
 ENV_VAR = "RAYSO_KILL_WHEN"
-MEASURES = ("iteration", "finished", "trials", "handed_out")
+MEASURES = ("iteration", "finished", "trials", "reported", "handed_out")
 _CONDITION = re.compile(r"\s*([a-z_]+)\s*>=\s*(\d+)\s*")
 
 
@@ -64,12 +65,12 @@ def saved_measures(experiment: str | os.PathLike) -> dict[str, int] | None:
         ]
     except (OSError, ValueError, KeyError, TypeError):
         return None
+    iterations = [int((meta.get("last_result") or {}).get("training_iteration", 0)) for _, meta in trials]
     measures = {
         "trials": len(trials),
         "finished": sum(state.get("status") == "TERMINATED" for state, _ in trials),
-        "iteration": max(
-            [int((meta.get("last_result") or {}).get("training_iteration", 0)) for _, meta in trials] or [0]
-        ),
+        "reported": sum(it >= 1 for it in iterations),
+        "iteration": max(iterations or [0]),
         "handed_out": 0,
     }
     searcher = _latest(folder, "basic-variant-state-*.json")

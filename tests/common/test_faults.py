@@ -30,7 +30,7 @@ def _state(folder, trials):
 def test_measures_come_from_the_saved_state(tmp_path):
     assert saved_measures(tmp_path) is None  # nothing saved yet
     _state(tmp_path, [("TERMINATED", 4), ("RUNNING", 7), ("PENDING", 0)])
-    assert saved_measures(tmp_path) == {"trials": 3, "finished": 1, "iteration": 7, "handed_out": 0}
+    assert saved_measures(tmp_path) == {"trials": 3, "finished": 1, "reported": 2, "iteration": 7, "handed_out": 0}
     (tmp_path / "experiment_state-2026-01-01_00-00-01.json").write_text('{"trial_data": [[')  # being written
     assert saved_measures(tmp_path) is None
 

@@ -174,20 +174,26 @@ def test_search_killed_with_sigkill_resumes_without_rerunning_its_finished_trial
     from rayso.common.faults import ENV_VAR as KILL_ENV
 
     repo = REPO
-    path = _write(tmp_path, {**TINY, "storage_path": str(tmp_path / "st"), "results": str(tmp_path / "res")}, "killed")
+    # No early stopping and 200 games (10 reports) per trial: the second trial runs long enough
+    # for Tune to save a state in which it has reported and not yet finished.
+    killed = {**TINY, "overrides": {**TINY["overrides"], "tier1.games": 200}, "scheduler": {"type": "none"}}
+    path = _write(
+        tmp_path, {**killed, "storage_path": str(tmp_path / "st"), "results": str(tmp_path / "res")}, "killed"
+    )
     exp = tmp_path / "st" / "search_killed"
     cmd = [sys.executable, "-m", "rayso.cli", "search", "--config", str(path)]
     env = {**{k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}, "TUNE_GLOBAL_CHECKPOINT_S": "1"}
     # The driver kills itself (SIGKILL) once Tune's saved state marks the first trial TERMINATED
-    # and holds the second. Tune saves its experiment state, then (a separate file) the grid
-    # searcher's: a kill between the two leaves a searcher that has not yet handed out trial 2,
-    # which a rerun would start again under a new name; so the searcher must have handed out both.
+    # and the second one has reported (its folder is then named in the state: a trial killed
+    # before that restarts under a new name). Tune saves its experiment state, then (a separate
+    # file) the grid searcher's: a kill between the two leaves a searcher that has not yet handed
+    # out trial 2, which a rerun would start again; so the searcher must have handed out both.
     log = tmp_path / "run1.log"
     with log.open("w") as f:
         proc = subprocess.Popen(
             cmd,
             cwd=repo,
-            env={**env, KILL_ENV: "finished>=1, trials>=2, handed_out>=2"},
+            env={**env, KILL_ENV: "finished>=1, reported>=2, handed_out>=2"},
             stdout=f,
             stderr=subprocess.STDOUT,
             start_new_session=True,
