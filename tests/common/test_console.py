@@ -14,29 +14,9 @@ import io
 
 import pytest
 from support.tensorboard import scalar_tags
+from support.tier1 import tiny_tier1
 
 from rayso.common.console import Progress
-
-
-def tiny_tier1():
-    """The quick Tier I config cut to one iteration: 4 games on 2 envs, 16-unit nets, 8 held-out games."""
-    from rayso.tier1.config import Tier1Config
-
-    cfg = Tier1Config.load("quick")
-    return dataclasses.replace(
-        cfg,
-        tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4),
-        ddpg=dataclasses.replace(
-            cfg.ddpg,
-            actor_hiddens=(16,),
-            critic_hiddens=(16,),
-            batch_size=32,
-            learning_starts=100,
-            initial_random_steps=50,
-            updates_per_step=0.05,
-        ),
-        eval=dataclasses.replace(cfg.eval, games=8),
-    )
 
 
 def test_progress_prints_a_line_per_step_with_an_eta():
@@ -76,7 +56,7 @@ def test_tier1_progress_is_quiet_and_writes_tensorboard_curves(ray_local, tmp_pa
     from rayso.common.console import GamesProgress
     from rayso.tier1.train import train
 
-    cfg = tiny_tier1()
+    cfg = tiny_tier1(eval_games=8)
     out = tmp_path / "tier1"
     train(cfg, out, verbose=0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
     printed = capsys.readouterr().out
@@ -166,7 +146,7 @@ def test_tier1_verbose_brings_back_rllibs_config(ray_local, tmp_path, capsys, mo
 
     import rayso.tier1.train as tier1
 
-    cfg = tiny_tier1()
+    cfg = tiny_tier1(eval_games=8)
     monkeypatch.setattr(tier1.Tier1Config, "load", classmethod(lambda cls, profile, path=None: cfg))
     monkeypatch.delenv("RAY_AIR_NEW_OUTPUT", raising=False)
     tier1.main(argparse.Namespace(profile="quick", config=None, out=str(tmp_path / "tier1"), verbose=True))

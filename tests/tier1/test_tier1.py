@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 from ray.rllib.core.columns import Columns
+from support.tier1 import tiny_tier1
 
 from rayso.cli import main as cli
 from rayso.env.config import EnvConfig
@@ -17,22 +18,6 @@ from rayso.tier1.modules import module_ids, policy_mapping
 from rayso.tier1.resource_value import evaluate_workers, progress_fraction
 from rayso.tier1.train import banner, build_ddpg_config, export_workers
 from rayso.tier1.workers import load_workers
-
-
-def tiny(cfg: Tier1Config, **run) -> Tier1Config:
-    return dataclasses.replace(
-        cfg,
-        tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4, **run),
-        ddpg=dataclasses.replace(
-            cfg.ddpg,
-            actor_hiddens=(16,),
-            critic_hiddens=(16,),
-            batch_size=32,
-            learning_starts=100,
-            initial_random_steps=50,
-            updates_per_step=0.05,
-        ),
-    )
 
 
 def test_profiles_load_and_differ():
@@ -85,7 +70,7 @@ def test_policy_mapping_is_one_module_per_agent_or_shared():
 
 @pytest.mark.parametrize("shared", [False, True])
 def test_multi_agent_config_builds_decentralised_critics(ray_local, shared):
-    cfg = tiny(Tier1Config.load("quick"), shared=shared)
+    cfg = tiny_tier1(shared=shared)
     algo = build_ddpg_config(cfg).build_algo()
     try:
         multi = algo.learner_group._learner.module
@@ -102,7 +87,7 @@ def test_multi_agent_config_builds_decentralised_critics(ray_local, shared):
 def test_centralised_critic_trains_all_workers_critics_on_joint_rows(ray_local):
     """``ddpg.centralised_critic``: each critic reads the 3 workers' (o, a), the actors their own
     o (decentralised execution); one iteration trains through the joint replay."""
-    cfg = tiny(Tier1Config.load("quick"))
+    cfg = tiny_tier1()
     cfg = dataclasses.replace(cfg, ddpg=dataclasses.replace(cfg.ddpg, centralised_critic=True))
     algo = build_ddpg_config(cfg).build_algo()
     try:
@@ -132,7 +117,7 @@ def test_centralised_critic_refuses_a_shared_module_or_the_slow_path():
 def test_checkpoint_carries_the_replay_and_the_world_streams(ray_local, tmp_path):
     """A Tier I checkpoint restores the flat replay (same batches) and the runner's seed
     streams (the same next games), not an empty buffer and fresh streams."""
-    cfg = tiny(Tier1Config.load("quick"))
+    cfg = tiny_tier1()
     config = build_ddpg_config(cfg)
     a, b = config.build_algo(), config.build_algo()
     try:
@@ -158,7 +143,7 @@ def test_checkpoint_carries_the_replay_and_the_world_streams(ray_local, tmp_path
 
 
 def test_trained_workers_restore_alone_with_identical_actions(ray_local, tmp_path):
-    cfg = tiny(Tier1Config.load("quick"))
+    cfg = tiny_tier1()
     algo = build_ddpg_config(cfg).build_algo()
     try:
         result = algo.train()
