@@ -33,13 +33,12 @@ _NORM_CAP = 10e8
 
 def _linears(module: nn.Module) -> list[nn.Linear]:
     """The Linear layers of a Q network in forward order: of an RLlib DQN module's online
-    networks (encoder, then the Q head; its target copies are left out), or of any other
-    module. Refused unless it is a plain MLP with ReLU between layers (what Tier II configures)."""
-    nets = (
-        [main for main, _ in module.get_target_network_pairs()]
-        if hasattr(module, "get_target_network_pairs")
-        else [module]
-    )
+    networks (``encoder``, then the Q head ``af``; its target copies, if made, are left out), or
+    of any other module. Refused unless it is a plain MLP with ReLU between layers (what Tier II
+    configures: no dueling head)."""
+    if getattr(module, "uses_dueling", False):
+        raise ValueError("StackedQ covers DQN modules without a dueling head")
+    nets = [module.encoder, module.af] if hasattr(module, "encoder") and hasattr(module, "af") else [module]
     layers = [m for net in nets for m in net.modules() if isinstance(m, nn.Linear)]
     activations = [m for net in nets for m in net.modules() if isinstance(m, nn.ReLU)]
     if not layers or len(activations) != len(layers) - 1:

@@ -1,0 +1,73 @@
+"""Tier II bundles: K settings trained at once, each saved as a one-setting trial's manager.
+
+Budget: a few seconds per bundle (60 games of 8 worlds, a 32x32 Q network, scripted workers)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.tier2.bundle import check_members, epsilon_at, train_bundle
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.evaluate import evaluate, summarize
+from rayso.tier2.manager_env import resolve_workers
+from rayso.tier2.managers import load_learned, make_manager
+
+TINY = {
+    "tier2": {"games": 60, "num_envs": 8},
+    "dqn": {"hiddens": [32, 32], "learning_starts": 500, "batch_size": 32, "buffer_size": 5000,
+            "training_intensity": 1.0, "epsilon_games": 30, "target_update_steps": 500},
+}  # fmt: skip
+
+
+def _member(w: float, cv: float = 0.2, cc: float = 0.1, seed: int = 0, **extra) -> Tier2Config:
+    return Tier2Config.load("quick", overrides={**TINY, "w": w, "vision_cost": cv, "comm_cost": cc, "seed": seed,
+                                                **extra})  # fmt: skip
+
+
+def test_members_may_differ_only_in_their_setting_and_seed():
+    check_members([_member(1.0), _member(10.0, 0.5, 0.1, seed=3)])
+    with pytest.raises(ValueError, match=r"member 1 differs .* `dqn.lr`"):
+        check_members([_member(1.0), _member(1.0, dqn={**TINY["dqn"], "lr": 1e-3})])
+
+
+def test_epsilon_follows_rllibs_linear_schedule():
+    cfg = _member(1.0)
+    end = cfg.dqn.epsilon_games * cfg.env.max_steps
+    assert epsilon_at(cfg, 0) == cfg.dqn.epsilon_start
+    assert epsilon_at(cfg, end // 2) == pytest.approx((cfg.dqn.epsilon_start + cfg.dqn.epsilon_floor) / 2)
+    assert epsilon_at(cfg, 10 * end) == cfg.dqn.epsilon_floor
+
+
+def test_a_bundle_trains_one_manager_per_member(tmp_path):
+    members = [_member(1.0, seed=0), _member(10.0, 0.5, 0.1, seed=1)]
+    rows = []
+    outs = train_bundle(members, "greedy", [tmp_path / "m0", tmp_path / "m1"], progress=rows.append)
+    assert [r["games"] for r in rows] == [60] and len(rows[0]["episode_return_mean"]) == 2
+    for k, (cfg, out) in enumerate(zip(members, outs)):
+        info = json.loads((out / "tier2.json").read_text())
+        assert info["bundle"] == {"members": 2, "member": k} and info["games_trained"] == 60
+        assert info["config"]["env"]["weight"] == cfg.env.weight and info["timers"]["updates"] > 0
+    learned = [load_learned(out) for out in outs]  # restorable as a one-setting trial's manager
+    obs = torch.randn(16, members[0].env.manager_obs_dim)
+    with torch.no_grad():
+        q0, q1 = (m.module.compute_q_values({"obs": obs})["qf_preds"] for m in learned)
+    assert not torch.allclose(q0, q1)  # two members, two networks
+    # Each evaluates like any manager, at its own setting: the w = 10 member's score weighs cost 10x.
+    workers = resolve_workers("greedy", members[0].env)
+    for cfg, out in zip(members, outs):
+        managers = {"learned": make_manager("learned", checkpoint=out)}
+        games, _ = evaluate(managers, workers, cfg.env, 20, EVAL_SEED_BASE)
+        table = summarize(games)
+        assert np.isclose(table.loc["learned", "score"], table.loc["learned", "regret"] + cfg.env.weight
+                          * table.loc["learned", "cost"])  # fmt: skip
+
+
+def test_a_bad_bundle_is_refused_before_anything_runs(tmp_path):
+    with pytest.raises(ValueError, match="out_dirs"):
+        train_bundle([_member(1.0), _member(2.0)], "greedy", [tmp_path / "only_one"])
+    assert not (tmp_path / "only_one").exists()
