@@ -7,8 +7,10 @@ all), their K Q-networks act and learn as one ``StackedQ`` (``StackedDQNStep``: 
 update of every member, each on its own replay), and each member is saved as the one-setting
 trial saves its manager: an RLlib DQN module under ``<out_k>/manager`` and ``<out_k>/tier2.json``.
 
-Per member, the schedule is a one-setting trial's (``tier2.train``): one game of E worlds per
-round, its transitions into the member's own replay, ``dqn.training_intensity`` transitions
+Per member, the schedule is a one-setting trial's (``tier2.train``): rounds of one game in each of
+its E worlds, grouped as RLlib groups them into iterations of at least 200 games, iterations until
+``tier2.games`` games are played (so a member plays exactly the games a trial plays), each round's
+transitions into the member's own replay, ``dqn.training_intensity`` transitions
 replayed per transition sampled once ``dqn.learning_starts`` env steps are sampled, each update
 stamped with its env step for the target copies, epsilon-greedy on RLlib's piecewise-linear
 schedule, world seeds from the member's ``tier2.seed`` streams (``SeedSequence(seed).spawn(E)``).
@@ -35,6 +37,7 @@ from rayso.tier2.manager_env import ManagerWorlds, resolve_workers, single_threa
 from rayso.tier2.managers import MODULE_DIR
 from rayso.tier2.train import RUN_INFO, _save_module, manager_module_spec, workers_spec
 
+GAMES_PER_ITERATION = 200  # RLlib's iteration of a one-setting trial (build_dqn_config's reporting)
 # What members may differ in: their setting and their seed. Anything else is one bundle's.
 MEMBER_KEYS = {("env", "weight"), ("env", "vision_cost"), ("env", "comm_cost"), ("tier2", "seed")}
 
@@ -71,7 +74,7 @@ def train_bundle(
 ) -> list[Path]:
     """Train one manager per member of ``cfgs`` (same world, workers and DQN settings; own w,
     costs and seed); write each to its ``out_dirs[k]`` as ``tier2.train`` does. ``progress``
-    gets one dict per 200 games: games and each member's mean return over them."""
+    gets one dict per iteration (200 games or more): games and each member's mean return."""
     check_members(cfgs)
     if len(out_dirs) != len(cfgs):
         raise ValueError(f"`out_dirs` holds {len(out_dirs)} folders for {len(cfgs)} members")
@@ -95,9 +98,11 @@ def train_bundle(
     # Each member explores from its own stream: what a member does never depends on the others.
     explore = [torch.Generator().manual_seed(c.tier2.seed) for c in cfgs]
 
+    per_iteration = -(-GAMES_PER_ITERATION // E)  # rounds of E games per RLlib iteration
+    rounds = -(-cfg.tier2.games // (per_iteration * E)) * per_iteration  # whole iterations past the budget
     t0, steps, credit, curve, returns = time.time(), 0, 0.0, [], []
     timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}
-    for game in range(cfg.tier2.games):
+    for game in range(rounds):
         ts = time.perf_counter()
         obs = [worlds.reset(np.array([int(g.integers(0, TRAIN_SEED_LIMIT)) for g in streams]))]  # (K*E, D)
         actions, rewards = [], []
@@ -129,8 +134,8 @@ def train_bundle(
                           update_stamp(steps, sampled, k, updates))  # fmt: skip
             timers["update_s"] += time.perf_counter() - tu
             timers["updates"] += updates
-        if (game + 1) % 200 == 0 or game + 1 == cfg.tier2.games:
-            row = {"games": game + 1, "env_steps": steps, "time_s": round(time.time() - t0, 2),
+        if (game + 1) % per_iteration == 0:
+            row = {"games": (game + 1) * E, "env_steps": steps, "time_s": round(time.time() - t0, 2),
                    "episode_return_mean": [float(x) for x in np.mean(returns, axis=0)]}  # fmt: skip
             curve.append(row)
             returns = []
@@ -148,7 +153,7 @@ def train_bundle(
             "workers_checkpoint": workers_spec(workers_path),
             "module": MODULE_DIR,
             "rllib_module_id": "default_policy",
-            "games_trained": cfg.tier2.games,
+            "games_trained": rounds * E,
             "wall_s": round(time.time() - t0, 1),
             "timers": {key: round(v, 2) for key, v in timers.items()},  # the bundle's, shared by its members
             "bundle": {"members": K, "member": k},

@@ -1,6 +1,6 @@
 """Tier II bundles: K settings trained at once, each saved as a one-setting trial's manager.
 
-Budget: a few seconds per bundle (60 games of 8 worlds, a 32x32 Q network, scripted workers)."""
+Budget: a few seconds per bundle (200 games on 8 worlds, a 32x32 Q network, scripted workers)."""
 
 from __future__ import annotations
 
@@ -47,10 +47,11 @@ def test_a_bundle_trains_one_manager_per_member(tmp_path):
     members = [_member(1.0, seed=0), _member(10.0, 0.5, 0.1, seed=1)]
     rows = []
     outs = train_bundle(members, "greedy", [tmp_path / "m0", tmp_path / "m1"], progress=rows.append)
-    assert [r["games"] for r in rows] == [60] and len(rows[0]["episode_return_mean"]) == 2
+    # 8 worlds: iterations of 25 rounds (200 games), the first past the 60-game budget
+    assert [r["games"] for r in rows] == [200] and len(rows[0]["episode_return_mean"]) == 2
     for k, (cfg, out) in enumerate(zip(members, outs)):
         info = json.loads((out / "tier2.json").read_text())
-        assert info["bundle"] == {"members": 2, "member": k} and info["games_trained"] == 60
+        assert info["bundle"] == {"members": 2, "member": k} and info["games_trained"] == 200
         assert info["config"]["env"]["weight"] == cfg.env.weight and info["timers"]["updates"] > 0
     learned = [load_learned(out) for out in outs]  # restorable as a one-setting trial's manager
     obs = torch.randn(16, members[0].env.manager_obs_dim)
