@@ -60,7 +60,7 @@ def _online(module) -> nn.Module:
 
 def _assert_member(q: StackedQ, k: int, module: nn.Module) -> None:
     for w, b, layer in zip(q.weights, q.biases, [m for m in module.modules() if isinstance(m, nn.Linear)]):
-        torch.testing.assert_close(w[k].detach(), layer.weight.detach().T, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(w[k].detach(), layer.weight.detach(), rtol=1e-5, atol=1e-6)
         torch.testing.assert_close(b[k, 0].detach(), layer.bias.detach(), rtol=1e-5, atol=1e-6)
 
 

@@ -5,7 +5,7 @@ pays its dispatch overhead on every small tensor. The members of a grid (11 weig
 11 cost pairs, of one seed) train the same network on the same frozen workers, so their
 updates can share every operation (HFTA, Wang et al. 2021; PureJaxRL's vmapped seeds):
 
-    weights (K, in, out) and biases (K, 1, out); each layer one ``torch.baddbmm``
+    weights (K, out, in) and biases (K, 1, out); each layer one ``torch.baddbmm``
     loss = sum_k dqn_loss_k                  (each member's gradient is its own loss's)
     per-member global-norm clipping          (RLlib's rule on the member's slice)
     non-finite gradients -> finite           (as RLlib's ``TorchLearner.apply_gradients``)
@@ -53,7 +53,10 @@ class StackedQ(nn.Module):
         super().__init__()
         self.members, self.sizes = int(members), tuple(int(s) for s in sizes)
         self.weights = nn.ParameterList(
-            nn.Parameter(torch.zeros(self.members, i, o)) for i, o in zip(self.sizes[:-1], self.sizes[1:])
+            # (K, out, in), nn.Linear's layout per member: the transposed view multiplies ~10%
+            # faster on the CPU than (K, in, out) stored as such (bench/tier2_stacked.py)
+            nn.Parameter(torch.zeros(self.members, o, i))
+            for i, o in zip(self.sizes[:-1], self.sizes[1:])
         )
         self.biases = nn.ParameterList(nn.Parameter(torch.zeros(self.members, 1, o)) for o in self.sizes[1:])
 
@@ -69,21 +72,21 @@ class StackedQ(nn.Module):
     def load_member(self, k: int, module: nn.Module) -> None:
         with torch.no_grad():
             for w, b, layer in zip(self.weights, self.biases, _linears(module)):
-                w[k].copy_(layer.weight.T)  # Linear keeps (out, in); the stack (in, out)
+                w[k].copy_(layer.weight)
                 b[k, 0].copy_(layer.bias)
 
     def store_member(self, k: int, module: nn.Module) -> None:
         """Write member k's weights into an RLlib DQN module of the same shape (to save it)."""
         with torch.no_grad():
             for w, b, layer in zip(self.weights, self.biases, _linears(module)):
-                layer.weight.copy_(w[k].T)
+                layer.weight.copy_(w[k])
                 layer.bias.copy_(b[k, 0])
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         x = obs  # (K, B, D)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            x = torch.baddbmm(b, x, w)  # (K, B, in) @ (K, in, out) + (K, 1, out) -> (K, B, out)
+            x = torch.baddbmm(b, x, w.transpose(1, 2))  # (K, B, in) @ (K, in, out) + (K, 1, out) -> (K, B, out)
             if i < last:
                 x = x.relu_()  # in place: baddbmm's backward needs its inputs, not its output
         return x
@@ -134,25 +137,27 @@ class StackedDQNStep:
         loss_fn = nn.functional.huber_loss if self.huber else nn.functional.mse_loss
         return (tb["weights"] * loss_fn(q_selected, target, reduction="none")).mean(dim=1)
 
-    def clip(self) -> torch.Tensor:
-        """RLlib's global-norm clipping, per member; returns the (K,) norms before clipping."""
+    def clip_and_clean(self) -> torch.Tensor:
+        """RLlib's global-norm clipping, per member, then non-finite gradients made finite (as
+        ``TorchLearner.apply_gradients``); returns the (K,) norms before clipping. Every gradient
+        is (K, ...): one norm per member and tensor, one coefficient per member for all tensors."""
         grads = [p.grad for p in self.params]
-        per_tensor = [g.detach().reshape(g.shape[0], -1).norm(dim=1).nan_to_num(neginf=-_NORM_CAP, posinf=_NORM_CAP)
-                      for g in grads]  # fmt: skip
-        norms = torch.stack(per_tensor).norm(dim=0).nan_to_num(neginf=-_NORM_CAP, posinf=_NORM_CAP)  # (K,)
-        coeff = torch.clamp(self.grad_clip / torch.clamp(norms + 1e-6, min=self.grad_clip), max=1.0)
-        for g in grads:
-            g.mul_(coeff.view(-1, *([1] * (g.dim() - 1))))
+        raw = torch.stack([torch.linalg.vector_norm(g.reshape(g.shape[0], -1), dim=1) for g in grads])  # (T, K)
+        capped = raw.nan_to_num(neginf=-_NORM_CAP, posinf=_NORM_CAP)
+        norms = torch.linalg.vector_norm(capped, dim=0).nan_to_num(neginf=-_NORM_CAP, posinf=_NORM_CAP)  # (K,)
+        if self.grad_clip:
+            coeff = torch.clamp(self.grad_clip / torch.clamp(norms + 1e-6, min=self.grad_clip), max=1.0)
+            torch._foreach_mul_(grads, [coeff.view(-1, *([1] * (g.dim() - 1))) for g in grads])
+        if not bool(torch.isfinite(raw).all()):  # nan/inf -> finite (finite entries are unchanged)
+            for g in grads:
+                torch.nan_to_num_(g)
         return norms
 
     def step(self, batch: Mapping[str, np.ndarray], stamp: int) -> torch.Tensor:
         losses = self.losses(self.tensors(batch))
         self.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()
-        if self.grad_clip:
-            self.grad_norms = self.clip()
-        for p in self.params:  # nan/inf -> finite, as RLlib (finite entries are unchanged)
-            torch.nan_to_num_(p.grad)
+        self.grad_norms = self.clip_and_clean()
         self.optimizer.step()
         self.after_update(stamp)
         return losses.detach()
