@@ -2,6 +2,7 @@
 
 config.py   tune_configs/sweep.yaml + the grid YAMLs -> SweepPlan (validated before Ray starts)
 trial.py    one Tune trial: train a manager at one setting, evaluate it, write its rows
-run.py      the sweep: Ray, Tier I, the grids, aggregation, figures and report; ``rayso sweep``
+ray_cluster.py  join a Ray cluster, or start a local one with the dashboard on loopback
+run.py      the sweep: Tier I, the grids, aggregation, figures and report; ``rayso sweep``
 publish.py  ``rayso results``: a finished results folder -> docs/results/<profile>/
 """
