@@ -46,7 +46,10 @@ def main() -> None:
     ]  # fmt: skip
     root = Path(tempfile.mkdtemp(prefix="rayso_bundle_"))
     t0 = time.perf_counter()
-    bundle = train_bundle(cfgs, args.workers, [root / f"bundle_{k}" for k in range(len(cfgs))])
+    outcome = train_bundle(cfgs, args.workers, [root / f"bundle_{k}" for k in range(len(cfgs))])
+    if outcome.failed:
+        raise SystemExit(f"bundle members stopped: {outcome.failed}")
+    bundle = [outcome.trained[k] for k in range(len(cfgs))]
     bundle_s = time.perf_counter() - t0
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     t0 = time.perf_counter()

@@ -37,9 +37,19 @@ from rayso.tier2.manager_env import ManagerWorlds, resolve_workers, single_threa
 from rayso.tier2.managers import MODULE_DIR
 from rayso.tier2.train import RUN_INFO, _save_module, manager_module_spec, workers_spec
 
+FAILED_FILE = "failed.json"  # in a stopped member's folder, instead of its manager
 GAMES_PER_ITERATION = 200  # RLlib's iteration of a one-setting trial (build_dqn_config's reporting)
 # What members may differ in: their setting and their seed. Anything else is one bundle's.
 MEMBER_KEYS = {("env", "weight"), ("env", "vision_cost"), ("env", "comm_cost"), ("tier2", "seed")}
+
+
+@dataclasses.dataclass(frozen=True)
+class BundleOutcome:
+    """The members' folders: ``trained`` (member -> folder with its manager) and ``failed``
+    (member -> why it was stopped: a loss or weights that went non-finite)."""
+
+    trained: dict[int, Path]
+    failed: dict[int, str]
 
 
 def check_members(cfgs: Sequence[Tier2Config]) -> None:
@@ -71,9 +81,11 @@ def train_bundle(
     workers_path: str,
     out_dirs: Sequence[str | Path],
     progress: Callable[[dict], None] | None = None,
-) -> list[Path]:
+) -> BundleOutcome:
     """Train one manager per member of ``cfgs`` (same world, workers and DQN settings; own w,
-    costs and seed); write each to its ``out_dirs[k]`` as ``tier2.train`` does. ``progress``
+    costs and seed); write each to its ``out_dirs[k]`` as ``tier2.train`` does. A member whose loss
+    or weights go non-finite is stopped and named (``failed.json`` in its folder) while the others
+    finish. ``progress``
     gets one dict per iteration (200 games or more): games and each member's mean return."""
     check_members(cfgs)
     if len(out_dirs) != len(cfgs):
@@ -142,10 +154,16 @@ def train_bundle(
             if progress is not None:
                 progress(row)
 
-    outs = []
+    trained, failed = {}, {}
     for k, (c, module, out) in enumerate(zip(cfgs, modules, out_dirs)):
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        if k in step.failed:  # stopped: named, no manager saved, the other members unaffected
+            failed[k] = step.failed[k]
+            write_json(out / FAILED_FILE, {"member": k, "w": c.env.weight, "vision_cost": c.env.vision_cost,
+                                           "comm_cost": c.env.comm_cost, "seed": c.tier2.seed,
+                                           "reason": step.failed[k]})  # fmt: skip
+            continue
         q.store_member(k, module)
         _save_module(module, out)
         write_json(out / RUN_INFO, {
@@ -159,5 +177,5 @@ def train_bundle(
             "bundle": {"members": K, "member": k},
             "curve": [{**row, "episode_return_mean": row["episode_return_mean"][k]} for row in curve],
         })  # fmt: skip
-        outs.append(out)
-    return outs
+        trained[k] = out
+    return BundleOutcome(trained, failed)

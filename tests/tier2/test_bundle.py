@@ -46,7 +46,9 @@ def test_epsilon_follows_rllibs_linear_schedule():
 def test_a_bundle_trains_one_manager_per_member(tmp_path):
     members = [_member(1.0, seed=0), _member(10.0, 0.5, 0.1, seed=1)]
     rows = []
-    outs = train_bundle(members, "greedy", [tmp_path / "m0", tmp_path / "m1"], progress=rows.append)
+    outcome = train_bundle(members, "greedy", [tmp_path / "m0", tmp_path / "m1"], progress=rows.append)
+    assert outcome.failed == {}
+    outs = [outcome.trained[0], outcome.trained[1]]
     # 8 worlds: iterations of 25 rounds (200 games), the first past the 60-game budget
     assert [r["games"] for r in rows] == [200] and len(rows[0]["episode_return_mean"]) == 2
     for k, (cfg, out) in enumerate(zip(members, outs)):
@@ -72,3 +74,21 @@ def test_a_bad_bundle_is_refused_before_anything_runs(tmp_path):
     with pytest.raises(ValueError, match="out_dirs"):
         train_bundle([_member(1.0), _member(2.0)], "greedy", [tmp_path / "only_one"])
     assert not (tmp_path / "only_one").exists()
+
+
+def test_a_member_that_goes_non_finite_is_stopped_and_named_and_the_others_finish(tmp_path):
+    """Member 1's weight ratio makes its rewards overflow float32 (-inf TD targets): it is stopped
+    at its first update and named, and member 0 trains to the weights it reaches alone."""
+    good, bad = _member(1.0, seed=0), _member(1e300, 10.0, 10.0, seed=1)
+    outcome = train_bundle([good, bad], "greedy", [tmp_path / "good", tmp_path / "bad"])
+    assert list(outcome.trained) == [0] and list(outcome.failed) == [1]
+    assert "not finite" in outcome.failed[1]
+    record = json.loads((tmp_path / "bad" / "failed.json").read_text())
+    assert record["w"] == 1e300 and record["seed"] == 1 and record["reason"] == outcome.failed[1]
+    assert not (tmp_path / "bad" / "manager").exists()
+    alone = train_bundle([good], "greedy", [tmp_path / "alone"])
+    obs = torch.randn(16, good.env.manager_obs_dim)
+    with torch.no_grad():
+        q_bundle, q_alone = (load_learned(out).module.compute_q_values({"obs": obs})["qf_preds"]
+                             for out in (outcome.trained[0], alone.trained[0]))  # fmt: skip
+    torch.testing.assert_close(q_bundle, q_alone, rtol=1e-4, atol=1e-5)

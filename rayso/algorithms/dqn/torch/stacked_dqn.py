@@ -118,6 +118,11 @@ class StackedDQNStep:
         self.last_target_update = 0
         self.target_updates = 0
         self.grad_norms: torch.Tensor | None = None  # (K,) of the last step, before clipping
+        # Members still learning: one whose loss or weights went non-finite is stopped (its
+        # loss leaves the sum, its gradients are zero) while the others go on (``failed``).
+        self.active = torch.ones(q.members, dtype=torch.bool)
+        self.failed: dict[int, str] = {}
+        self.updates = 0
 
     @staticmethod
     def tensors(batch: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
@@ -154,13 +159,26 @@ class StackedDQNStep:
         return norms
 
     def step(self, batch: Mapping[str, np.ndarray], stamp: int) -> torch.Tensor:
+        self.updates += 1
         losses = self.losses(self.tensors(batch))
+        self._stop_non_finite(torch.isfinite(losses.detach()), "its loss is not finite")
         self.optimizer.zero_grad(set_to_none=True)
-        losses.sum().backward()
+        torch.where(self.active, losses, torch.zeros_like(losses)).sum().backward()
         self.grad_norms = self.clip_and_clean()
         self.optimizer.step()
         self.after_update(stamp)
+        self._stop_non_finite(self.finite_members(), "its weights are not finite")
         return losses.detach()
+
+    def finite_members(self) -> torch.Tensor:
+        """(K,) whether every weight of each member is finite."""
+        with torch.no_grad():
+            return torch.stack([torch.isfinite(p.reshape(p.shape[0], -1)).all(dim=1) for p in self.params]).all(dim=0)
+
+    def _stop_non_finite(self, finite: torch.Tensor, reason: str) -> None:
+        for k in torch.nonzero(self.active & ~finite).flatten().tolist():
+            self.active[k] = False
+            self.failed[k] = f"{reason} (update {self.updates})"
 
     def after_update(self, stamp: int) -> None:
         """RLlib's DQN target rule: copy (or Polyak-average) once ``stamp`` is
