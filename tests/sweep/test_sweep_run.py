@@ -23,6 +23,7 @@ import secrets
 import signal
 import stat
 import subprocess
+import threading
 import time
 import urllib.error
 import urllib.request
@@ -146,27 +147,38 @@ def sweep(tmp_path_factory):
     before = {"trial.json": (finished / TRIAL_FILE).read_text(), "files": _snapshot(finished), "path": finished}
 
     # Run 2 resumes; the dashboard is fetched once its URL is printed (the first lines of the run).
-    proc = subprocess.Popen(
-        sweep_command(config),
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-        umask=0o022,
-    )
-    try:
-        head = []
-        for line in proc.stdout:
-            head.append(line)
-            if line.startswith("Ray dashboard:"):
-                break
-        dashboard = _dashboard(port, token)
-        stdout, stderr = proc.communicate(timeout=RUN_TIMEOUT_S)
-    finally:
-        _kill_tree(proc)
-    run2 = SimpleNamespace(returncode=proc.returncode, stdout="".join(head) + stdout, stderr=stderr)
+    # stdout is read through one file object only (iterating it buffers ahead: reading the pipe
+    # by another route would lose what the buffer holds); stderr goes to a file, so neither pipe
+    # can fill up while the other is read.
+    err2 = root / "run2.err"
+    with err2.open("w") as err:
+        proc = subprocess.Popen(
+            sweep_command(config),
+            cwd=REPO,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+            start_new_session=True,
+            umask=0o022,
+        )
+        # A hung run is killed after RUN_TIMEOUT_S, so the reads below end.
+        watchdog = threading.Timer(RUN_TIMEOUT_S, os.killpg, (proc.pid, signal.SIGKILL))
+        watchdog.start()
+        try:
+            lines = []
+            for line in proc.stdout:
+                lines.append(line)
+                if line.startswith("Ray dashboard:"):
+                    break
+            dashboard = _dashboard(port, token)
+            lines.append(proc.stdout.read())  # the rest, to the end of the run
+            proc.wait(timeout=RUN_TIMEOUT_S)
+        finally:
+            watchdog.cancel()
+            _kill_tree(proc)
+    stdout, stderr = "".join(lines), err2.read_text()
+    run2 = SimpleNamespace(returncode=proc.returncode, stdout=stdout, stderr=stderr)
     return SimpleNamespace(
         root=root,
         storage=storage,
