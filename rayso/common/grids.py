@@ -17,8 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rayso.common.config import build, config_path, load_profile, require
 from rayso.common.schema import COSTS_GRID, WEIGHT_GRID
 from rayso.common.seeding import EVAL_SEED_BASE
@@ -67,7 +65,8 @@ class GridConfig:
         require(len(set(self.seeds)) == len(self.seeds), "seeds", f"= {list(self.seeds)} has duplicates")
 
     @property
-    def weights(self) -> tuple[float, ...]:
+    def exact_weights(self) -> tuple[float, ...]:
+        """The weight ratios, log-spaced ones unrounded."""
         if self.w is not None:
             return tuple(self.w)
         start, stop, num = self.w_logspace
@@ -75,8 +74,15 @@ class GridConfig:
         if num == 1:
             return (float(start),)
         lo, hi = math.log10(start), math.log10(stop)
-        # Rounded so that 10**0 is exactly 1.0 (the default setting) and names are stable.
-        return tuple(float(f"{10 ** (lo + (hi - lo) * k / (num - 1)):.6g}") for k in range(num))
+        return tuple(10 ** (lo + (hi - lo) * k / (num - 1)) for k in range(num))
+
+    @property
+    def weights(self) -> tuple[float, ...]:
+        """The trials' weight ratios: log-spaced ones rounded to 6 significant digits, so that 10**0
+        is exactly 1.0 (the default setting) and trial names are stable."""
+        if self.w is not None:
+            return tuple(self.w)
+        return tuple(float(f"{w:.6g}") for w in self.exact_weights)
 
 
 def load_grid(name: str, profile: str, config_dir: str | os.PathLike | None = None) -> GridConfig:
@@ -94,11 +100,7 @@ def paper_weights() -> tuple[float, ...]:
     """The paper's 11 weight ratios (``weight_ratio.yaml``, profile ``paper``), unrounded: the
     trials' settings (``GridConfig.weights``) round them to 6 significant digits, and the claims
     match a trial's w to these within a relative 1e-4."""
-    grid = load_grid(WEIGHT_GRID, PAPER)
-    if grid.w_logspace is None:
-        return grid.weights
-    start, stop, num = grid.w_logspace
-    return tuple(float(w) for w in np.logspace(math.log10(start), math.log10(stop), int(num)))
+    return load_grid(WEIGHT_GRID, PAPER).exact_weights
 
 
 def paper_cost_pairs() -> tuple[tuple[float, float], ...]:

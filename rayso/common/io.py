@@ -55,8 +55,13 @@ def write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write(path, _write)
 
 
+def json_text(data: Any) -> str:
+    """The project's JSON format: indented, keys sorted, a final newline."""
+    return json.dumps(data, indent=2, sort_keys=True, default=str) + "\n"
+
+
 def write_json(path: str | os.PathLike, data: Any) -> Path:
-    return write_text(path, json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
+    return write_text(path, json_text(data))
 
 
 def write_csv(path: str | os.PathLike, frame) -> Path:
@@ -86,10 +91,9 @@ def portable_path(raw: str) -> str:
     p = Path(raw)
     if not p.is_absolute():
         return raw
-    try:
-        return str(p.relative_to(Path.cwd().resolve()))
-    except ValueError:
-        pass
+    shown = display_path(p)
+    if not Path(shown).is_absolute():
+        return shown
     anchors = [i for i, part in enumerate(p.parts) if part in _ANCHORS]
     return str(Path(*p.parts[anchors[-1] :])) if anchors else p.name
 

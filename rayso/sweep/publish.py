@@ -19,7 +19,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from rayso.common.io import atomic_write, portable_paths
+from rayso.common.io import atomic_write, json_text, portable_paths
 
 MAX_BYTES = 5 * 1024 * 1024
 COPIED = (
@@ -45,7 +45,7 @@ def _json(path: Path) -> dict:
 
 def _portable_json(data: dict) -> bytes:
     """``data`` as ``write_json`` writes it, its absolute paths made portable."""
-    return (json.dumps(portable_paths(data), indent=2, sort_keys=True, default=str) + "\n").encode()
+    return json_text(portable_paths(data)).encode()
 
 
 def _workers_dir(manifest: dict, results: Path) -> Path:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from ray.rllib.utils.schedules.piecewise_schedule import PiecewiseSchedule
 
 from rayso.algorithms.dqn.dqn import update_stamp
 from rayso.algorithms.dqn.replay import TransitionReplay
@@ -34,8 +35,7 @@ from rayso.common.io import write_json
 from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import ManagerWorlds, resolve_workers, single_thread_torch
-from rayso.tier2.managers import MODULE_DIR
-from rayso.tier2.train import RUN_INFO, _save_module, manager_module_spec, workers_spec
+from rayso.tier2.train import RUN_INFO, _save_module, epsilon_schedule, manager_module_spec, run_info, workers_spec
 
 FAILED_FILE = "failed.json"  # in a stopped member's folder, instead of its manager
 GAMES_PER_ITERATION = 200  # RLlib's iteration of a one-setting trial (build_dqn_config's reporting)
@@ -69,11 +69,8 @@ def check_members(cfgs: Sequence[Tier2Config]) -> None:
 
 
 def epsilon_at(cfg: Tier2Config, env_steps: int) -> float:
-    """RLlib's piecewise-linear schedule of ``build_dqn_config``: start at 0, floor from
-    ``epsilon_games * max_steps`` env steps on."""
-    d = cfg.dqn
-    end = d.epsilon_games * cfg.env.max_steps
-    return float(np.interp(env_steps, [0, end], [d.epsilon_start, d.epsilon_floor]))
+    """Epsilon after ``env_steps`` sampled env steps: RLlib's piecewise schedule of a trial."""
+    return float(PiecewiseSchedule(epsilon_schedule(cfg), outside_value=cfg.dqn.epsilon_floor).value(env_steps))
 
 
 def train_bundle(
@@ -166,16 +163,10 @@ def train_bundle(
             continue
         q.store_member(k, module)
         _save_module(module, out)
-        write_json(out / RUN_INFO, {
-            "config": c.to_dict(),
-            "workers_checkpoint": workers_spec(workers_path),
-            "module": MODULE_DIR,
-            "rllib_module_id": "default_policy",
-            "games_trained": rounds * E,
-            "wall_s": round(time.time() - t0, 1),
-            "timers": {key: round(v, 2) for key, v in timers.items()},  # the bundle's, shared by its members
-            "bundle": {"members": K, "member": k},
-            "curve": [{**row, "episode_return_mean": row["episode_return_mean"][k]} for row in curve],
-        })  # fmt: skip
+        member_curve = [{**row, "episode_return_mean": row["episode_return_mean"][k]} for row in curve]
+        shared = {key: round(v, 2) for key, v in timers.items()}  # the bundle's, shared by its members
+        info = run_info(c, workers_path, rounds * E, time.time() - t0, shared, member_curve,
+                        bundle={"members": K, "member": k})  # fmt: skip
+        write_json(out / RUN_INFO, info)
         trained[k] = out
     return BundleOutcome(trained, failed)

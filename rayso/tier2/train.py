@@ -63,6 +63,30 @@ def env_config(cfg: Tier2Config, workers: str | os.PathLike) -> dict[str, Any]:
     return {**to_dict(cfg.env), "workers": workers_spec(workers), "workers_seed": cfg.tier2.workers_seed}
 
 
+def epsilon_schedule(cfg: Tier2Config) -> list[tuple[int, float]]:
+    """RLlib's piecewise-linear epsilon endpoints: start at env step 0, the floor from
+    ``epsilon_games`` games on."""
+    d = cfg.dqn
+    return [(0, d.epsilon_start), (d.epsilon_games * cfg.env.max_steps, d.epsilon_floor)]
+
+
+def run_info(
+    cfg: Tier2Config, workers_path, games_trained: int, wall_s: float, timers: dict, curve: list, **extra
+) -> dict[str, Any]:
+    """The contents of ``tier2.json``: what a Tier II checkpoint was trained on and how."""
+    return {
+        "config": cfg.to_dict(),
+        "workers_checkpoint": workers_spec(workers_path),
+        "module": MODULE_DIR,
+        "rllib_module_id": "default_policy",
+        "games_trained": games_trained,
+        "wall_s": round(wall_s, 1),
+        "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
+        "curve": curve,
+        **extra,
+    }
+
+
 def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     """The DQNConfig of Tier II: single-agent runner over the native vector env."""
     register_manager_env()
@@ -92,7 +116,7 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
             gamma=d.gamma,
             train_batch_size_per_learner=d.batch_size,
             replay_buffer_config=replay,
-            epsilon=[(0, d.epsilon_start), (d.epsilon_games * env.max_steps, d.epsilon_floor)],
+            epsilon=epsilon_schedule(cfg),
             target_network_update_freq=d.target_update_steps,
             tau=d.tau,
             num_steps_sampled_before_learning_starts=d.learning_starts,
@@ -183,19 +207,8 @@ def train(
         timers = {k: round(v, 2) for k, v in algo.timers.items()}
     finally:
         algo.stop()
-    write_json(
-        out / RUN_INFO,
-        {
-            "config": cfg.to_dict(),
-            "workers_checkpoint": workers_spec(workers_path),
-            "module": MODULE_DIR,
-            "rllib_module_id": "default_policy",
-            "games_trained": curve[-1]["games"] if curve else 0,
-            "wall_s": round(time.time() - t0, 1),
-            "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
-            "curve": curve,
-        },
-    )
+    games = curve[-1]["games"] if curve else 0
+    write_json(out / RUN_INFO, run_info(cfg, workers_path, games, time.time() - t0, timers, curve))
     return out
 
 

@@ -39,6 +39,26 @@ _COLUMNS = {
 }
 
 
+def dqn_losses(
+    q: torch.Tensor,
+    q_next: torch.Tensor | None,
+    q_target_next: torch.Tensor,
+    batch: Mapping[str, torch.Tensor],
+    gamma: float,
+    double_q: bool,
+    huber: bool = True,
+) -> torch.Tensor:
+    """RLlib's (non-distributional) DQN loss per sample, ``w * L(Q(s, a), r + gamma^n (1 - d) Q'(s', a*))``
+    with ``a* = argmax Q(s', .)`` (double Q) or ``argmax Q'(s', .)``; ``L`` Huber or squared. Any
+    leading axes: Q (..., A), the batch columns (...)."""
+    q_selected = torch.nan_to_num(q.gather(-1, batch["actions"].long()[..., None]), neginf=0.0).squeeze(-1)
+    best = (q_next if double_q else q_target_next).argmax(dim=-1, keepdim=True)
+    q_best = torch.nan_to_num(q_target_next.gather(-1, best), neginf=0.0).squeeze(-1)
+    target = (batch["rewards"] + gamma ** batch["n_step"] * (1.0 - batch["terminateds"].float()) * q_best).detach()
+    loss = (nn.functional.huber_loss if huber else nn.functional.mse_loss)(q_selected, target, reduction="none")
+    return batch["weights"] * loss
+
+
 def dqn_loss(
     q: torch.Tensor,
     q_next: torch.Tensor | None,
@@ -48,14 +68,8 @@ def dqn_loss(
     double_q: bool,
     huber: bool = True,
 ) -> torch.Tensor:
-    """RLlib's (non-distributional) DQN loss: ``mean(w * L(Q(s, a), r + gamma^n (1 - d) Q'(s', a*)))``
-    with ``a* = argmax Q(s', .)`` (double Q) or ``argmax Q'(s', .)``; ``L`` Huber or squared."""
-    q_selected = torch.nan_to_num(q.gather(-1, batch["actions"].long()[:, None]), neginf=0.0).squeeze(-1)
-    best = (q_next if double_q else q_target_next).argmax(dim=-1, keepdim=True)
-    q_best = torch.nan_to_num(q_target_next.gather(-1, best), neginf=0.0).squeeze(-1)
-    target = (batch["rewards"] + gamma ** batch["n_step"] * (1.0 - batch["terminateds"].float()) * q_best).detach()
-    loss = (nn.functional.huber_loss if huber else nn.functional.mse_loss)(q_selected, target, reduction="none")
-    return torch.mean(batch["weights"] * loss)
+    """RLlib's DQN loss: the mean of ``dqn_losses`` over the batch."""
+    return torch.mean(dqn_losses(q, q_next, q_target_next, batch, gamma, double_q, huber))
 
 
 class DQNStep:

@@ -26,6 +26,7 @@ import torch
 from torch import nn
 
 from rayso.algorithms.adam import adam
+from rayso.algorithms.dqn.torch.dqn_step import dqn_losses
 
 # Mirrors RLlib's compute_global_norm: norms are kept finite before they are combined.
 _NORM_CAP = 10e8
@@ -129,18 +130,13 @@ class StackedDQNStep:
         return {k: torch.from_numpy(np.asarray(v)) for k, v in batch.items()}
 
     def losses(self, tb: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """(K,) each member's RLlib DQN loss (``dqn_step.dqn_loss`` over the K axis)."""
+        """(K,) each member's RLlib DQN loss: ``dqn_losses`` averaged over the member's batch."""
         q = self.q(tb["obs"])  # (K, B, A), with autograd
         with torch.no_grad():
             q_next = self.q(tb["new_obs"]) if self.double_q else None
             q_target_next = self.target(tb["new_obs"])
-        q_selected = torch.nan_to_num(q.gather(-1, tb["actions"].long()[..., None]), neginf=0.0).squeeze(-1)
-        best = (q_next if self.double_q else q_target_next).argmax(dim=-1, keepdim=True)  # (K, B, 1)
-        q_best = torch.nan_to_num(q_target_next.gather(-1, best), neginf=0.0).squeeze(-1)  # (K, B)
-        not_done = 1.0 - tb["terminateds"].float()
-        target = (tb["rewards"].float() + self.gamma ** tb["n_step"] * not_done * q_best).detach()
-        loss_fn = nn.functional.huber_loss if self.huber else nn.functional.mse_loss
-        return (tb["weights"] * loss_fn(q_selected, target, reduction="none")).mean(dim=1)
+        tb = {**tb, "rewards": tb["rewards"].float()}
+        return dqn_losses(q, q_next, q_target_next, tb, self.gamma, self.double_q, self.huber).mean(dim=1)
 
     def clip_and_clean(self) -> torch.Tensor:
         """RLlib's global-norm clipping, per member, then non-finite gradients made finite (as
