@@ -69,8 +69,16 @@ defaults:
     # an ETA), 1 its status table and each trial's config, 2 every result. `--verbose` raises it
     # to at least 1 (and shows RLlib's config of the Tier I run).
     verbose: 0
+    # Grid settings trained together in one Tune trial, as one stacked population (design.md
+    # §3.1): their Q-networks update in one batched step and their worlds share one worker
+    # forward. 1 = one setting per trial (RLlib's DQN). A grid is cut into the fewest bundles of
+    # at most this many settings, as even as they come.
+    bundle_size: 1
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
+    # Fault injection for tests: {bundle id: n} makes the first n attempts of that bundle SIGKILL
+    # their own process right after saving the trained managers.
+    kill_attempts: {}
 
 profiles:
   # ~45 minutes on 2 cores: the `quick` profiles of tier1.yaml and tier2.yaml (Tier II: 3,000

@@ -60,6 +60,14 @@ def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
     return points
 
 
+def bundle_points(grid: str, points: list[TrialPoint], size: int) -> dict[str, list[TrialPoint]]:
+    """``points`` in order, cut into the fewest bundles of at most ``size`` members, as even as
+    they come (11 points at size 8: 6 + 5, so two bundles at once finish together)."""
+    n = -(-len(points) // size)  # bundles
+    cuts = [round(i * len(points) / n) for i in range(n + 1)]
+    return {f"{grid}_bundle_{i:02d}": points[cuts[i] : cuts[i + 1]] for i in range(n)}
+
+
 # ---------------------------------------------------------------- the sweep
 
 
@@ -118,6 +126,8 @@ class TuneSettings:
     max_failures: int = 2
     verbose: int = 1
     fail_attempts: dict[str, int] = field(default_factory=dict)
+    kill_attempts: dict[str, int] = field(default_factory=dict)
+    bundle_size: int = 1
 
     def __post_init__(self) -> None:
         require(self.cpus_per_trial > 0, "tune.cpus_per_trial", f"= {self.cpus_per_trial} must be > 0")
@@ -127,8 +137,14 @@ class TuneSettings:
             f"= {self.max_concurrent_trials} must be >= 1",
         )
         require(self.max_failures >= -1, "tune.max_failures", f"= {self.max_failures} must be >= -1")
-        for trial, n in self.fail_attempts.items():
-            require(isinstance(n, int) and n >= 0, f"tune.fail_attempts.{trial}", f"= {n!r} must be an integer >= 0")
+        require(
+            isinstance(self.bundle_size, int) and self.bundle_size >= 1,
+            "tune.bundle_size",
+            f"= {self.bundle_size!r} must be an integer >= 1",
+        )
+        for key in ("fail_attempts", "kill_attempts"):
+            for trial, n in getattr(self, key).items():
+                require(isinstance(n, int) and n >= 0, f"tune.{key}.{trial}", f"= {n!r} must be an integer >= 0")
 
 
 @dataclass(frozen=True)
@@ -164,6 +180,10 @@ class SweepPlan:
     def num_trials(self) -> int:
         return sum(len(p) for p in self.points.values())
 
+    def bundles(self, grid: str) -> dict[str, list[TrialPoint]]:
+        """The grid's Tune trials at ``tune.bundle_size`` > 1: bundle id -> its members."""
+        return bundle_points(grid, self.points[grid], self.config.tune.bundle_size)
+
     def tier2_overrides(self, grid: str) -> dict[str, Any]:
         return deep_merge(self.config.tier2.overrides, self.grids[grid].tier2)
 
@@ -177,6 +197,8 @@ class SweepPlan:
             # Resume only over the same Tier I: a retrained checkpoint starts new experiments.
             "workers_fingerprint": workers_fingerprint(self.workers),
         }
+        if self.config.tune.bundle_size > 1:  # bundles are other Tune trials; size 1 keeps its names
+            key["bundle_size"] = self.config.tune.bundle_size
         digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:8]
         return f"{self.config.tune.name or self.profile}_{grid}_{digest}"
 
@@ -238,6 +260,12 @@ def describe(p: SweepPlan) -> str:
         lines.append(
             f"  {name}: {len(g.weights)} w x {len(g.cost_pairs)} cost pair(s) x {len(g.seeds)} seed(s) "
             f"= {len(pts)} trials{f'  ({g.note})' if g.note else ''}"
+        )
+    if p.config.tune.bundle_size > 1:
+        sizes = [len(b) for g in p.points for b in p.bundles(g).values()]
+        lines.append(
+            f"  Tier II: {len(sizes)} bundles of {min(sizes)}-{max(sizes)} settings trained together "
+            f"(tune.bundle_size {p.config.tune.bundle_size})"
         )
     lines.append(f"  Tier I checkpoint: {p.workers}")
     lines.append(f"  Tune storage: {p.storage_path}")

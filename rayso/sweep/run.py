@@ -24,6 +24,7 @@ cluster's token (``RAY_AUTH_TOKEN`` or ``~/.ray/auth_token``) before connecting.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -44,12 +45,15 @@ from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import SUMMARY_COLUMNS
 from rayso.env.config import EnvConfig
+from rayso.sweep.bundle_trial import BUNDLE_FILE, failure_reason, member_state, run_bundle
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
     MANAGER_DIR,
     OPTION_BY_STEP_COLUMNS,
     TRIAL_FILE,
+    TrialFailure,
+    TrialOutput,
     check_workers,
     is_finished,
     run_trial,
@@ -58,6 +62,7 @@ from rayso.sweep.trial import (
 )
 from rayso.tier1 import train as tier1
 from rayso.tier1.config import Tier1Config
+from rayso.tier2.bundle import check_members
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
 from rayso.tier2.manager_env import resolve_workers
@@ -84,10 +89,18 @@ class SweepError(RuntimeError):
 
 
 def validate(p: SweepPlan) -> None:
-    """Every Tier II config a trial will build, and the Tier I config if it must be trained."""
+    """Every Tier II config a trial will build (and that a bundle's members differ only in their
+    setting and seed), and the Tier I config if it must be trained."""
     for grid, points in p.points.items():
-        for point in points:
-            Tier2Config.load(p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid)))
+        cfgs = {
+            point.trial: Tier2Config.load(
+                p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid))
+            )
+            for point in points
+        }
+        if p.config.tune.bundle_size > 1:
+            for members in p.bundles(grid).values():
+                check_members([cfgs[m.trial] for m in members])
     if not (p.workers / "workers.json").is_file():
         Tier1Config.load(p.config.tier1.profile)
 
@@ -118,6 +131,8 @@ def trial_point(config: dict[str, Any]) -> TrialPoint:
 
 
 def trial_dirname(trial) -> str:
+    if "bundles" in trial.config:
+        return trial.config["trial"]
     return trial_point(trial.config).dirname
 
 
@@ -127,9 +142,14 @@ def trial_name(trial) -> str:
 
 def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
     """Tune searches over the trial ids only (so its status table reads ``weight_ratio_03``);
-    each id's setting is looked up in ``points``."""
+    each id's setting is looked up in ``points``. With bundles, over the bundle ids
+    (``weight_ratio_bundle_00``), each naming its members' trial ids in ``bundles``."""
+    bundled = p.config.tune.bundle_size > 1
+    ids = list(p.bundles(grid)) if bundled else [pt.trial for pt in p.points[grid]]
+    space = {"bundles": {b: [m.trial for m in ms] for b, ms in p.bundles(grid).items()}} if bundled else {}
     return {
-        "trial": tune.grid_search([pt.trial for pt in p.points[grid]]),
+        **space,
+        "trial": tune.grid_search(ids),
         "points": {pt.trial: dataclasses.asdict(pt) for pt in p.points[grid]},
         "tier2_profile": p.config.tier2.profile,
         "tier2_overrides": p.tier2_overrides(grid),
@@ -138,6 +158,7 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
         "eval_games": p.config.eval.games,
         "eval_seed": p.config.eval.seed,
         "fail_attempts": dict(p.config.tune.fail_attempts),
+        "kill_attempts": dict(p.config.tune.kill_attempts),
         "cpus": p.config.tune.cpus_per_trial,
     }
 
@@ -149,14 +170,19 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     tune_verbose = max(t.verbose, 1) if verbose else t.verbose
     name = p.experiment_name(grid)
     path = f"{p.storage_path.rstrip('/')}/{name}"
-    callbacks = [TrialsProgress(grid, len(p.points[grid])), *kill_switch(path)]
-    trainable = tune.with_resources(run_trial, {"cpu": t.cpus_per_trial})
+    bundled = t.bundle_size > 1
+    tune_trials = len(p.bundles(grid)) if bundled else len(p.points[grid])
+    callbacks = [TrialsProgress(f"{grid} (bundles)" if bundled else grid, tune_trials), *kill_switch(path)]
+    trainable = tune.with_resources(run_bundle if bundled else run_trial, {"cpu": t.cpus_per_trial})
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
         tuner = tune.Tuner.restore(path, trainable=trainable, resume_unfinished=True, resume_errored=True)
         rerun_config(tuner, callbacks, tune_verbose)
     else:
-        print(f"{grid}: {len(p.points[grid])} trials -> {path}", flush=True)
+        print(
+            f"{grid}: {len(p.points[grid])} trials" + (f" in {tune_trials} bundles" if bundled else "") + f" -> {path}",
+            flush=True,
+        )
         tuner = tune.Tuner(
             trainable,
             param_space=param_space(p, grid),
@@ -177,9 +203,10 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     return tuner.fit()
 
 
-def _trial_checkpoint(result):
+def _trial_checkpoint(result, finished=is_finished):
     """The finished checkpoint of a result: Tune's, or the trial folder's newest one that holds
-    ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint)."""
+    ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint);
+    ``finished`` says which checkpoint counts."""
     fs = result.filesystem if hasattr(result, "filesystem") else result._storage_filesystem
     candidates = [result.checkpoint] if result.checkpoint is not None else []
     if result.path:
@@ -190,26 +217,54 @@ def _trial_checkpoint(result):
             if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")
         ]
     for c in candidates:
-        if is_finished(c):
+        if finished(c):
             return c
     return None
 
 
-@dataclasses.dataclass
-class TrialOutput:
-    point: TrialPoint
-    checkpoint: Any  # tune.Checkpoint
-    summary: pd.DataFrame
-    option_by_step: pd.DataFrame
-    info: dict[str, Any] = dataclasses.field(default_factory=dict)  # its trial.json
-    path: str | None = None  # the trial's folder in Tune's storage
+def _has_bundle_file(checkpoint) -> bool:
+    info = checkpoint.filesystem.get_file_info(f"{checkpoint.path}/{BUNDLE_FILE}")
+    return info.type != pafs.FileType.NotFound
 
 
-@dataclasses.dataclass
-class TrialFailure:
-    trial: str
-    error: str  # the exception's type and the last line of its message
-    log: str | None  # the full traceback Tune kept (error.txt in the trial's folder)
+def _read_output(point: TrialPoint, ckpt, path: str | None) -> TrialOutput:
+    with ckpt.as_directory() as d:
+        return TrialOutput(
+            point,
+            ckpt,
+            pd.read_csv(Path(d) / "summary.csv"),
+            pd.read_csv(Path(d) / "option_by_step.csv"),
+            json.loads((Path(d) / TRIAL_FILE).read_text()),
+            path,
+        )
+
+
+def collect_bundle(result) -> tuple[list[TrialOutput], list[TrialFailure]]:
+    """A bundle's finished members, and one failure per member that is not finished: stopped
+    (named with its setting and reason) or never reached (the bundle's error)."""
+    members = result.config["bundles"][result.config["trial"]]
+    points = [TrialPoint(**result.config["points"][m]) for m in members]
+    log = f"{result.path.rstrip('/')}/error.txt" if result.path and result.error else None
+    ckpt = _trial_checkpoint(result, finished=_has_bundle_file)
+    done, errors = [], []
+    with ckpt.as_directory() if ckpt is not None else _no_directory() as d:
+        for pt in points:
+            state = member_state(Path(d) / pt.trial) if d else "missing"
+            if state == "finished":
+                member = tune.Checkpoint(f"{ckpt.path}/{pt.trial}", filesystem=ckpt.filesystem)
+                done.append(_read_output(pt, member, result.path))
+            elif state == "failed":
+                errors.append(TrialFailure(pt.trial, failure_reason(Path(d) / pt.trial), log))
+            else:
+                errors.append(
+                    TrialFailure(pt.trial, f"in bundle `{result.config['trial']}`: {_error_line(result.error)}", log)
+                )
+    return done, errors
+
+
+@contextlib.contextmanager
+def _no_directory():
+    yield None
 
 
 def _error_line(err: BaseException | None) -> str:
@@ -235,23 +290,18 @@ def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
                 )
             )
             continue
+        if "bundles" in result.config:
+            members, failures = collect_bundle(result)
+            done += members
+            errors += failures
+            continue
         point = trial_point(result.config)
         ckpt = _trial_checkpoint(result)
         if ckpt is None:
             log = f"{result.path.rstrip('/')}/error.txt" if result.path else None
             errors.append(TrialFailure(point.trial, _error_line(result.error), log))
             continue
-        with ckpt.as_directory() as d:
-            done.append(
-                TrialOutput(
-                    point,
-                    ckpt,
-                    pd.read_csv(Path(d) / "summary.csv"),
-                    pd.read_csv(Path(d) / "option_by_step.csv"),
-                    json.loads((Path(d) / TRIAL_FILE).read_text()),
-                    result.path,
-                )
-            )
+        done.append(_read_output(point, ckpt, result.path))
     return done, errors
 
 

@@ -20,6 +20,7 @@ the checkpoint as it is (the driver finds it in the trial folder).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import socket
@@ -138,6 +139,37 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
     return {k: float(v) for k, v in metrics.items()}
 
 
+def write_tables(
+    point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int, out: Path
+) -> pd.DataFrame:
+    """A finished trial's tables (``TABLES``) into ``out``; its summary rows."""
+    summary = summary_rows(point, games, steps, iterations)
+    write_csv(out / "games.csv", games)
+    write_csv(out / "steps.csv", steps)
+    write_csv(out / "summary.csv", summary)
+    write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps))
+    return summary
+
+
+@dataclasses.dataclass
+class TrialOutput:
+    """A finished trial (or bundle member) as the driver collects it."""
+
+    point: TrialPoint
+    checkpoint: Any  # tune.Checkpoint of the folder holding its manager/ and tables
+    summary: pd.DataFrame
+    option_by_step: pd.DataFrame
+    info: dict[str, Any] = dataclasses.field(default_factory=dict)  # its trial.json
+    path: str | None = None  # the Tune trial's folder in Tune's storage
+
+
+@dataclasses.dataclass
+class TrialFailure:
+    trial: str
+    error: str  # the exception's type and the last line of its message
+    log: str | None  # the full traceback Tune kept (error.txt in the trial's folder)
+
+
 # ---------------------------------------------------------------- Tier II glue
 
 
@@ -199,11 +231,7 @@ def train_and_evaluate(
         "random": make_manager("random", seed=seed),
     }
     games_df, steps_df = evaluate(managers, workers, env, games, seed)
-    summary = summary_rows(point, games_df, steps_df, iterations)
-    write_csv(out / "games.csv", games_df)
-    write_csv(out / "steps.csv", steps_df)
-    write_csv(out / "summary.csv", summary)
-    write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps_df))
+    summary = write_tables(point, games_df, steps_df, iterations, out)
     info = {
         "point": point.__dict__,
         "metrics": trial_metrics(summary),
@@ -225,9 +253,9 @@ def train_and_evaluate(
 # ---------------------------------------------------------------- the trainable
 
 
-def _finished_checkpoint():
-    """The trial's checkpoint that holds ``trial.json``, if any: Tune's own, or (when the driver
-    died before Tune recorded it) the newest ``checkpoint_*`` folder in the trial's storage."""
+def saved_checkpoints() -> list:
+    """The trial's checkpoints, newest first: Tune's own, then (when the driver died before Tune
+    recorded the newest) every ``checkpoint_*`` folder in the trial's storage."""
     ckpt = tune.get_checkpoint()
     candidates = [ckpt] if ckpt is not None else []
     storage = tune.get_context().get_storage()
@@ -246,10 +274,12 @@ def _finished_checkpoint():
             reverse=True,
         )
         candidates += [tune.Checkpoint(path, filesystem=fs) for path in dirs]
-    for candidate in candidates:
-        if is_finished(candidate):
-            return candidate
-    return None
+    return candidates
+
+
+def _finished_checkpoint():
+    """The trial's checkpoint that holds ``trial.json``, if any (``saved_checkpoints``)."""
+    return next((c for c in saved_checkpoints() if is_finished(c)), None)
 
 
 def is_finished(checkpoint) -> bool:
@@ -260,18 +290,23 @@ def is_finished(checkpoint) -> bool:
     return all(i.type != pafs.FileType.NotFound for i in infos)
 
 
-def _maybe_fail(point: TrialPoint, fail_attempts: Mapping[str, int]) -> None:
-    """Fault injection: the first ``fail_attempts[trial]`` attempts of a trial raise."""
-    n = int(fail_attempts.get(point.trial, 0))
+def count_attempt(marker: str = ATTEMPTS_FILE) -> int:
+    """This attempt's number (1, 2, ...) of the running trial, counted in a ``marker`` file of the
+    trial's own storage folder, which survives Tune's retries."""
+    path = Path(tune.get_context().get_trial_dir()) / marker
+    done = int(path.read_text()) if path.is_file() else 0
+    path.write_text(str(done + 1))
+    return done + 1
+
+
+def maybe_fail(trial: str, fail_attempts: Mapping[str, int]) -> None:
+    """Fault injection: the first ``fail_attempts[trial]`` attempts of a trial (or bundle) raise."""
+    n = int(fail_attempts.get(trial, 0))
     if n <= 0:
         return
-
-    # Attempts are counted in the trial's own storage folder, which survives Tune's retries.
-    marker = Path(tune.get_context().get_trial_dir()) / ATTEMPTS_FILE
-    done = int(marker.read_text()) if marker.is_file() else 0
-    marker.write_text(str(done + 1))
-    if done < n:
-        raise InjectedFailure(f"injected failure of trial `{point.trial}` (attempt {done + 1} of {n} that fail)")
+    attempt = count_attempt()
+    if attempt <= n:
+        raise InjectedFailure(f"injected failure of trial `{trial}` (attempt {attempt} of {n} that fail)")
 
 
 def run_trial(config: dict[str, Any]) -> None:
@@ -284,7 +319,7 @@ def run_trial(config: dict[str, Any]) -> None:
         # No checkpoint in this report: Tune would copy the folder anew and drop the original.
         tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 1})
         return
-    _maybe_fail(point, config.get("fail_attempts") or {})
+    maybe_fail(point.trial, config.get("fail_attempts") or {})
 
     torch.set_num_threads(max(1, int(config.get("cpus", 1))))
 

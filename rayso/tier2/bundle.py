@@ -157,9 +157,9 @@ def train_bundle(
         out.mkdir(parents=True, exist_ok=True)
         if k in step.failed:  # stopped: named, no manager saved, the other members unaffected
             failed[k] = step.failed[k]
-            write_json(out / FAILED_FILE, {"member": k, "w": c.env.weight, "vision_cost": c.env.vision_cost,
-                                           "comm_cost": c.env.comm_cost, "seed": c.tier2.seed,
-                                           "reason": step.failed[k]})  # fmt: skip
+            record = {"member": k, "members": K, "w": c.env.weight, "vision_cost": c.env.vision_cost,
+                      "comm_cost": c.env.comm_cost, "seed": c.tier2.seed, "reason": step.failed[k]}  # fmt: skip
+            write_json(out / FAILED_FILE, record)
             continue
         q.store_member(k, module)
         _save_module(module, out)

@@ -25,7 +25,7 @@ import io
 import platform
 import subprocess
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -67,27 +67,41 @@ def play(
     """All ``games`` games of one manager as one batch.
 
     Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32."""
+    options, regret, full = play_members([manager], workers, env, games, seed, keep_obs=True)
+    return options[:, 0], regret[:, 0], env.cost_table[options[:, 0]], full[:, 0]
 
+
+def play_members(
+    managers: Sequence[Any], workers, env: EnvConfig, games: int, seed: int, keep_obs: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The same ``games`` held-out games played by each of K managers, all K x G worlds in one
+    batch: one worker forward per step for every world, each manager called on its own G worlds.
+    The workers and the physics do not see the costs or w, so one world serves every setting.
+
+    Returns options, regret (T, K, G) and, with ``keep_obs``, full_obs (T, K, G, N*D) float32."""
     single_thread_torch()
-    env = dataclasses.replace(env, resource="none")  # every option comes from the manager
-    worlds = SoSVectorEnv(env, num_worlds=games)
-    worlds.reset(np.arange(seed, seed + games, dtype=np.int64))
-    T = env.max_steps
-    options = np.empty((T, games), dtype=np.int64)
-    regret = np.empty((T, games))
-    cost = np.empty((T, games))
-    full = np.empty((T, games, env.manager_obs_dim), dtype=np.float32)
-    if hasattr(manager, "reset"):
-        manager.reset()
+    env = dataclasses.replace(env, resource="none")  # every option comes from the managers
+    K, G, T = len(managers), int(games), env.max_steps
+    worlds = SoSVectorEnv(env, num_worlds=K * G)
+    worlds.reset(np.tile(np.arange(seed, seed + G, dtype=np.int64), K))  # member-major: worlds k*G .. k*G+G-1
+    options = np.empty((T, K, G), dtype=np.int64)
+    regret = np.empty((T, K, G))
+    full = np.empty((T, K, G, env.manager_obs_dim), dtype=np.float32) if keep_obs else None
+    for manager in managers:
+        if hasattr(manager, "reset"):
+            manager.reset()
+    steps = np.full(G, 0, dtype=np.int64)
     for t in range(T):
-        full[t] = worlds.manager_obs()  # (G, N, D) -> (G, N*D)
-        chosen = np.asarray(manager(full[t], np.full(games, t, dtype=np.int64)))
+        view = worlds.manager_obs().astype(np.float32, copy=False).reshape(K, G, -1)  # (K, G, N*D)
+        if full is not None:
+            full[t] = view
+        steps.fill(t)
+        chosen = np.concatenate([np.asarray(m(view[k], steps)) for k, m in enumerate(managers)])
         obs = worlds.set_options(chosen)  # validates shape and range
         _, _, _, _, info = worlds.step(workers(obs))
-        options[t] = info["option"]
-        regret[t] = info["regret"].sum(axis=1)  # (G, N) -> (G,)
-        cost[t] = info["cost"]
-    return options, regret, cost, full
+        options[t] = info["option"].reshape(K, G)
+        regret[t] = info["regret"].sum(axis=1).reshape(K, G)  # (K*G, N) -> (K, G)
+    return options, regret, full
 
 
 def evaluate(
@@ -122,37 +136,13 @@ def evaluate_with_decisions(
     if not managers:
         raise ValueError("no manager to evaluate")
     T, G = env.max_steps, int(games)
-    w = env.weight
     game_frames, step_frames = [], []
     decisions = None
     for name, manager in managers.items():
         options, regret, cost, full = play(manager, workers, env, G, seed)
-        g_regret, g_cost = regret.sum(axis=0), cost.sum(axis=0)
-        game_frames.append(
-            pd.DataFrame(
-                {
-                    "manager": name,
-                    "game": np.arange(G),
-                    "seed": np.arange(seed, seed + G),
-                    "regret": g_regret,
-                    "cost": g_cost,
-                    "score": g_regret + w * g_cost,
-                }
-            )
-        )
-        # (T, G) -> game-major rows: game 0 steps 0..T-1, game 1 ...
-        step_frames.append(
-            pd.DataFrame(
-                {
-                    "manager": name,
-                    "game": np.repeat(np.arange(G), T),
-                    "t": np.tile(np.arange(T), G),
-                    "option": np.asarray(OPTIONS)[options.T.ravel()],
-                    "regret": regret.T.ravel(),
-                    "cost": cost.T.ravel(),
-                }
-            )
-        )
+        games_df, steps_df = _frames(name, options, regret, cost, env.weight, seed)
+        game_frames.append(games_df)
+        step_frames.append(steps_df)
         if name == keep:
             decisions = Decisions(
                 full_obs=full.transpose(1, 0, 2).reshape(G * T, -1),  # (T, G, K) -> (G*T, K)
@@ -163,6 +153,77 @@ def evaluate_with_decisions(
     games_df = pd.concat(game_frames, ignore_index=True)[list(GAME_COLUMNS)]
     steps_df = pd.concat(step_frames, ignore_index=True)[list(STEP_COLUMNS)]
     return games_df, steps_df, decisions
+
+
+def _frames(
+    name: str, options: np.ndarray, regret: np.ndarray, cost: np.ndarray, w: float, seed: int
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """One manager's (T, G) options, regret and cost -> its rows of games_df and steps_df."""
+    T, G = options.shape
+    g_regret, g_cost = regret.sum(axis=0), cost.sum(axis=0)
+    games_df = pd.DataFrame(
+        {
+            "manager": name,
+            "game": np.arange(G),
+            "seed": np.arange(seed, seed + G),
+            "regret": g_regret,
+            "cost": g_cost,
+            "score": g_regret + w * g_cost,
+        }
+    )
+    # (T, G) -> game-major rows: game 0 steps 0..T-1, game 1 ...
+    steps_df = pd.DataFrame(
+        {
+            "manager": name,
+            "game": np.repeat(np.arange(G), T),
+            "t": np.tile(np.arange(T), G),
+            "option": np.asarray(OPTIONS)[options.T.ravel()],
+            "regret": regret.T.ravel(),
+            "cost": cost.T.ravel(),
+        }
+    )
+    return games_df, steps_df
+
+
+# Settings a bundle's members may differ in: the booking, which the workers and physics never see.
+SETTING_FIELDS = ("weight", "vision_cost", "comm_cost")
+
+
+def evaluate_bundle(
+    learned: Sequence[Any],
+    envs: Sequence[EnvConfig],
+    workers,
+    games: int,
+    seed: int,
+    shared: Mapping[str, Any] | None = None,
+) -> list[tuple[pd.DataFrame, pd.DataFrame]]:
+    """Per member k, what ``evaluate({"learned": learned[k], **shared}, workers, envs[k], games,
+    seed)`` returns, played as one batch: the K learned managers step their K x G worlds together
+    (``play_members``), and each ``shared`` manager (one whose options do not depend on the
+    setting: random, static) plays the games once and is booked at every member's w and costs.
+    ``envs`` may differ only in w and the costs."""
+    if len(learned) != len(envs) or not envs:
+        raise ValueError(f"{len(learned)} learned managers for {len(envs)} member settings")
+    base = {k: v for k, v in dataclasses.asdict(envs[0]).items() if k not in SETTING_FIELDS}
+    for k, env in enumerate(envs[1:], start=1):
+        other = {key: v for key, v in dataclasses.asdict(env).items() if key not in SETTING_FIELDS}
+        if other != base:
+            key = next(key for key in base if base[key] != other[key])
+            raise ValueError(f"bundle member {k}'s world differs from member 0's in `env.{key}`: only w and costs may")
+    options, regret, _ = play_members(learned, workers, envs[0], games, seed)
+    played = {name: play_members([m], workers, envs[0], games, seed) for name, m in (shared or {}).items()}
+    out = []
+    for k, env in enumerate(envs):
+        frames = [_frames("learned", options[:, k], regret[:, k], env.cost_table[options[:, k]], env.weight, seed)]
+        for name, (opts, reg, _) in played.items():
+            frames.append(_frames(name, opts[:, 0], reg[:, 0], env.cost_table[opts[:, 0]], env.weight, seed))
+        out.append(
+            (
+                pd.concat([f[0] for f in frames], ignore_index=True)[list(GAME_COLUMNS)],
+                pd.concat([f[1] for f in frames], ignore_index=True)[list(STEP_COLUMNS)],
+            )
+        )
+    return out
 
 
 def summarize(games_df: pd.DataFrame) -> pd.DataFrame:

@@ -70,6 +70,8 @@ def write_tiny_config(
     max_failures=1,
     dashboard_port=None,
     profile="tiny",
+    bundle_size=1,
+    kill_attempts=None,
 ) -> Path:
     """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``.
     ``costs_w``: the w of the costs grid's trials."""
@@ -90,6 +92,8 @@ def write_tiny_config(
                 "max_failures": max_failures,
                 "verbose": 0,
                 "fail_attempts": dict(fail_attempts or {}),
+                **({"bundle_size": bundle_size} if bundle_size != 1 else {}),
+                **({"kill_attempts": dict(kill_attempts)} if kill_attempts else {}),
             },
         },
         "profiles": {profile: {}},

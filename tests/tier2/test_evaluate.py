@@ -205,3 +205,35 @@ def test_train_manager_refuses_missing_workers(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "absent" in err
     assert not (tmp_path / "t2").exists()
+
+
+def test_a_bundles_managers_evaluated_together_score_as_each_alone(workers):
+    """K learned managers at their own w and costs, in one batch of K x G worlds (one worker
+    forward per step), give exactly the rows each gives evaluated alone; random is played once
+    and booked at every member's setting."""
+    import dataclasses
+
+    import torch
+
+    from rayso.tier2.config import Tier2Config
+    from rayso.tier2.evaluate import evaluate_bundle
+    from rayso.tier2.managers import LearnedManager
+    from rayso.tier2.train import manager_module_spec
+
+    settings = ((2.0, 0.2, 0.1), (0.1, 0.5, 0.1), (30.0, 0.1, 0.4))
+    envs = [dataclasses.replace(ENV, weight=w, vision_cost=cv, comm_cost=cc) for w, cv, cc in settings]
+    cfg = Tier2Config.load("quick")
+    learned = []
+    for k in range(len(settings)):  # three untrained Q-networks: three different policies
+        torch.manual_seed(k)
+        learned.append(LearnedManager(manager_module_spec(cfg).build()))
+    together = evaluate_bundle(learned, envs, workers, GAMES, SEED, shared={"random": RandomManager(7)})
+    options = set()
+    for k, env in enumerate(envs):
+        alone = evaluate({"learned": learned[k], "random": RandomManager(7)}, workers, env, GAMES, SEED)
+        pd.testing.assert_frame_equal(together[k][0], alone[0])
+        pd.testing.assert_frame_equal(together[k][1], alone[1])
+        options.add(tuple(alone[1].loc[alone[1]["manager"] == "learned", "option"]))
+    assert len(options) == 3  # the members really played different games
+    with pytest.raises(ValueError, match="env.max_steps"):
+        evaluate_bundle(learned[:2], [ENV, dataclasses.replace(ENV, max_steps=10)], workers, GAMES, SEED)
