@@ -4,7 +4,7 @@ PYTHON  ?= python3
 PROFILE ?= quick
 BIN     := $(VENV)/bin
 
-.PHONY: install test test-all lint format sweep results search bench clean
+.PHONY: install test test-all lint format sweep results search bench bench-all clean
 SEARCH  ?= tier1
 
 install: $(VENV)/.installed
@@ -47,6 +47,9 @@ search: install
 	$(BIN)/rayso search --config tune_configs/search/$(SEARCH).yaml
 
 bench: install
+	$(BIN)/python bench/stages.py
+
+bench-all: install
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
 clean:

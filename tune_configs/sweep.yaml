@@ -59,9 +59,10 @@ defaults:
     # CPUs requested by each trial (its Tier II training runs inside the trial). With 1, trials
     # fit a 2-CPU machine and spread one per CPU over a cluster.
     cpus_per_trial: 1
-    # Trials run at the same time; 1 here because the 2 cores are shared. null = as many as
-    # the cluster's CPUs allow.
-    max_concurrent_trials: 1
+    # Trials (bundles) run at the same time: 2, one per core of a 2-core machine (two at once
+    # finish in about half the time of one after the other). null = as many as the cluster's
+    # CPUs allow.
+    max_concurrent_trials: 2
     # Tune retries a failed trial this many times (FailureConfig.max_failures) before it is
     # marked errored; the sweep still aggregates every other trial.
     max_failures: 2
@@ -72,8 +73,10 @@ defaults:
     # Grid settings trained together in one Tune trial, as one stacked population (design.md
     # §3.1): their Q-networks update in one batched step and their worlds share one worker
     # forward. 1 = one setting per trial (RLlib's DQN). A grid is cut into the fewest bundles of
-    # at most this many settings, as even as they come.
-    bundle_size: 1
+    # at most this many settings, as even as they come. 6: `make bench` puts a paper trial's
+    # cost per setting at 0.58-0.60 of a one-setting trial for any K from 4 to 11, and 6 cuts
+    # the grids of 11 and 33 settings into 2 and 6 bundles, which 2 at a time finish together.
+    bundle_size: 6
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
     # Fault injection for tests: {bundle id: n} makes the first n attempts of that bundle SIGKILL
@@ -95,10 +98,6 @@ profiles:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
-    tune:                            # trials at once
-      # 2 trials at once: on a 2-core machine two trials (one torch thread each) finish in
-      # 0.49-0.72 of the time of one after the other (bench/tier2_throughput.py, section 5).
-      max_concurrent_trials: 2
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8); not yet run.
   paper_maddpg:

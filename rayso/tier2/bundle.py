@@ -151,6 +151,7 @@ def train_bundle(
             if progress is not None:
                 progress(row)
 
+    step.check_weights()
     trained, failed = {}, {}
     for k, (c, module, out) in enumerate(zip(cfgs, modules, out_dirs)):
         out = Path(out)

@@ -92,3 +92,43 @@ def test_a_member_that_goes_non_finite_is_stopped_and_named_and_the_others_finis
         q_bundle, q_alone = (load_learned(out).module.compute_q_values({"obs": obs})["qf_preds"]
                              for out in (outcome.trained[0], alone.trained[0]))  # fmt: skip
     torch.testing.assert_close(q_bundle, q_alone, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.learning
+def test_bundled_managers_score_as_one_setting_trials_over_training_seeds(tmp_path):
+    """Budget: 4 settings x 3 Tier II seeds, 1,000 training games each (quick profile, scripted
+    greedy workers), once as one K = 4 bundle per seed and once as four RLlib one-setting trials;
+    every manager plays the same 300 held-out games at its setting. Threshold: over the 12
+    (setting, seed) training runs, the mean score difference bundle - trial has a 95% t-interval
+    that holds 0 and is narrower than +-2.5 points (the scores are ~60; a bundle that trained
+    worse, or not at all, lies outside it). The members' random streams are not RLlib's, so one
+    run's per-game CI measures that run's luck, not the method: the unit here is a training run."""
+    import ray
+    import scipy.stats
+
+    from rayso.common import stats
+    from rayso.tier2 import train as tier2
+
+    settings = ((1.0, 0.2, 0.1), (1.0, 0.5, 0.1), (1.0, 0.1, 0.5), (10.0, 0.2, 0.1))
+    diffs = []
+    ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+    try:
+        for seed in (1, 2, 3):
+            cfgs = [Tier2Config.load("quick", overrides={"w": w, "vision_cost": cv, "comm_cost": cc, "seed": seed,
+                                                         "games": 1000}) for w, cv, cc in settings]  # fmt: skip
+            bundle = train_bundle(cfgs, "greedy", [tmp_path / f"b{seed}_{k}" for k in range(4)])
+            assert not bundle.failed
+            for k, cfg in enumerate(cfgs):
+                trial = tier2.train(cfg, "greedy", tmp_path / f"t{seed}_{k}", progress=False)
+                managers = {
+                    "bundle": make_manager("learned", checkpoint=bundle.trained[k]),
+                    "trial": make_manager("learned", checkpoint=trial),
+                }
+                games, _ = evaluate(managers, resolve_workers("greedy", cfg.env), cfg.env, 300, EVAL_SEED_BASE)
+                diffs.append(stats.paired_diff(games, "bundle", "trial").mean)
+    finally:
+        ray.shutdown()
+    d = np.array(diffs)
+    half = scipy.stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
+    assert abs(d.mean()) <= half, f"bundle - trial {d.mean():+.2f} +- {half:.2f} over {len(d)} runs: {d.round(2)}"
+    assert half < 2.5, f"the interval (+-{half:.2f}) is too wide to decide anything: {d.round(2)}"

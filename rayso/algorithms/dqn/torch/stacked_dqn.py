@@ -124,6 +124,7 @@ class StackedDQNStep:
         self.active = torch.ones(q.members, dtype=torch.bool)
         self.failed: dict[int, str] = {}
         self.updates = 0
+        self.clean_grads = True  # whether the last step's gradients were all finite
 
     @staticmethod
     def tensors(batch: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
@@ -149,7 +150,8 @@ class StackedDQNStep:
         if self.grad_clip:
             coeff = torch.clamp(self.grad_clip / torch.clamp(norms + 1e-6, min=self.grad_clip), max=1.0)
             torch._foreach_mul_(grads, [coeff.view(-1, *([1] * (g.dim() - 1))) for g in grads])
-        if not bool(torch.isfinite(raw).all()):  # nan/inf -> finite (finite entries are unchanged)
+        self.clean_grads = bool(torch.isfinite(raw).all())
+        if not self.clean_grads:  # nan/inf -> finite (finite entries are unchanged)
             for g in grads:
                 torch.nan_to_num_(g)
         return norms
@@ -163,8 +165,15 @@ class StackedDQNStep:
         self.grad_norms = self.clip_and_clean()
         self.optimizer.step()
         self.after_update(stamp)
-        self._stop_non_finite(self.finite_members(), "its weights are not finite")
+        # From finite weights, finite gradients keep Adam's step finite (its moments stay
+        # finite or its denominator grows): the weights need a look only after a bad gradient.
+        if not self.clean_grads:
+            self.check_weights()
         return losses.detach()
+
+    def check_weights(self) -> None:
+        """Stop every active member with a non-finite weight (also called once a run ends)."""
+        self._stop_non_finite(self.finite_members(), "its weights are not finite")
 
     def finite_members(self) -> torch.Tensor:
         """(K,) whether every weight of each member is finite."""
