@@ -5,8 +5,9 @@ Each row is measured in this run, on this machine, next to the floor it is judge
     sgemm                  one torch thread's fp32 rate on a 1024^3 product: the core's arithmetic
     env step               rayso's batched env (256 worlds) vs its bare core (physics, view, regret, cost)
     Tier I update          the fast path (RLlib learner, flat replay) vs the pure-torch stacked floor
-    Tier I game            a real RLlib iteration of the paper profile, per game, split into sampling
-                           (env runner), replay add, replay sample, update; vs the floor's updates/game
+    Tier I game            a real RLlib iteration of the paper profile, per game, at 1 and 2 torch
+                           threads (wall), split into sampling (env runner), replay add, replay
+                           sample, update and checkpoint; vs the floor's updates per game
     Tier II update K       today's update (``DQNStep``, K = 1) and the stacked update per setting at
                            each bundle size; as a share of sgemm and against today's
     Tier II sampling K     per setting-game: today's trial (RLlib runner) and a K-bundle (shared
@@ -51,14 +52,17 @@ from rayso.tier2.train import RUN_INFO, manager_module_spec, read_run_info
 cpu = time.process_time
 
 
-def tier1_game(fill_steps: int) -> dict[str, float]:
-    """ms per game of a real paper-profile RLlib iteration, split by RLlib's own timers and the
-    calls timed in place, with the floor update timed beside each update."""
+def tier1_game(fill_steps: int, threads: int) -> dict[str, float]:
+    """Wall ms per game of a real paper-profile RLlib iteration at ``threads`` torch threads,
+    split by the calls timed in place, with the floor update timed beside each update (at the
+    same thread count); and a Tune checkpoint's save (replay included) per game at the paper's
+    ``tier1.checkpoint_games``, the replay filled to ``fill_steps``."""
     import ray
 
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     algo, cfg = build_algo(True)
     fill(algo, True, fill_steps)
+    torch.set_num_threads(threads)
     algo.train()  # books the fill; the next iteration samples and updates at the paper's ratio
     floor, batch = FloorStacked(), floor_batch()
 
@@ -68,8 +72,13 @@ def tier1_game(fill_steps: int) -> dict[str, float]:
         return 0.0, time.perf_counter() - t0
 
     it = real_iteration(algo, True, floor_step)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        algo.save_to_path(tmp)
+        save_s = time.perf_counter() - t0
     algo.stop()
     ray.shutdown()
+    torch.set_num_threads(1)
     games = algo.config.min_sample_timesteps_per_iteration // cfg.env.max_steps  # games of one iteration
     wall = it["wall"] - it["updates"] * it["floor"]  # the floor steps timed inside are not the run's
     per_game = lambda s: 1e3 * s / games  # noqa: E731
@@ -77,6 +86,7 @@ def tier1_game(fill_steps: int) -> dict[str, float]:
     update = per_game(it["updates"] * it["update"])
     add = per_game(it["rl_add"]) if np.isfinite(it["rl_add"]) else 0.0
     return {
+        "threads": threads,
         "games": games,
         "updates": it["updates"],
         "game_ms": per_game(wall),
@@ -84,6 +94,8 @@ def tier1_game(fill_steps: int) -> dict[str, float]:
         "update_ms": update,
         "replay_add_ms": add,
         "sampling_and_rest_ms": per_game(wall) - sample - update - add,
+        "checkpoint_ms": 1e3 * save_s / cfg.tier1.checkpoint_games,
+        "checkpoint_replay_steps": fill_steps,
         "floor_ms": per_game(it["updates"] * it["floor"]),
         "floor_update_ms": 1e3 * it["floor"],
         "fast_update_ms": 1e3 * it["update"],
@@ -159,14 +171,22 @@ def main() -> None:
     vec, core = rayso_vector(2.0, env, 256), rayso_core(2.0, env, 256)
     row("env step (256 worlds)", 1e6 / vec, "us/world-step", 1e6 / core, "bare core", core / vec)
 
-    t1 = tier1_game(args.fill)
-    row("Tier I update (fast path)", t1["fast_update_ms"], "ms", t1["floor_update_ms"], "stacked pure-torch floor",
-        t1["fast_update_ms"] / t1["floor_update_ms"])  # fmt: skip
-    ratio = t1["game_ms"] / t1["floor_ms"]
-    row("Tier I game (paper iteration)", t1["game_ms"], "ms/game", t1["floor_ms"], "its updates at the floor", ratio,
-        "<= 1.25", "met" if ratio <= 1.25 else "not met")  # fmt: skip
-    for part in ("sampling_and_rest_ms", "replay_add_ms", "replay_sample_ms", "update_ms"):
-        row(f"  of which {part[:-3].replace('_', ' ')}", t1[part], "ms/game")
+    tier1 = {t: tier1_game(args.fill, t) for t in (1, 2)}
+    for t, t1 in tier1.items():
+        threads = f"{t} thread{'s' * (t > 1)}"
+        update, floor = t1["fast_update_ms"], t1["floor_update_ms"]
+        row(f"Tier I update (fast path, {threads})", update, "ms", floor, "stacked pure-torch floor", update / floor)
+        game = t1["game_ms"] + t1["checkpoint_ms"]
+        ratio = game / t1["floor_ms"]
+        verdict = "met" if ratio <= 1.25 else "not met"
+        row(f"Tier I game ({threads}, wall)", game, "ms/game", t1["floor_ms"], "its updates at the floor", ratio,
+            "<= 1.25", verdict)  # fmt: skip
+        for part in ("sampling_and_rest_ms", "replay_add_ms", "replay_sample_ms", "update_ms", "checkpoint_ms"):
+            row(f"  of which {part[:-3].replace('_', ' ')}", t1[part], "ms/game")
+    best_t = min(tier1, key=lambda t: tier1[t]["game_ms"] + tier1[t]["checkpoint_ms"])
+    minutes = 30_000 * (tier1[best_t]["game_ms"] + tier1[best_t]["checkpoint_ms"]) / 6e4
+    row(f"Tier I paper run (30,000 games, {best_t} thread(s))", minutes, "min", None, "", None, "<= 30",
+        "met" if minutes <= 30 else "not met")  # fmt: skip
 
     flops = update_flops(cfg)
     today = dqnstep_ms(cfg, args.updates)
@@ -212,7 +232,7 @@ def main() -> None:
         "wall_s": round(time.time() - t_start, 1),
         "paper_trial": {"games": games, "updates": updates},
         "best_bundle_size": best,
-        "tier1": t1,
+        "tier1": tier1,
         "rows": rows,
     }
     write_json(Path(args.json), result)

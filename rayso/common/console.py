@@ -106,8 +106,8 @@ class TrialsProgress(Callback):
     """A grid: trials finished out of its total; trials already finished when a resumed grid
     starts are counted as done at the start."""
 
-    def __init__(self, desc: str, total: int, file: TextIO | None = None) -> None:
-        self.desc, self.total, self.file = desc, total, file
+    def __init__(self, desc: str, total: int, file: TextIO | None = None, unit: str = "trials") -> None:
+        self.desc, self.total, self.file, self.unit = desc, total, file, unit
         self.progress: Progress | None = None
         self.retries = 0
 
@@ -126,7 +126,7 @@ class TrialsProgress(Callback):
     def on_step_end(self, iteration: int, trials: list, **info) -> None:
         done, errored, running = self._counts(trials)
         if self.progress is None:
-            self.progress = Progress(self.desc, self.total, "trials", initial=done + errored, file=self.file)
+            self.progress = Progress(self.desc, self.total, self.unit, initial=done + errored, file=self.file)
         self.progress.update(done + errored, self._postfix(errored, running))
 
     def on_trial_recover(self, iteration: int, trials: list, trial: Any, **info) -> None:

@@ -4,9 +4,11 @@
       -> Ray: a local one with the dashboard on 127.0.0.1 (URL printed), or the cluster named by
          --address / RAY_ADDRESS (checked for reachability first)
       -> Tier I, once, if its checkpoint is missing
-      -> one Tune experiment per grid (``rayso.sweep_trial.run_trial`` per point); a rerun of the
-         same config restores it (``Tuner.can_restore`` / ``Tuner.restore``): finished trials are
-         kept, unfinished and errored ones run again
+      -> one Tune experiment per grid: ``rayso.sweep.trial.run_trial`` per point, or, at
+         ``tune.bundle_size`` > 1, ``rayso.sweep.bundle_trial.run_bundle`` per bundle of points;
+         a rerun of the same config restores it (``Tuner.can_restore`` / ``Tuner.restore``):
+         finished trials are kept, unfinished and errored ones run again
+      -> ``rayso.sweep.collect``: every finished trial's (or member's) tables, every other named
       -> Figs 3-4: all six managers at the default setting, reusing that setting's trial
       -> results/<profile>/summary.csv, option_by_step.csv (+ games.csv, steps.csv, decisions.npz)
       -> analysis.figures (Figs 3-8) -> rayso.heuristics report
@@ -24,7 +26,6 @@ cluster's token (``RAY_AUTH_TOKEN`` or ``~/.ray/auth_token``) before connecting.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import os
@@ -34,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
-import pyarrow.fs as pafs
 import ray
 from ray import tune
 
@@ -45,7 +45,8 @@ from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import SUMMARY_COLUMNS
 from rayso.env.config import EnvConfig
-from rayso.sweep.bundle_trial import BUNDLE_FILE, failure_reason, member_state, run_bundle
+from rayso.sweep.bundle_trial import run_bundle
+from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
@@ -55,7 +56,6 @@ from rayso.sweep.trial import (
     TrialFailure,
     TrialOutput,
     check_workers,
-    is_finished,
     run_trial,
     tier2_overrides,
     train_and_evaluate,
@@ -126,10 +126,6 @@ def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
 # ---------------------------------------------------------------- Tune
 
 
-def trial_point(config: dict[str, Any]) -> TrialPoint:
-    return TrialPoint(**config["points"][config["trial"]])
-
-
 def trial_dirname(trial) -> str:
     if "bundles" in trial.config:
         return trial.config["trial"]
@@ -172,7 +168,8 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     path = f"{p.storage_path.rstrip('/')}/{name}"
     bundled = t.bundle_size > 1
     tune_trials = len(p.bundles(grid)) if bundled else len(p.points[grid])
-    callbacks = [TrialsProgress(f"{grid} (bundles)" if bundled else grid, tune_trials), *kill_switch(path)]
+    progress = TrialsProgress(grid, tune_trials, unit="bundles" if bundled else "trials")
+    callbacks = [progress, *kill_switch(path)]
     trainable = tune.with_resources(run_bundle if bundled else run_trial, {"cpu": t.cpus_per_trial})
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
@@ -201,127 +198,6 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
             ),
         )
     return tuner.fit()
-
-
-def _trial_checkpoint(result, finished=is_finished):
-    """The finished checkpoint of a result: Tune's, or the trial folder's newest one that holds
-    ``trial.json`` (a trial that was re-reported after a driver crash carries no checkpoint);
-    ``finished`` says which checkpoint counts."""
-    fs = result.filesystem if hasattr(result, "filesystem") else result._storage_filesystem
-    candidates = [result.checkpoint] if result.checkpoint is not None else []
-    if result.path:
-        infos = fs.get_file_info(pafs.FileSelector(result.path, allow_not_found=True))
-        candidates += [
-            tune.Checkpoint(i.path, filesystem=fs)
-            for i in sorted(infos, key=lambda i: i.path, reverse=True)
-            if i.type == pafs.FileType.Directory and Path(i.path).name.startswith("checkpoint_")
-        ]
-    for c in candidates:
-        if finished(c):
-            return c
-    return None
-
-
-def _has_bundle_file(checkpoint) -> bool:
-    info = checkpoint.filesystem.get_file_info(f"{checkpoint.path}/{BUNDLE_FILE}")
-    return info.type != pafs.FileType.NotFound
-
-
-def _read_output(point: TrialPoint, ckpt, path: str | None) -> TrialOutput:
-    with ckpt.as_directory() as d:
-        return TrialOutput(
-            point,
-            ckpt,
-            pd.read_csv(Path(d) / "summary.csv"),
-            pd.read_csv(Path(d) / "option_by_step.csv"),
-            json.loads((Path(d) / TRIAL_FILE).read_text()),
-            path,
-        )
-
-
-def collect_bundle(result) -> tuple[list[TrialOutput], list[TrialFailure]]:
-    """A bundle's finished members, and one failure per member that is not finished: stopped
-    (named with its setting and reason) or never reached (the bundle's error)."""
-    members = result.config["bundles"][result.config["trial"]]
-    points = [TrialPoint(**result.config["points"][m]) for m in members]
-    log = f"{result.path.rstrip('/')}/error.txt" if result.path and result.error else None
-    ckpt = _trial_checkpoint(result, finished=_has_bundle_file)
-    done, errors = [], []
-    with ckpt.as_directory() if ckpt is not None else _no_directory() as d:
-        for pt in points:
-            state = member_state(Path(d) / pt.trial) if d else "missing"
-            if state == "finished":
-                member = tune.Checkpoint(f"{ckpt.path}/{pt.trial}", filesystem=ckpt.filesystem)
-                done.append(_read_output(pt, member, result.path))
-            elif state == "failed":
-                errors.append(TrialFailure(pt.trial, failure_reason(Path(d) / pt.trial), log))
-            else:
-                errors.append(
-                    TrialFailure(pt.trial, f"in bundle `{result.config['trial']}`: {_error_line(result.error)}", log)
-                )
-    return done, errors
-
-
-@contextlib.contextmanager
-def _no_directory():
-    yield None
-
-
-def _error_line(err: BaseException | None) -> str:
-    if err is None:
-        return "no finished checkpoint"
-    lines = [line for line in str(err).strip().splitlines() if line.strip()]
-    return f"{type(err).__name__}: {lines[-1].strip() if lines else ''}".rstrip(": ")
-
-
-def collect(results) -> tuple[list[TrialOutput], list[TrialFailure]]:
-    """Finished trials' tables, and the failures of those without a finished checkpoint."""
-    done, errors = [], []
-    for result in results:
-        if result.config is None:  # a trial Tune holds no result for (a sweep stopped by Ctrl-C)
-            name = Path(result.path).name if result.path else "a trial"
-            errors.append(
-                TrialFailure(
-                    name,
-                    _error_line(result.error)
-                    if result.error
-                    else "no result: stopped before its first report (rerun to resume it)",
-                    None,
-                )
-            )
-            continue
-        if "bundles" in result.config:
-            members, failures = collect_bundle(result)
-            done += members
-            errors += failures
-            continue
-        point = trial_point(result.config)
-        ckpt = _trial_checkpoint(result)
-        if ckpt is None:
-            log = f"{result.path.rstrip('/')}/error.txt" if result.path else None
-            errors.append(TrialFailure(point.trial, _error_line(result.error), log))
-            continue
-        done.append(_read_output(point, ckpt, result.path))
-    return done, errors
-
-
-def trial_records(outputs: list[TrialOutput]) -> list[dict[str, Any]]:
-    """One record per finished trial Tune returned (where it ran, where it is kept), sorted;
-    not deduplicated, so a trial Tune reported twice would show twice."""
-    records = []
-    for o in sorted(outputs, key=lambda o: (o.point.grid, o.point.trial)):
-        node = o.info.get("node") or {}
-        records.append(
-            {
-                "grid": o.point.grid,
-                "trial": o.point.trial,
-                "node_id": node.get("node_id"),
-                "node_ip": node.get("node_ip"),
-                "hostname": node.get("hostname"),
-                "path": o.path,
-            }
-        )
-    return records
 
 
 def tensorboard_command(p: SweepPlan) -> str:

@@ -112,8 +112,10 @@ def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsy
             "filesystem": None,
         },
     )()
-    monkeypatch.setattr(sweep, "_trial_checkpoint", lambda r: None)
-    done, failed = sweep.collect([result])
+    from rayso.sweep import collect
+
+    monkeypatch.setattr(collect, "_trial_checkpoint", lambda r: None)
+    done, failed = collect.collect([result])
     assert done == [] and len(failed) == 1
     assert failed[0].error == "RuntimeError: ValueError: the replay buffer is empty"
     assert failed[0].log == f"{tmp_path}/costs_03_w=1/error.txt"

@@ -35,6 +35,7 @@ pytestmark = pytest.mark.slow
 RUN_TIMEOUT_S = 480
 WEIGHTS = (1.0, 3.0, 10.0)
 TRIALS = [f"weight_ratio_{i:02d}" for i in range(len(WEIGHTS))]
+BUNDLED_WEIGHTS = (1.0, 2.0, 3.0, 5.0, 10.0, 20.0)
 # GCS health checks: a killed raylet is declared dead after ~1.5 s instead of ~15 s.
 FAST_HEALTH_CHECKS = {
     "health_check_period_ms": 500,
@@ -94,13 +95,22 @@ def _trial_actors(cluster) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def cluster_sweep(tmp_path_factory):
+    return _cluster_run(tmp_path_factory.mktemp("cluster"), WEIGHTS, bundle_size=1)
+
+
+@pytest.fixture(scope="module")
+def cluster_bundles(tmp_path_factory):
+    """The same, with the grid's 6 settings in 3 bundles of 2 (``tune.bundle_size: 2``)."""
+    return _cluster_run(tmp_path_factory.mktemp("cluster_bundles"), BUNDLED_WEIGHTS, bundle_size=2)
+
+
+def _cluster_run(root: Path, weights, bundle_size: int) -> SimpleNamespace:
     import ray._private.utils
     from ray._private import ray_constants
     from ray.cluster_utils import Cluster
 
-    root = tmp_path_factory.mktemp("cluster")
     workers = make_tiny_workers(root / "tier1")
-    config = write_tiny_config(root, workers, weights=WEIGHTS, max_failures=1)
+    config = write_tiny_config(root, workers, weights=weights, max_failures=1, bundle_size=bundle_size)
     sweep = yaml.safe_load(config.read_text())
     sweep["defaults"]["grids"] = ["weight_ratio"]
     sweep["defaults"]["tune"]["max_concurrent_trials"] = 2  # one per worker node
@@ -271,3 +281,25 @@ def test_every_trial_has_tensorboard_learning_curves(cluster_sweep):
 def test_no_process_outlives_the_test(cluster_sweep):
     assert not cluster_sweep.orphans, f"left by the killed node: {cluster_sweep.orphans}"
     assert not cluster_sweep.survivors, f"outlived the cluster's shutdown (killed now): {cluster_sweep.survivors}"
+
+
+def test_bundles_run_on_the_cluster_and_a_killed_bundle_is_retried_on_the_survivor(cluster_bundles):
+    """A bundle is one Tune trial: Tune spreads the bundles over the nodes and retries the one a
+    dead node was running, which then trains and evaluates its members on the surviving node."""
+    run = cluster_bundles
+    assert run.killed is not None, run.log[-3000:]
+    assert run.returncode == 0, run.log[-4000:]
+    members = [f"weight_ratio_{i:02d}" for i in range(len(BUNDLED_WEIGHTS))]
+    summary = pd.read_csv(run.results / "summary.csv")
+    assert sorted(set(summary["trial"])) == members and len(summary) == 2 * len(members)
+    record = json.loads((run.results / "sweep.json").read_text())
+    assert [r["trial"] for r in record["trial_nodes"]] == members
+    nodes = {r["trial"]: r["node_id"] for r in record["trial_nodes"]}
+    assert set(nodes.values()) == set(run.raylets), nodes  # bundles ran on both worker nodes
+    failed = [d for d in run.storage.glob("*/weight_ratio_bundle_*") if (d / "error.txt").is_file()]
+    assert len(failed) == 1, failed
+    (ckpt,) = failed[0].glob("checkpoint_*")
+    survivor = next(n for n in run.raylets if n != run.killed.node_id)
+    for member in json.loads((ckpt / "bundle.json").read_text())["members"]:
+        assert nodes[member] == survivor
+    assert "weight_ratio: 6 trials in 3 bundles" in run.log and "1 retried" in run.log

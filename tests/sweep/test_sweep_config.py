@@ -15,7 +15,7 @@ from rayso import cli
 from rayso.common.config import CONFIG_DIR
 from rayso.common.grids import load_grid, paper_cost_pairs
 from rayso.common.schema import OPTIONS, SUMMARY_COLUMNS
-from rayso.sweep.config import expand, plan
+from rayso.sweep.config import bundle_points, expand, plan
 from rayso.sweep.run import TrialOutput, aggregate
 from rayso.sweep.trial import OPTION_BY_STEP_COLUMNS, option_by_step_rows, summary_rows, trial_metrics
 
@@ -100,6 +100,31 @@ def test_experiment_name_is_stable_and_follows_the_grid(tmp_path):
         assert other.startswith("tiny_costs_") and other != base, (section, key)
         config.write_text(yaml.safe_dump(body))
     assert plan("tiny", config).experiment_name("costs") == base
+
+
+def test_bundles_cut_a_grid_evenly_and_only_bundles_change_the_experiment_name(tmp_path):
+    points = plan("paper").points
+    sizes = {g: [len(b) for b in bundle_points(g, pts, 6).values()] for g, pts in points.items()}
+    assert sizes == {"weight_ratio": [6, 5], "costs": [6, 5, 5, 6, 6, 5]}
+    cut = bundle_points("costs", points["costs"], 6)
+    assert [m for b in cut.values() for m in b] == points["costs"]  # every point once, in order
+    assert list(cut)[0] == "costs_bundle_00"
+    assert [len(b) for b in bundle_points("w", points["weight_ratio"], 1).values()] == [1] * 11
+    assert [len(b) for b in bundle_points("w", points["weight_ratio"], 99).values()] == [11]
+    workers = tmp_path / "tier1"
+    one = plan("tiny", write_tiny_config(tmp_path / "a", workers, dashboard_port=1))
+    assert one.config.tune.bundle_size == 1
+    two = plan("tiny", write_tiny_config(tmp_path / "b", workers, dashboard_port=1, bundle_size=2))
+    assert two.experiment_name("costs") != one.experiment_name("costs")
+
+
+def test_a_bad_bundle_size_is_refused(tiny, capsys):
+    tmp_path, config = tiny
+    body = yaml.safe_load(config.read_text())
+    body["defaults"]["tune"]["bundle_size"] = 0
+    config.write_text(yaml.safe_dump(body))
+    line = _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config)], tmp_path, "`tune.bundle_size`")
+    assert "= 0 must be an integer >= 1" in line
 
 
 def _grid_file(tmp_path, body: dict) -> str:
