@@ -116,6 +116,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="alternative sweep YAML (default tune_configs/sweep.yaml); grid YAMLs are read beside it",
     )
     p.add_argument(
+        "--workers",
+        default=None,
+        help="Tier I checkpoint to use as it is, over tier1.workers (default <checkpoints>/<profile>/tier1, "
+        "which must have been trained by the configured Tier I profile)",
+    )
+    p.add_argument(
         "--verbose",
         action="store_true",
         help="also print Tune's status tables and each trial's config (RLlib's for Tier I)",

@@ -175,6 +175,9 @@ class SweepPlan:
     results: Path
     storage_path: str
     workers: Path
+    # Whether the user named the Tier I checkpoint (``tier1.workers`` or ``--workers``): a named
+    # one is used as it is; the default folder must match the configured Tier I profile.
+    workers_named: bool = False
 
     @property
     def num_trials(self) -> int:
@@ -229,10 +232,15 @@ def _is_uri(path: str) -> bool:
 
 
 def plan(
-    profile: str, config: str | os.PathLike | None = None, grids: str | None = None, storage_path: str | None = None
+    profile: str,
+    config: str | os.PathLike | None = None,
+    grids: str | None = None,
+    storage_path: str | None = None,
+    workers: str | os.PathLike | None = None,
 ) -> SweepPlan:
     """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
-    profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset."""
+    profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset;
+    ``workers`` (``--workers``) names the Tier I checkpoint over ``tier1.workers``."""
     path = Path(config) if config else config_path(SWEEP_FILE)
     cfg = build(SweepConfig, load_profile(path, profile))
     names = list(cfg.grids)
@@ -248,8 +256,10 @@ def plan(
     storage = storage_path or cfg.tune.storage_path or str(Path(cfg.checkpoints) / profile / "sweep")
     if not _is_uri(storage):
         storage = str(Path(storage).resolve())  # Tune wants an absolute local path
-    workers = Path(cfg.tier1.workers or Path(cfg.checkpoints) / profile / "tier1").resolve()
-    return SweepPlan(profile, cfg, config_dir, loaded, points, Path(cfg.results).resolve() / profile, storage, workers)
+    named = workers or cfg.tier1.workers
+    folder = Path(named or Path(cfg.checkpoints) / profile / "tier1").resolve()
+    results = Path(cfg.results).resolve() / profile
+    return SweepPlan(profile, cfg, config_dir, loaded, points, results, storage, folder, workers_named=bool(named))
 
 
 def describe(p: SweepPlan) -> str:

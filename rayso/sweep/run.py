@@ -61,7 +61,8 @@ from rayso.sweep.trial import (
     train_and_evaluate,
 )
 from rayso.tier1 import train as tier1
-from rayso.tier1.config import Tier1Config
+from rayso.tier1.config import Tier1Config, record_differences
+from rayso.tier1.workers import training_record
 from rayso.tier2.bundle import check_members
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
@@ -101,8 +102,30 @@ def validate(p: SweepPlan) -> None:
         if p.config.tune.bundle_size > 1:
             for members in p.bundles(grid).values():
                 check_members([cfgs[m.trial] for m in members])
-    if not (p.workers / "workers.json").is_file():
-        Tier1Config.load(p.config.tier1.profile)
+    tier1_cfg = Tier1Config.load(p.config.tier1.profile)
+    if (p.workers / "workers.json").is_file() and not p.workers_named:
+        check_fresh_workers(p, tier1_cfg)
+
+
+def check_fresh_workers(p: SweepPlan, cfg: Tier1Config) -> None:
+    """``ValueError`` if the Tier I checkpoint in the default folder was not trained by the
+    configured Tier I profile as it reads now (or records no training config at all): the
+    sweep would silently build on old workers. A checkpoint named with ``--workers`` or
+    ``tier1.workers`` is used as it is."""
+    training = training_record(p.workers)
+    fix = f"delete `{p.workers}` to retrain it, or pass it with `--workers {p.workers}` to use it anyway"
+    profile = f"tier1.yaml's profile `{p.config.tier1.profile}`"
+    if training is None or "config" not in training:
+        raise ValueError(
+            f"Tier I checkpoint `{p.workers}` records no training config, so it cannot be matched to {profile}: {fix}"
+        )
+    differ = record_differences(training["config"], cfg.training_record())
+    if differ:
+        shown = ", ".join(f"`{k}`" for k in differ[:6]) + (f" and {len(differ) - 6} more" if len(differ) > 6 else "")
+        raise ValueError(
+            f"Tier I checkpoint `{p.workers}` was trained with another config than {profile} "
+            f"(it differs in {shown}): {fix}"
+        )
 
 
 def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
@@ -563,6 +586,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             getattr(args, "config", None),
             getattr(args, "grids", None),
             getattr(args, "storage_path", None),
+            getattr(args, "workers", None),
         ),
         getattr(args, "max_concurrent_trials", None),
     )

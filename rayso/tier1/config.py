@@ -3,15 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from rayso.common.config import build, config_path, load_profile, require
+from rayso.common.config import build, config_path, load_profile, require, to_dict
 from rayso.common.seeding import TIER1_EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 
 ACTOR_HIDDENS = [256, 128]
+
+# What a Tier I checkpoint's training record covers: the sections that decide what the workers
+# learn, less the keys that only say how the run was carried out.
+TRAINING_SECTIONS = ("env", "tier1", "ddpg")
+RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games")}
 
 
 CRITIC_HIDDENS = [512, 512, 256]
@@ -97,7 +104,30 @@ class Tier1Config:
             "needs tier1.shared: false (one critic per worker, each reading all workers)",
         )
 
+    def training_record(self) -> dict:
+        """The config sections that decide what the workers learn (``TRAINING_SECTIONS`` less
+        ``RUN_ONLY_KEYS``), as plain JSON values."""
+        out = {}
+        for section in TRAINING_SECTIONS:
+            values = to_dict(getattr(self, section))
+            out[section] = {k: v for k, v in values.items() if (section, k) not in RUN_ONLY_KEYS}
+        return out
+
     @property
     def train_env(self) -> EnvConfig:
         """The env the workers train in: free resources (design.md §2), `both` or `random`."""
         return dataclasses.replace(self.env, resource=self.tier1.resources)
+
+
+def record_fingerprint(record: dict) -> str:
+    """A short hash of a training record (``Tier1Config.training_record``)."""
+    return hashlib.sha1(json.dumps(record, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def record_differences(trained: dict, configured: dict) -> list[str]:
+    """The dotted keys in which two training records differ, sorted."""
+    keys = set()
+    for section in set(trained) | set(configured):
+        a, b = trained.get(section, {}), configured.get(section, {})
+        keys |= {f"{section}.{k}" for k in set(a) | set(b) if a.get(k) != b.get(k)}
+    return sorted(keys)

@@ -31,7 +31,7 @@ from rayso.common.console import GamesProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_json
 from rayso.env import parallel_env
-from rayso.tier1.config import Tier1Config
+from rayso.tier1.config import Tier1Config, record_fingerprint
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import evaluate_workers, format_table, progress_fraction, resource_table
@@ -146,7 +146,11 @@ def export_workers(algo, cfg: Tier1Config, out: Path) -> Path:
     algo.save_to_path(str(algo_dir.resolve()))
     module_root = algo_dir / "learner_group" / "learner" / "rl_module"
     mids = module_ids(cfg.env, cfg.tier1.shared)
-    write_manifest(out, cfg.env, policy_mapping(cfg.env, cfg.tier1.shared), {m: module_root / m for m in mids})
+    record = cfg.training_record()
+    training = {"config": record, "fingerprint": record_fingerprint(record)}
+    write_manifest(
+        out, cfg.env, policy_mapping(cfg.env, cfg.tier1.shared), {m: module_root / m for m in mids}, training
+    )
     return out
 
 

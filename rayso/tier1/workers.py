@@ -67,17 +67,33 @@ class FrozenWorkers:
         return cls(modules, policy_mapping(env, shared), env)
 
 
-def write_manifest(out: Path, env: EnvConfig, policy_mapping: Mapping[str, str], modules: Mapping[str, Path]) -> Path:
-
+def write_manifest(
+    out: Path,
+    env: EnvConfig,
+    policy_mapping: Mapping[str, str],
+    modules: Mapping[str, Path],
+    training: Mapping | None = None,
+) -> Path:
+    """``workers.json``: the env, which module plays which agent, where each module lies and, for
+    a trained checkpoint, ``training``: the record of the config that trained it and its
+    fingerprint (``{"config": ..., "fingerprint": ...}``)."""
     out = Path(out)
-    return write_json(
-        out / MANIFEST,
-        {
-            "env": to_dict(env),
-            "policy_mapping": dict(policy_mapping),
-            "modules": {mid: str(Path(p).resolve().relative_to(out.resolve())) for mid, p in modules.items()},
-        },
-    )
+    manifest = {
+        "env": to_dict(env),
+        "policy_mapping": dict(policy_mapping),
+        "modules": {mid: str(Path(p).resolve().relative_to(out.resolve())) for mid, p in modules.items()},
+    }
+    if training is not None:
+        manifest["training"] = dict(training)
+    return write_json(out / MANIFEST, manifest)
+
+
+def training_record(path: str | Path) -> dict | None:
+    """The ``training`` entry of a Tier I checkpoint's ``workers.json`` (None if it has none)."""
+    try:
+        return json.loads((Path(path) / MANIFEST).read_text()).get("training")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return None
 
 
 def load_workers(path: str | Path) -> FrozenWorkers:

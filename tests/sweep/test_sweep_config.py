@@ -3,13 +3,14 @@ with one line before Ray starts, and the tidy rows a trial contributes are right
 
 from __future__ import annotations
 
+import json
 import re
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from support.sweep import free_port, write_tiny_config
+from support.sweep import free_port, make_tiny_workers, write_tiny_config
 
 from rayso import cli
 from rayso.common.config import CONFIG_DIR
@@ -519,3 +520,70 @@ def test_timings_of_a_study_split_over_runs_keep_every_stage():
     assert again["grids_s"] == {"weight_ratio": 3000.0, "costs": 100.0} and again["eval_fig3_4_s"] == 5.0
     assert again["runs"] == [first, second, third]
     assert merge_timings(None, first) == {**first, "runs": [first]}
+
+
+# ---------------------------------------------------------------- stale Tier I checkpoints
+
+
+def _default_folder_config(tmp_path, record=None):
+    """A tiny sweep config whose Tier I checkpoint is the default folder (tier1.workers null),
+    holding untrained workers with the given training record (None: a checkpoint from before
+    the record existed)."""
+    from rayso.tier1.config import Tier1Config, record_fingerprint
+    from rayso.tier1.workers import MANIFEST
+
+    config = write_tiny_config(tmp_path, tmp_path / "unused")
+    body = yaml.safe_load(config.read_text())
+    body["defaults"]["tier1"]["workers"] = None
+    config.write_text(yaml.safe_dump(body))
+    folder = tmp_path / "checkpoints" / "tiny" / "tier1"
+    make_tiny_workers(folder)
+    if record is not None:
+        record = record(Tier1Config.load("quick").training_record())
+        manifest = json.loads((folder / MANIFEST).read_text())
+        manifest["training"] = {"config": record, "fingerprint": record_fingerprint(record)}
+        (folder / MANIFEST).write_text(json.dumps(manifest))
+    return config, folder
+
+
+def _stale(tmp_path, capsys, config, needle):
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    line = _refused_keeping(capsys, ["sweep", "--profile", "tiny", "--config", str(config)], needle)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # nothing written
+    return line
+
+
+def _refused_keeping(capsys, argv, needle):
+    rc = cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and needle in err[0], err
+    return err[0]
+
+
+def test_a_checkpoint_trained_by_another_profile_is_refused(tmp_path, capsys):
+    def changed(record):
+        record["ddpg"]["actor_lr"] *= 2
+        record["tier1"]["games"] += 1
+        return record
+
+    config, folder = _default_folder_config(tmp_path, changed)
+    line = _stale(tmp_path, capsys, config, "was trained with another config than tier1.yaml's profile `quick`")
+    assert "`ddpg.actor_lr`, `tier1.games`" in line
+    assert f"delete `{folder}` to retrain it, or pass it with `--workers {folder}`" in line
+
+
+def test_a_checkpoint_without_a_training_record_is_refused(tmp_path, capsys):
+    config, folder = _default_folder_config(tmp_path)
+    line = _stale(tmp_path, capsys, config, "records no training config")
+    assert f"`{folder}`" in line
+
+
+def test_a_matching_or_named_checkpoint_is_used(tmp_path):
+    from rayso.sweep.run import validate
+
+    config, folder = _default_folder_config(tmp_path, lambda record: record)
+    validate(plan("tiny", config))  # trained by the profile as it reads now: accepted
+    stale, old = _default_folder_config(tmp_path / "old")
+    p = plan("tiny", stale, workers=str(old))
+    assert p.workers == old.resolve() and p.workers_named
+    validate(p)  # named with --workers: used as it is
