@@ -2,8 +2,9 @@
 
 Copies what a reader needs to check the study without rerunning it: report.md, the figures as
 PNG, summary.csv, games.csv, option_by_step.csv, heuristics.json, trials.json, manifest.json
-(git commit and package versions), the Tier I ``tier1_eval.json`` (found through manifest.json's
-``workers_checkpoint``) and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
+(git commit and package versions), the Tier I ``tier1_eval.json`` and the workers themselves,
+inference only (``workers/``: each actor checksummed, ``rayso.tier1.actors``), both found through
+manifest.json's ``workers_checkpoint``, and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
 is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
 (``rayso.common.io.portable_path``). Everything is read and checked before anything is
@@ -16,10 +17,12 @@ import argparse
 import json
 import os
 import re
+import tempfile
 from pathlib import Path
 from typing import Any
 
 from rayso.common.io import atomic_write, json_text, portable_paths
+from rayso.tier1.workers import export_inference
 
 MAX_BYTES = 5 * 1024 * 1024
 COPIED = (
@@ -32,6 +35,7 @@ COPIED = (
     "trials.json",
 )
 TIER1_EVAL = "tier1_eval.json"
+WORKERS_DIR = "workers"  # the study's Tier I actors, inference only (rayso.tier1.actors)
 TIMINGS = "timings.json"
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
@@ -125,6 +129,14 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
     files[TIER1_EVAL] = _portable_json(_json(workers / TIER1_EVAL))
     files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
+    # The study's workers, inference only (their actors, checksummed): a reader can evaluate
+    # them or build a new study on them without training Tier I again.
+    with tempfile.TemporaryDirectory() as tmp:
+        exported = Path(tmp) / WORKERS_DIR
+        export_inference(workers, exported)
+        for f in sorted(exported.rglob("*")):
+            if f.is_file():
+                files[f"{WORKERS_DIR}/{f.relative_to(exported).as_posix()}"] = f.read_bytes()
     return files
 
 
@@ -141,9 +153,10 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     written = []
     for rel, data in files.items():
         written.append(atomic_write(out / rel, lambda tmp, data=data: Path(tmp).write_bytes(data)))
-    for old in (out / "figures").glob("*"):
-        if f"figures/{old.name}" not in files:
-            old.unlink()
+    for folder in ("figures", f"{WORKERS_DIR}/actors"):
+        for old in (out / folder).glob("*"):
+            if f"{folder}/{old.name}" not in files:
+                old.unlink()
     return written
 
 

@@ -1,6 +1,7 @@
 """Frozen Tier I workers: the trained DDPG actors as one batched, numpy-in numpy-out policy.
 
-A Tier I run writes ``<out>/workers.json`` beside RLlib's own algorithm checkpoint::
+A Tier I run writes ``<out>/workers.json`` beside RLlib's own algorithm checkpoint (an inference
+folder of published actors, ``actors.py``, has the same manifest with ``"format": "inference"``)::
 
     {"env": {...EnvConfig...}, "policy_mapping": {"agent_0": "worker_0", ...},
      "modules": {"worker_0": "<path of the RLModule checkpoint, relative to <out>>", ...}}
@@ -24,6 +25,7 @@ from ray.rllib.core.rl_module.rl_module import RLModule
 from rayso.common.config import to_dict
 from rayso.common.io import write_json
 from rayso.env.config import EnvConfig
+from rayso.tier1.actors import ACTORS_DIR, FORMAT, load_actors, save_actor
 from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
 
 MANIFEST = "workers.json"
@@ -105,9 +107,34 @@ def load_workers(path: str | Path) -> FrozenWorkers:
     try:
         data = json.loads(manifest.read_text())
         env = EnvConfig.from_dict(data["env"])
-        modules = {}
-        for mid, rel in data["modules"].items():
-            modules[mid] = RLModule.from_checkpoint(str(path / rel))
-    except (KeyError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
+        if data.get("format") == FORMAT:  # published actors (actors.py): checked file by file
+            modules = load_actors(path, env, data["modules"])
+        else:
+            modules = {mid: RLModule.from_checkpoint(str(path / rel)) for mid, rel in data["modules"].items()}
+    except (KeyError, TypeError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
         raise ValueError(f"Tier I checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
     return FrozenWorkers(modules, data["policy_mapping"], env)
+
+
+def export_inference(src: str | Path, out: str | Path) -> Path:
+    """The actors of the Tier I checkpoint ``src`` as an inference folder ``out`` (actors.py):
+    one ``.npz`` per module with its checksum, ``workers.json`` with the env, the policy mapping
+    and ``src``'s training record. ``out`` may not be ``src``."""
+    src, out = Path(src).resolve(), Path(out).resolve()
+    if out == src:
+        raise ValueError(f"`{out}` is the Tier I checkpoint itself; export its actors to another folder")
+    workers = load_workers(src)
+    modules = {}
+    for mid, module in workers.modules.items():
+        rel = f"{ACTORS_DIR}/{mid}.npz"
+        modules[mid] = {"file": rel, **save_actor(module, out / rel)}
+    manifest = {
+        "format": FORMAT,
+        "env": to_dict(workers.env),
+        "policy_mapping": workers.policy_mapping,
+        "modules": modules,
+    }
+    training = training_record(src)
+    if training is not None:
+        manifest["training"] = training
+    return write_json(out / MANIFEST, manifest)

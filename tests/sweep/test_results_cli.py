@@ -11,12 +11,14 @@ from pathlib import Path
 
 import pytest
 from support.published import check_report
+from support.sweep import make_tiny_workers
 from support.synthetic import write_results
 
 from analysis.report import write_report
 from rayso.cli import main
 from rayso.common.io import write_json
 from rayso.sweep import publish as results_mod
+from rayso.tier1.workers import load_workers
 
 PUBLISHED = {
     "report.md",
@@ -56,7 +58,8 @@ def planted(tmp_path_factory) -> Path:
     workers = repo / "checkpoints" / "planted" / "tier1"
     workers.mkdir(parents=True)
     write_json(workers / "tier1_eval.json", TIER1_EVAL)
-    write_json(workers / "workers.json", {"wall_s": 123.4})
+    make_tiny_workers(workers)  # untrained actors, and a workers.json from before timings.json
+    write_json(workers / "workers.json", {**json.loads((workers / "workers.json").read_text()), "wall_s": 123.4})
     write_results(res, with_tree=False)
     write_json(res / "trials.json", {"trials": []})
     write_json(
@@ -97,7 +100,10 @@ def test_publishes_the_folder_with_resolving_links_and_checkable_tables(repo, ca
     assert "-> docs/results/planted" in capsys.readouterr().out
     files = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
     pngs = {f for f in files if f.startswith("figures/")}
-    assert files - pngs == PUBLISHED  # steps.csv and the PDFs stay out
+    actors = {f"workers/actors/worker_{i}.npz" for i in range(3)}
+    assert files - pngs == PUBLISHED | {"workers/workers.json"} | actors  # steps.csv and the PDFs stay out
+    published = load_workers(out / "workers")  # the study's workers, inference only, readable as such
+    assert published.policy_mapping == load_workers(repo / "checkpoints/planted/tier1").policy_mapping
     assert pngs == {f"figures/{p.name}" for p in (repo / "results/planted/figures").glob("*.png")} and pngs
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", (out / "report.md").read_text())
     assert links and all((out / link).is_file() for link in links)
