@@ -1,0 +1,32 @@
+"""Every published study's workers (docs/results/<profile>/workers/, inference only) are the
+workers its report rests on: replayed on the same held-out games, they give its Tier I
+resource-value table (tier1_eval.json) to float rounding."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from support.sweep import REPO
+
+from rayso.env.config import EnvConfig
+from rayso.tier1.resource_value import resource_table
+from rayso.tier1.workers import load_workers
+
+DOCS = REPO / "docs" / "results"
+PUBLISHED = ("paper",)  # the studies whose workers are published
+
+
+@pytest.mark.parametrize("profile", PUBLISHED)
+def test_published_workers_reproduce_their_resource_value_table(profile):
+    folder = DOCS / profile
+    workers = load_workers(folder / "workers")
+    table = json.loads((folder / "tier1_eval.json").read_text())["resource_value"]
+    env = EnvConfig.from_dict(json.loads((folder / "workers" / "workers.json").read_text())["env"])
+    assert env == workers.env
+    again = resource_table(workers, env, table["games"], table["seed"], references=False, cis=False)
+    for option, regret in table["rows"]["learned"]["regret"].items():
+        assert again["rows"]["learned"]["regret"][option] == pytest.approx(regret, rel=1e-6), option
+    manifest = json.loads((folder / "workers" / "workers.json").read_text())
+    assert manifest["format"] == "inference" and manifest["training"]["fingerprint"]
+    assert sum(f.stat().st_size for f in (folder / "workers").rglob("*") if f.is_file()) <= 3 * 2**20
