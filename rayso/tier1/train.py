@@ -99,7 +99,10 @@ def build_ddpg_config(cfg: Tier1Config):
             env_runner_cls=SoSEnvRunner if run.fast_runner else None,
         )
         .multi_agent(
-            policies=set(mids),
+            # A list, never a set: RLlib builds the modules in this order, each drawing its initial
+            # weights from the seeded torch stream, and a set's order changes with the hash seed
+            # of the process (random in every Ray worker).
+            policies=list(mids),
             policy_mapping_fn=_map_all_to_worker if run.shared else _map_agent_to_worker,
         )
         .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={mid: RLModuleSpec() for mid in mids}))

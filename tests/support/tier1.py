@@ -13,7 +13,7 @@ def tiny_tier1(cfg: Tier1Config | None = None, eval_games: int | None = None, **
     cfg = cfg or Tier1Config.load("quick")
     tiny = dataclasses.replace(
         cfg,
-        tier1=dataclasses.replace(cfg.tier1, num_envs=2, games=4, **run),
+        tier1=dataclasses.replace(cfg.tier1, **{"num_envs": 2, "games": 4, **run}),
         ddpg=dataclasses.replace(
             cfg.ddpg,
             actor_hiddens=(16,),

@@ -1,0 +1,56 @@
+"""A seed fixes a Tier I run: one config and seed, one thread, on one machine, train the same
+workers bit for bit, whatever Python's hash randomisation in the processes Ray starts.
+
+Each run is its own process, with its own ``PYTHONHASHSEED`` (0 and 2 order the set
+{worker_0, worker_1, worker_2} differently; Ray's worker processes inherit it). Tier I once handed
+RLlib its module ids as a set, so the modules were built, and drew their initial weights from
+the seeded torch stream, in an order that changed from process to process.
+
+Budget: two tiny Tier I runs (quick profile cut to 16-unit nets, 8 games on 2 worlds), ~20 s each.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from support.sweep import REPO
+
+RUN = """
+import hashlib, sys
+from pathlib import Path
+import ray
+from support.tier1 import tiny_tier1
+from rayso.tier1 import train as tier1
+from rayso.tier1.workers import load_workers
+out = Path(sys.argv[1])
+ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
+tier1.train(tiny_tier1(games=8, torch_threads=1), out, verbose=0)
+ray.shutdown()
+h = hashlib.sha256()
+for mid, module in sorted(load_workers(out).modules.items()):
+    for key, value in sorted(module.state_dict().items()):
+        h.update(mid.encode() + key.encode() + value.numpy().tobytes())
+print("WEIGHTS", h.hexdigest())
+"""
+
+
+def _weights(tmp_path, hash_seed: int) -> str:
+    env = {**os.environ, "PYTHONHASHSEED": str(hash_seed), "PYTHONPATH": str(REPO / "tests")}
+    env.pop("RAY_ADDRESS", None)
+    out = subprocess.run(
+        [sys.executable, "-c", RUN, str(tmp_path / f"run_{hash_seed}")],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    lines = [line for line in out.stdout.splitlines() if line.startswith("WEIGHTS ")]
+    assert out.returncode == 0 and lines, out.stderr[-3000:]
+    return lines[0].split()[1]
+
+
+def test_two_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
+    assert _weights(tmp_path, 0) == _weights(tmp_path, 2)
