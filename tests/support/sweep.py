@@ -112,8 +112,13 @@ def sweep_command(config: Path, profile: str = "tiny", *extra: str) -> list[str]
     return [sys.executable, "-m", "rayso.cli", "sweep", "--profile", profile, "--config", str(config), *extra]
 
 
+# Set by the process (a test that ran `rayso search` in-process sets Tune's new console on), not
+# by the sweep under test: a sweep subprocess starts without them, as from a user's shell.
+LEAKED_VARS = ("RAY_ADDRESS", "RAY_AIR_NEW_OUTPUT")
+
+
 def sweep_env() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env = {k: v for k, v in os.environ.items() if k not in LEAKED_VARS}
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
