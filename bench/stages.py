@@ -47,7 +47,7 @@ from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate, evaluate_bundle
 from rayso.tier2.manager_env import RANDOM_INIT, resolve_workers
 from rayso.tier2.managers import LearnedManager, RandomManager
-from rayso.tier2.train import RUN_INFO, manager_module_spec, read_run_info
+from rayso.tier2.train import manager_module_spec, read_run_info
 
 cpu = time.process_time
 
@@ -122,9 +122,7 @@ def tier2_sampling(cfg: Tier2Config, sizes: list[int], games: int) -> dict[int, 
                                         tier2=dataclasses.replace(quiet.tier2, seed=i)) for i in range(k)]  # fmt: skip
             dirs = [Path(tmp) / f"b{k}_{i}" for i in range(k)]
             train_bundle(cfgs, RANDOM_INIT, dirs)
-            import json
-
-            timers = json.loads((dirs[0] / RUN_INFO).read_text())["timers"]
+            timers = read_run_info(dirs[0])["timers"]
             out[k] = 1e3 * timers["sample_s"] / (games * k)
     return out
 

@@ -52,6 +52,7 @@ from rayso.sweep.trial import (
     node_info,
     saved_checkpoints,
     tier2_overrides,
+    trial_inputs,
     trial_metrics,
     write_tables,
 )
@@ -209,15 +210,18 @@ def bundle_metrics(out: Path, members: Sequence[str]) -> dict[str, float]:
     return metrics
 
 
+def is_bundle_checkpoint(checkpoint) -> bool:
+    """Whether a (Tune) checkpoint is a bundle's: it holds ``bundle.json``."""
+    info = checkpoint.filesystem.get_file_info(f"{checkpoint.path}/{BUNDLE_FILE}")
+    return info.type != pafs.FileType.NotFound
+
+
 def _restore(out: Path) -> None:
     """Copy the bundle's newest saved checkpoint (if any) into ``out``."""
-    for candidate in saved_checkpoints():
-        fs = candidate.filesystem
-        if fs.get_file_info(f"{candidate.path}/{BUNDLE_FILE}").type == pafs.FileType.NotFound:
-            continue
+    candidate = next((c for c in saved_checkpoints() if is_bundle_checkpoint(c)), None)
+    if candidate is not None:
         with candidate.as_directory() as d:
             shutil.copytree(d, out, dirs_exist_ok=True)
-        return
 
 
 def run_bundle(config: dict[str, Any]) -> None:
@@ -247,18 +251,11 @@ def run_bundle(config: dict[str, Any]) -> None:
             if count_attempt(KILL_MARKER) <= int((config.get("kill_attempts") or {}).get(bundle, 0)):
                 os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash right after saving
 
+        profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
         train_and_evaluate_bundle(
-            points,
-            config["tier2_profile"],
-            config.get("tier2_overrides") or {},
-            config["workers"],
-            int(config["eval_games"]),
-            config.get("eval_seed"),
-            out,
-            on_result=on_result,
-            on_trained=on_trained,
-            workers_fingerprint=config.get("workers_fingerprint"),
-        )
+            points, profile, overrides, workers, games, eval_seed, out,
+            on_result=on_result, on_trained=on_trained, workers_fingerprint=fingerprint,
+        )  # fmt: skip
         node = node_info()
         for m in members:
             if member_state(out / m) == "finished":

@@ -19,7 +19,7 @@ import pandas as pd
 import pyarrow.fs as pafs
 from ray import tune
 
-from rayso.sweep.bundle_trial import BUNDLE_FILE, failure_reason, member_state
+from rayso.sweep.bundle_trial import failure_reason, is_bundle_checkpoint, member_state
 from rayso.sweep.config import TrialPoint
 from rayso.sweep.trial import TRIAL_FILE, TrialFailure, TrialOutput, is_finished
 
@@ -47,11 +47,6 @@ def _trial_checkpoint(result, finished=is_finished):
     return None
 
 
-def _has_bundle_file(checkpoint) -> bool:
-    info = checkpoint.filesystem.get_file_info(f"{checkpoint.path}/{BUNDLE_FILE}")
-    return info.type != pafs.FileType.NotFound
-
-
 def _read_output(point: TrialPoint, ckpt, path: str | None) -> TrialOutput:
     with ckpt.as_directory() as d:
         return TrialOutput(
@@ -70,9 +65,9 @@ def collect_bundle(result) -> tuple[list[TrialOutput], list[TrialFailure]]:
     members = result.config["bundles"][result.config["trial"]]
     points = [TrialPoint(**result.config["points"][m]) for m in members]
     log = f"{result.path.rstrip('/')}/error.txt" if result.path and result.error else None
-    ckpt = _trial_checkpoint(result, finished=_has_bundle_file)
+    ckpt = _trial_checkpoint(result, finished=is_bundle_checkpoint)
     done, errors = [], []
-    with ckpt.as_directory() if ckpt is not None else _no_directory() as d:
+    with ckpt.as_directory() if ckpt is not None else contextlib.nullcontext() as d:
         for pt in points:
             state = member_state(Path(d) / pt.trial) if d else "missing"
             if state == "finished":
@@ -85,11 +80,6 @@ def collect_bundle(result) -> tuple[list[TrialOutput], list[TrialFailure]]:
                     TrialFailure(pt.trial, f"in bundle `{result.config['trial']}`: {_error_line(result.error)}", log)
                 )
     return done, errors
-
-
-@contextlib.contextmanager
-def _no_directory():
-    yield None
 
 
 def _error_line(err: BaseException | None) -> str:

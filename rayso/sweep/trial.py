@@ -309,6 +309,19 @@ def maybe_fail(trial: str, fail_attempts: Mapping[str, int]) -> None:
         raise InjectedFailure(f"injected failure of trial `{trial}` (attempt {attempt} of {n} that fail)")
 
 
+def trial_inputs(config: Mapping[str, Any]) -> tuple[str, dict, str, int, int | None, str | None]:
+    """What a trainable's config says every trial trains and evaluates with: the Tier II profile
+    and overrides, the Tier I checkpoint, the held-out games and seed, the workers' fingerprint."""
+    return (
+        config["tier2_profile"],
+        dict(config.get("tier2_overrides") or {}),
+        config["workers"],
+        int(config["eval_games"]),
+        config.get("eval_seed"),
+        config.get("workers_fingerprint"),
+    )
+
+
 def run_trial(config: dict[str, Any]) -> None:
     """The Tune function trainable of every sweep trial (see the module docstring)."""
     point = TrialPoint(**config["points"][config["trial"]])
@@ -333,17 +346,11 @@ def run_trial(config: dict[str, Any]) -> None:
 
     with tempfile.TemporaryDirectory(prefix="rayso_trial_") as tmp:
         out = Path(tmp)
+        profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
         info = train_and_evaluate(
-            point,
-            config["tier2_profile"],
-            config.get("tier2_overrides") or {},
-            config["workers"],
-            int(config["eval_games"]),
-            config.get("eval_seed"),
-            out,
-            on_result=on_result,
-            workers_fingerprint=config.get("workers_fingerprint"),
-        )
+            point, profile, overrides, workers, games, eval_seed, out,
+            on_result=on_result, workers_fingerprint=fingerprint,
+        )  # fmt: skip
         # Where it ran: the sweep's trial records (sweep.json) and a multi-node test read it.
         info["node"] = node_info()
         write_json(out / TRIAL_FILE, info)
