@@ -133,6 +133,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="trials at once, over tune.max_concurrent_trials (0: as many as the cluster's CPUs allow)",
     )
+    p.add_argument(
+        "--seeds",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the study at N Tier I training seeds (the profile's seed and the next N-1), over tier1.seeds, "
+        "and write their table to <results>/<profile>_seeds/",
+    )
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")

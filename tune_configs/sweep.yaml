@@ -18,6 +18,14 @@ defaults:
     # Tier I checkpoint folder (holding workers.json); null = <checkpoints>/<profile>/tier1.
     # Every trial of every grid uses this one checkpoint: Tier I is trained once, not per trial.
     workers: null
+    # Deep-merged over that profile (same keys as tier1.yaml), e.g. a smaller budget for a test.
+    # Part of what a checkpoint in the default folder is checked against.
+    overrides: {}
+    # Tier I training seeds the study runs at (`--seeds` overrides): 1 = the Tier I profile's own
+    # seed; N > 1 also runs it at the next N-1 seeds, each as `<profile>_seed<k>` with its own
+    # workers, experiments and results, and writes one table of all of them (resource values,
+    # the seven verdicts, how many seeds pass each claim) to <results>/<profile>_seeds/.
+    seeds: 1
 
   tier2:                 # the manager each trial trains
     # Profile of tune_configs/tier2.yaml that every trial trains with; the trial's w, costs and

@@ -26,6 +26,7 @@ STAGES = ("tier1", "tier2")
 METRICS = {  # what a trial reports (lower is better for all regrets/scores)
     "tier1": (
         "mean_regret",
+        "calibration",
         "regret_none",
         "regret_vision",
         "regret_comm",

@@ -6,7 +6,8 @@ Every ``report_every`` games the trial plays ``eval_games`` held-out games and c
 
 * tier1: the learned workers' regret under each static option, their mean (``mean_regret``, the
   objective: a worker the manager switches must be good under every option) and the resource
-  values ``value_<o> = regret_none - regret_<o>`` (``rayso.resource_value``);
+  values ``value_<o> = regret_none - regret_<o>`` and ``calibration``, the smallest value/price
+  ratio over vision and both (``rayso.tier1.resource_value``);
 * tier2: the learned manager's ``score`` (regret + w cost), ``regret``, ``cost`` and the
   random manager's score on the same games.
 
@@ -27,7 +28,7 @@ from ray import tune
 from rayso.common.schema import OPTIONS
 from rayso.search.config import SearchConfig, from_data, sampled_value
 from rayso.tier1.modules import module_ids, policy_mapping
-from rayso.tier1.resource_value import mean_regret, resource_table
+from rayso.tier1.resource_value import calibration, mean_regret, resource_table
 from rayso.tier1.train import build_ddpg_config, run_counters
 from rayso.tier1.workers import FrozenWorkers
 from rayso.tier2.evaluate import play
@@ -54,8 +55,9 @@ def tier1_report(algo, cfg, games: int, seed: int) -> dict[str, float]:
 
     mids = module_ids(cfg.env, cfg.tier1.shared)
     workers = FrozenWorkers(_learner_modules(algo, mids), policy_mapping(cfg.env, cfg.tier1.shared), cfg.env)
-    row = resource_table(workers, cfg.env, games, seed, references=False, cis=False)["rows"]["learned"]
-    out = {"mean_regret": mean_regret(row)}
+    table = resource_table(workers, cfg.env, games, seed, references=False, cis=False)
+    row = table["rows"]["learned"]
+    out = {"mean_regret": mean_regret(row), "calibration": calibration(row, table["price"])}
     out.update({f"regret_{o}": row["regret"][o] for o in OPTIONS})
     out.update({f"value_{o}": row["value"][o] for o in OPTIONS[1:]})
     return out

@@ -26,6 +26,7 @@ from rayso.common.config import build, config_path, deep_merge, load_profile, re
 from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS
 from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.tier1.config import Tier1Config
 
 SWEEP_FILE = "sweep.yaml"
 
@@ -75,9 +76,21 @@ def bundle_points(grid: str, points: list[TrialPoint], size: int) -> dict[str, l
 class SweepTier1Settings:
     profile: str = "quick"
     workers: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
+    seeds: int = 1
 
     def __post_init__(self) -> None:
         require(bool(self.profile), "tier1.profile", "must not be empty")
+        require(
+            isinstance(self.seeds, int) and self.seeds >= 1, "tier1.seeds", f"= {self.seeds!r} must be an integer >= 1"
+        )
+
+    def config(self, seed: int | None = None) -> Tier1Config:
+        """tier1.yaml's profile with the overrides (and at ``seed`` over its ``tier1.seed``)."""
+        cfg = build(Tier1Config, deep_merge(load_profile(config_path("tier1.yaml"), self.profile), self.overrides))
+        if seed is None:
+            return cfg
+        return dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, seed=seed))
 
 
 @dataclass(frozen=True)
@@ -178,6 +191,13 @@ class SweepPlan:
     # Whether the user named the Tier I checkpoint (``tier1.workers`` or ``--workers``): a named
     # one is used as it is; the default folder must match the configured Tier I profile.
     workers_named: bool = False
+    # Tier I training seed over the Tier I profile's ``tier1.seed`` (a study of ``--seeds``).
+    tier1_seed: int | None = None
+
+    def tier1_config(self) -> Tier1Config:
+        """The Tier I config the sweep trains when its checkpoint is missing (and checks a
+        checkpoint in the default folder against)."""
+        return self.config.tier1.config(self.tier1_seed)
 
     @property
     def num_trials(self) -> int:
@@ -237,10 +257,15 @@ def plan(
     grids: str | None = None,
     storage_path: str | None = None,
     workers: str | os.PathLike | None = None,
+    tier1_seed: int | None = None,
 ) -> SweepPlan:
     """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
     profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset;
-    ``workers`` (``--workers``) names the Tier I checkpoint over ``tier1.workers``."""
+    ``workers`` (``--workers``) names the Tier I checkpoint over ``tier1.workers``.
+
+    ``tier1_seed`` trains the workers at another seed than the Tier I profile's: that study is
+    ``<profile>_seed<k>``, with its own checkpoints, Tune storage and results beside the
+    profile's (the profile's own seed is the profile's study itself)."""
     path = Path(config) if config else config_path(SWEEP_FILE)
     cfg = build(SweepConfig, load_profile(path, profile))
     names = list(cfg.grids)
@@ -251,15 +276,37 @@ def plan(
             raise ValueError(f"unknown grid `{unknown[0]}` in --grids (this profile has: {', '.join(names)})")
         names = wanted
     config_dir = path.parent
+    label = profile
+    if tier1_seed is not None:
+        require(
+            workers is None and cfg.tier1.workers is None,
+            "--seeds",
+            "trains each seed's own workers: drop --workers / tier1.workers",
+        )
+        if tier1_seed == cfg.tier1.config().tier1.seed:
+            tier1_seed = None
+        else:
+            label = f"{profile}_seed{tier1_seed}"
     loaded = {name: load_grid(name, profile, config_dir) for name in names}
     points = {name: expand(name, g) for name, g in loaded.items()}
-    storage = storage_path or cfg.tune.storage_path or str(Path(cfg.checkpoints) / profile / "sweep")
+    storage = storage_path or cfg.tune.storage_path or str(Path(cfg.checkpoints) / label / "sweep")
     if not _is_uri(storage):
         storage = str(Path(storage).resolve())  # Tune wants an absolute local path
     named = workers or cfg.tier1.workers
-    folder = Path(named or Path(cfg.checkpoints) / profile / "tier1").resolve()
-    results = Path(cfg.results).resolve() / profile
-    return SweepPlan(profile, cfg, config_dir, loaded, points, results, storage, folder, workers_named=bool(named))
+    folder = Path(named or Path(cfg.checkpoints) / label / "tier1").resolve()
+    results = Path(cfg.results).resolve() / label
+    return SweepPlan(
+        label,
+        cfg,
+        config_dir,
+        loaded,
+        points,
+        results,
+        storage,
+        folder,
+        workers_named=bool(named),
+        tier1_seed=tier1_seed,
+    )
 
 
 def describe(p: SweepPlan) -> str:

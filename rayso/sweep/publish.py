@@ -7,8 +7,9 @@ inference only (``workers/``: each actor checksummed, ``rayso.tier1.actors``), b
 manifest.json's ``workers_checkpoint``, and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
 is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
-(``rayso.common.io.portable_path``). Everything is read and checked before anything is
-written; a missing or incomplete folder, or an output over ``MAX_BYTES``, is refused.
+(``rayso.common.io.portable_path``). A seeds table's folder (``rayso sweep --seeds``) publishes
+its table and README. Everything is read and checked before anything is written; a missing or
+incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from analysis.seeds import REPORT_FILE as SEEDS_README
+from analysis.seeds import TABLE_FILE as SEEDS_TABLE
 from rayso.common.io import atomic_write, json_text, portable_paths
 from rayso.tier1.workers import export_inference
 
@@ -37,6 +40,7 @@ COPIED = (
 TIER1_EVAL = "tier1_eval.json"
 WORKERS_DIR = "workers"  # the study's Tier I actors, inference only (rayso.tier1.actors)
 TIMINGS = "timings.json"
+SEEDS_FILES = (SEEDS_TABLE, SEEDS_README)  # a folder of `rayso sweep --seeds`
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
@@ -104,12 +108,23 @@ def _rewrite_images(report: str, figures: set[str], results: Path) -> str:
     return IMAGE.sub(fix, report)
 
 
+def collect_seeds(results: Path) -> dict[str, bytes]:
+    """A seeds table's folder (``rayso sweep --seeds``): its table and its README; each seed's
+    study is published on its own (``rayso results --profile <profile>_seed<k>``)."""
+    missing = [name for name in SEEDS_FILES if not (results / name).is_file()]
+    if missing:
+        raise ValueError(f"`{results}` is incomplete: no {', '.join(missing)}")
+    return {name: (results / name).read_bytes() for name in SEEDS_FILES}
+
+
 def collect(results: str | os.PathLike) -> dict[str, bytes]:
     """The published folder's files (relative path -> content) from ``results``; ValueError
     naming what is missing or unreadable."""
     results = Path(results)
     if not results.is_dir():
         raise ValueError(f"results folder `{results}` does not exist")
+    if (results / SEEDS_TABLE).is_file():
+        return collect_seeds(results)
     missing = [name for name in COPIED if not (results / name).is_file()]
     pngs = sorted((results / "figures").glob("*.png")) if (results / "figures").is_dir() else []
     if not pngs:

@@ -49,6 +49,7 @@ from rayso.sweep.bundle_trial import run_bundle
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
+from rayso.sweep.seeds import seed_plans, write_table
 from rayso.sweep.trial import (
     MANAGER_DIR,
     OPTION_BY_STEP_COLUMNS,
@@ -102,7 +103,7 @@ def validate(p: SweepPlan) -> None:
         if p.config.tune.bundle_size > 1:
             for members in p.bundles(grid).values():
                 check_members([cfgs[m.trial] for m in members])
-    tier1_cfg = Tier1Config.load(p.config.tier1.profile)
+    tier1_cfg = p.tier1_config()
     if (p.workers / "workers.json").is_file() and not p.workers_named:
         check_fresh_workers(p, tier1_cfg)
 
@@ -135,8 +136,12 @@ def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
         print(f"Tier I: reusing {p.workers}", flush=True)
         return p.workers
 
-    cfg = tier1.Tier1Config.load(p.config.tier1.profile)
-    print(f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`)", flush=True)
+    cfg = p.tier1_config()
+    print(
+        f"Tier I: no checkpoint at {p.workers}; training it (tier1 profile `{p.config.tier1.profile}`, "
+        f"seed {cfg.tier1.seed})",
+        flush=True,
+    )
 
     t0 = time.time()
     out = tier1.train(
@@ -574,31 +579,50 @@ def with_concurrency(p: SweepPlan, max_concurrent_trials: int | None) -> SweepPl
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
+    """``rayso sweep``: the study at each Tier I training seed it names (``--seeds`` or
+    ``tier1.seeds``; 1: the profile's own), every plan validated before anything runs; with more
+    than one seed, their table (``rayso.sweep.seeds``). The record of the last study."""
     # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     if not getattr(args, "verbose", False):
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    p = with_concurrency(
+    plans = seed_plans(args, lambda seed: make_plan(args, seed))
+    for p in plans:
+        print(describe(p), flush=True)
+    address, source = address_source(args)
+    if address:
+        check_reachable(address, source, plans[0].config.ray.connect_timeout_s)
+    for p in plans:
+        validate(p)
+    errors: list[str] = []
+    record: dict[str, Any] = {}
+    for p in plans:
+        try:
+            record = run(p, address, source, verbose=bool(getattr(args, "verbose", False)))
+        except SweepError as err:
+            errors += err.lines()
+    if len(plans) > 1:
+        write_table(plans)
+    if errors:
+        sys.stdout.flush()
+        for line in errors:
+            print(f"rayso sweep: error: {line}", file=sys.stderr, flush=True)
+        raise SystemExit(1) from None
+    return record
+
+
+def make_plan(args: argparse.Namespace, tier1_seed: int | None = None) -> SweepPlan:
+    """The plan of ``args`` (at ``tier1_seed``, one study of ``--seeds``)."""
+    return with_concurrency(
         plan(
             args.profile,
             getattr(args, "config", None),
             getattr(args, "grids", None),
             getattr(args, "storage_path", None),
             getattr(args, "workers", None),
+            tier1_seed=tier1_seed,
         ),
         getattr(args, "max_concurrent_trials", None),
     )
-    print(describe(p), flush=True)
-    address, source = address_source(args)
-    if address:
-        check_reachable(address, source, p.config.ray.connect_timeout_s)
-    validate(p)
-    try:
-        return run(p, address, source, verbose=bool(getattr(args, "verbose", False)))
-    except SweepError as err:
-        sys.stdout.flush()
-        for line in err.lines():
-            print(f"rayso sweep: error: {line}", file=sys.stderr, flush=True)
-        raise SystemExit(1) from None

@@ -113,6 +113,15 @@ def resource_table(
     return table
 
 
+CALIBRATED = ("vision", "both")  # the options the paper prices at about their worth (claim 7)
+
+
+def calibration(row: Mapping, price: Mapping[str, float]) -> float:
+    """The smallest ``value(o) / price(o)`` over vision and both: >= 1 when each is worth at least
+    its price, the paper's calibration of the costs (design.md §2)."""
+    return float(min(row["value"][o] / price[o] for o in CALIBRATED))
+
+
 def mean_regret(row: Mapping) -> float:
     """The search objective: regret averaged over the four options."""
     return float(np.mean([row["regret"][o] for o in OPTIONS]))

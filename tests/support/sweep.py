@@ -72,9 +72,11 @@ def write_tiny_config(
     profile="tiny",
     bundle_size=1,
     kill_attempts=None,
+    tier1_overrides=None,
 ) -> Path:
     """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``.
-    ``costs_w``: the w of the costs grid's trials."""
+    ``costs_w``: the w of the costs grid's trials. ``workers`` None: the sweep trains its own
+    Tier I (the quick profile with ``tier1_overrides``) into the default folder."""
     cfg_dir = root / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
     sweep = {
@@ -82,7 +84,11 @@ def write_tiny_config(
             "grids": ["weight_ratio", "costs"],
             "results": str(root / "results"),
             "checkpoints": str(root / "checkpoints"),
-            "tier1": {"profile": "quick", "workers": str(workers)},
+            "tier1": {
+                "profile": "quick",
+                "workers": None if workers is None else str(workers),
+                "overrides": dict(tier1_overrides or {}),
+            },
             "tier2": {"profile": "quick", "overrides": TINY_TIER2},
             "eval": {"games": TINY_EVAL_GAMES},
             "ray": {"num_cpus": 2, "dashboard_port": dashboard_port or free_port()},

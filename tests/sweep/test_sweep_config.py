@@ -228,6 +228,33 @@ def test_unknown_grid_subset_is_refused(tiny, capsys):
     )
 
 
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [(["--seeds", "0"], "`--seeds` = 0"), (["--seeds", "2"], "`--seeds` trains each seed's own workers")],
+)
+def test_bad_seeds_are_refused(tiny, capsys, extra, needle):
+    """`--seeds` below 1, or with a named Tier I checkpoint (one set of workers cannot be three
+    seeds' workers): one line before Ray starts, nothing written."""
+    tmp_path, config = tiny
+    _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config), *extra], tmp_path, needle)
+
+
+def test_a_seed_study_has_folders_of_its_own_and_the_profiles_seed_is_the_profile(tmp_path):
+    config = write_tiny_config(tmp_path, None, tier1_overrides={"tier1": {"seed": 7}})
+    own, other = plan("tiny", config, tier1_seed=7), plan("tiny", config, tier1_seed=9)
+    assert own == plan("tiny", config) and own.tier1_config().tier1.seed == 7
+    assert other.profile == "tiny_seed9" and other.tier1_config().tier1.seed == 9
+    assert other.results == tmp_path / "results" / "tiny_seed9"
+    assert other.workers == tmp_path / "checkpoints" / "tiny_seed9" / "tier1"
+    assert other.storage_path == str(tmp_path / "checkpoints" / "tiny_seed9" / "sweep")
+    assert other.experiment_name("costs").startswith("tiny_seed9_costs_")
+    # Seed aside, both studies train the same recipe: the overrides reach the Tier I config.
+    assert own.tier1_config().training_record() == {
+        **other.tier1_config().training_record(),
+        "tier1": {**other.tier1_config().training_record()["tier1"], "seed": 7},
+    }
+
+
 # ---------------------------------------------------------------- a trial's rows
 
 
