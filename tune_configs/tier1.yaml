@@ -50,31 +50,35 @@ defaults:
     games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)
 profiles:
-  quick:                    # <= 10 minutes on 2 CPU cores (measured 7 min 23 s beside a running sweep):
-                            # 3,000 games with the small fast nets of the Tier I search's best trial
-                            # (docs/search/tier1/, a6aec199), trained with both resources as the paper does
+  quick:                    # the paper's recipe (DTDE, both resources, its networks, learning rates
+                            # and one update per game) at 12,000 of its 30,000 games, with the
+                            # noise decayed over those 12,000: the best of the Tier I calibration
+                            # search (docs/search/tier1_calibration/), vision +11.7, both +24.5 on
+                            # its selection games. About 8 minutes at two torch threads
     tier1:
-      games: 3000           # 3x the search's 1,000: at 1,000 games no trial was worth >= 10 / 15;
-                            # 3,000 games took vision +1.6 -> +6.3, both +3.2 -> +14.7 (1,000 held-out games)
-      checkpoint_games: 500
-      torch_threads: 1      # the small nets below run faster on one thread: quick_maddpg on an idle
-                            # machine took 660 s of training (11 min 22 s in all) at auto (= 2 threads),
-                            # 571 s (9 min 57 s) at 1; held-out regret(both) 45.8 and 46.1
-      resources: both       # paper (design.md §2); the search's `random` (a6aec199) gave the resources
-                            # almost no value (+1.6 / +0.9 / +3.2 at 1,000 games)
+      games: 12000          # 40% of the paper's budget; at 10,000 the search's trial valued vision 9.5
+      checkpoint_games: 2000
     ddpg:
-      actor_hiddens: [64, 64]          # small nets (paper: [256, 128]): an update costs a fraction,
-      critic_hiddens: [64, 64]         # so the budget buys 4x the updates (paper: [512, 512, 256])
-      actor_lr: 3.0e-3                 # fast learning rates for the short budget (MADDPG: 1e-2;
-      critic_lr: 1.0e-2                # paper: 1e-4 / 1e-3); the search's top of range won
-      batch_size: 512                  # bigger batches steady the fast learning rates (was 256)
-      updates_per_step: 0.2            # 10 updates per game (was 2.5): regret fell most with updates
+      exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
+  quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
+                            # (ddpg.centralised_critic): training reads all workers' (o, a);
+                            # execution stays decentralised. Measured (1,000 held-out games, one
+                            # run): 70.3 / 59.3 / 61.4 / 46.1, vision +11.0, comm +8.9, both +24.1
+                            # (docs/results/quick_maddpg/; the same recipe's DTDE workers got
+                            # +6.3 / +4.3 / +14.7)
+    tier1:
+      games: 3000
+      checkpoint_games: 500
+      torch_threads: 1      # the small nets below run faster on one thread
+    ddpg:
+      centralised_critic: true
+      actor_hiddens: [64, 64]          # small nets (paper: [256, 128] / [512, 512, 256]) and
+      critic_hiddens: [64, 64]         # fast learning rates (MADDPG's MPE recipe scaled down;
+      actor_lr: 3.0e-3                 # docs/search/tier1/, a6aec199)
+      critic_lr: 1.0e-2
+      batch_size: 512
+      updates_per_step: 0.2            # 10 updates per game
       exploration_noise_steps: 120000  # decay over the first 2,400 of the 3,000 games
-  quick_maddpg:             # `quick` with MADDPG's centralised critic (ddpg.centralised_critic):
-    extends: quick          # training reads all workers' (o, a); execution stays decentralised.
-    ddpg:                   # Measured (1,000 held-out games, one run): 70.3 / 59.3 / 61.4 / 46.1,
-      centralised_critic: true  # vision +11.0, comm +8.9, both +24.1: the paper's calibration at
-                            # the quick budget, where DTDE gets +6.3 / +4.3 / +14.7
   paper:                    # paper scale: 30,000 games, the paper's networks and learning rates.
                             # Unchanged: the search (docs/search/tier1/) covered the quick budget
                             # only. Measured (1,000 held-out games): 66.2 / 56.1 / 59.3 /

@@ -30,7 +30,7 @@ def test_profiles_load_and_differ():
 
 def test_banner_names_the_critic_the_profile_trains():
     dtde, maddpg = banner("quick", Tier1Config.load("quick")), banner("quick_maddpg", Tier1Config.load("quick_maddpg"))
-    assert dtde.startswith("Tier I (quick): 3 workers, 3000 games x 50 steps") and "independent DDPG" in dtde
+    assert dtde.startswith("Tier I (quick): 3 workers, 12000 games x 50 steps") and "independent DDPG" in dtde
     assert "centralised critic" not in dtde
     assert maddpg.startswith("Tier I (quick_maddpg):") and maddpg.endswith(
         "independent DDPG with a centralised critic (MADDPG; execution decentralised)"

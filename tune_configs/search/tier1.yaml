@@ -1,5 +1,5 @@
 # Tier I hyperparameter search (rayso search --config tune_configs/search/tier1.yaml; make search).
-# Every trial trains the `quick` Tier I profile (1,000 games) with the sampled values and reports,
+# Every trial trains the `quick` Tier I profile at 1,000 games with the sampled values and reports,
 # every `report_every` games, the learned workers' mean regret on `eval_games` held-out games under
 # each static option. The objective is that regret averaged over the four options (a worker the
 # manager switches must be good under every option); the resource values (value_<o> =
@@ -8,6 +8,11 @@ stage: tier1                # tier1 (workers) or tier2 (manager)
 profile: quick              # base profile in tune_configs/tier1.yaml
 overrides:                  # dotted keys fixed for every trial
   tier1.torch_threads: 1    # one CPU per trial (concurrency 2 on 2 cores)
+  # The quick profile's budget and noise schedule as this search ran them (the searched keys
+  # below set the rest); tier1.yaml's quick has since become the calibration search's recipe.
+  tier1.games: 1000
+  tier1.checkpoint_games: 250
+  ddpg.exploration_noise_steps: 40000
 space:                      # dotted key -> {grid|choice: [values]} or {uniform|loguniform: [lo, hi]}
   tier1.resources: {choice: [both, random]}          # free resources while training
   # One module for all agents (3x the data per update, 1/3 of the update cost); DTDE stays the
