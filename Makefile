@@ -5,7 +5,7 @@ PROFILE ?= quick
 BIN     := $(VENV)/bin
 
 .PHONY: install test test-all lint format sweep results search bench bench-all clean
-SEARCH  ?= tier1
+SEARCH  ?= tier1_calibration
 
 install: $(VENV)/.installed
 
