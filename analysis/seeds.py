@@ -34,9 +34,13 @@ def _json(path: Path) -> dict:
 def seed_row(seed: int, results: str | os.PathLike, workers: str | os.PathLike) -> dict:
     """One seed's row: its workers' regret and resource values, and its claims' verdicts."""
     results, workers = Path(results), Path(workers)
-    learned = _json(workers / "tier1_eval.json")["resource_value"]["rows"]["learned"]
+    tier1 = _json(workers / "tier1_eval.json")
+    learned = tier1["resource_value"]["rows"]["learned"]
     claims = {c["id"]: c for c in _json(results / "heuristics.json")["claims"]}
     row: dict = {"seed": seed, "study": results.name}
+    # How the workers were trained: a seed fixes a run at one torch thread count (design.md §8.1)
+    row["tier1_train_s"] = tier1.get("train_s", tier1.get("wall_s"))
+    row["torch_threads"] = tier1.get("torch_threads")
     row.update({f"regret_{o}": learned["regret"][o] for o in OPTIONS})
     for o in OPTIONS[1:]:
         low, high = learned.get("value_ci", {}).get(o, (float("nan"), float("nan")))
@@ -56,6 +60,10 @@ def seeds_frame(studies: list[tuple[int, Path, Path]]) -> pd.DataFrame:
 def majority(n: int) -> int:
     """Seeds a claim must pass at to count as robust: more than half (2 of 3)."""
     return n // 2 + 1
+
+
+def _n(x, fmt: str) -> str:
+    return "not recorded" if x is None or pd.isna(x) else fmt.format(x)
 
 
 def _value(r: pd.Series, o: str) -> str:
@@ -103,6 +111,11 @@ def render(profile: str, frame: pd.DataFrame, price: dict[str, float]) -> str:
             + " |"
         )
     out.append("| price |  |  |  |  | " + " | ".join(f"{price[o]:.1f}" for o in OPTIONS[1:]) + " |")
+    threads = [
+        f"seed {r['seed']}: {_n(r['tier1_train_s'], '{:.0f} s')} at {_n(r['torch_threads'], '{:.0f}')} torch thread(s)"
+        for _, r in frame.iterrows()
+    ]
+    out += ["", "Tier I training time and threads: " + "; ".join(threads) + "."]
     out += [
         "",
         "## Claims per seed",

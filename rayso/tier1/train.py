@@ -246,6 +246,9 @@ def train(
         "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), export, no evaluation
         # Tune's time_total_s: the trial's training time summed over every run that resumed it
         "train_s": round(float(result.metrics.get("time_total_s", float("nan"))), 1),
+        # Threads of this invocation (auto picks them from the idle cores): a seed fixes a run
+        # at one thread count only (design.md §8.1).
+        "torch_threads": config.torch_threads,
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,

@@ -26,7 +26,7 @@ def _plant(root, name, statuses, value_vision):
         "value": {o: regret["none"] - regret[o] for o in OPTIONS},
         "value_ci": {o: [regret["none"] - regret[o] - 1, regret["none"] - regret[o] + 1] for o in OPTIONS[1:]},
     }
-    eval_ = {"resource_value": {"price": PRICE, "rows": {"learned": learned}}}
+    eval_ = {"resource_value": {"price": PRICE, "rows": {"learned": learned}}, "train_s": 500.0, "torch_threads": 2}
     (workers / "tier1_eval.json").write_text(json.dumps(eval_))
     return results, workers
 
@@ -67,6 +67,7 @@ def test_the_table_counts_each_seeds_own_verdicts(tmp_path, seeds, robust):
     assert f"Seeds at 7/7: {full} of 3." in text
     assert ("** Robust by" if robust else "** Not robust by") in text
     assert "claim 3 numbers of quick_seed2" in text
+    assert "seed 2: 500 s at 2 torch thread(s)" in text
 
 
 def test_majority_is_more_than_half():
