@@ -80,6 +80,11 @@ class EnvConfig:
             return data
         return build(cls, data, prefix=prefix)
 
+    def world_differences(self, other: EnvConfig) -> list[str]:
+        """The ``WORLD_KEYS`` in which ``other`` differs: workers trained in one world cannot act
+        in another (the costs and w may differ: they are the manager's knobs)."""
+        return [k for k in WORLD_KEYS if getattr(self, k) != getattr(other, k)]
+
     @property
     def obs_dim(self) -> int:
         """Worker observation: own vel (2), own pos (2), landmarks (2L), other agents (2(N-1))."""
@@ -101,3 +106,8 @@ class EnvConfig:
         """Vision range per option id: boosted while vision is granted (vision, both)."""
         lo, hi = self.base_vision, self.boosted_vision
         return np.array([lo, hi, lo, hi], dtype=np.float64)
+
+
+# What a worker's world is: its observation layout, horizon, vision ranges and regret. A manager
+# must run its workers in the world they were trained in.
+WORLD_KEYS = ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward")

@@ -63,7 +63,7 @@ from rayso.sweep.trial import (
 )
 from rayso.tier1 import train as tier1
 from rayso.tier1.config import Tier1Config, record_differences
-from rayso.tier1.workers import training_record
+from rayso.tier1.workers import training_record, workers_env
 from rayso.tier2.bundle import check_members
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
@@ -93,8 +93,9 @@ class SweepError(RuntimeError):
 def validate(p: SweepPlan) -> None:
     """Every Tier II config a trial will build (and that a bundle's members differ only in their
     setting and seed), and the Tier I config if it must be trained."""
+    cfgs_by_grid: dict[str, dict[str, Tier2Config]] = {}
     for grid, points in p.points.items():
-        cfgs = {
+        cfgs = cfgs_by_grid[grid] = {
             point.trial: Tier2Config.load(
                 p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid))
             )
@@ -106,6 +107,25 @@ def validate(p: SweepPlan) -> None:
     tier1_cfg = p.tier1_config()
     if (p.workers / "workers.json").is_file() and not p.workers_named:
         check_fresh_workers(p, tier1_cfg)
+    check_world(p, tier1_cfg, cfgs_by_grid)
+
+
+def check_world(p: SweepPlan, tier1_cfg: Tier1Config, cfgs_by_grid: dict[str, dict[str, Tier2Config]]) -> None:
+    """``ValueError`` before Ray starts if a trial's world (N, L, horizon, vision, regret) is not
+    the one its workers were trained in: the checkpoint's (``workers.json``), or the Tier I
+    profile's when the sweep is to train it."""
+    manifest = p.workers / "workers.json"
+    if manifest.is_file():
+        env, source = workers_env(p.workers), f"the Tier I workers' (`{manifest}`)"
+    else:
+        env, source = tier1_cfg.env, f"tier1.yaml's profile `{p.config.tier1.profile}`"
+    for grid, cfgs in cfgs_by_grid.items():
+        for trial, cfg in cfgs.items():
+            for key in cfg.env.world_differences(env)[:1]:
+                raise ValueError(
+                    f"`env.{key}` = {getattr(cfg.env, key)!r} of grid `{grid}` (trial {trial}) differs from "
+                    f"{source} {getattr(env, key)!r}: a manager runs its workers in the world they learned"
+                )
 
 
 def check_fresh_workers(p: SweepPlan, cfg: Tier1Config) -> None:

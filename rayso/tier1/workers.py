@@ -90,6 +90,16 @@ def write_manifest(
     return write_json(out / MANIFEST, manifest)
 
 
+def workers_env(path: str | Path) -> EnvConfig:
+    """The world a Tier I checkpoint's workers were trained in (its ``workers.json``);
+    ``ValueError`` naming the file if it is unreadable."""
+    manifest = Path(path) / MANIFEST
+    try:
+        return EnvConfig.from_dict(json.loads(manifest.read_text())["env"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as err:
+        raise ValueError(f"`{manifest}` holds no readable `env` ({type(err).__name__}: {err})") from None
+
+
 def training_record(path: str | Path) -> dict | None:
     """The ``training`` entry of a Tier I checkpoint's ``workers.json`` (None if it has none)."""
     try:

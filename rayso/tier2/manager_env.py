@@ -78,10 +78,9 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
         return CoordinatedWorkers(env)
     else:
         workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
-    for key in ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward"):
+    for key in env.world_differences(workers.env)[:1]:
         mine, theirs = getattr(env, key), getattr(workers.env, key)
-        if mine != theirs:
-            raise ValueError(f"`env.{key}` = {mine!r} differs from the Tier I workers' {theirs!r}")
+        raise ValueError(f"`env.{key}` = {mine!r} differs from the Tier I workers' {theirs!r}")
     return workers
 
 

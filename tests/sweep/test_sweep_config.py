@@ -255,6 +255,20 @@ def test_a_seed_study_has_folders_of_its_own_and_the_profiles_seed_is_the_profil
     }
 
 
+@pytest.mark.parametrize(("key", "value"), [("num_agents", 4), ("num_landmarks", 2), ("boosted_vision", 1.5)])
+@pytest.mark.parametrize("trained", [True, False])
+def test_a_tier2_world_other_than_the_workers_is_refused(tmp_path, capsys, key, value, trained):
+    """The manager's world must be its workers' (the checkpoint's, or the Tier I profile's when
+    the sweep is to train it): refused before Ray starts, naming the key and whose world."""
+    workers = make_tiny_workers(tmp_path / "tier1") if trained else None
+    config = write_tiny_config(tmp_path, workers)
+    body = yaml.safe_load(config.read_text())
+    body["defaults"]["tier2"]["overrides"]["env"] = {key: value}
+    config.write_text(yaml.safe_dump(body))
+    line = _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config)], tmp_path, f"`env.{key}` = {value}")
+    assert ("workers.json" if trained else "tier1.yaml's profile `quick`") in line
+
+
 # ---------------------------------------------------------------- a trial's rows
 
 
