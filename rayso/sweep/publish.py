@@ -1,7 +1,8 @@
 """``rayso results``: publish a finished sweep's results folder under docs/results/<profile>/.
 
 Copies what a reader needs to check the study without rerunning it: report.md, the figures as
-PNG, summary.csv, games.csv, option_by_step.csv, heuristics.json, trials.json, manifest.json
+PNG, summary.csv, games.csv, option_by_step.csv, trial_games.csv (when the sweep wrote it),
+heuristics.json, trials.json, manifest.json
 (git commit and package versions), the Tier I ``tier1_eval.json`` and the workers themselves,
 inference only (``workers/``: each actor checksummed, ``rayso.tier1.actors``), both found through
 manifest.json's ``workers_checkpoint``, and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
@@ -37,6 +38,8 @@ COPIED = (
     "manifest.json",
     "trials.json",
 )
+# Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
+OPTIONAL = ("trial_games.csv",)
 TIER1_EVAL = "tier1_eval.json"
 WORKERS_DIR = "workers"  # the study's Tier I actors, inference only (rayso.tier1.actors)
 TIMINGS = "timings.json"
@@ -136,7 +139,7 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     if lacking:
         raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
     workers = _workers_dir(manifest, results)
-    files = {name: (results / name).read_bytes() for name in COPIED}
+    files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
     # A published record names no machine's absolute paths.
     files["manifest.json"] = _portable_json(manifest)
     _json(results / "heuristics.json"), _json(results / "trials.json")

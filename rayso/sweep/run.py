@@ -54,6 +54,7 @@ from rayso.sweep.trial import (
     MANAGER_DIR,
     OPTION_BY_STEP_COLUMNS,
     TRIAL_FILE,
+    TRIAL_GAMES_COLUMNS,
     TrialFailure,
     TrialOutput,
     check_workers,
@@ -270,38 +271,38 @@ def tensorboard_command(p: SweepPlan) -> str:
 
 def aggregate(
     outputs: list[TrialOutput], previous: Path | None = None, grids: set[str] | None = None
-) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """summary and option_by_step over all trials: one row per (grid, trial, manager). Rows of
-    other grids than ``grids`` (those run this time; default: those in ``outputs``) are kept
-    from ``previous`` (an earlier results folder), so ``--grids costs`` keeps the w sweep."""
-    summary = (
-        pd.concat([o.summary for o in outputs], ignore_index=True)
-        if outputs
-        else pd.DataFrame(columns=list(SUMMARY_COLUMNS))
-    )
-    obs = (
-        pd.concat([o.option_by_step for o in outputs], ignore_index=True)
-        if outputs
-        else pd.DataFrame(columns=list(OPTION_BY_STEP_COLUMNS))
-    )
-    grids = set(summary["grid"]) if grids is None else set(grids)
-    if previous is not None:
-        for name, frame in (("summary", summary), ("option_by_step", obs)):
-            old_path = previous / f"{name}.csv"
-            if old_path.is_file():
-                old = pd.read_csv(old_path)
-                old = old[~old["grid"].isin(grids)]
-                frame = pd.concat([old, frame], ignore_index=True) if len(old) else frame
-            if name == "summary":
-                summary = frame
-            else:
-                obs = frame
-    summary = summary.drop_duplicates(["grid", "trial", "manager"], keep="last")
-    obs = obs.drop_duplicates(["grid", "trial", "manager", "t", "option"], keep="last")
-    summary = summary.sort_values(["grid", "trial", "manager"], kind="stable").reset_index(drop=True)
-    obs = obs.sort_values(["grid", "trial", "manager", "t", "option"], kind="stable").reset_index(drop=True)
-    # A previous summary.csv written before a column existed gets that column empty.
-    return summary.reindex(columns=list(SUMMARY_COLUMNS)), obs[list(OPTION_BY_STEP_COLUMNS)]
+) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """summary, option_by_step and trial_games over all trials: one row per (grid, trial,
+    manager), (…, step, option) and (grid, trial, game). Rows of other grids than ``grids``
+    (those run this time; default: those in ``outputs``) are kept from ``previous`` (an earlier
+    results folder), so ``--grids costs`` keeps the w sweep."""
+    tables = {
+        "summary": ([o.summary for o in outputs], SUMMARY_COLUMNS, ["grid", "trial", "manager"]),
+        "option_by_step": (
+            [o.option_by_step for o in outputs],
+            OPTION_BY_STEP_COLUMNS,
+            ["grid", "trial", "manager", "t", "option"],
+        ),
+        "trial_games": (
+            [o.games for o in outputs if o.games is not None],
+            TRIAL_GAMES_COLUMNS,
+            ["grid", "trial", "game"],
+        ),
+    }
+    if grids is None:
+        grids = {o.point.grid for o in outputs}
+    out = []
+    for name, (frames, columns, keys) in tables.items():
+        frame = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=list(columns))
+        old_path = previous / f"{name}.csv" if previous is not None else None
+        if old_path is not None and old_path.is_file():
+            old = pd.read_csv(old_path)
+            old = old[~old["grid"].isin(grids)]
+            frame = pd.concat([old, frame], ignore_index=True) if len(old) else frame
+        frame = frame.drop_duplicates(keys, keep="last").sort_values(keys, kind="stable").reset_index(drop=True)
+        # A previous table written before a column existed gets that column empty.
+        out.append(frame.reindex(columns=list(columns)))
+    return tuple(out)
 
 
 TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
@@ -503,9 +504,10 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
                 f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}",
                 flush=True,
             )
-        summary, option_by_step = aggregate(outputs, previous=p.results, grids=set(p.points))
+        summary, option_by_step, trial_games = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
+        write_csv(p.results / "trial_games.csv", trial_games)
         write_json(
             p.results / TRIALS_FILE, trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results)
         )

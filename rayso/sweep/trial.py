@@ -139,6 +139,18 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
     return {k: float(v) for k, v in metrics.items()}
 
 
+# results/<profile>/trial_games.csv: every trial's learned manager on each held-out game, so two
+# studies evaluated on the same games can be compared game by game at every setting.
+TRIAL_GAMES_COLUMNS = ("grid", "trial", "game", "seed", "regret", "cost", "score")
+
+
+def trial_games_rows(point: TrialPoint, games: pd.DataFrame) -> pd.DataFrame:
+    """The learned manager's rows of a trial's games.csv, keyed by the trial."""
+    learned = games[games["manager"] == "learned"]
+    out = learned.assign(grid=point.grid, trial=point.trial)
+    return out[list(TRIAL_GAMES_COLUMNS)].reset_index(drop=True)
+
+
 def write_tables(
     point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int, out: Path
 ) -> pd.DataFrame:
@@ -161,6 +173,7 @@ class TrialOutput:
     option_by_step: pd.DataFrame
     info: dict[str, Any] = dataclasses.field(default_factory=dict)  # its trial.json
     path: str | None = None  # the Tune trial's folder in Tune's storage
+    games: pd.DataFrame | None = None  # its learned manager's held-out games (TRIAL_GAMES_COLUMNS)
 
 
 @dataclasses.dataclass

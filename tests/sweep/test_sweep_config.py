@@ -18,7 +18,14 @@ from rayso.common.grids import load_grid, paper_cost_pairs
 from rayso.common.schema import OPTIONS, SUMMARY_COLUMNS
 from rayso.sweep.config import bundle_points, expand, plan
 from rayso.sweep.run import TrialOutput, aggregate
-from rayso.sweep.trial import OPTION_BY_STEP_COLUMNS, option_by_step_rows, summary_rows, trial_metrics
+from rayso.sweep.trial import (
+    OPTION_BY_STEP_COLUMNS,
+    TRIAL_GAMES_COLUMNS,
+    option_by_step_rows,
+    summary_rows,
+    trial_games_rows,
+    trial_metrics,
+)
 
 # ---------------------------------------------------------------- the grids
 
@@ -380,17 +387,39 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
     """One row per (grid, trial, manager): of two outputs of one trial the later one is kept, a
     grid run this time replaces its rows of the previous summary, other grids' rows stay."""
     point, games, steps = _frames()
-    first = TrialOutput(point, None, summary_rows(point, games, steps, 3), option_by_step_rows(point, steps))
+    first = TrialOutput(
+        point,
+        None,
+        summary_rows(point, games, steps, 3),
+        option_by_step_rows(point, steps),
+        games=trial_games_rows(point, games),
+    )
     games2 = games.assign(score=games["score"] + 10.0)
     steps2 = steps.assign(option="both")
-    second = TrialOutput(point, None, summary_rows(point, games2, steps2, 5), option_by_step_rows(point, steps2))
+    second = TrialOutput(
+        point,
+        None,
+        summary_rows(point, games2, steps2, 5),
+        option_by_step_rows(point, steps2),
+        games=trial_games_rows(point, games2),
+    )
     other = summary_rows(point, games, steps, 9).assign(grid="weight_ratio", trial="weight_ratio_00")
     stale = summary_rows(point, games, steps, 1)  # costs_03 from an earlier run of the costs grid
     pd.concat([other, stale]).to_csv(tmp_path / "summary.csv", index=False)
     obs_other = option_by_step_rows(point, steps).assign(grid="weight_ratio", trial="weight_ratio_00")
     pd.concat([obs_other, option_by_step_rows(point, steps)]).to_csv(tmp_path / "option_by_step.csv", index=False)
 
-    summary, obs = aggregate([first, second], previous=tmp_path)
+    other_games = trial_games_rows(point, games).assign(grid="weight_ratio", trial="weight_ratio_00")
+    other_games.to_csv(tmp_path / "trial_games.csv", index=False)
+
+    summary, obs, trial_games = aggregate([first, second], previous=tmp_path)
+    # The learned manager's games of each trial: the later output's for costs_03, the kept grid's
+    # as they were.
+    learned = games[games["manager"] == "learned"]
+    assert list(trial_games.columns) == list(TRIAL_GAMES_COLUMNS)
+    assert sorted(set(trial_games["trial"])) == ["costs_03", "weight_ratio_00"]
+    again = trial_games[trial_games["trial"] == "costs_03"]
+    assert len(again) == len(learned) and np.allclose(again["score"], learned["score"] + 10.0)
     assert len(summary) == 4 and not summary.duplicated(["grid", "trial", "manager"]).any()
     rows = summary.set_index(["trial", "manager"])
     assert rows.loc[("costs_03", "learned"), "iterations"] == 5 and rows.loc[("costs_03", "random"), "iterations"] == 5
