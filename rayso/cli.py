@@ -62,6 +62,12 @@ def _results(args: argparse.Namespace) -> None:
     results(args)
 
 
+def _compare(args: argparse.Namespace) -> None:
+    from analysis.compare import main as compare
+
+    compare(args)
+
+
 def _search(args: argparse.Namespace) -> None:
     from rayso.search.run import main as search
 
@@ -164,6 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--report-only", action="store_true", help="write the report of the experiment as it stands")
     p.add_argument("--time-budget-s", type=float, default=None, help="override the YAML's time_budget_s")
     p.set_defaults(func=_search)
+
+    p = sub.add_parser("compare", help="two finished studies on the same held-out games, paired per setting")
+    p.add_argument("a", help="results folder of study A (results/<profile> or docs/results/<profile>)")
+    p.add_argument("b", help="results folder of study B")
+    p.add_argument("--out", default=None, help="output folder (default results/compare_<A>_<B>)")
+    p.set_defaults(func=_compare)
     return parser
 
 

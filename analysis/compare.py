@@ -1,0 +1,299 @@
+"""``rayso compare A B``: two finished studies on the same held-out games, side by side.
+
+A and B are results folders (``results/<profile>/`` of a sweep, or a published
+``docs/results/<profile>/``). Written to ``out``:
+
+- ``compare.csv``: one row per grid setting both studies trained (grid, w, costs, seed): each
+  study's learned-manager score, regret and cost over the held-out games, and the paired
+  per-game difference B − A of each with its 95% bootstrap CI; the score's verdict is
+  ``A better`` / ``B better`` (scores are losses: the CI lies above / below 0) or
+  ``not decidable`` (the CI holds 0);
+- ``compare.md``: that table, the seven claims side by side, the Tier I resource-value tables,
+  the distilled rule trees with their fidelity, and the figure;
+- ``fig4_compare.png``: Fig 4 of both studies on one figure (the share of games choosing each
+  option at each step, for the learned manager of the Figs 3–4 evaluation).
+
+Refused, before anything is written, with a ``ValueError`` naming what differs: a folder without
+a file the comparison needs; studies not evaluated on the same held-out games (the Figs 3–4
+games, or the games of a shared setting); studies that share no grid setting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from analysis.claims import CLAIM_TEXT  # noqa: E402
+from rayso.common import stats  # noqa: E402
+from rayso.common.io import atomic_write, write_csv, write_text  # noqa: E402
+from rayso.common.schema import OPTIONS  # noqa: E402
+
+SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
+NEEDED = ("manifest.json", "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
+TABLE_FILE, REPORT_FILE, FIGURE_FILE = "compare.csv", "compare.md", "fig4_compare.png"
+METRICS = ("score", "regret", "cost")
+
+
+@dataclass
+class Study:
+    name: str
+    folder: Path
+    manifest: dict
+    games: pd.DataFrame  # the learned manager of every trial, per held-out game, with its setting
+    heuristics: dict
+    option_by_step: pd.DataFrame
+    tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
+
+
+def _json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"`{path}` is not readable JSON ({err})") from None
+
+
+def _tier1(folder: Path, manifest: dict) -> dict | None:
+    """tier1_eval.json of a published folder, or of the sweep's Tier I checkpoint."""
+    candidates = [folder / "tier1_eval.json"]
+    if manifest.get("workers_checkpoint"):
+        raw = Path(manifest["workers_checkpoint"])
+        candidates += [raw / "tier1_eval.json", folder.resolve().parent.parent / raw / "tier1_eval.json"]
+    for path in candidates:
+        if path.is_file():
+            return _json(path).get("resource_value")
+    return None
+
+
+def load_study(folder: str | os.PathLike) -> Study:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ValueError(f"results folder `{folder}` does not exist")
+    missing = [n for n in NEEDED if not (folder / n).is_file()]
+    if missing:
+        why = " (a sweep from before trial_games.csv was written: rerun it)" if "trial_games.csv" in missing else ""
+        raise ValueError(f"`{folder}` holds no {', '.join(missing)}{why}")
+    summary = pd.read_csv(folder / "summary.csv")
+    settings = summary[summary["manager"] == "learned"][["trial", *SETTING]].drop_duplicates("trial")
+    games = pd.read_csv(folder / "trial_games.csv").drop(columns=["grid"]).rename(columns={"seed": "game_seed"})
+    games = games.merge(settings, on="trial")
+    manifest = _json(folder / "manifest.json")
+    return Study(
+        folder.name,
+        folder,
+        manifest,
+        games,
+        _json(folder / "heuristics.json"),
+        pd.read_csv(folder / "option_by_step.csv"),
+        _tier1(folder, manifest),
+    )
+
+
+def _setting_label(key: tuple) -> str:
+    grid, w, cv, cc, seed = key
+    return f"{grid} w={w:g} c_v={cv:g} c_c={cc:g} seed {seed}"
+
+
+def check_comparable(a: Study, b: Study) -> list[tuple]:
+    """The shared settings, or ``ValueError`` naming why the two cannot be compared."""
+    ea = (a.manifest.get("games"), a.manifest.get("seed"))
+    eb = (b.manifest.get("games"), b.manifest.get("seed"))
+    if ea != eb:
+        raise ValueError(
+            f"`{a.folder}` and `{b.folder}` were not evaluated on the same held-out games: "
+            f"{ea[0]} games from seed {ea[1]} against {eb[0]} from seed {eb[1]} (manifest.json)"
+        )
+    keys_a = set(a.games[list(SETTING)].itertuples(index=False, name=None))
+    keys_b = set(b.games[list(SETTING)].itertuples(index=False, name=None))
+    shared = sorted(keys_a & keys_b)
+    if not shared:
+        raise ValueError(
+            f"`{a.folder}` and `{b.folder}` share no grid setting ({len(keys_a)} and {len(keys_b)} settings; "
+            f"first of each: {_setting_label(min(keys_a))}; {_setting_label(min(keys_b))})"
+        )
+    for key in shared:
+        sa, sb = (set(_at(s, key)["game_seed"]) for s in (a, b))
+        if sa != sb:
+            raise ValueError(
+                f"`{a.folder}` and `{b.folder}` were not evaluated on the same held-out games at "
+                f"{_setting_label(key)} ({len(sa)} and {len(sb)} games, {len(sa & sb)} shared)"
+            )
+    return shared
+
+
+def _at(study: Study, key: tuple) -> pd.DataFrame:
+    mask = (study.games[list(SETTING)] == pd.Series(key, index=list(SETTING))).all(axis=1)
+    return study.games[mask]
+
+
+def verdict(ci: stats.Interval) -> str:
+    """Of a B − A score difference (losses): which study is better, if the CI decides it."""
+    if ci.contains(0.0):
+        return "not decidable"
+    return "B better" if ci.high < 0 else "A better"
+
+
+def setting_rows(a: Study, b: Study, shared: list[tuple]) -> pd.DataFrame:
+    rows = []
+    for key in shared:
+        pair = _at(a, key).merge(_at(b, key), on="game_seed", suffixes=("_a", "_b"))
+        row = dict(zip(SETTING, key))
+        row["games"] = len(pair)
+        for m in METRICS:
+            ci = stats.bootstrap_ci((pair[f"{m}_b"] - pair[f"{m}_a"]).to_numpy())
+            row.update(
+                {f"{m}_a": pair[f"{m}_a"].mean(), f"{m}_b": pair[f"{m}_b"].mean(), f"{m}_diff": ci.mean}
+                | {f"{m}_diff_ci_low": ci.low, f"{m}_diff_ci_high": ci.high}
+            )
+            if m == "score":
+                row["verdict"] = verdict(ci)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _figs34_trial(study: Study) -> str | None:
+    """The trial whose learned manager played the Figs 3–4 games (manifest.json)."""
+    m = re.search(r"trial (\S+)", str(study.manifest.get("manager_source", "")))
+    return m.group(1) if m else None
+
+
+def draw_fig4(a: Study, b: Study, out: Path) -> Path | None:
+    fig, ax = plt.subplots(figsize=(7, 4))
+    drawn = False
+    for study, style in ((a, "-"), (b, "--")):
+        trial = _figs34_trial(study)
+        obs = study.option_by_step
+        obs = obs[(obs["trial"] == trial) & (obs["manager"] == "learned")]
+        if not len(obs):
+            continue
+        counts = obs.pivot_table(index="t", columns="option", values="count", aggfunc="sum").fillna(0)
+        shares = counts.div(counts.sum(axis=1), axis=0)
+        for i, option in enumerate(OPTIONS):
+            if option in shares:
+                ax.plot(shares.index, shares[option], style, color=f"C{i}", label=f"{study.name}: {option}")
+        drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("step")
+    ax.set_ylabel("share of games")
+    ax.set_title(f"Fig 4, learned manager: {a.name} (solid) and {b.name} (dashed)", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = atomic_write(out / FIGURE_FILE, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    return Path(path)
+
+
+def _f(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None) -> str:
+    n = {v: int((rows["verdict"] == v).sum()) for v in ("A better", "B better", "not decidable")}
+    out = [
+        f"# `{a.name}` (A) against `{b.name}` (B)",
+        "",
+        f"Both evaluated on the same {a.manifest.get('games')} held-out games (seeds from "
+        f"{a.manifest.get('seed')}) at each of {len(rows)} shared grid settings. Scores are losses "
+        "(score = regret + w × cost, lower is better); B − A is the paired per-game difference, mean "
+        f"[{stats.BOOTSTRAP_KIND}]; a verdict is given only where that CI excludes 0.",
+        "",
+        f"**Score: B better at {n['B better']}, A better at {n['A better']}, not decidable at "
+        f"{n['not decidable']} of {len(rows)} settings.**",
+        "",
+        "## Learned manager per setting",
+        "",
+        "| setting | score A | score B | score B − A [95% CI] | verdict | regret B − A | cost B − A |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for _, r in rows.iterrows():
+        key = tuple(r[k] for k in SETTING)
+        diff = {m: f"{_f(r[f'{m}_diff'])} [{_f(r[f'{m}_diff_ci_low'])}, {_f(r[f'{m}_diff_ci_high'])}]" for m in METRICS}
+        out.append(
+            f"| {_setting_label(key)} | {_f(r['score_a'])} | {_f(r['score_b'])} | {diff['score']} | {r['verdict']} "
+            f"| {diff['regret']} | {diff['cost']} |"
+        )
+    out += ["", "## The seven claims", "", "| claim | claim text | A | B |", "|---|---|---|---|"]
+    claims = [{c["id"]: c for c in s.heuristics.get("claims", [])} for s in (a, b)]
+    for i, text in CLAIM_TEXT.items():
+        out.append(f"| {i} | {text} | " + " | ".join(c.get(i, {}).get("status", "missing") for c in claims) + " |")
+    out += ["", "## What the resources are worth to each study's workers", ""]
+    if a.tier1 and b.tier1:
+        out += [
+            "Tier I held-out games; value = regret(none) − regret(option).",
+            "",
+            "| workers | "
+            + " | ".join(f"regret {o}" for o in OPTIONS)
+            + " | "
+            + " | ".join(f"value {o}" for o in OPTIONS[1:])
+            + " |",
+            "|---|" + "---|" * (2 * len(OPTIONS) - 1),
+        ]
+        for s in (a, b):
+            row = s.tier1["rows"]["learned"]
+            out.append(
+                f"| {s.name} | "
+                + " | ".join(f"{row['regret'][o]:.1f}" for o in OPTIONS)
+                + " | "
+                + " | ".join(f"{row['value'][o]:+.1f}" for o in OPTIONS[1:])
+                + " |"
+            )
+        price = a.tier1["price"]
+        out.append("| price |" + " |" * len(OPTIONS) + " " + " | ".join(f"{price[o]:.1f}" for o in OPTIONS[1:]) + " |")
+    else:
+        out.append("Not shown: a study's tier1_eval.json was not found.")
+    out += ["", "## Fig 4", ""]
+    out.append(
+        f"![Fig 4 of both studies]({FIGURE_FILE})"
+        if figure
+        else "Not drawn: no option_by_step rows for the Figs 3–4 trial."
+    )
+    out += ["", "## The distilled rule trees", ""]
+    for s in (a, b):
+        tree = s.heuristics.get("tree") or {}
+        if not tree.get("rules"):
+            out += [f"**{s.name}**: no rule tree.", ""]
+            continue
+        depth = tree.get("depth")
+        held = (tree.get("fidelity_by_depth") or {}).get(str(depth))
+        out += [
+            f"**{s.name}**: depth {depth}, held-out fidelity {_f(held) if held is not None else 'n/a'} "
+            f"(majority {_f(tree.get('majority_fidelity', float('nan')))}, forest "
+            f"{_f(tree.get('forest_fidelity', float('nan')))})",
+            "",
+            "```",
+            tree["rules"].rstrip(),
+            "```",
+            "",
+        ]
+    return "\n".join(out)
+
+
+def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
+    """Check, then write compare.csv, compare.md and the figure under ``out``; their paths."""
+    a, b = load_study(a_dir), load_study(b_dir)
+    shared = check_comparable(a, b)
+    rows = setting_rows(a, b, shared)
+    out = Path(out)
+    figure = draw_fig4(a, b, out)
+    table = write_csv(out / TABLE_FILE, rows)
+    report = write_text(out / REPORT_FILE, render(a, b, rows, figure) + "\n")
+    return [Path(p) for p in (report, table, figure) if p is not None]
+
+
+def main(args: argparse.Namespace) -> list[Path]:
+    out = args.out or Path("results") / f"compare_{Path(args.a).name}_{Path(args.b).name}"
+    written = compare(args.a, args.b, out)
+    for p in written:
+        print(p)
+    return written

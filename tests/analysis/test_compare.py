@@ -1,0 +1,159 @@
+"""`rayso compare`: two planted studies with known differences give the right paired verdicts;
+studies that cannot be compared are refused with one line, exit 2 and nothing written."""
+
+from __future__ import annotations
+
+import json
+import zlib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis.compare import REPORT_FILE, TABLE_FILE, compare
+from rayso.cli import main
+from rayso.common.schema import OPTIONS
+
+GAMES, SEED = 300, 10**9
+# (grid, trial, w, c_v, c_c, training seed)
+SETTINGS = [
+    ("weight_ratio", "weight_ratio_00", 0.1, 0.2, 0.1, 0),
+    ("weight_ratio", "weight_ratio_01", 1.0, 0.2, 0.1, 0),
+    ("costs", "costs_00", 1.0, 0.5, 0.1, 0),
+]
+
+
+def _plant(folder, name, shift=None, settings=SETTINGS, seed=SEED, games=GAMES):
+    """A results folder whose learned manager scores base + shift[trial] + noise on each game;
+    the base per game is the same in every study (the same held-out games)."""
+    folder = folder / name
+    folder.mkdir(parents=True)
+    shift = shift or {}
+    rows, summary, obs = [], [], []
+    for grid, trial, w, cv, cc, s in settings:
+        base = np.random.default_rng(zlib.crc32(trial.encode())).normal(60, 15, games)  # same games, same base
+        noise = np.random.default_rng([zlib.crc32(name.encode()), zlib.crc32(trial.encode())]).normal(0, 1.0, games)
+        score = base + shift.get(trial, 0.0) + noise
+        cost = np.full(games, 5.0)
+        rows.append(
+            pd.DataFrame(
+                {
+                    "grid": grid,
+                    "trial": trial,
+                    "game": np.arange(games),
+                    "seed": seed + np.arange(games),
+                    "regret": score - w * cost,
+                    "cost": cost,
+                    "score": score,
+                }
+            )
+        )
+        for manager in ("learned", "random"):
+            summary.append(
+                {
+                    "grid": grid,
+                    "trial": trial,
+                    "w": w,
+                    "vision_cost": cv,
+                    "comm_cost": cc,
+                    "seed": s,
+                    "manager": manager,
+                }
+            )
+        for t in range(50):
+            for i, option in enumerate(OPTIONS):
+                count = (games // 2 if t < 10 else games // 8) if option == "both" else games // 6
+                obs.append(
+                    {"grid": grid, "trial": trial, "w": w, "vision_cost": cv, "comm_cost": cc, "seed": s}
+                    | {"manager": "learned", "t": t, "option": option, "count": count + i}
+                )
+    pd.concat(rows).to_csv(folder / "trial_games.csv", index=False)
+    pd.DataFrame(summary).to_csv(folder / "summary.csv", index=False)
+    pd.DataFrame(obs).to_csv(folder / "option_by_step.csv", index=False)
+    manifest = {"games": games, "seed": seed, "manager_source": "trial weight_ratio_01 (weight_ratio_01_w=1)"}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    claims = [{"id": i, "status": "pass" if i != 3 or name == "a" else "fail", "numbers": ""} for i in range(1, 8)]
+    tree = {"depth": 2, "fidelity_by_depth": {"2": 0.61}, "majority_fidelity": 0.4, "forest_fidelity": 0.7}
+    tree["rules"] = f"|--- t <= 9.5\n|   |--- option: both   ({name})\n"
+    (folder / "heuristics.json").write_text(json.dumps({"claims": claims, "tree": tree}))
+    regret = {"none": 70.0, "vision": 60.0, "comm": 65.0, "both": 50.0}
+    values = {o: regret["none"] - regret[o] for o in OPTIONS}
+    learned = {"regret": regret, "value": values}
+    price = dict(zip(OPTIONS, (0.0, 10.0, 5.0, 15.0)))
+    (folder / "tier1_eval.json").write_text(
+        json.dumps({"resource_value": {"price": price, "rows": {"learned": learned}}})
+    )
+    return folder
+
+
+def test_planted_differences_get_their_verdicts(tmp_path):
+    """B is 3 better at w=0.1, the same at w=1 (noise only) and 2 worse at the costs setting."""
+    a = _plant(tmp_path, "a")
+    b = _plant(tmp_path, "b", shift={"weight_ratio_00": -3.0, "costs_00": +2.0})
+    out = tmp_path / "cmp"
+    assert main(["compare", str(a), str(b), "--out", str(out)]) == 0
+    rows = pd.read_csv(out / TABLE_FILE).set_index("w")
+    by = {(r.grid, r.w): r for r in pd.read_csv(out / TABLE_FILE).itertuples()}
+    assert by[("weight_ratio", 0.1)].verdict == "B better"
+    assert by[("weight_ratio", 0.1)].score_diff == pytest.approx(-3.0, abs=0.25)
+    same = by[("weight_ratio", 1.0)]
+    assert same.verdict == "not decidable" and same.score_diff_ci_low < 0 < same.score_diff_ci_high
+    assert same.score_diff_ci_high - same.score_diff_ci_low > 0.1  # a real interval, not a point
+    assert by[("costs", 1.0)].verdict == "A better"
+    assert by[("costs", 1.0)].score_diff_ci_low > 0
+    assert set(rows["games"]) == {GAMES}
+    text = (out / REPORT_FILE).read_text()
+    assert "**Score: B better at 1, A better at 1, not decidable at 1 of 3 settings.**" in text
+    assert (
+        "| 3 | Early steps favour vision and both; later steps favour none and communication (Fig 4). | pass | fail |"
+        in text
+    )
+    assert "(a)" in text and "(b)" in text  # both rule trees
+    assert (out / "fig4_compare.png").stat().st_size > 1000
+
+
+def test_only_shared_settings_are_compared(tmp_path):
+    a = _plant(tmp_path, "a")
+    b = _plant(tmp_path, "b", settings=SETTINGS[1:] + [("costs", "costs_01", 1.0, 0.1, 0.5, 0)])
+    rows = pd.read_csv(compare(a, b, tmp_path / "cmp")[1])
+    assert sorted(zip(rows["grid"], rows["w"], rows["vision_cost"])) == [
+        ("costs", 1.0, 0.5),
+        ("weight_ratio", 1.0, 0.2),
+    ]
+
+
+def _refused(capsys, argv, out, needle):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("b_kwargs", "needle"),
+    [
+        ({"seed": SEED + 5}, "not evaluated on the same held-out games"),
+        ({"games": GAMES - 1}, "not evaluated on the same held-out games"),
+        ({"settings": [("costs", "costs_05", 1.0, 0.1, 10.0, 0)]}, "share no grid setting"),
+    ],
+)
+def test_incomparable_studies_are_refused(tmp_path, capsys, b_kwargs, needle):
+    a, b = _plant(tmp_path, "a"), _plant(tmp_path, "b", **b_kwargs)
+    out = tmp_path / "cmp"
+    _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, needle)
+
+
+def test_a_setting_played_on_other_games_is_refused(tmp_path, capsys):
+    a, b = _plant(tmp_path, "a"), _plant(tmp_path, "b")
+    games = pd.read_csv(b / "trial_games.csv")
+    games.loc[games["trial"] == "costs_00", "seed"] += 7
+    games.to_csv(b / "trial_games.csv", index=False)
+    out = tmp_path / "cmp"
+    _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "at costs w=1 c_v=0.5 c_c=0.1 seed 0")
+
+
+def test_a_study_without_per_trial_games_is_named(tmp_path, capsys):
+    a, b = _plant(tmp_path, "a"), _plant(tmp_path, "b")
+    (b / "trial_games.csv").unlink()
+    out = tmp_path / "cmp"
+    _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "holds no trial_games.csv")
