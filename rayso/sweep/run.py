@@ -312,13 +312,21 @@ TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished
 def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig3_4: bool = False) -> dict[str, Any]:
     """timings.json after ``run`` (this run's stage times) over the ``previous`` file: a study
     split over several runs (``--grids``, or a resume after a cut-off) keeps the time of every
-    grid it did not rerun, and of the Figs 3-4 evaluation it kept; ``runs`` lists each run's own
+    grid it did not rerun, and of the Figs 3-4 evaluation it kept; a grid it resumed (the same
+    Tune experiment) adds this run's time to the earlier ones; ``runs`` lists each run's own
     times in order (a file from before ``runs`` becomes its first entry)."""
     previous = dict(previous or {})
     history = previous.pop("runs", None)
     if history is None:
         history = [previous] if previous else []
-    merged = {**run, "grids_s": {**previous.get("grids_s", {}), **run.get("grids_s", {})}}
+    # A grid whose Tune experiment this run resumed (same name) adds its time: a finished grid
+    # resumed adds ~0 s, not replaces its training time; a changed grid is a new experiment.
+    before, now = previous.get("experiments", {}), run.get("experiments", {})
+    grids = dict(previous.get("grids_s", {}))
+    for grid, seconds in run.get("grids_s", {}).items():
+        resumed = grid in before and before.get(grid) == now.get(grid)
+        grids[grid] = round(grids.get(grid, 0.0) + seconds, 1) if resumed else seconds
+    merged = {**run, "grids_s": grids, "experiments": {**before, **now}}
     if kept_fig3_4 and "eval_fig3_4_s" in previous:
         merged["eval_fig3_4_s"] = previous["eval_fig3_4_s"]
     return {**merged, "runs": [*history, run]}
@@ -572,7 +580,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         timings_path,
         merge_timings(
             json.loads(timings_path.read_text()) if timings_path.is_file() else None,
-            {**timings, "grids_s": grid_wall, "total_s": record["wall_s"]},
+            {**timings, "grids_s": grid_wall, "experiments": record["experiments"], "total_s": record["wall_s"]},
             kept_fig3_4=bool(kept),
         ),
     )

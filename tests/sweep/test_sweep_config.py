@@ -589,7 +589,20 @@ def test_timings_of_a_study_split_over_runs_keep_every_stage():
     again = merge_timings(merged, third)
     assert again["grids_s"] == {"weight_ratio": 3000.0, "costs": 100.0} and again["eval_fig3_4_s"] == 5.0
     assert again["runs"] == [first, second, third]
-    assert merge_timings(None, first) == {**first, "runs": [first]}
+    assert merge_timings(None, first) == {**first, "experiments": {}, "runs": [first]}
+
+
+def test_timings_of_a_resumed_grid_add_up():
+    """A grid resumed in its same Tune experiment (a cut-off run, or a finished study run again,
+    as `--seeds` does for the profile's own seed) adds its time; a new experiment replaces it."""
+    from rayso.sweep.run import merge_timings
+
+    first = {"grids_s": {"costs": 76.4}, "experiments": {"costs": "quick_costs_f8a8e980"}, "total_s": 773.8}
+    again = {"grids_s": {"costs": 0.1}, "experiments": {"costs": "quick_costs_f8a8e980"}, "total_s": 48.3}
+    assert merge_timings(first, again)["grids_s"] == {"costs": 76.5}
+    changed = {"grids_s": {"costs": 90.0}, "experiments": {"costs": "quick_costs_0badbeef"}, "total_s": 800.0}
+    merged = merge_timings(first, changed)
+    assert merged["grids_s"] == {"costs": 90.0} and merged["experiments"] == {"costs": "quick_costs_0badbeef"}
 
 
 # ---------------------------------------------------------------- stale Tier I checkpoints
