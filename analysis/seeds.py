@@ -112,7 +112,12 @@ def render(profile: str, frame: pd.DataFrame, price: dict[str, float]) -> str:
         )
     out.append("| price |  |  |  |  | " + " | ".join(f"{price[o]:.1f}" for o in OPTIONS[1:]) + " |")
     threads = [
-        f"seed {r['seed']}: {_n(r['tier1_train_s'], '{:.0f} s')} at {_n(r['torch_threads'], '{:.0f}')} torch thread(s)"
+        f"seed {r['seed']}: {_n(r['tier1_train_s'], '{:.0f} s')}"
+        + (
+            " (threads not recorded)"
+            if pd.isna(r["torch_threads"])
+            else f" at {r['torch_threads']:.0f} torch thread(s)"
+        )
         for _, r in frame.iterrows()
     ]
     out += ["", "Tier I training time and threads: " + "; ".join(threads) + "."]
