@@ -497,14 +497,19 @@ def test_profiles_extend_one_another_and_loops_are_refused(tmp_path):
         load_profile(path, "loop")
 
 
-def test_quick_maddpg_is_quick_with_the_centralised_critic():
-    import dataclasses
+def test_quick_maddpg_still_trains_its_published_workers():
+    """quick_maddpg keeps the recipe its published study was trained with (the quick profile
+    has since moved on): its training record is that of docs/results/quick_maddpg/."""
+    from rayso.tier1.config import RUN_ONLY_KEYS, Tier1Config, record_differences
 
-    from rayso.tier1.config import Tier1Config
-
-    quick, maddpg = Tier1Config.load("quick"), Tier1Config.load("quick_maddpg")
-    assert maddpg.ddpg.centralised_critic and not quick.ddpg.centralised_critic
-    assert dataclasses.replace(maddpg, ddpg=dataclasses.replace(maddpg.ddpg, centralised_critic=False)) == quick
+    maddpg = Tier1Config.load("quick_maddpg")
+    assert maddpg.ddpg.centralised_critic and not Tier1Config.load("quick").ddpg.centralised_critic
+    published = json.loads((CONFIG_DIR.parent / "docs/results/quick_maddpg/tier1_eval.json").read_text())["config"]
+    record = {
+        section: {k: v for k, v in published[section].items() if (section, k) not in RUN_ONLY_KEYS}
+        for section in ("env", "tier1", "ddpg")
+    }
+    assert record_differences(record, maddpg.training_record()) == []
     p = plan("quick_maddpg")
     assert p.config.tier1.profile == "quick_maddpg" and p.config.tier2.profile == "quick" and p.num_trials == 22
 
