@@ -60,6 +60,9 @@ profiles:
       checkpoint_games: 2000
     ddpg:
       exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
+  quick_n6:                 # N = L = 6: the quick recipe in a world of six workers and six
+    extends: quick          # landmarks (the paper's three, doubled), for the scaling studies
+    env: {num_agents: 6, num_landmarks: 6}
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one
