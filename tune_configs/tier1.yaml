@@ -61,8 +61,15 @@ profiles:
     ddpg:
       exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
   quick_n6:                 # N = L = 6: the quick recipe in a world of six workers and six
-    extends: quick          # landmarks (the paper's three, doubled), for the scaling studies
+    extends: quick          # landmarks (the paper's three, doubled), for the scaling studies.
     env: {num_agents: 6, num_landmarks: 6}
+                            # Measured (one run, 957.5 s of training at two threads, 80 ms per
+                            # game; 1,000 held-out games): regret 142.2 / 153.0 / 138.6 / 148.5
+                            # under none / vision / comm / both, so vision is worth -10.8
+                            # [-12.2, -9.5] and both -6.3 [-8.0, -4.6]: these workers do worse
+                            # with the wider view they trained with. The scripted coordinating
+                            # worker gets 93.7 / 69.5 / 84.9 / 60.2 (vision +24.2) from the same
+                            # world: the recipe, not the world, fails at N = 6.
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one

@@ -48,6 +48,9 @@ profiles:
       epsilon_games: 1500  # explore over the first half
       target_update_steps: 1000  # more frequent target copies for the short budget
       buffer_size: 50000   # ~1000 games of replay
+  quick_n6:                # the quick manager over tier1.yaml's quick_n6 workers (N = L = 6), at
+    extends: quick         # the paper's per-step costs (how costs should scale with N is open)
+    env: {num_agents: 6, num_landmarks: 6}
   paper:                   # the paper's scale
     tier2:
       games: 30000         # the paper's 30,000 one-game epochs
