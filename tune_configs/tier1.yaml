@@ -62,7 +62,7 @@ profiles:
       exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
   quick_n6:                 # N = L = 6: the quick recipe in a world of six workers and six
     extends: quick          # landmarks (the paper's three, doubled), for the scaling studies.
-    env: {num_agents: 6, num_landmarks: 6}
+    env: {num_agents: 6, num_landmarks: 6}   # six workers, six landmarks, the same arena
                             # Measured (one run, 957.5 s of training at two threads, 80 ms per
                             # game; 1,000 held-out games): regret 142.2 / 153.0 / 138.6 / 148.5
                             # under none / vision / comm / both, so vision is worth -10.8

@@ -50,7 +50,7 @@ profiles:
       buffer_size: 50000   # ~1000 games of replay
   quick_n6:                # the quick manager over tier1.yaml's quick_n6 workers (N = L = 6), at
     extends: quick         # the paper's per-step costs (how costs should scale with N is open)
-    env: {num_agents: 6, num_landmarks: 6}
+    env: {num_agents: 6, num_landmarks: 6}   # the workers' world (must match their checkpoint)
   paper:                   # the paper's scale
     tier2:
       games: 30000         # the paper's 30,000 one-game epochs
