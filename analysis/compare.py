@@ -21,7 +21,6 @@ games, or the games of a shared setting); studies that share no grid setting.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
 from rayso.common import stats  # noqa: E402
-from rayso.common.io import atomic_write, write_csv, write_text  # noqa: E402
+from rayso.common.io import atomic_write, read_json, recorded_folder, write_csv, write_text  # noqa: E402
 from rayso.common.schema import OPTIONS  # noqa: E402
 
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
@@ -55,23 +54,13 @@ class Study:
     tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
 
 
-def _json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"`{path}` is not readable JSON ({err})") from None
-
-
 def _tier1(folder: Path, manifest: dict) -> dict | None:
     """tier1_eval.json of a published folder, or of the sweep's Tier I checkpoint."""
-    candidates = [folder / "tier1_eval.json"]
-    if manifest.get("workers_checkpoint"):
-        raw = Path(manifest["workers_checkpoint"])
-        candidates += [raw / "tier1_eval.json", folder.resolve().parent.parent / raw / "tier1_eval.json"]
-    for path in candidates:
-        if path.is_file():
-            return _json(path).get("resource_value")
-    return None
+    if (folder / "tier1_eval.json").is_file():
+        return read_json(folder / "tier1_eval.json").get("resource_value")
+    raw = manifest.get("workers_checkpoint")
+    workers = recorded_folder(raw, folder, "tier1_eval.json") if raw else None
+    return read_json(workers / "tier1_eval.json").get("resource_value") if workers else None
 
 
 def load_study(folder: str | os.PathLike) -> Study:
@@ -86,13 +75,13 @@ def load_study(folder: str | os.PathLike) -> Study:
     settings = summary[summary["manager"] == "learned"][["trial", *SETTING]].drop_duplicates("trial")
     games = pd.read_csv(folder / "trial_games.csv").drop(columns=["grid"]).rename(columns={"seed": "game_seed"})
     games = games.merge(settings, on="trial")
-    manifest = _json(folder / "manifest.json")
+    manifest = read_json(folder / "manifest.json")
     return Study(
         folder.name,
         folder,
         manifest,
         games,
-        _json(folder / "heuristics.json"),
+        read_json(folder / "heuristics.json"),
         pd.read_csv(folder / "option_by_step.csv"),
         _tier1(folder, manifest),
     )

@@ -10,13 +10,12 @@ not a pass.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import pandas as pd
 
-from rayso.common.io import write_csv, write_text
+from rayso.common.io import read_json, write_csv, write_text
 from rayso.common.schema import OPTIONS
 
 CLAIMS = tuple(range(1, 8))
@@ -24,19 +23,12 @@ TABLE_FILE = "seeds.csv"
 REPORT_FILE = "README.md"
 
 
-def _json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"`{path}` is not readable JSON ({err}): has that seed's study finished?") from None
-
-
 def seed_row(seed: int, results: str | os.PathLike, workers: str | os.PathLike) -> dict:
     """One seed's row: its workers' regret and resource values, and its claims' verdicts."""
     results, workers = Path(results), Path(workers)
-    tier1 = _json(workers / "tier1_eval.json")
+    tier1 = read_json(workers / "tier1_eval.json")
     learned = tier1["resource_value"]["rows"]["learned"]
-    claims = {c["id"]: c for c in _json(results / "heuristics.json")["claims"]}
+    claims = {c["id"]: c for c in read_json(results / "heuristics.json")["claims"]}
     row: dict = {"seed": seed, "study": results.name}
     # How the workers were trained: a seed fixes a run at one torch thread count (design.md §8.1)
     row["tier1_train_s"] = tier1.get("train_s", tier1.get("wall_s"))
@@ -99,10 +91,7 @@ def render(profile: str, frame: pd.DataFrame, price: dict[str, float]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for _, r in frame.iterrows():
-        values = [
-            f"{r[f'value_{o}']:+.1f} [{r[f'value_{o}_ci_low']:+.1f}, {r[f'value_{o}_ci_high']:+.1f}]"
-            for o in OPTIONS[1:]
-        ]
+        values = [_value(r, o) for o in OPTIONS[1:]]
         out.append(
             f"| {r['seed']} | "
             + " | ".join(f"{r[f'regret_{o}']:.1f}" for o in OPTIONS)
@@ -149,7 +138,7 @@ def write_seeds(out: str | os.PathLike, profile: str, studies: list[tuple[int, P
     """seeds.csv and README.md under ``out`` (atomically); returns their paths."""
     out = Path(out)
     frame = seeds_frame(studies)
-    price = _json(Path(studies[0][2]) / "tier1_eval.json")["resource_value"]["price"]
+    price = read_json(Path(studies[0][2]) / "tier1_eval.json")["resource_value"]["price"]
     table = write_csv(out / TABLE_FILE, frame)
     report = write_text(out / REPORT_FILE, render(profile, frame, price) + "\n")
     return Path(table), Path(report)

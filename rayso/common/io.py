@@ -64,6 +64,25 @@ def write_json(path: str | os.PathLike, data: Any) -> Path:
     return write_text(path, json_text(data))
 
 
+def read_json(path: str | os.PathLike) -> Any:
+    """A JSON file's content; ``ValueError`` naming the file if it is missing or unreadable."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"`{path}` is not readable JSON ({err})") from None
+
+
+def recorded_folder(raw: str | os.PathLike, results: str | os.PathLike, holding: str) -> Path | None:
+    """The folder a results folder's record names (such as manifest.json's ``workers_checkpoint``)
+    that holds ``holding``: absolute, or relative to the working directory or to the repository
+    root the results folder lies in (``results/<profile>/`` -> ``../..``); None if none does."""
+    for base in (Path.cwd(), Path(results).resolve().parent.parent):
+        candidate = Path(raw) if Path(raw).is_absolute() else base / raw
+        if (candidate / holding).is_file():
+            return candidate
+    return None
+
+
 def write_csv(path: str | os.PathLike, frame) -> Path:
     """Write a pandas DataFrame atomically, without the index, with fixed float format."""
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.6g"))

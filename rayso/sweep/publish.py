@@ -25,7 +25,7 @@ from typing import Any
 
 from analysis.seeds import REPORT_FILE as SEEDS_README
 from analysis.seeds import TABLE_FILE as SEEDS_TABLE
-from rayso.common.io import atomic_write, json_text, portable_paths
+from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
 from rayso.tier1.workers import export_inference
 
 MAX_BYTES = 5 * 1024 * 1024
@@ -47,29 +47,20 @@ SEEDS_FILES = (SEEDS_TABLE, SEEDS_README)  # a folder of `rayso sweep --seeds`
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
-def _json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise ValueError(f"`{path}` is not readable JSON ({err})") from None
-
-
 def _portable_json(data: dict) -> bytes:
     """``data`` as ``write_json`` writes it, its absolute paths made portable."""
     return json_text(portable_paths(data)).encode()
 
 
 def _workers_dir(manifest: dict, results: Path) -> Path:
-    """The Tier I checkpoint of manifest.json: absolute, or relative to the working directory
-    or to the repository root the results folder lies in (results/<profile>/ -> ../..)."""
+    """The Tier I checkpoint of manifest.json (``rayso.common.io.recorded_folder``)."""
     raw = manifest.get("workers_checkpoint")
     if not raw:
         raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
-    for base in (Path.cwd(), results.resolve().parent.parent):
-        candidate = Path(raw) if Path(raw).is_absolute() else base / raw
-        if (candidate / TIER1_EVAL).is_file():
-            return candidate
-    raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
+    folder = recorded_folder(raw, results, TIER1_EVAL)
+    if folder is None:
+        raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
+    return folder
 
 
 def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
@@ -77,17 +68,17 @@ def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
     other records hold: Tier I training (workers.json), each grid and the total (sweep.json),
     the Figs 3-4 evaluation (manifest.json); the figures and the report were not timed."""
     if (results / TIMINGS).is_file():
-        timings = {"source": f"{TIMINGS} of the sweep", **_json(results / TIMINGS)}
+        timings = {"source": f"{TIMINGS} of the sweep", **read_json(results / TIMINGS)}
         # A sweep that reused its Tier I checkpoint timed ~0 s for it: add the checkpoint's own
         # training time (tier1_eval.json), which a reader needs to size a rerun.
         # (train_s: Tune's training time over every resume; wall_s in an older tier1_eval.json)
-        ev = _json(workers / TIER1_EVAL) if (workers / TIER1_EVAL).is_file() else {}
+        ev = read_json(workers / TIER1_EVAL) if (workers / TIER1_EVAL).is_file() else {}
         trained = ev.get("train_s", ev.get("wall_s"))
         return {**timings, "tier1_train_s": trained}
     if not (results / "sweep.json").is_file():
         raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")
-    sweep = _json(results / "sweep.json")
-    train = _json(workers / "workers.json").get("wall_s") if (workers / "workers.json").is_file() else None
+    sweep = read_json(results / "sweep.json")
+    train = read_json(workers / "workers.json").get("wall_s") if (workers / "workers.json").is_file() else None
     return {
         "source": "sweep.json, workers.json and manifest.json (this sweep predates timings.json)",
         "tier1_train_s": train,
@@ -134,7 +125,7 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
         missing.append("figures/*.png")
     if missing:
         raise ValueError(f"`{results}` is incomplete: no {', '.join(missing)} (has the sweep finished?)")
-    manifest = _json(results / "manifest.json")
+    manifest = read_json(results / "manifest.json")
     lacking = [k for k in ("git_commit", "packages") if not manifest.get(k)]
     if lacking:
         raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
@@ -142,10 +133,10 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
     # A published record names no machine's absolute paths.
     files["manifest.json"] = _portable_json(manifest)
-    _json(results / "heuristics.json"), _json(results / "trials.json")
+    read_json(results / "heuristics.json"), read_json(results / "trials.json")
     files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
-    files[TIER1_EVAL] = _portable_json(_json(workers / TIER1_EVAL))
+    files[TIER1_EVAL] = _portable_json(read_json(workers / TIER1_EVAL))
     files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
     # The study's workers, inference only (their actors, checksummed): a reader can evaluate
     # them or build a new study on them without training Tier I again.

@@ -122,7 +122,9 @@ def check_world(p: SweepPlan, tier1_cfg: Tier1Config, cfgs_by_grid: dict[str, di
         env, source = tier1_cfg.env, f"tier1.yaml's profile `{p.config.tier1.profile}`"
     for grid, cfgs in cfgs_by_grid.items():
         for trial, cfg in cfgs.items():
-            for key in cfg.env.world_differences(env)[:1]:
+            differ = cfg.env.world_differences(env)
+            if differ:
+                key = differ[0]
                 raise ValueError(
                     f"`env.{key}` = {getattr(cfg.env, key)!r} of grid `{grid}` (trial {trial}) differs from "
                     f"{source} {getattr(env, key)!r}: a manager runs its workers in the world they learned"

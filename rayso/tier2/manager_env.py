@@ -78,9 +78,12 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
         return CoordinatedWorkers(env)
     else:
         workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
-    for key in env.world_differences(workers.env)[:1]:
-        mine, theirs = getattr(env, key), getattr(workers.env, key)
-        raise ValueError(f"`env.{key}` = {mine!r} differs from the Tier I workers' {theirs!r}")
+    differ = env.world_differences(workers.env)
+    if differ:
+        key = differ[0]
+        raise ValueError(
+            f"`env.{key}` = {getattr(env, key)!r} differs from the Tier I workers' {getattr(workers.env, key)!r}"
+        )
     return workers
 
 

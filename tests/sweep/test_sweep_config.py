@@ -387,22 +387,15 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
     """One row per (grid, trial, manager): of two outputs of one trial the later one is kept, a
     grid run this time replaces its rows of the previous summary, other grids' rows stay."""
     point, games, steps = _frames()
-    first = TrialOutput(
-        point,
-        None,
-        summary_rows(point, games, steps, 3),
-        option_by_step_rows(point, steps),
-        games=trial_games_rows(point, games),
-    )
+
+    def output(games, steps, iterations):
+        summary, obs = summary_rows(point, games, steps, iterations), option_by_step_rows(point, steps)
+        return TrialOutput(point, None, summary, obs, games=trial_games_rows(point, games))
+
+    first = output(games, steps, 3)
     games2 = games.assign(score=games["score"] + 10.0)
     steps2 = steps.assign(option="both")
-    second = TrialOutput(
-        point,
-        None,
-        summary_rows(point, games2, steps2, 5),
-        option_by_step_rows(point, steps2),
-        games=trial_games_rows(point, games2),
-    )
+    second = output(games2, steps2, 5)
     other = summary_rows(point, games, steps, 9).assign(grid="weight_ratio", trial="weight_ratio_00")
     stale = summary_rows(point, games, steps, 1)  # costs_03 from an earlier run of the costs grid
     pd.concat([other, stale]).to_csv(tmp_path / "summary.csv", index=False)
