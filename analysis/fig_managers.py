@@ -110,6 +110,27 @@ def option_shares_by_step(steps: pd.DataFrame, manager: str = "learned") -> pd.D
     return counts.div(counts.sum(axis=1), axis=0)
 
 
+def plot_option_by_step_units(steps: pd.DataFrame, manager: str = "learned") -> plt.Figure:
+    """Fig 4 per manager of a team (steps.csv's ``unit`` and ``group``): one panel each."""
+    units = steps[steps["manager"] == manager].groupby(["unit", "group"], sort=True)
+    fig, axes = plt.subplots(
+        1, len(units), figsize=(3.6 * len(units) + 1.6, 3.8), sharey=True, layout="constrained", squeeze=False
+    )
+    for ax, ((unit, group), rows) in zip(axes[0], units):
+        shares = option_shares_by_step(rows, manager)
+        t = shares.index.to_numpy()
+        ax.stackplot(t, *[shares[o].to_numpy() for o in OPTIONS], colors=[OPTION_COLORS[o] for o in OPTIONS], alpha=0.9)
+        ax.set_xlim(t.min(), t.max())
+        ax.set_ylim(0, 1)
+        ax.set_title(f"manager {unit}: workers {str(group).replace('+', ', ')}")
+        ax.set_xlabel("time step t")
+    axes[0][0].set_ylabel("share of games choosing the option")
+    handles = [plt.Rectangle((0, 0), 1, 1, color=OPTION_COLORS[o]) for o in OPTIONS]
+    fig.legend(handles, [OPTION_LABELS[o] for o in OPTIONS], loc="outside right center", title="option")
+    fig.suptitle(f"Fig 4 per manager — {MANAGER_LABELS.get(manager, manager)}: option ratio at each step")
+    return fig
+
+
 def plot_option_by_step(shares: pd.DataFrame, games: int | None = None, manager: str = "learned") -> plt.Figure:
     """Fig 4: stacked area of the option shares over the steps of a game."""
     fig, ax = plt.subplots(figsize=(8.5, 4.5), layout="constrained")

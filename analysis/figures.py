@@ -22,7 +22,7 @@ import pandas as pd  # noqa: E402
 from analysis import fig_managers, fig_sweeps  # noqa: E402
 from rayso.common import schema  # noqa: E402
 from rayso.common.io import atomic_write  # noqa: E402
-from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS  # noqa: E402
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS, UNIT_COLUMNS  # noqa: E402
 from rayso.heuristics import settings  # noqa: E402
 
 # results/<profile>/option_by_step.csv: per sweep trial, manager and step, how many evaluation
@@ -33,6 +33,7 @@ TABLES = {
     "steps": ("steps.csv", STEP_COLUMNS),
     "summary": ("summary.csv", SUMMARY_COLUMNS),
     "option_by_step": ("option_by_step.csv", OPTION_BY_STEP_COLUMNS),
+    "units": ("units.csv", UNIT_COLUMNS),  # several managers only
 }
 FIGURES = (
     "fig3_scores",
@@ -42,6 +43,7 @@ FIGURES = (
     "fig7_score_vs_costs",
     "fig8_shares_vs_costs",
 )
+TEAM_FIGURES = ("fig4_option_by_step_units",)  # several managers (tier2.groups): Fig 4 per manager
 FORMATS = ("png", "pdf")
 DPI = 150
 
@@ -92,7 +94,7 @@ def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
 
 
 def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
-    """The figures the tables allow, keyed by the names of ``FIGURES``."""
+    """The figures the tables allow, keyed by the names of ``FIGURES`` and ``TEAM_FIGURES``."""
     figs: dict[str, plt.Figure] = {}
     games = tables.get("games")
     if games is not None and len(games):
@@ -105,6 +107,8 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
         figs["fig4_option_by_step"] = fig_managers.plot_option_by_step(
             fig_managers.option_shares_by_step(steps), games=learned["game"].nunique()
         )
+        if "unit" in steps.columns:
+            figs["fig4_option_by_step_units"] = fig_managers.plot_option_by_step_units(steps)
     summary = tables.get("summary")
     if summary is not None:
         weights = settings.aggregate_settings(summary, schema.WEIGHT_GRID)

@@ -24,6 +24,7 @@ from analysis import claims as claims_mod
 from analysis import figures as figs
 from analysis import tier1_section as resource_value  # the Tier I resource-value table
 from analysis.fig_managers import MANAGER_LABELS, score_table
+from analysis.units import render_units, units_section
 from rayso.common import stats
 from rayso.common.io import atomic_write, display_path, write_json, write_text
 from rayso.common.schema import COSTS_GRID, OPTIONS, RESOURCE_OPTIONS
@@ -184,6 +185,8 @@ def _tree_section(results: Path, decisions: dict | None, seed: int) -> dict:
         decisions["num_landmarks"],
         decisions["base_vision"],
     )
+    if np.ndim(decisions["option"]) == 2:
+        return {"skipped": "several managers: one tree per manager, in the section on each manager"}
     raw = np.column_stack([decisions["full_obs"], decisions["t"]])  # (M, N*D + 1)
     fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed, raw_state=raw)
     manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"], decisions["base_vision"])
@@ -241,6 +244,7 @@ def build_report(
     content["tree"] = _clean(_tree_section(results, decisions, seed))
     content["resource_value"] = _clean(resource_value.tier1_section(results))
     content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
+    content["units"] = _clean(units_section(tables, decisions, seed))
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
         "phases": {
@@ -514,6 +518,7 @@ def render_markdown(content: dict) -> str:
         else:
             out += ["games.csv has no `tree` manager yet: evaluate the pickled tree to compare its score.", ""]
 
+    out += render_units(content.get("units"), fmt, content["figures"].get("fig4_option_by_step_units"))
     out += [
         "## Thresholds",
         "",
@@ -551,7 +556,8 @@ def write_report(
     if draw_figures:
         figure_paths = figs.draw_figures(results, tables)
     else:
-        figure_paths = [p for name in figs.FIGURES if (p := results / "figures" / f"{name}.png").is_file()]
+        names = (*figs.FIGURES, *figs.TEAM_FIGURES)
+        figure_paths = [p for name in names if (p := results / "figures" / f"{name}.png").is_file()]
     content = build_report(results, tables, decisions, figure_paths, seed)
     report = write_text(results / REPORT_FILE, render_markdown(content))
     data = write_json(results / JSON_FILE, content)

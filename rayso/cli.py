@@ -104,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="play held-out games with each manager, write tidy CSVs")
     p.add_argument("--profile", default="quick")
+    p.add_argument("--config", default=None, help="alternative tier2 YAML")
     p.add_argument("--workers", default=None, help="Tier I checkpoint")
     p.add_argument("--manager", default=None, help="Tier II checkpoint (for the learned manager)")
     p.add_argument("--managers", default=None, help="comma-separated manager names")

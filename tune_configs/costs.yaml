@@ -33,6 +33,10 @@ profiles:
     seeds: [0]             # one training run per pair (the paper: 3)
     note: "quick: 1 seed per pair instead of the paper's 3"   # printed with the trial count
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
+  # The studies of several managers (sweep.yaml's managers_m1/m2/m3): the quick grid.
+  managers_m1: {extends: quick}   # one manager
+  managers_m2: {extends: quick}   # two managers
+  managers_m3: {extends: quick}   # three managers
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

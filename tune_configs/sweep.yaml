@@ -106,6 +106,19 @@ profiles:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
+  # Several managers (design.md §3.2) over the published quick workers: the quick study with
+  # one manager (M = 1), two (workers 0 and 1, and worker 2) and three (one per worker), each
+  # seeing its own group and paid the team's reward, all on the same held-out games, so that
+  # `rayso compare` pairs them game by game (docs/studies.md).
+  managers_m1:                       # one manager: the paper's
+    extends: quick                   # the quick study ...
+    tier1: {workers: docs/results/quick/workers}   # ... over the published quick workers
+  managers_m2:                       # two managers
+    extends: managers_m1             # the same, with ...
+    tier2: {profile: quick_m2}       # ... tier2.yaml's two managers
+  managers_m3:                       # three managers
+    extends: managers_m1             # the same, with ...
+    tier2: {profile: quick_m3}       # ... tier2.yaml's three managers
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8); not yet run.
   paper_maddpg:

@@ -18,6 +18,11 @@ defaults:
     num_envs: 64           # worlds stepped together by the vector env (one batched worker forward)
     seed: 0                # RLlib / env seed; training worlds draw seeds below 10**9
     workers_seed: 0        # only for workers = random_init (tests, smoke runs)
+    groups: null           # several managers (design.md §3.2): a partition of the workers, one
+                           # manager per group, e.g. [[0, 1], [2]]; null = one of all workers (paper)
+    observe: group         # what a manager sees: its group only, or `all` (and the others' positions)
+    manager_reward: team   # each manager's reward: the team's, or its `group`'s regret and cost
+    manager_sharing: independent  # one Q-network per manager, or one `shared` (index in its input)
   dqn:
     hiddens: [256, 128]    # Q network (paper), ReLU, linear output per option
     lr: 1.0e-4             # Adam learning rate (paper)
@@ -51,6 +56,12 @@ profiles:
   quick_n6:                # the quick manager over tier1.yaml's quick_n6 workers (N = L = 6), at
     extends: quick         # the paper's per-step costs (how costs should scale with N is open)
     env: {num_agents: 6, num_landmarks: 6}   # the workers' world (must match their checkpoint)
+  quick_m2:                # two managers (design.md §3.2): one for workers 0 and 1, one for
+    extends: quick         # worker 2, each seeing its group only and paid the team's reward
+    tier2: {groups: [[0, 1], [2]]}   # the partition: a list of worker-index lists
+  quick_m3:                # three managers, one per worker, each seeing its own worker only
+    extends: quick         # and paid the team's reward
+    tier2: {groups: [[0], [1], [2]]}   # the partition: a list of worker-index lists
   paper:                   # the paper's scale
     tier2:
       games: 30000         # the paper's 30,000 one-game epochs

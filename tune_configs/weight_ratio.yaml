@@ -22,6 +22,10 @@ profiles:
   # The quick study: the same 11 trials, with the quick Tier II budget set in sweep.yaml.
   quick: {}
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
+  # The studies of several managers (sweep.yaml's managers_m1/m2/m3): the quick grid.
+  managers_m1: {extends: quick}   # one manager
+  managers_m2: {extends: quick}   # two managers
+  managers_m3: {extends: quick}   # three managers
   # The paper's study.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

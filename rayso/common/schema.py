@@ -11,6 +11,9 @@ OPTIONS = ("none", "vision", "comm", "both")  # index = manager action
 GAME_COLUMNS = ("manager", "game", "seed", "regret", "cost", "score")
 # results/<run>/steps.csv: one row per (manager, game, step)
 STEP_COLUMNS = ("manager", "game", "t", "option", "regret", "cost")
+# ... with several managers (tier2.groups): one row per (manager, game, step, unit); unit is the
+# manager's index, group its workers ("0+1"), regret its group's, cost its share of the step's
+TEAM_STEP_COLUMNS = (*STEP_COLUMNS, "unit", "group")
 # results/<profile>/summary.csv: one row per (sweep trial, manager). score_ci_low/high: the 95%
 # bootstrap CI of the mean score over the trial's games; diff_random*: the paired per-game
 # score difference to the random manager on the same seeds (mean, 95% bootstrap CI), empty on
@@ -38,6 +41,10 @@ SUMMARY_COLUMNS = (
     "share_both",
     "iterations",
 )
+
+# results/<profile>/units.csv, with several managers (tier2.groups): summary.csv's rows per unit
+# (its group's regret, its share of the cost, its options), keyed by the unit and its group.
+UNIT_COLUMNS = (*SUMMARY_COLUMNS, "unit", "group")
 
 # Managers the evaluator knows by name; "learned" is the trained DQN, "tree" the distilled rules.
 STATIC_MANAGERS = {f"always_{name}": i for i, name in enumerate(OPTIONS)}

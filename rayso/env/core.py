@@ -157,17 +157,25 @@ class SoSCore:
         return out
 
     def observe(self, state: WorldState, options: np.ndarray) -> np.ndarray:
-        """(B, N, D) observation under ``options`` (B,) ints: out-of-range entities are zeros.
+        """(B, N, D) observation under ``options``: (B,) ints, one option per world, or (B, N),
+        one per worker (several managers, each granting its own group). Out-of-range entities
+        are zeros.
 
-        An entity at distance d from agent i is visible iff d <= the world's vision range.
-        With communication, i also gets each entity that a neighbour j it sees sees directly
-        (one hop), at its true relative position, which is j's relative position + (p_j - p_i).
+        An entity at distance d from agent i is visible iff d <= i's vision range. With
+        communication, i also gets each entity that a neighbour j it sees sees directly (one
+        hop, with j's own vision range), at its true relative position, which is j's relative
+        position + (p_j - p_i). Communication is a right to receive: j need not hold it.
         """
         l = self.num_landmarks
         options = np.asarray(options)
         _, dist = self._geometry(state)
-        vis = dist <= self._vision_table[options]  # (N, L + N, B)
-        comm = HAS_COMM[options]  # (B,)
+        if options.ndim == 2:  # (B, N): worker i's range and comm right from its own option
+            per_worker = options.T  # (N, B)
+            vis = dist <= self._vision_table[per_worker][:, None, :]  # (N, L + N, B)
+            comm = HAS_COMM[per_worker][:, None, :]  # (N, 1, B)
+        else:
+            vis = dist <= self._vision_table[options]  # (N, L + N, B)
+            comm = HAS_COMM[options]  # (B,)
         if comm.any():
             # relay[i, e] = OR_j vis[i, j] & vis[j, e]; j = i is included (vis[i, i] holds),
             # so relay already contains i's own view.
@@ -206,8 +214,12 @@ class SoSCore:
         return np.ascontiguousarray(((dist[:, self.num_landmarks :] < COLLISION_DIST).sum(axis=1) - 1).T)
 
     def cost(self, options: np.ndarray) -> np.ndarray:
-        """(B,) resource cost of one step under ``options``."""
-        return self._cost_table[np.asarray(options)]
+        """(B,) resource cost of one step under ``options`` (B,), or (B, N) per worker: each
+        worker pays 1/N of its option's price (design.md §3.2), so a team of one option pays it."""
+        options = np.asarray(options)
+        if options.ndim == 2:
+            return self._cost_table[options].mean(axis=1)
+        return self._cost_table[options]
 
     # --- internals ----------------------------------------------------------------------
 

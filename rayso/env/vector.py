@@ -117,8 +117,8 @@ class SoSVectorEnv:
         return self._obs, -regret, np.zeros(self.num_worlds, dtype=bool), truncated, info
 
     def set_options(self, options: np.ndarray | Sequence[int] | int) -> np.ndarray:
-        """Use ``options`` (B,) (or one int for all worlds) for the coming step; returns the
-        observation rebuilt under them."""
+        """Use ``options`` (B,) (or one int for all worlds, or (B, N) one per worker) for the
+        coming step; returns the observation rebuilt under them."""
         self._require_running()
         self.next_options = self._check_options(options)
         self._obs = self.core.observe(self._state, self.next_options)
@@ -184,9 +184,11 @@ class SoSVectorEnv:
         arr = np.asarray(options)
         if arr.ndim == 0:
             arr = np.full(self.num_worlds, arr)
-        if arr.shape != (self.num_worlds,) or arr.dtype.kind not in "iu":
+        per_worker = (self.num_worlds, self.config.num_agents)
+        if arr.shape not in ((self.num_worlds,), per_worker) or arr.dtype.kind not in "iu":
             raise ValueError(
-                f"`options` must be {self.num_worlds} integer option ids, got {arr.dtype} array of shape {arr.shape}"
+                f"`options` must be {self.num_worlds} integer option ids (or {per_worker}, one per worker), "
+                f"got {arr.dtype} array of shape {arr.shape}"
             )
         if ((arr < 0) | (arr >= len(OPTIONS))).any():
             raise ValueError(f"`options` must lie in 0..{len(OPTIONS) - 1} ({', '.join(OPTIONS)})")

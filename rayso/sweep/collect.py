@@ -21,7 +21,7 @@ from ray import tune
 
 from rayso.sweep.bundle_trial import failure_reason, is_bundle_checkpoint, member_state
 from rayso.sweep.config import TrialPoint
-from rayso.sweep.trial import TRIAL_FILE, TrialFailure, TrialOutput, is_finished, trial_games_rows
+from rayso.sweep.trial import TRIAL_FILE, UNITS_FILE, TrialFailure, TrialOutput, is_finished, trial_games_rows
 
 
 def trial_point(config: dict[str, Any]) -> TrialPoint:
@@ -57,6 +57,7 @@ def _read_output(point: TrialPoint, ckpt, path: str | None) -> TrialOutput:
             json.loads((Path(d) / TRIAL_FILE).read_text()),
             path,
             trial_games_rows(point, pd.read_csv(Path(d) / "games.csv")),
+            pd.read_csv(Path(d) / UNITS_FILE) if (Path(d) / UNITS_FILE).is_file() else None,
         )
 
 

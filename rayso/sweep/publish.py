@@ -39,7 +39,7 @@ COPIED = (
     "trials.json",
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
-OPTIONAL = ("trial_games.csv",)
+OPTIONAL = ("trial_games.csv", "units.csv")
 TIER1_EVAL = "tier1_eval.json"
 WORKERS_DIR = "workers"  # the study's Tier I actors, inference only (rayso.tier1.actors)
 TIMINGS = "timings.json"

@@ -43,7 +43,7 @@ from analysis.report import TREE_FILE, write_report
 from rayso.common.console import GamesProgress, TrialsProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
-from rayso.common.schema import SUMMARY_COLUMNS
+from rayso.common.schema import SUMMARY_COLUMNS, UNIT_COLUMNS
 from rayso.env.config import EnvConfig
 from rayso.sweep.bundle_trial import run_bundle
 from rayso.sweep.collect import collect, trial_point, trial_records
@@ -55,6 +55,7 @@ from rayso.sweep.trial import (
     OPTION_BY_STEP_COLUMNS,
     TRIAL_FILE,
     TRIAL_GAMES_COLUMNS,
+    UNITS_FILE,
     TrialFailure,
     TrialOutput,
     check_workers,
@@ -274,8 +275,9 @@ def tensorboard_command(p: SweepPlan) -> str:
 def aggregate(
     outputs: list[TrialOutput], previous: Path | None = None, grids: set[str] | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """summary, option_by_step and trial_games over all trials: one row per (grid, trial,
-    manager), (…, step, option) and (grid, trial, game). Rows of other grids than ``grids``
+    """summary, option_by_step, trial_games and units over all trials: one row per (grid, trial,
+    manager), (…, step, option), (grid, trial, game) and (grid, trial, unit, manager) (empty but
+    for several managers). Rows of other grids than ``grids``
     (those run this time; default: those in ``outputs``) are kept from ``previous`` (an earlier
     results folder), so ``--grids costs`` keeps the w sweep."""
     tables = {
@@ -289,6 +291,11 @@ def aggregate(
             [o.games for o in outputs if o.games is not None],
             TRIAL_GAMES_COLUMNS,
             ["grid", "trial", "game"],
+        ),
+        "units": (
+            [o.units for o in outputs if o.units is not None],
+            UNIT_COLUMNS,
+            ["grid", "trial", "unit", "manager"],
         ),
     }
     if grids is None:
@@ -514,10 +521,12 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
                 f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}",
                 flush=True,
             )
-        summary, option_by_step, trial_games = aggregate(outputs, previous=p.results, grids=set(p.points))
+        summary, option_by_step, trial_games, units = aggregate(outputs, previous=p.results, grids=set(p.points))
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
         write_csv(p.results / "trial_games.csv", trial_games)
+        if len(units):
+            write_csv(p.results / UNITS_FILE, units)
         write_json(
             p.results / TRIALS_FILE, trial_status(p, outputs, [(f.trial, f.error) for f in errors], previous=p.results)
         )

@@ -40,7 +40,16 @@ from ray import tune
 from rayso.common import stats
 from rayso.common.config import deep_merge
 from rayso.common.io import write_csv, write_json
-from rayso.common.schema import EVAL_COST, EVAL_REGRET, EVAL_SCORE, EVAL_SHARE, OPTIONS, RANDOM_SCORE, SUMMARY_COLUMNS
+from rayso.common.schema import (
+    EVAL_COST,
+    EVAL_REGRET,
+    EVAL_SCORE,
+    EVAL_SHARE,
+    OPTIONS,
+    RANDOM_SCORE,
+    SUMMARY_COLUMNS,
+    UNIT_COLUMNS,
+)
 from rayso.sweep.config import TrialPoint, workers_fingerprint
 from rayso.tier2 import train as tier2
 from rayso.tier2.evaluate import evaluate
@@ -139,6 +148,8 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
     return {k: float(v) for k, v in metrics.items()}
 
 
+UNITS_FILE = "units.csv"  # a trial's, and results/<profile>/'s, rows of UNIT_COLUMNS
+
 # results/<profile>/trial_games.csv: every trial's learned manager on each held-out game, so two
 # studies evaluated on the same games can be compared game by game at every setting.
 TRIAL_GAMES_COLUMNS = ("grid", "trial", "game", "seed", "regret", "cost", "score")
@@ -151,15 +162,34 @@ def trial_games_rows(point: TrialPoint, games: pd.DataFrame) -> pd.DataFrame:
     return out[list(TRIAL_GAMES_COLUMNS)].reset_index(drop=True)
 
 
+def unit_summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int) -> pd.DataFrame:
+    """With several managers (steps.csv's ``unit``): ``summary_rows`` per unit, each unit booked
+    with its group's regret and its share of the cost (``UNIT_COLUMNS``; empty without units)."""
+    if "unit" not in steps.columns:
+        return pd.DataFrame(columns=list(UNIT_COLUMNS))
+    seeds = games.drop_duplicates("game").set_index("game")["seed"]
+    frames = []
+    for (unit, group), rows in steps.groupby(["unit", "group"], sort=True):
+        per_game = rows.groupby(["manager", "game"], sort=False)[["regret", "cost"]].sum().reset_index()
+        per_game = per_game.assign(
+            seed=per_game["game"].map(seeds), score=per_game["regret"] + point.w * per_game["cost"]
+        )
+        frames.append(summary_rows(point, per_game, rows, iterations).assign(unit=unit, group=str(group)))
+    return pd.concat(frames, ignore_index=True)[list(UNIT_COLUMNS)]
+
+
 def write_tables(
     point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int, out: Path
 ) -> pd.DataFrame:
-    """A finished trial's tables (``TABLES``) into ``out``; its summary rows."""
+    """A finished trial's tables (``TABLES``, and ``units.csv`` with several managers) into
+    ``out``; its summary rows."""
     summary = summary_rows(point, games, steps, iterations)
     write_csv(out / "games.csv", games)
     write_csv(out / "steps.csv", steps)
     write_csv(out / "summary.csv", summary)
     write_csv(out / "option_by_step.csv", option_by_step_rows(point, steps))
+    if "unit" in steps.columns:
+        write_csv(out / UNITS_FILE, unit_summary_rows(point, games, steps, iterations))
     return summary
 
 
@@ -174,6 +204,7 @@ class TrialOutput:
     info: dict[str, Any] = dataclasses.field(default_factory=dict)  # its trial.json
     path: str | None = None  # the Tune trial's folder in Tune's storage
     games: pd.DataFrame | None = None  # its learned manager's held-out games (TRIAL_GAMES_COLUMNS)
+    units: pd.DataFrame | None = None  # with several managers, its summary per unit (UNIT_COLUMNS)
 
 
 @dataclasses.dataclass

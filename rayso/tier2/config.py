@@ -5,11 +5,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from rayso.common.config import build, config_path, deep_merge, load_profile, require, to_dict
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
+from rayso.tier2.teams import Team, check_groups
 
 # Flat override shortcuts (what a sweep varies) -> their place in the config.
 SHORTCUTS = {
@@ -28,6 +29,13 @@ class Tier2RunSettings:
     num_envs: int = 64
     seed: int = 0
     workers_seed: int = 0
+    # Several managers (rayso.tier2.teams, design.md §3.2): a partition of the workers, one
+    # manager per group (None: one manager of all workers), what each sees, how each is paid,
+    # and whether they share one Q-network.
+    groups: tuple[tuple[int, ...], ...] | None = None
+    observe: Literal["group", "all"] = "group"
+    manager_reward: Literal["team", "group"] = "team"
+    manager_sharing: Literal["independent", "shared"] = "independent"
 
     def __post_init__(self) -> None:
         require(self.games >= 1, "tier2.games", f"must be >= 1, got {self.games}")
@@ -99,6 +107,19 @@ class Tier2Config:
     tier2: Tier2RunSettings = field(default_factory=Tier2RunSettings)
     dqn: DQNSettings = field(default_factory=DQNSettings)
     eval: Tier2EvalSettings = field(default_factory=Tier2EvalSettings)
+
+    def __post_init__(self) -> None:
+        check_groups(self.tier2.groups, self.env.num_agents)
+        require(
+            self.team.single or not self.dqn.dueling,
+            "dqn.dueling",
+            "is not supported with several managers (`tier2.groups`): their Q-networks are plain MLPs",
+        )
+
+    @property
+    def team(self) -> Team:
+        """The managers and their groups (one of all workers unless ``tier2.groups`` is set)."""
+        return Team.of(self.env, self.tier2)
 
     @classmethod
     def load(

@@ -33,12 +33,13 @@ import numpy as np
 import pandas as pd
 
 from rayso.common.io import atomic_write, write_json
-from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS
+from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, TEAM_STEP_COLUMNS
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import resolve_workers, single_thread_torch
 from rayso.tier2.managers import make_manager, parse_names
+from rayso.tier2.teams import Team
 from rayso.tier2.train import default_paths, read_run_info, workers_spec
 
 DEFAULT_MANAGERS = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
@@ -62,30 +63,50 @@ class Decisions:
 
 
 def play(
-    manager, workers, env: EnvConfig, games: int, seed: int
+    manager, workers, env: EnvConfig, games: int, seed: int, team: Team | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All ``games`` games of one manager as one batch.
 
-    Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32."""
-    options, regret, full = play_members([manager], workers, env, games, seed, keep_obs=True)
-    return options[:, 0], regret[:, 0], env.cost_table[options[:, 0]], full[:, 0]
+    Returns options, regret, cost (T, G) per step and full_obs (T, G, N*D) float32; with a
+    ``team`` of several managers, options, regret, cost (T, G, M) per unit (regret: its
+    group's, cost: its share)."""
+    options, regret, full = play_members([manager], workers, env, games, seed, keep_obs=True, team=team)
+    options, regret = options[:, 0], regret[:, 0]
+    cost = env.cost_table[options] * (team.share if options.ndim == 3 else 1.0)
+    return options, regret, cost, full[:, 0]
+
+
+def team_of(managers: Sequence[Any]) -> Team | None:
+    """The team of several managers among ``managers`` (a ``TeamManager``'s), or None."""
+    teams = [m.team for m in managers if isinstance(getattr(m, "team", None), Team) and not m.team.single]
+    return teams[0] if teams else None
 
 
 def play_members(
-    managers: Sequence[Any], workers, env: EnvConfig, games: int, seed: int, keep_obs: bool = False
+    managers: Sequence[Any],
+    workers,
+    env: EnvConfig,
+    games: int,
+    seed: int,
+    keep_obs: bool = False,
+    team: Team | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The same ``games`` held-out games played by each of K managers, all K x G worlds in one
     batch: one worker forward per step for every world, each manager called on its own G worlds.
     The workers and the physics do not see the costs or w, so one world serves every setting.
 
-    Returns options, regret (T, K, G) and, with ``keep_obs``, full_obs (T, K, G, N*D) float32."""
+    Returns options, regret (T, K, G) and, with ``keep_obs``, full_obs (T, K, G, N*D) float32.
+    With a ``team`` of several managers, options and regret are (T, K, G, M), per unit: a
+    manager that answers one option per world (static, random) grants it to every group."""
     single_thread_torch()
     env = dataclasses.replace(env, resource="none")  # every option comes from the managers
+    units = team is not None and not team.single
     K, G, T = len(managers), int(games), env.max_steps
+    M = team.units if units else 1
     worlds = SoSVectorEnv(env, num_worlds=K * G)
     worlds.reset(np.tile(np.arange(seed, seed + G, dtype=np.int64), K))  # member-major: worlds k*G .. k*G+G-1
-    options = np.empty((T, K, G), dtype=np.int64)
-    regret = np.empty((T, K, G))
+    options = np.empty((T, K, G, M), dtype=np.int64)
+    regret = np.empty((T, K, G, M))
     full = np.empty((T, K, G, env.manager_obs_dim), dtype=np.float32) if keep_obs else None
     for manager in managers:
         if hasattr(manager, "reset"):
@@ -96,11 +117,20 @@ def play_members(
         if full is not None:
             full[t] = view
         steps.fill(t)
-        chosen = np.concatenate([np.asarray(m(view[k], steps)) for k, m in enumerate(managers)])
-        obs = worlds.set_options(chosen)  # validates shape and range
-        _, _, _, _, info = worlds.step(workers(obs))
-        options[t] = info["option"].reshape(K, G)
-        regret[t] = info["regret"].sum(axis=1).reshape(K, G)  # (K*G, N) -> (K, G)
+        chosen = [np.asarray(m(view[k], steps)) for k, m in enumerate(managers)]
+        if units:
+            per_unit = np.concatenate([c if c.ndim == 2 else np.repeat(c[:, None], M, axis=1) for c in chosen])
+            obs = worlds.set_options(team.worker_options(per_unit))  # validates shape and range
+            _, _, _, _, info = worlds.step(workers(obs))
+            options[t] = per_unit.reshape(K, G, M)
+            regret[t] = team.unit_regret(info["regret"]).reshape(K, G, M)
+        else:
+            obs = worlds.set_options(np.concatenate(chosen))  # validates shape and range
+            _, _, _, _, info = worlds.step(workers(obs))
+            options[t] = info["option"].reshape(K, G, 1)
+            regret[t] = info["regret"].sum(axis=1).reshape(K, G, 1)  # (K*G, N) -> (K, G)
+    if not units:
+        options, regret = options[..., 0], regret[..., 0]
     return options, regret, full
 
 
@@ -136,31 +166,39 @@ def evaluate_with_decisions(
     if not managers:
         raise ValueError("no manager to evaluate")
     T, G = env.max_steps, int(games)
+    team = team_of(list(managers.values()))
     game_frames, step_frames = [], []
     decisions = None
     for name, manager in managers.items():
-        options, regret, cost, full = play(manager, workers, env, G, seed)
-        games_df, steps_df = _frames(name, options, regret, cost, env.weight, seed)
+        options, regret, cost, full = play(manager, workers, env, G, seed, team=team)
+        games_df, steps_df = _frames(name, options, regret, cost, env.weight, seed, team)
         game_frames.append(games_df)
         step_frames.append(steps_df)
         if name == keep:
             decisions = Decisions(
                 full_obs=full.transpose(1, 0, 2).reshape(G * T, -1),  # (T, G, K) -> (G*T, K)
                 t=np.tile(np.arange(T), G),
-                option=options.T.ravel(),
+                option=options.swapaxes(0, 1).reshape(G * T, *options.shape[2:]),  # (G*T,) or (G*T, M)
                 game=np.repeat(np.arange(G), T),
             )
     games_df = pd.concat(game_frames, ignore_index=True)[list(GAME_COLUMNS)]
-    steps_df = pd.concat(step_frames, ignore_index=True)[list(STEP_COLUMNS)]
+    steps_df = pd.concat(step_frames, ignore_index=True)[list(step_columns(team))]
     return games_df, steps_df, decisions
 
 
+def step_columns(team: Team | None) -> tuple[str, ...]:
+    """steps.csv's columns: one row per step, or with several managers per (step, unit)."""
+    return TEAM_STEP_COLUMNS if team is not None and not team.single else STEP_COLUMNS
+
+
 def _frames(
-    name: str, options: np.ndarray, regret: np.ndarray, cost: np.ndarray, w: float, seed: int
+    name: str, options: np.ndarray, regret: np.ndarray, cost: np.ndarray, w: float, seed: int, team: Team | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """One manager's (T, G) options, regret and cost -> its rows of games_df and steps_df."""
-    T, G = options.shape
-    g_regret, g_cost = regret.sum(axis=0), cost.sum(axis=0)
+    """One manager's (T, G) options, regret and cost -> its rows of games_df and steps_df; with
+    several managers (T, G, M), per unit: a game's regret and cost are the units' sums."""
+    T, G = options.shape[:2]
+    M = options.shape[2] if options.ndim == 3 else 1
+    g_regret, g_cost = regret.reshape(T, G, -1).sum(axis=(0, 2)), cost.reshape(T, G, -1).sum(axis=(0, 2))
     games_df = pd.DataFrame(
         {
             "manager": name,
@@ -171,18 +209,20 @@ def _frames(
             "score": g_regret + w * g_cost,
         }
     )
-    # (T, G) -> game-major rows: game 0 steps 0..T-1, game 1 ...
-    steps_df = pd.DataFrame(
-        {
-            "manager": name,
-            "game": np.repeat(np.arange(G), T),
-            "t": np.tile(np.arange(T), G),
-            "option": np.asarray(OPTIONS)[options.T.ravel()],
-            "regret": regret.T.ravel(),
-            "cost": cost.T.ravel(),
-        }
-    )
-    return games_df, steps_df
+    # (T, G[, M]) -> game-major rows: game 0 steps 0..T-1 (each step's units in order), game 1 ...
+    order = (1, 0, 2) if options.ndim == 3 else (1, 0)
+    steps = {
+        "manager": name,
+        "game": np.repeat(np.arange(G), T * M),
+        "t": np.tile(np.repeat(np.arange(T), M), G),
+        "option": np.asarray(OPTIONS)[options.transpose(order).ravel()],
+        "regret": regret.transpose(order).ravel(),
+        "cost": cost.transpose(order).ravel(),
+    }
+    if options.ndim == 3:
+        steps["unit"] = np.tile(np.arange(M), G * T)
+        steps["group"] = np.asarray(team.labels())[steps["unit"]]
+    return games_df, pd.DataFrame(steps)
 
 
 # Settings a bundle's members may differ in: the booking, which the workers and physics never see.
@@ -210,17 +250,19 @@ def evaluate_bundle(
         if other != base:
             key = next(key for key in base if base[key] != other[key])
             raise ValueError(f"bundle member {k}'s world differs from member 0's in `env.{key}`: only w and costs may")
-    options, regret, _ = play_members(learned, workers, envs[0], games, seed)
-    played = {name: play_members([m], workers, envs[0], games, seed) for name, m in (shared or {}).items()}
+    team = team_of(learned)
+    share = team.share if team is not None else 1.0  # each unit's part of a step's price
+    options, regret, _ = play_members(learned, workers, envs[0], games, seed, team=team)
+    played = {name: play_members([m], workers, envs[0], games, seed, team=team) for name, m in (shared or {}).items()}
     out = []
     for k, env in enumerate(envs):
-        frames = [_frames("learned", options[:, k], regret[:, k], env.cost_table[options[:, k]], env.weight, seed)]
-        for name, (opts, reg, _) in played.items():
-            frames.append(_frames(name, opts[:, 0], reg[:, 0], env.cost_table[opts[:, 0]], env.weight, seed))
+        games_of = [("learned", options[:, k], regret[:, k])]
+        games_of += [(name, opts[:, 0], reg[:, 0]) for name, (opts, reg, _) in played.items()]
+        frames = [_frames(n, o, r, env.cost_table[o] * share, env.weight, seed, team) for n, o, r in games_of]
         out.append(
             (
                 pd.concat([f[0] for f in frames], ignore_index=True)[list(GAME_COLUMNS)],
-                pd.concat([f[1] for f in frames], ignore_index=True)[list(STEP_COLUMNS)],
+                pd.concat([f[1] for f in frames], ignore_index=True)[list(step_columns(team))],
             )
         )
     return out
@@ -333,7 +375,7 @@ def format_table(table: pd.DataFrame) -> str:
 def main(args: argparse.Namespace) -> Path:
     """``rayso evaluate``: validate every input, play, then write results/<run>/ (the command
     draws the figures from them)."""
-    cfg = Tier2Config.load(args.profile)
+    cfg = Tier2Config.load(args.profile, args.config)
     games = cfg.eval.games if args.games is None else args.games
     if games < 1:
         raise ValueError(f"`--games` must be a positive integer, got {games}")

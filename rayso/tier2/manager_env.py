@@ -41,6 +41,7 @@ from rayso.env.config import EnvConfig
 from rayso.env.policies import masked_coordination_actions
 from rayso.env.vector import SoSVectorEnv
 from rayso.tier1.workers import FrozenWorkers, load_workers
+from rayso.tier2.teams import Team
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
@@ -195,7 +196,9 @@ class ManagerWorlds:
     world at ``env``'s weight and costs. The costs only enter the booking: the workers and the
     physics do not see them."""
 
-    def __init__(self, env: EnvConfig, workers, num_worlds: int, settings: np.ndarray | None = None):
+    def __init__(
+        self, env: EnvConfig, workers, num_worlds: int, settings: np.ndarray | None = None, team: Team | None = None
+    ):
         single_thread_torch()
         # The vector env's own resource is irrelevant: every step's option comes from set_options.
         self.env = dataclasses.replace(env, resource="none")
@@ -212,17 +215,27 @@ class ManagerWorlds:
         self._costs = np.stack([np.zeros_like(cv), cv, cc, cv + cc], axis=1)  # (B, 4) c(option), unweighted
         self._weighted = w[:, None] * self._costs  # (B, 4) w * c(option)
         self._rows = np.arange(num_worlds)
+        self._w = w
+        self.team = team
 
     def reset(self, world_seeds: np.ndarray) -> np.ndarray:
         self.worlds.reset(world_seeds)
         return self.observation()
 
     def observation(self) -> np.ndarray:
-        """(B, N * D) float32: the manager's omniscient view."""
+        """(B, N * D) float32: the manager's omniscient view; with a ``team``, (B, M, obs_dim):
+        each unit's own view (``Team.unit_obs``)."""
+        if self.team is not None:
+            return self.team.unit_obs(self.worlds.manager_obs())
         return self.worlds.manager_obs().astype(np.float32)
 
     def step(self, options: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """options (B,) -> obs (B, N*D), reward (B,), truncated (B,), regret (B,), cost (B,)."""
+        """options (B,) -> obs (B, N*D), reward (B,), truncated (B,), regret (B,), cost (B,).
+
+        With a ``team``: options (B, M) -> obs (B, M, obs_dim), reward (B, M) (each unit's),
+        truncated, and the team's regret and cost (B,)."""
+        if self.team is not None:
+            return self._team_step(np.asarray(options))
         obs = self.worlds.set_options(options)  # (B, N, D) the workers' view under the options
         actions = self.workers(obs)  # (B, N, 2), one batched forward
         _, _, _, truncated, info = self.worlds.step(actions)
@@ -231,6 +244,15 @@ class ManagerWorlds:
         cost = self._costs[self._rows, option]  # (B,) unweighted
         reward = -(regret + self._weighted[self._rows, option])
         return self.observation(), reward, truncated, regret, cost
+
+    def _team_step(self, options: np.ndarray):
+        team = self.team
+        obs = self.worlds.set_options(team.worker_options(options))  # (B, N, D) under each group's option
+        actions = self.workers(obs)
+        _, _, _, truncated, info = self.worlds.step(actions)
+        costs = team.unit_costs(options, self._costs)  # (B, M)
+        reward = team.unit_rewards(info["regret"], costs, self._w)
+        return self.observation(), reward, truncated, info["regret"].sum(axis=1), costs.sum(axis=1)
 
 
 def manager_spaces(env: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:

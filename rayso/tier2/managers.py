@@ -12,19 +12,25 @@ each batch of games so that a stochastic manager replays the same draws every ru
 
 from __future__ import annotations
 
+import json
 import pickle
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 import torch
+from ray.rllib.core.rl_module.multi_rl_module import MultiRLModule
 from ray.rllib.core.rl_module.rl_module import RLModule
 
+from rayso.common.config import build
 from rayso.common.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
+from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import single_thread_torch
+from rayso.tier2.teams import Team
 
 MODULE_DIR = "manager"  # the RLModule checkpoint inside a Tier II run folder
+RUN_INFO = "tier2.json"  # beside it: the config it was trained with, its workers, its curve
 
 
 class Manager(Protocol):
@@ -76,8 +82,48 @@ class LearnedManager:
         return self.q_values(full_obs).argmax(axis=1).astype(np.int64)
 
 
-def load_learned(path: str | Path) -> LearnedManager:
-    """A Tier II run folder (holding ``manager/``) or the module folder itself -> manager.
+class TeamManager:
+    """Several learned managers (``rayso.tier2.teams``): the full view (B, N*D) -> (B, M), unit
+    m's greedy option from its own view, for its own group."""
+
+    def __init__(self, modules: Sequence, team: Team, path: Path | None = None):
+        self.modules, self.team, self.path = list(modules), team, path
+        for module in self.modules:
+            module.eval()
+
+    def q_values(self, full_obs: np.ndarray) -> np.ndarray:
+        """(B, N*D) -> (B, M, 4) each unit's Q values."""
+        single_thread_torch()
+        team = self.team
+        x = torch.from_numpy(team.unit_obs(np.asarray(full_obs, dtype=np.float32)))  # (B, M, W)
+        widths = [team.obs_dim] * team.units if team.sharing == "shared" else team.view_dims
+        with torch.no_grad():
+            return np.stack(
+                [
+                    module.compute_q_values({"obs": x[:, m, :width].contiguous()})["qf_preds"].numpy()
+                    for m, (module, width) in enumerate(zip(self.modules, widths))
+                ],
+                axis=1,
+            )
+
+    def __call__(self, full_obs: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return self.q_values(full_obs).argmax(axis=2).astype(np.int64)
+
+
+def run_team(path: Path) -> Team:
+    """The team a Tier II run was trained as, from its ``tier2.json``."""
+    info = path / RUN_INFO
+    try:
+        cfg = build(Tier2Config, json.loads(info.read_text())["config"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise ValueError(f"Tier II checkpoint `{path}` has no readable {RUN_INFO} for its managers: {err}") from None
+    return cfg.team
+
+
+def load_learned(path: str | Path) -> LearnedManager | TeamManager:
+    """A Tier II run folder (holding ``manager/``) or the module folder itself -> manager: a
+    ``LearnedManager``, or a ``TeamManager`` for a run of several managers (an RLlib
+    ``MultiRLModule``, one module per unit or one shared).
 
     ``ValueError`` naming the path if it is missing or not a restorable RLModule."""
     path = Path(path)
@@ -90,6 +136,13 @@ def load_learned(path: str | Path) -> LearnedManager:
         module = RLModule.from_checkpoint(str(module_dir.resolve()))
     except Exception as err:  # torch/pickle/json errors all mean the same here
         raise ValueError(f"Tier II checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
+    if isinstance(module, MultiRLModule):
+        team = run_team(module_dir.parent)
+        ids = ["shared"] * team.units if team.sharing == "shared" else [f"manager_{m}" for m in range(team.units)]
+        missing = [i for i in dict.fromkeys(ids) if i not in module]
+        if missing:
+            raise ValueError(f"Tier II checkpoint `{path}` holds no module `{missing[0]}` for its managers")
+        return TeamManager([module[i] for i in ids], team, path)
     if not hasattr(module, "compute_q_values"):
         raise ValueError(f"Tier II checkpoint `{path}` is not a DQN module ({type(module).__name__})")
     return LearnedManager(module, path)

@@ -22,6 +22,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
+import numpy as np
 import ray
 from ray.rllib.algorithms.dqn import DQNConfig
 from ray.rllib.core import DEFAULT_MODULE_ID
@@ -41,10 +43,8 @@ from rayso.tier2.manager_env import (
     resolve_workers,
     single_thread_torch,
 )
-from rayso.tier2.managers import MODULE_DIR, load_learned
+from rayso.tier2.managers import MODULE_DIR, RUN_INFO, load_learned
 from rayso.tier2.runner import ManagerEnvRunner
-
-RUN_INFO = "tier2.json"
 
 
 def default_paths(profile: str) -> tuple[Path, Path]:
@@ -136,9 +136,12 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     )
 
 
-def manager_module_spec(cfg: Tier2Config, inference_only: bool = True):
-    """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), without an env."""
+def manager_module_spec(cfg: Tier2Config, inference_only: bool = True, obs_dim: int | None = None):
+    """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), without an env;
+    ``obs_dim``: another input width (a unit of several managers, ``rayso.tier2.teams``)."""
     spaces = manager_spaces(cfg.env)
+    if obs_dim is not None:
+        spaces = (gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32), spaces[1])
     return build_dqn_config(cfg, RANDOM_INIT).get_rl_module_spec(
         spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only
     )
@@ -175,6 +178,8 @@ def train(
     out = Path(out_dir)
     # Fail now, naming the checkpoint, not later inside RLlib.
     resolve_workers(workers_spec(workers_path), cfg.env, cfg.tier2.workers_seed)
+    if not cfg.team.single:
+        return _train_team(cfg, workers_path, out, progress, on_result)
     single_thread_torch()
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
@@ -209,6 +214,31 @@ def train(
         algo.stop()
     games = curve[-1]["games"] if curve else 0
     write_json(out / RUN_INFO, run_info(cfg, workers_path, games, time.time() - t0, timers, curve))
+    return out
+
+
+def _train_team(cfg: Tier2Config, workers_path, out: Path, progress: bool, on_result) -> Path:
+    """Several managers (``tier2.groups``): trained as a one-member stacked population
+    (``rayso.tier2.bundle``), their networks saved as one RLlib ``MultiRLModule``."""
+    from rayso.tier2.bundle import train_bundle  # the population trainer builds on this module
+
+    curve: list[dict] = []
+
+    def report(row: dict) -> None:
+        curve.append(row)
+        line = {**row, "episode_return_mean": row["episode_return_mean"][0], "iteration": len(curve)}
+        if on_result is not None:
+            on_result({**line, "training_iteration": line["iteration"]})
+        if progress:
+            print(
+                f"  iter {line['iteration']:4d}  games {line['games']:7d}/{cfg.tier2.games}  "
+                f"return {line['episode_return_mean']:8.2f}  {line['time_s']:7.1f} s",
+                flush=True,
+            )
+
+    outcome = train_bundle([cfg], str(workers_path), [out], progress=report)
+    if outcome.failed:
+        raise ValueError(f"Tier II training of `{out}` stopped: {outcome.failed[0]}")
     return out
 
 

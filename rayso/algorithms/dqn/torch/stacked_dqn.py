@@ -63,9 +63,14 @@ class StackedQ(nn.Module):
 
     @classmethod
     def from_modules(cls, modules: Sequence[nn.Module]) -> StackedQ:
-        """The stack of K RLlib DQN modules (their current weights)."""
+        """The stack of K RLlib DQN modules (their current weights). Their input widths may
+        differ (managers of groups of different sizes): the stack takes the widest, and a
+        narrower member's extra input weights are zeros. Fed zero-padded inputs they get zero
+        gradients, and Adam leaves a weight with zero gradients and moments where it is, so such
+        a member computes and learns exactly what its own network would."""
         first = _linears(modules[0])
-        q = cls(len(modules), [first[0].in_features, *(layer.out_features for layer in first)])
+        width = max(_linears(m)[0].in_features for m in modules)
+        q = cls(len(modules), [width, *(layer.out_features for layer in first)])
         for k, module in enumerate(modules):
             q.load_member(k, module)
         return q
@@ -73,14 +78,15 @@ class StackedQ(nn.Module):
     def load_member(self, k: int, module: nn.Module) -> None:
         with torch.no_grad():
             for w, b, layer in zip(self.weights, self.biases, _linears(module)):
-                w[k].copy_(layer.weight)
+                w[k].zero_()
+                w[k, :, : layer.in_features].copy_(layer.weight)
                 b[k, 0].copy_(layer.bias)
 
     def store_member(self, k: int, module: nn.Module) -> None:
-        """Write member k's weights into an RLlib DQN module of the same shape (to save it)."""
+        """Write member k's weights into an RLlib DQN module of its shape (to save it)."""
         with torch.no_grad():
             for w, b, layer in zip(self.weights, self.biases, _linears(module)):
-                layer.weight.copy_(w[k])
+                layer.weight.copy_(w[k, :, : layer.in_features])
                 layer.bias.copy_(b[k, 0])
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
