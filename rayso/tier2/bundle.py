@@ -36,6 +36,7 @@ from rayso.common.io import write_json
 from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import ManagerWorlds, resolve_workers, single_thread_torch
+from rayso.tier2.team_env import module_ids
 from rayso.tier2.teams import Team
 from rayso.tier2.train import RUN_INFO, _save_module, epsilon_schedule, manager_module_spec, run_info, workers_spec
 
@@ -223,18 +224,10 @@ def train_bundle(
 
 
 def team_module(team: Team, specs, modules) -> MultiRLModule:
-    """A team's trained networks as one RLlib ``MultiRLModule``: ``manager_<m>`` per unit, or the
-    one ``shared`` network (the policy mapping lives in the config: ``tier2.groups``)."""
-    ids = [SHARED_ID] if team.sharing == "shared" else [unit_id(m) for m in range(team.units)]
+    """A team's trained networks as one RLlib ``MultiRLModule``, keyed as RLlib's multi-agent DQN
+    keys them (``rayso.tier2.team_env``): ``manager_<m>`` per manager, or one ``shared``."""
+    ids = list(dict.fromkeys(module_ids(team)))
     multi = MultiRLModule(rl_module_specs=dict(zip(ids, specs)))
     for i, module in zip(ids, modules):
         multi[i].set_state(module.get_state())
     return multi
-
-
-SHARED_ID = "shared"
-
-
-def unit_id(m: int) -> str:
-    """The module id of unit m's network in a team's ``MultiRLModule``."""
-    return f"manager_{m}"

@@ -27,6 +27,7 @@ from rayso.common.config import build
 from rayso.common.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import single_thread_torch
+from rayso.tier2.team_env import module_ids
 from rayso.tier2.teams import Team
 
 MODULE_DIR = "manager"  # the RLModule checkpoint inside a Tier II run folder
@@ -138,7 +139,7 @@ def load_learned(path: str | Path) -> LearnedManager | TeamManager:
         raise ValueError(f"Tier II checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
     if isinstance(module, MultiRLModule):
         team = run_team(module_dir.parent)
-        ids = ["shared"] * team.units if team.sharing == "shared" else [f"manager_{m}" for m in range(team.units)]
+        ids = module_ids(team)
         missing = [i for i in dict.fromkeys(ids) if i not in module]
         if missing:
             raise ValueError(f"Tier II checkpoint `{path}` holds no module `{missing[0]}` for its managers")

@@ -45,6 +45,7 @@ from rayso.tier2.manager_env import (
 )
 from rayso.tier2.managers import MODULE_DIR, RUN_INFO, load_learned
 from rayso.tier2.runner import ManagerEnvRunner
+from rayso.tier2.team_env import team_dqn_config
 
 
 def default_paths(profile: str) -> tuple[Path, Path]:
@@ -78,7 +79,7 @@ def run_info(
         "config": cfg.to_dict(),
         "workers_checkpoint": workers_spec(workers_path),
         "module": MODULE_DIR,
-        "rllib_module_id": "default_policy",
+        "rllib_module_id": "default_policy" if cfg.team.single else "per manager (tier2.groups)",
         "games_trained": games_trained,
         "wall_s": round(wall_s, 1),
         "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
@@ -178,12 +179,16 @@ def train(
     out = Path(out_dir)
     # Fail now, naming the checkpoint, not later inside RLlib.
     resolve_workers(workers_spec(workers_path), cfg.env, cfg.tier2.workers_seed)
-    if not cfg.team.single:
-        return _train_team(cfg, workers_path, out, progress, on_result)
     single_thread_torch()
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    algo = build_dqn_config(cfg, workers_path).build_algo()
+    team = cfg.team
+    # One manager: RLlib's DQN on the single-agent runner over the vector env. Several: RLlib's
+    # DQN over the multi-agent env, one module per manager (or one shared), a policy mapping.
+    config = build_dqn_config(cfg, workers_path) if team.single else team_dqn_config(cfg, workers_spec(workers_path))
+    algo = config.build_algo()
+    # A team's episode return sums its managers' rewards: M times the team's under the team reward.
+    per_team = team.units if team.reward == "team" else 1
     target, t0, curve = cfg.env_steps, time.time(), []
     try:
         steps = 0
@@ -195,7 +200,7 @@ def train(
                 "iteration": int(result.get("training_iteration", len(curve) + 1)),
                 "games": steps // cfg.env.max_steps,
                 "env_steps": steps,
-                "episode_return_mean": float(runners.get("episode_return_mean", float("nan"))),
+                "episode_return_mean": float(runners.get("episode_return_mean", float("nan"))) / per_team,
                 "time_s": round(time.time() - t0, 2),
             }
             curve.append(row)
@@ -208,37 +213,12 @@ def train(
                     flush=True,
                 )
         out.mkdir(parents=True, exist_ok=True)
-        _save_module(algo.get_module(), out)
-        timers = {k: round(v, 2) for k, v in algo.timers.items()}
+        _save_module(algo.get_module() if team.single else algo.env_runner.module, out)
+        timers = {k: round(v, 2) for k, v in getattr(algo, "timers", {}).items()}
     finally:
         algo.stop()
     games = curve[-1]["games"] if curve else 0
     write_json(out / RUN_INFO, run_info(cfg, workers_path, games, time.time() - t0, timers, curve))
-    return out
-
-
-def _train_team(cfg: Tier2Config, workers_path, out: Path, progress: bool, on_result) -> Path:
-    """Several managers (``tier2.groups``): trained as a one-member stacked population
-    (``rayso.tier2.bundle``), their networks saved as one RLlib ``MultiRLModule``."""
-    from rayso.tier2.bundle import train_bundle  # the population trainer builds on this module
-
-    curve: list[dict] = []
-
-    def report(row: dict) -> None:
-        curve.append(row)
-        line = {**row, "episode_return_mean": row["episode_return_mean"][0], "iteration": len(curve)}
-        if on_result is not None:
-            on_result({**line, "training_iteration": line["iteration"]})
-        if progress:
-            print(
-                f"  iter {line['iteration']:4d}  games {line['games']:7d}/{cfg.tier2.games}  "
-                f"return {line['episode_return_mean']:8.2f}  {line['time_s']:7.1f} s",
-                flush=True,
-            )
-
-    outcome = train_bundle([cfg], str(workers_path), [out], progress=report)
-    if outcome.failed:
-        raise ValueError(f"Tier II training of `{out}` stopped: {outcome.failed[0]}")
     return out
 
 

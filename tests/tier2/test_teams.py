@@ -186,12 +186,15 @@ def set_quick(configs: Path, tier2: dict, extra: dict | None = None) -> Path:
 
 
 def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_path):
-    """`rayso train-manager` then `rayso evaluate` with one manager per worker on a tiny budget:
+    """`rayso train-manager` (RLlib's multi-agent DQN, one module per manager) then `rayso
+    evaluate` with one manager per worker on a tiny budget (40 games, updates from game 4 on):
     an RLlib MultiRLModule of three managers, steps.csv with a row per unit and its group."""
-    path = set_quick(configs, {"groups": [[0], [1], [2]], "num_envs": 8, "games": 200}, {"dqn": TINY["dqn"]})
+    path = set_quick(configs, {"groups": [[0], [1], [2]], "games": 40}, {"dqn": TINY["dqn"]})
     assert cli(["train-manager", "--config", str(path), "--workers", "greedy", "--out", "m3"]) == 0
     manager = load_learned(tmp_path / "m3")
     assert isinstance(manager, TeamManager) and manager.team.units == 3
+    curve = pd.read_json(tmp_path / "m3" / "tier2.json", typ="series")["curve"]
+    assert curve[-1]["games"] >= 40
     args = ["evaluate", "--config", str(path), "--workers", "greedy", "--manager", "m3", "--games", "10"]
     assert cli([*args, "--managers", "learned,always_none,random", "--run", "m3"]) == 0
     steps = pd.read_csv(tmp_path / "results" / "m3" / "steps.csv")
@@ -203,6 +206,26 @@ def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_pa
     g = games[games["manager"] == "learned"].set_index("game")
     assert np.allclose(per_game["regret"], g["regret"]) and np.allclose(per_game["cost"], g["cost"])
     assert (steps[steps["manager"] == "always_none"]["cost"] == 0).all()
+
+
+@pytest.mark.parametrize("sharing", ["independent", "shared"])
+def test_a_bundle_of_teams_trains_saves_and_evaluates(tmp_path, sharing):
+    """The population loop with two managers of unequal groups (their views zero-padded to one
+    width) saves each member as a MultiRLModule that loads as a team and plays held-out games;
+    the members, trained at w = 1 and 3, differ."""
+    cfgs = tiny(groups=[[0, 1], [2]], manager_sharing=sharing, observe="all")
+    outs = [tmp_path / m for m in "ab"]
+    assert not train_bundle(cfgs, "greedy", outs).failed
+    managers = [load_learned(out) for out in outs]
+    assert all(isinstance(m, TeamManager) and m.team.labels() == ["0+1", "2"] for m in managers)
+    workers = resolve_workers("greedy", ENV)
+    full = ManagerWorlds(ENV, workers, 7).reset(np.arange(7))
+    options = [m(full, np.zeros(7, dtype=np.int64)) for m in managers]
+    assert options[0].shape == (7, 2) and options[0].min() >= 0 and options[0].max() < 4
+    q = [m.q_values(full) for m in managers]
+    assert not np.allclose(q[0], q[1])
+    games, steps = evaluate({"learned": managers[0]}, workers, cfgs[0].env, 5, 10**9)
+    assert len(games) == 5 and len(steps) == 5 * 50 * 2
 
 
 BAD = {
