@@ -37,6 +37,7 @@ profiles:
   managers_m1: {extends: quick}   # one manager
   managers_m2: {extends: quick}   # two managers
   managers_m3: {extends: quick}   # three managers
+  managers_m3_all: {extends: quick}   # three managers that see the others' positions
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

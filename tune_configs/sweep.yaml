@@ -119,6 +119,9 @@ profiles:
   managers_m3:                       # three managers
     extends: managers_m1             # the same, with ...
     tier2: {profile: quick_m3}       # ... tier2.yaml's three managers
+  managers_m3_all:                   # three managers that also see where the others are
+    extends: managers_m1             # the same, with ...
+    tier2: {profile: quick_m3_all}   # ... tier2.yaml's three managers seeing every position
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8); not yet run.
   paper_maddpg:

@@ -62,6 +62,9 @@ profiles:
   quick_m3:                # three managers, one per worker, each seeing its own worker only
     extends: quick         # and paid the team's reward
     tier2: {groups: [[0], [1], [2]]}   # the partition: a list of worker-index lists
+  quick_m3_all:            # three managers, each also seeing where the other workers are
+    extends: quick_m3      # (its own worker's view plus the others' positions)
+    tier2: {observe: all}  # its group's view and every other worker's position
   paper:                   # the paper's scale
     tier2:
       games: 30000         # the paper's 30,000 one-game epochs

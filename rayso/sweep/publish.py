@@ -52,18 +52,23 @@ def _portable_json(data: dict) -> bytes:
     return json_text(portable_paths(data)).encode()
 
 
-def _workers_dir(manifest: dict, results: Path) -> Path:
-    """The Tier I checkpoint of manifest.json (``rayso.common.io.recorded_folder``)."""
+def _workers_dir(manifest: dict, results: Path) -> tuple[Path, Path]:
+    """The Tier I checkpoint of manifest.json (``rayso.common.io.recorded_folder``) and the
+    tier1_eval.json of its workers: in the checkpoint, or, for the workers of a published study
+    (``docs/results/<profile>/workers``), beside them in that study's folder."""
     raw = manifest.get("workers_checkpoint")
     if not raw:
         raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
     folder = recorded_folder(raw, results, TIER1_EVAL)
-    if folder is None:
-        raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
-    return folder
+    if folder is not None:
+        return folder, folder / TIER1_EVAL
+    folder = recorded_folder(raw, results, "workers.json")
+    if folder is not None and folder.name == WORKERS_DIR and (folder.parent / TIER1_EVAL).is_file():
+        return folder, folder.parent / TIER1_EVAL
+    raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
 
 
-def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
+def _timings(results: Path, manifest: dict, workers: Path, evaluation: Path) -> dict[str, Any]:
     """timings.json of the sweep, or (a sweep from before it was written) the stage times its
     other records hold: Tier I training (workers.json), each grid and the total (sweep.json),
     the Figs 3-4 evaluation (manifest.json); the figures and the report were not timed."""
@@ -72,7 +77,7 @@ def _timings(results: Path, manifest: dict, workers: Path) -> dict[str, Any]:
         # A sweep that reused its Tier I checkpoint timed ~0 s for it: add the checkpoint's own
         # training time (tier1_eval.json), which a reader needs to size a rerun.
         # (train_s: Tune's training time over every resume; wall_s in an older tier1_eval.json)
-        ev = read_json(workers / TIER1_EVAL) if (workers / TIER1_EVAL).is_file() else {}
+        ev = read_json(evaluation) if evaluation.is_file() else {}
         trained = ev.get("train_s", ev.get("wall_s"))
         return {**timings, "tier1_train_s": trained}
     if not (results / "sweep.json").is_file():
@@ -129,15 +134,17 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     lacking = [k for k in ("git_commit", "packages") if not manifest.get(k)]
     if lacking:
         raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
-    workers = _workers_dir(manifest, results)
+    workers, evaluation = _workers_dir(manifest, results)
     files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
     # A published record names no machine's absolute paths.
     files["manifest.json"] = _portable_json(manifest)
     read_json(results / "heuristics.json"), read_json(results / "trials.json")
     files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
-    files[TIER1_EVAL] = _portable_json(read_json(workers / TIER1_EVAL))
-    files[TIMINGS] = (json.dumps(_timings(results, manifest, workers), indent=2) + "\n").encode()
+    files[TIER1_EVAL] = _portable_json(read_json(evaluation))
+    files[TIMINGS] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
+    if evaluation.parent != workers:  # a published study's workers: named by the manifest, not copied
+        return files
     # The study's workers, inference only (their actors, checksummed): a reader can evaluate
     # them or build a new study on them without training Tier I again.
     with tempfile.TemporaryDirectory() as tmp:
