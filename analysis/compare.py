@@ -249,23 +249,32 @@ def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None) -> str:
     )
     out += ["", "## The distilled rule trees", ""]
     for s in (a, b):
-        tree = s.heuristics.get("tree") or {}
-        if not tree.get("rules"):
-            out += [f"**{s.name}**: no rule tree.", ""]
-            continue
-        depth = tree.get("depth")
-        held = (tree.get("fidelity_by_depth") or {}).get(str(depth))
-        out += [
-            f"**{s.name}**: depth {depth}, held-out fidelity {_f(held) if held is not None else 'n/a'} "
-            f"(majority {_f(tree.get('majority_fidelity', float('nan')))}, forest "
-            f"{_f(tree.get('forest_fidelity', float('nan')))})",
-            "",
-            "```",
-            tree["rules"].rstrip(),
-            "```",
-            "",
-        ]
+        units = (s.heuristics.get("units") or {}).get("managers") or []
+        # A team of managers has one tree per manager (its report's section on each manager).
+        trees = [(f"{s.name}, manager {u['unit']} (workers {u['group']})", u["tree"]) for u in units]
+        for name, tree in trees or [(s.name, s.heuristics.get("tree") or {})]:
+            out += _tree_lines(name, tree)
     return "\n".join(out)
+
+
+def _tree_lines(name: str, tree: dict) -> list[str]:
+    if not tree.get("rules"):
+        return [f"**{name}**: no rule tree.", ""]
+    depth = tree.get("depth")
+    held = (tree.get("fidelity_by_depth") or {}).get(str(depth))
+
+    def shown(x) -> str:
+        return _f(x) if x is not None else "n/a"
+
+    return [
+        f"**{name}**: depth {depth}, held-out fidelity {shown(held)} "
+        f"(majority {shown(tree.get('majority_fidelity'))}, forest {shown(tree.get('forest_fidelity'))})",
+        "",
+        "```",
+        tree["rules"].rstrip(),
+        "```",
+        "",
+    ]
 
 
 def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.PathLike) -> list[Path]:

@@ -12,9 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rayso.common.io import display_path
-from rayso.tier1.resource_value import format_table
-
-TIER1_EVAL = "tier1_eval.json"
+from rayso.tier1.resource_value import evaluation_file, format_table
 
 
 def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None = None) -> dict[str, Any] | None:
@@ -28,7 +26,9 @@ def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None 
             return None
     if not workers:
         return None
-    path = Path(workers) / TIER1_EVAL
+    path = evaluation_file(workers)
+    if path is None:
+        return None
     try:
         table = json.loads(path.read_text()).get("resource_value")
     except (OSError, json.JSONDecodeError, AttributeError):

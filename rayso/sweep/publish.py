@@ -26,6 +26,7 @@ from typing import Any
 from analysis.seeds import REPORT_FILE as SEEDS_README
 from analysis.seeds import TABLE_FILE as SEEDS_TABLE
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
+from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
 
 MAX_BYTES = 5 * 1024 * 1024
@@ -40,8 +41,6 @@ COPIED = (
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
 OPTIONAL = ("trial_games.csv", "units.csv")
-TIER1_EVAL = "tier1_eval.json"
-WORKERS_DIR = "workers"  # the study's Tier I actors, inference only (rayso.tier1.actors)
 TIMINGS = "timings.json"
 SEEDS_FILES = (SEEDS_TABLE, SEEDS_README)  # a folder of `rayso sweep --seeds`
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
@@ -53,19 +52,16 @@ def _portable_json(data: dict) -> bytes:
 
 
 def _workers_dir(manifest: dict, results: Path) -> tuple[Path, Path]:
-    """The Tier I checkpoint of manifest.json (``rayso.common.io.recorded_folder``) and the
-    tier1_eval.json of its workers: in the checkpoint, or, for the workers of a published study
-    (``docs/results/<profile>/workers``), beside them in that study's folder."""
+    """The Tier I checkpoint of manifest.json (``rayso.common.io.recorded_folder``) and its
+    workers' tier1_eval.json (``rayso.tier1.resource_value.evaluation_file``)."""
     raw = manifest.get("workers_checkpoint")
     if not raw:
         raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
-    folder = recorded_folder(raw, results, TIER1_EVAL)
-    if folder is not None:
-        return folder, folder / TIER1_EVAL
     folder = recorded_folder(raw, results, "workers.json")
-    if folder is not None and folder.name == WORKERS_DIR and (folder.parent / TIER1_EVAL).is_file():
-        return folder, folder.parent / TIER1_EVAL
-    raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
+    evaluation = evaluation_file(folder) if folder is not None else None
+    if evaluation is None:
+        raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
+    return folder, evaluation
 
 
 def _timings(results: Path, manifest: dict, workers: Path, evaluation: Path) -> dict[str, Any]:

@@ -13,7 +13,9 @@ ceiling) and ``coordinated`` (the masked coordinating worker, ``rayso.policies``
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Callable, Mapping
+from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +27,18 @@ from rayso.env.policies import masked_coordination_actions, random_actions, refe
 from rayso.env.vector import SoSVectorEnv
 
 GAMES = 1000  # held-out games of the Tier I resource-value table
+TIER1_EVAL = "tier1_eval.json"  # in a Tier I checkpoint: its held-out evaluation and this table
+WORKERS_DIR = "workers"  # in a published study: its workers, inference only, beside its tier1_eval.json
+
+
+def evaluation_file(workers: str | os.PathLike) -> Path | None:
+    """The tier1_eval.json of a Tier I checkpoint, or of a published study's workers (which lies
+    beside them, in the study's folder); None if neither exists."""
+    workers = Path(workers)
+    for candidate in (workers / TIER1_EVAL, workers.parent / TIER1_EVAL if workers.name == WORKERS_DIR else None):
+        if candidate is not None and candidate.is_file():
+            return candidate
+    return None
 
 
 def option_game_regrets(

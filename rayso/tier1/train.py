@@ -34,7 +34,7 @@ from rayso.env import parallel_env
 from rayso.tier1.config import Tier1Config, record_fingerprint
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
-from rayso.tier1.resource_value import evaluate_workers, format_table, progress_fraction, resource_table
+from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_table, progress_fraction, resource_table
 from rayso.tier1.workers import load_workers, write_manifest
 
 ENV_NAME = "rayso_sos"
@@ -256,7 +256,7 @@ def train(
         "resource_value": resource_table(workers, cfg.env, cfg.eval.games, cfg.eval.seed),
         "tune_checkpoint": result.checkpoint.path,
     }
-    write_json(out / "tier1_eval.json", report)
+    write_json(out / TIER1_EVAL, report)
     return out
 
 
@@ -280,7 +280,7 @@ def main(args: argparse.Namespace) -> None:
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's legacy console: silent at 0
     train(cfg, out, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])
 
-    report = json.loads((out / "tier1_eval.json").read_text())
+    report = json.loads((out / TIER1_EVAL).read_text())
     s = report["mean_episode_regret"]
     print(
         f"held-out mean episode regret over {report['eval_games']} games: random {s['random']:.2f}, "
