@@ -5,6 +5,7 @@ defaults:
   env:                      # the SoS cooperative-navigation world (design.md §1; rayso/env/config.py)
     num_agents: 3           # workers N
     num_landmarks: 3        # landmarks L
+    arena: 1.0              # half-width of the square agents and landmarks start in (MPE: 1)
     max_steps: 50           # steps per game, no early termination
     base_vision: 0.8        # vision range without the vision resource
     boosted_vision: 1.2     # vision range while the vision resource is granted

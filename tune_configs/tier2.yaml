@@ -5,6 +5,7 @@ defaults:
   env:
     num_agents: 3          # workers N (must match the Tier I checkpoint)
     num_landmarks: 3       # landmarks L (must match the Tier I checkpoint)
+    arena: 1.0             # start square half-width (must match the Tier I checkpoint)
     max_steps: 50          # steps per game, no early termination
     base_vision: 0.8       # vision range without the vision resource
     boosted_vision: 1.2    # vision range while vision is granted

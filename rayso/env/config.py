@@ -32,6 +32,7 @@ class EnvConfig:
 
     num_agents: int = 3
     num_landmarks: int = 3
+    arena: float = 1.0  # half-width of the square the agents and landmarks start in (MPE: 1)
     max_steps: int = 50
     base_vision: float = 0.8
     boosted_vision: float = 1.2
@@ -50,7 +51,7 @@ class EnvConfig:
                 f"must be an integer, got {value!r}",
             )
             require(value >= 1, key, f"must be >= 1, got {value}")
-        for key in ("base_vision", "boosted_vision", "vision_cost", "comm_cost", "weight"):
+        for key in ("arena", "base_vision", "boosted_vision", "vision_cost", "comm_cost", "weight"):
             value = getattr(self, key)
             require(
                 isinstance(value, (int, float)) and not isinstance(value, bool),
@@ -59,6 +60,7 @@ class EnvConfig:
             )
             require(bool(np.isfinite(value)), key, f"must be finite, got {value}")
             require(value >= 0, key, f"must be >= 0, got {value}")
+        require(self.arena > 0, "arena", f"must be > 0, got {self.arena}")
         require(
             self.boosted_vision >= self.base_vision,
             "boosted_vision",
@@ -110,4 +112,4 @@ class EnvConfig:
 
 # What a worker's world is: its observation layout, horizon, vision ranges and regret. A manager
 # must run its workers in the world they were trained in.
-WORLD_KEYS = ("num_agents", "num_landmarks", "max_steps", "base_vision", "boosted_vision", "reward")
+WORLD_KEYS = ("num_agents", "num_landmarks", "arena", "max_steps", "base_vision", "boosted_vision", "reward")

@@ -105,16 +105,18 @@ class SoSCore:
         self._cost_table = config.cost_table
         self._vision_table = config.vision_table
         self._coverage = config.reward == "coverage"
+        self._arena = float(config.arena)
 
     # --- reset / step ---------------------------------------------------------------
 
     def reset(self, seeds: Sequence[int] | np.ndarray) -> WorldState:
-        """One world per seed, drawn as MPE does: agents, then landmarks, uniform in [-1, 1]^2."""
+        """One world per seed, drawn as MPE does: agents, then landmarks, uniform in [-a, a]^2
+        (``arena`` a, MPE's 1)."""
         n, l = self.num_agents, self.num_landmarks
         seeds = np.atleast_1d(np.asarray(seeds))
         draws = np.empty((len(seeds), n + l, 2))  # (B, N + L, 2)
         for b, seed in enumerate(seeds):  # one generator per world: batches equal single envs
-            draws[b] = np.random.default_rng(int(seed)).uniform(-1.0, 1.0, size=(n + l, 2))
+            draws[b] = np.random.default_rng(int(seed)).uniform(-self._arena, self._arena, size=(n + l, 2))
         bl = draws.transpose(1, 2, 0).copy()  # (N + L, 2, B)
         return self._state(bl[:n], np.zeros_like(bl[:n]), bl[n:], np.zeros(len(seeds), np.int64))
 

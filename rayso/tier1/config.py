@@ -19,6 +19,10 @@ ACTOR_HIDDENS = [256, 128]
 # learn, less the keys that only say how the run was carried out.
 TRAINING_SECTIONS = ("env", "tier1", "ddpg")
 RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games")}
+# Keys added after workers were first trained, with the value every record without them had: such
+# a record still matches a config at that value (workers trained before `env.arena` existed
+# started in MPE's arena).
+ADDED_KEYS = {("env", "arena"): 1.0}
 
 
 CRITIC_HIDDENS = [512, 512, 256]
@@ -129,5 +133,8 @@ def record_differences(trained: dict, configured: dict) -> list[str]:
     keys = set()
     for section in set(trained) | set(configured):
         a, b = trained.get(section, {}), configured.get(section, {})
-        keys |= {f"{section}.{k}" for k in set(a) | set(b) if a.get(k) != b.get(k)}
+        for k in set(a) | set(b):
+            added = ADDED_KEYS.get((section, k))  # what a record without the key was trained at
+            if a.get(k, added) != b.get(k, added):
+                keys.add(f"{section}.{k}")
     return sorted(keys)

@@ -348,3 +348,29 @@ def test_world_state_is_read_only():
     with pytest.raises(ValueError):
         state.pos[0, 0, 0] = 1.0
     assert COLLISION_DIST == pytest.approx(0.3)
+
+
+def test_arena_scales_the_start_square():
+    """`env.arena` a: agents and landmarks start uniform in [-a, a]^2, from the same draws (a = 1
+    is MPE's square, value for value); a world check tells the arenas apart."""
+    from rayso.env.core import SoSCore
+
+    seeds = np.arange(200)
+    unit = SoSCore(EnvConfig()).reset(seeds)
+    wide = SoSCore(EnvConfig(arena=2.0)).reset(seeds)
+    assert np.array_equal(SoSCore(EnvConfig(arena=1.0)).reset(seeds).pos, unit.pos)
+    assert np.allclose(wide.pos, 2.0 * unit.pos) and np.allclose(wide.landmarks, 2.0 * unit.landmarks)
+    assert np.abs(wide.pos).max() > 1.5 and np.abs(wide.pos).max() <= 2.0
+    assert EnvConfig(arena=2.0).world_differences(EnvConfig()) == ["arena"]
+    with pytest.raises(ValueError, match="`arena` must be > 0"):
+        EnvConfig(arena=0.0)
+
+
+def test_records_from_before_the_arena_match_mpe_s_arena():
+    """A Tier I training record written before `env.arena` existed was trained in MPE's arena:
+    it matches a config at arena 1 and differs from one at any other arena."""
+    from rayso.tier1.config import record_differences
+
+    old = {"env": {"num_agents": 3}, "tier1": {}, "ddpg": {}}
+    assert record_differences(old, {"env": {"num_agents": 3, "arena": 1.0}, "tier1": {}, "ddpg": {}}) == []
+    assert record_differences(old, {"env": {"num_agents": 3, "arena": 1.5}, "tier1": {}, "ddpg": {}}) == ["env.arena"]
