@@ -123,7 +123,8 @@ profiles:
     extends: managers_m1             # the same, with ...
     tier2: {profile: quick_m3_all}   # ... tier2.yaml's three managers seeing every position
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
-  # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8); not yet run.
+  # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8). Published:
+  # docs/results/paper_maddpg/ (all seven claims pass; regret(both) 35.4 on that run).
   paper_maddpg:
     extends: paper                   # everything of `paper` ...
     tier1: {profile: paper_maddpg}   # ... but the workers of tier1.yaml's paper_maddpg
