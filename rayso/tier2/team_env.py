@@ -3,9 +3,9 @@
 ``ManagerTeamEnv`` is one SoS world with the frozen workers inside, as an RLlib ``MultiAgentEnv``
 whose agents are the team's managers (``manager_0`` .. ``manager_{M-1}``; ``rayso.tier2.teams``):
 each observes its own view, picks an option for its own group, and is paid its own reward.
-``team_dqn_config`` is RLlib's DQN over it, with one module per manager or one ``shared``
-module and the policy mapping that goes with it; ``tune.bundle_size: 1`` trains a team this way
-(``rayso.tier2.train``), where bundles take the stacked population loop (``rayso.tier2.bundle``).
+``rayso.tier2.train.team_dqn_config`` is RLlib's DQN over it, with one module per manager or one
+``shared`` module and the policy mapping that goes with it; ``tune.bundle_size: 1`` trains a team
+this way, where bundles take the stacked population loop (``rayso.tier2.bundle``).
 
 RLlib's multi-agent sampling and episode replay cost far more per step than the population loop
 (the stacked worlds, one worker forward, flat replays): this is the reference path, for small
@@ -19,8 +19,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from ray.rllib.algorithms.dqn import DQNConfig
-from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 from ray.tune.registry import register_env
 
@@ -89,40 +87,3 @@ class ManagerTeamEnv(MultiAgentEnv):
 
 def register_team_env() -> None:
     register_env(TEAM_ENV_NAME, lambda config: ManagerTeamEnv(config))
-
-
-def team_dqn_config(cfg: Tier2Config, workers: str) -> DQNConfig:
-    """RLlib's DQN over ``ManagerTeamEnv``: the single manager's hyperparameters, one module per
-    manager id (``module_ids``) and the policy mapping agent -> module."""
-    register_team_env()
-    team, d, run = cfg.team, cfg.dqn, cfg.tier2
-    ids = dict(zip([unit_id(m) for m in range(team.units)], module_ids(team)))
-    return (
-        DQNConfig()
-        .environment(TEAM_ENV_NAME, env_config={"tier2_config": cfg.to_dict(), "workers": workers})
-        .framework("torch")
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=cfg.env.max_steps)
-        .multi_agent(policies=set(ids.values()), policy_mapping_fn=lambda agent_id, *args, **kwargs: ids[agent_id])
-        .rl_module(
-            model_config=DefaultModelConfig(
-                fcnet_hiddens=list(d.hiddens), fcnet_activation="relu", head_fcnet_hiddens=[]
-            )
-        )
-        .training(
-            lr=d.lr,
-            gamma=d.gamma,
-            train_batch_size_per_learner=d.batch_size,
-            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
-            epsilon=[(0, d.epsilon_start), (d.epsilon_games * cfg.env.max_steps, d.epsilon_floor)],
-            target_network_update_freq=d.target_update_steps,
-            tau=d.tau,
-            num_steps_sampled_before_learning_starts=d.learning_starts,
-            training_intensity=d.training_intensity,
-            double_q=d.double_q,
-            dueling=False,
-            n_step=d.n_step,
-            grad_clip=d.grad_clip,
-        )
-        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=10 * cfg.env.max_steps)
-        .debugging(seed=run.seed, log_level="ERROR")
-    )

@@ -45,7 +45,7 @@ from rayso.tier2.manager_env import (
 )
 from rayso.tier2.managers import MODULE_DIR, RUN_INFO, load_learned
 from rayso.tier2.runner import ManagerEnvRunner
-from rayso.tier2.team_env import team_dqn_config
+from rayso.tier2.team_env import TEAM_ENV_NAME, module_ids, register_team_env, unit_id
 
 
 def default_paths(profile: str) -> tuple[Path, Path]:
@@ -88,6 +88,52 @@ def run_info(
     }
 
 
+def q_model_config(cfg: Tier2Config) -> DefaultModelConfig:
+    """The Q network of ``dqn.hiddens``: ReLU layers, one linear output per option."""
+    return DefaultModelConfig(fcnet_hiddens=list(cfg.dqn.hiddens), fcnet_activation="relu", head_fcnet_hiddens=[])
+
+
+def dqn_training(cfg: Tier2Config) -> dict[str, Any]:
+    """``DQNConfig.training`` arguments of the ``dqn`` section (all but the replay buffer)."""
+    d = cfg.dqn
+    return dict(
+        lr=d.lr,
+        gamma=d.gamma,
+        train_batch_size_per_learner=d.batch_size,
+        epsilon=epsilon_schedule(cfg),
+        target_network_update_freq=d.target_update_steps,
+        tau=d.tau,
+        num_steps_sampled_before_learning_starts=d.learning_starts,
+        training_intensity=d.training_intensity,
+        double_q=d.double_q,
+        dueling=d.dueling,
+        n_step=d.n_step,
+        grad_clip=d.grad_clip,
+    )
+
+
+def team_dqn_config(cfg: Tier2Config, workers: str) -> DQNConfig:
+    """RLlib's multi-agent DQN over ``ManagerTeamEnv`` (several managers): the single manager's
+    hyperparameters, one module per manager id (``module_ids``) and the policy mapping."""
+    register_team_env()
+    team = cfg.team
+    ids = dict(zip([unit_id(m) for m in range(team.units)], module_ids(team)))
+    return (
+        DQNConfig()
+        .environment(TEAM_ENV_NAME, env_config={"tier2_config": cfg.to_dict(), "workers": workers})
+        .framework("torch")
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=cfg.env.max_steps)
+        .multi_agent(policies=set(ids.values()), policy_mapping_fn=lambda agent_id, *args, **kwargs: ids[agent_id])
+        .rl_module(model_config=q_model_config(cfg))
+        .training(
+            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": cfg.dqn.buffer_size},
+            **dqn_training(cfg),
+        )
+        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=10 * cfg.env.max_steps)
+        .debugging(seed=cfg.tier2.seed, log_level="ERROR")
+    )
+
+
 def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
     """The DQNConfig of Tier II: single-agent runner over the native vector env."""
     register_manager_env()
@@ -107,26 +153,8 @@ def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
             rollout_fragment_length=env.max_steps,  # whole games: n-step returns are never cut
         )
         .learners(num_learners=0, learner_class=FusedAdamDQNTorchLearner)  # RLlib's DQN learner, fused Adam
-        .rl_module(
-            model_config=DefaultModelConfig(
-                fcnet_hiddens=list(d.hiddens), fcnet_activation="relu", head_fcnet_hiddens=[]
-            )
-        )
-        .training(
-            lr=d.lr,
-            gamma=d.gamma,
-            train_batch_size_per_learner=d.batch_size,
-            replay_buffer_config=replay,
-            epsilon=epsilon_schedule(cfg),
-            target_network_update_freq=d.target_update_steps,
-            tau=d.tau,
-            num_steps_sampled_before_learning_starts=d.learning_starts,
-            training_intensity=d.training_intensity,
-            double_q=d.double_q,
-            dueling=d.dueling,
-            n_step=d.n_step,
-            grad_clip=d.grad_clip,
-        )
+        .rl_module(model_config=q_model_config(cfg))
+        .training(replay_buffer_config=replay, **dqn_training(cfg))
         # One iteration = 200 games: a progress line every few seconds.
         .reporting(
             min_time_s_per_iteration=0,

@@ -185,7 +185,7 @@ def set_quick(configs: Path, tier2: dict, extra: dict | None = None) -> Path:
     return path
 
 
-def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_path):
+def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_path, ray_local):
     """`rayso train-manager` (RLlib's multi-agent DQN, one module per manager) then `rayso
     evaluate` with one manager per worker on a tiny budget (40 games, updates from game 4 on):
     an RLlib MultiRLModule of three managers, steps.csv with a row per unit and its group."""
