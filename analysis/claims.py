@@ -32,11 +32,12 @@ The claims, as checked:
    ending by step 20. Point estimates over the games of steps.csv.
 4. Spearman(w, sum_o share(o) c(o)) over the 11 settings of the w grid <= -0.8 and share(none)
    >= 0.9 at the largest w.
-5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``CLAIM_COST_PAIRS``)
+5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``CLAIM_COST_PAIRS``
+   times the study's cost scale, ``study_cost_scale``)
    the CI of (learned - random) lies below 0; a missing or errored setting (``trials.json``)
    fails the claim and is named. Spearman(|log(c_v/c_c)|, relative margin (random - learned) /
    random, mean over seeds) over the 11 pairs >= 0.6.
-6. At (10, 0.1) and (0.1, 10): the cheap resource alone >= 90% of the steps that use any
+6. At (10, 0.1) and (0.1, 10) (times the study's cost scale): the cheap resource alone >= 90% of the steps that use any
    resource, and >= 5% of all steps use a resource.
 7. value(vision) >= 0.5 price(vision) and value(both) >= 0.5 price(both) (paired CIs against
    the limit); value(comm) is shown against its price, not judged.
@@ -52,7 +53,7 @@ import pandas as pd
 from scipy.stats import spearmanr
 
 from rayso.common import stats
-from rayso.common.grids import paper_cost_pairs, paper_weights
+from rayso.common.grids import paper_cost_pairs, paper_default_pair, paper_weights
 from rayso.common.schema import COSTS_GRID, STATIC_MANAGERS, WEIGHT_GRID
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.settings import aggregate_settings
@@ -64,6 +65,8 @@ PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
 # (11 w log-spaced 0.01..100) and tune_configs/costs.yaml (11 cost pairs).
 CLAIM_W_GRID = paper_weights()
 CLAIM_COST_PAIRS = paper_cost_pairs()
+# The paper's default pair (c_v, c_c); a study's cost scale is its own default pair over this one.
+CLAIM_DEFAULT_PAIR = paper_default_pair()
 # Claim 1: the learned score beats the best static scheme and the random manager.
 CLAIM1_BASELINES = (*STATIC_MANAGERS, "random")
 # Claim 2: regret(learned) <= regret(both) + 25% value(both); cost <= 60% cost(both).
@@ -97,6 +100,7 @@ THRESHOLDS = {
     f"over seeds: {stats.T_KIND}",
     "CLAIM_W_GRID": [round(w, 6) for w in CLAIM_W_GRID],
     "CLAIM_COST_PAIRS": [list(p) for p in CLAIM_COST_PAIRS],
+    "CLAIM_DEFAULT_PAIR": list(CLAIM_DEFAULT_PAIR),
     "CLAIM1_BASELINES": list(CLAIM1_BASELINES),
     "CLAIM2_VALUE_FRACTION": CLAIM2_VALUE_FRACTION,
     "CLAIM2_COST_FRACTION": CLAIM2_COST_FRACTION,
@@ -368,6 +372,36 @@ def _pair_label(pair) -> str:
     return f"(c_v={pair[0]:g}, c_c={pair[1]:g})"
 
 
+def study_cost_scale(summary: pd.DataFrame | None) -> float | None:
+    """The factor the study's prices are the paper's times (design.md §1.9): its default pair, the
+    one with the paper's default ratio c_v / c_c (in the w grid, else in the costs grid), over the
+    paper's default pair. 1 without a summary; None when no such pair exists, or several."""
+    if summary is None or summary.empty:
+        return 1.0
+    cv0, cc0 = CLAIM_DEFAULT_PAIR
+    for grid in (WEIGHT_GRID, COSTS_GRID):
+        rows = summary[summary["grid"] == grid]
+        pairs = {(float(cv), float(cc)) for cv, cc in zip(rows["vision_cost"], rows["comm_cost"])}
+        if grid == COSTS_GRID:
+            pairs = {(cv, cc) for cv, cc in pairs if cc > 0 and math.isclose(cv / cc, cv0 / cc0, rel_tol=1e-6)}
+        if len(pairs) == 1:
+            ((cv, cc),) = pairs
+            scale = cv / cv0
+            return scale if scale > 0 and math.isclose(cc, scale * cc0, rel_tol=1e-6) else None
+        if pairs:
+            return None
+    return None
+
+
+def scaled_pairs(pairs, scale: float) -> list[tuple[float, float]]:
+    """``pairs`` at a study's cost scale (rounded as the grids round them)."""
+    return [(float(f"{cv * scale:.6g}"), float(f"{cc * scale:.6g}")) for cv, cc in pairs]
+
+
+def _scale_text(scale: float) -> str:
+    return "" if scale == 1.0 else f"cost pairs at {scale:g} x the paper's (design.md §1.9); "
+
+
 def claim4(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
     table = shares_by_setting(summary, option_by_step).get(WEIGHT_GRID)
     if table is None:
@@ -440,10 +474,10 @@ def _same_setting(a: tuple, b: tuple) -> bool:
     return bool(_match([a[2][0]], b[2][0])[0] and _match([a[2][1]], b[2][1])[0])
 
 
-def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame) -> list[tuple]:
+def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame, pairs: list[tuple]) -> list[tuple]:
     """The 22 settings of the study, then any other setting the sweep ran or tried (an errored
     trial off the study's grid is named too)."""
-    settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in CLAIM_COST_PAIRS]
+    settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in pairs]
     for grid in (WEIGHT_GRID, COSTS_GRID):
         seen = pd.concat(
             [
@@ -458,12 +492,25 @@ def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame) -> li
     return settings
 
 
+def _no_scale(claim_id: int) -> ClaimResult:
+    return _result(
+        claim_id,
+        UNDECIDED,
+        f"the study's cost pairs are no multiple of the paper's: no single pair with the paper's default "
+        f"ratio c_v/c_c = {CLAIM_DEFAULT_PAIR[0] / CLAIM_DEFAULT_PAIR[1]:g} to scale them by",
+    )
+
+
 def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> ClaimResult:
     if summary is None:
         return _result(5, UNDECIDED, "summary.csv absent")
+    scale = study_cost_scale(summary)
+    if scale is None:
+        return _no_scale(5)
+    pairs = scaled_pairs(CLAIM_COST_PAIRS, scale)
     errored = _errored(trials)
     aggs = {grid: aggregate_settings(summary, grid) for grid in (WEIGHT_GRID, COSTS_GRID)}
-    settings = _claim5_settings(aggs, errored)
+    settings = _claim5_settings(aggs, errored, pairs)
     verdicts, lost, undecided, failed_trials, missing = [], [], [], [], []
     per_setting = []
     for grid, w, pair in settings:
@@ -501,11 +548,11 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
     # The margin's growth over the 11 pairs.
     margins = _relative_margins(summary)
     points = []
-    for pair in CLAIM_COST_PAIRS:
+    for pair in pairs:
         hit = _pair_rows(margins, pair)
         if len(hit):
             points.append((abs(math.log(pair[0] / pair[1])), float(hit["margin"].mean()), pair))
-    if len(points) == len(CLAIM_COST_PAIRS) and len({m for _, m, _ in points}) > 1:
+    if len(points) == len(pairs) and len({m for _, m, _ in points}) > 1:
         rho = float(spearmanr([x for x, _, _ in points], [m for _, m, _ in points]).statistic)
     else:
         rho = math.nan
@@ -514,7 +561,7 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
     n = len(settings)
     wins = sum(v == PASS for v in verdicts)
     kinds = " / ".join(sorted({s["ci"] for s in per_setting})) or "no CI"
-    parts = [f"learned - random CI below 0 at {wins}/{n} settings ({kinds})"]
+    parts = [f"{_scale_text(scale)}learned - random CI below 0 at {wins}/{n} settings ({kinds})"]
     if failed_trials:
         parts.append("errored: " + "; ".join(failed_trials))
     if missing:
@@ -528,8 +575,8 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
         f"{rho:.3f}"
         if math.isfinite(rho)
         else (
-            f"undefined ({len(points)} of {len(CLAIM_COST_PAIRS)} pairs)"
-            if len(points) < len(CLAIM_COST_PAIRS)
+            f"undefined ({len(points)} of {len(pairs)} pairs)"
+            if len(points) < len(pairs)
             else "undefined (constant margin)"
         )
     )
@@ -538,7 +585,14 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
         f"{CLAIM5_MIN_MARGIN_SPEARMAN}); margins (random - learned)/random: {margin_text}"
     )
     return _result(
-        5, verdict, "; ".join(parts), settings=per_setting, errored=failed_trials, missing=missing, margin_spearman=rho
+        5,
+        verdict,
+        "; ".join(parts),
+        settings=per_setting,
+        errored=failed_trials,
+        missing=missing,
+        margin_spearman=rho,
+        cost_scale=scale,
     )
 
 
@@ -546,8 +600,12 @@ def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = N
     table = shares_by_setting(summary, option_by_step).get(COSTS_GRID)
     if table is None:
         return _result(6, UNDECIDED, "no costs-grid shares (summary.csv / option_by_step.csv)")
-    parts, verdicts, details = [], [], {}
-    for pair, cheap in CLAIM6_PAIRS.items():
+    scale = study_cost_scale(summary)
+    if scale is None:
+        return _no_scale(6)
+    parts, verdicts, details = [], [], {"cost_scale": scale}
+    for paper_pair, cheap in CLAIM6_PAIRS.items():
+        (pair,) = scaled_pairs([paper_pair], scale)
         row = _pair_rows(table, pair)
         if row.empty:
             parts.append(f"{_pair_label(pair)}: missing")
@@ -568,7 +626,7 @@ def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = N
     return _result(
         6,
         verdict,
-        "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
+        _scale_text(scale) + "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
         f"resource steps >= {CLAIM6_MIN_RESOURCE_SHARE})",
         **details,
     )

@@ -18,6 +18,9 @@ defaults:
     - [0.1, 0.4]
     - [0.1, 0.5]
     - [0.1, 10.0]
+  # Every pair times this factor (a larger team pays for more workers, design.md §1.9); 1 = as
+  # written.
+  cost_scale: 1.0
   # Tier II training seeds: the paper's 3 training runs per pair (Fig 7's mean +- sd).
   seeds: [0, 1, 2]
   # Tier II overrides for this grid only, deep-merged over sweep.yaml's tier2.overrides.
@@ -38,6 +41,11 @@ profiles:
   managers_m2: {extends: quick}   # two managers
   managers_m3: {extends: quick}   # three managers
   managers_m3_all: {extends: quick}   # three managers that see the others' positions
+  # The scaling studies (sweep.yaml's quick_n6, quick_n6_shared, quick_n12): the quick grid
+  # with every pair at N / 3 times its price (design.md §1.9).
+  quick_n6: {extends: quick, cost_scale: 2.0}          # six workers: twice the prices
+  quick_n6_shared: {extends: quick, cost_scale: 2.0}   # the same, over shared workers
+  quick_n12: {extends: quick, cost_scale: 4.0}         # twelve workers: four times the prices
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

@@ -122,6 +122,19 @@ profiles:
   managers_m3_all:                   # three managers that also see where the others are
     extends: managers_m1             # the same, with ...
     tier2: {profile: quick_m3_all}   # ... tier2.yaml's three managers seeing every position
+  # Tens of agents (design.md §1.9, docs/scaling.md): the quick study at N = L = 6 and 12, each
+  # world at the paper's density (arena sqrt(N / 3)) and each price at N / 3 times the paper's.
+  quick_n6:                          # six independent DDPG workers
+    extends: quick                   # the quick study ...
+    tier1: {profile: quick_n6}       # ... over tier1.yaml's quick_n6 workers
+    tier2: {profile: quick_n6}       # ... and tier2.yaml's manager of their world
+  quick_n6_shared:                   # six workers sharing one DDPG module
+    extends: quick_n6                # the same, but ...
+    tier1: {profile: quick_n6_shared}   # ... over tier1.yaml's shared workers
+  quick_n12:                         # twelve workers sharing one DDPG module
+    extends: quick                   # the quick study ...
+    tier1: {profile: quick_n12}      # ... over tier1.yaml's quick_n12 workers
+    tier2: {profile: quick_n12}      # ... and tier2.yaml's manager of their world
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8). Published:
   # docs/results/paper_maddpg/ (all seven claims pass; regret(both) 35.4 on that run).

@@ -62,15 +62,21 @@ profiles:
     ddpg:
       exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
   quick_n6:                 # N = L = 6: the quick recipe in a world of six workers and six
-    extends: quick          # landmarks (the paper's three, doubled), for the scaling studies.
-    env: {num_agents: 6, num_landmarks: 6}   # six workers, six landmarks, the same arena
-                            # Measured (one run, 957.5 s of training at two threads, 80 ms per
-                            # game; 1,000 held-out games): regret 142.2 / 153.0 / 138.6 / 148.5
-                            # under none / vision / comm / both, so vision is worth -10.8
-                            # [-12.2, -9.5] and both -6.3 [-8.0, -4.6]: these workers do worse
-                            # with the wider view they trained with. The scripted coordinating
-                            # worker gets 93.7 / 69.5 / 84.9 / 60.2 (vision +24.2) from the same
-                            # world: the recipe, not the world, fails at N = 6.
+    extends: quick          # landmarks (the paper's three, doubled), for the scaling studies
+    env:                    # (design.md §1.9). At MPE's square (arena 1) these workers valued
+      num_agents: 6         # vision at -10.8 [-12.2, -9.5]: six agents crowd a square made for
+      num_landmarks: 6      # three. The arena keeps the paper's density instead:
+      arena: 1.41421356     # sqrt(N / 3) = sqrt(2)
+  quick_n6_shared:          # quick_n6 with one DDPG module shared by the six workers (each
+    extends: quick_n6       # worker's own observation in, its own action out; DTDE still)
+    tier1: {shared: true}   # one module, each worker's own observation in
+  quick_n12:                # N = L = 12 at the paper's density (arena sqrt(12 / 3) = 2), the
+    extends: quick          # quick recipe with one shared module: twelve independent DDPG
+    env:                    # workers would cost twelve updates per game on two cores
+      num_agents: 12        # twelve workers ...
+      num_landmarks: 12     # ... and twelve landmarks
+      arena: 2.0            # sqrt(N / 3) = 2
+    tier1: {shared: true}   # one module for all twelve
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one

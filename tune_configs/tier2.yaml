@@ -55,8 +55,21 @@ profiles:
       target_update_steps: 1000  # more frequent target copies for the short budget
       buffer_size: 50000   # ~1000 games of replay
   quick_n6:                # the quick manager over tier1.yaml's quick_n6 workers (N = L = 6), at
-    extends: quick         # the paper's per-step costs (how costs should scale with N is open)
-    env: {num_agents: 6, num_landmarks: 6}   # the workers' world (must match their checkpoint)
+    extends: quick         # twice the paper's prices: a grant reaches twice the workers
+    env:                   # (design.md §1.9)
+      num_agents: 6        # the workers' world (must match their checkpoint)
+      num_landmarks: 6     # (must match their checkpoint)
+      arena: 1.41421356    # sqrt(6 / 3): the paper's density (must match their checkpoint)
+      vision_cost: 0.4     # 2 x the paper's 0.2
+      comm_cost: 0.2       # 2 x the paper's 0.1
+  quick_n12:               # the quick manager over tier1.yaml's quick_n12 workers (N = L = 12)
+    extends: quick         # at four times the paper's prices (design.md §1.9)
+    env:                   # the workers' world and its prices
+      num_agents: 12       # the workers' world (must match their checkpoint)
+      num_landmarks: 12    # (must match their checkpoint)
+      arena: 2.0           # sqrt(12 / 3): the paper's density (must match their checkpoint)
+      vision_cost: 0.8     # 4 x the paper's 0.2
+      comm_cost: 0.4       # 4 x the paper's 0.1
   quick_m2:                # two managers (design.md §3.2): one for workers 0 and 1, one for
     extends: quick         # worker 2, each seeing its group only and paid the team's reward
     tier2: {groups: [[0, 1], [2]]}   # the partition: a list of worker-index lists

@@ -11,6 +11,9 @@ defaults:
   # Resource cost pairs (c_v, c_c); along the w axis they stay at the design.md §1 defaults.
   cost_pairs:
     - [0.2, 0.1]
+  # Every pair times this factor (a larger team pays for more workers, design.md §1.9); 1 = as
+  # written.
+  cost_scale: 1.0
   # Tier II training seeds; each one is a separate trial. One run per w, as in the paper's Fig 5.
   seeds: [0]
   # Tier II overrides for this grid only, deep-merged over sweep.yaml's tier2.overrides.
@@ -27,6 +30,11 @@ profiles:
   managers_m2: {extends: quick}   # two managers
   managers_m3: {extends: quick}   # three managers
   managers_m3_all: {extends: quick}   # three managers that see the others' positions
+  # The scaling studies (sweep.yaml's quick_n6, quick_n6_shared, quick_n12): the quick grid
+  # with every pair at N / 3 times its price (design.md §1.9).
+  quick_n6: {extends: quick, cost_scale: 2.0}          # six workers: twice the prices
+  quick_n6_shared: {extends: quick, cost_scale: 2.0}   # the same, over shared workers
+  quick_n12: {extends: quick, cost_scale: 4.0}         # twelve workers: four times the prices
   # The paper's study.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

@@ -2,7 +2,7 @@
 ``costs.yaml``), each a product of three axes::
 
     w            weight ratios (or ``w_logspace: [start, stop, num]``, log-spaced, inclusive)
-    cost_pairs   (c_v, c_c) pairs
+    cost_pairs   (c_v, c_c) pairs (times ``cost_scale``, 1 unless a larger team pays more)
     seeds        Tier II training seeds
 
 This is the one home of the grids: the sweep expands them into trials, the figures order their
@@ -32,6 +32,7 @@ class GridConfig:
     # Fixed-length entries are checked in __post_init__ (typed as variadic tuples on purpose).
     w_logspace: tuple[float, ...] | None = None
     cost_pairs: tuple[tuple[float, ...], ...] = ((0.2, 0.1),)
+    cost_scale: float = 1.0
     seeds: tuple[int, ...] = (0,)
     tier2: dict[str, Any] = field(default_factory=dict)
     note: str = ""
@@ -57,6 +58,9 @@ class GridConfig:
             require(len(pair) == 2, f"cost_pairs[{i}]", f"= {list(pair)} must be a pair [c_v, c_c]")
             for j, c in enumerate(pair):
                 require(math.isfinite(c) and c >= 0, f"cost_pairs[{i}][{j}]", f"= {c} must be >= 0 and finite")
+        require(
+            math.isfinite(self.cost_scale) and self.cost_scale > 0, "cost_scale", f"= {self.cost_scale} must be > 0"
+        )
         require(len(self.seeds) >= 1, "seeds", "must hold at least one seed")
         for i, s in enumerate(self.seeds):
             require(
@@ -84,6 +88,14 @@ class GridConfig:
             return tuple(self.w)
         return tuple(float(f"{w:.6g}") for w in self.exact_weights)
 
+    @property
+    def pairs(self) -> tuple[tuple[float, float], ...]:
+        """The trials' cost pairs: ``cost_pairs`` times ``cost_scale``, rounded to 6 significant
+        digits (design.md §1.9: a larger team pays for more workers)."""
+        return tuple(
+            (float(f"{cv * self.cost_scale:.6g}"), float(f"{cc * self.cost_scale:.6g}")) for cv, cc in self.cost_pairs
+        )
+
 
 def load_grid(name: str, profile: str, config_dir: str | os.PathLike | None = None) -> GridConfig:
     path = Path(config_dir) / f"{name}.yaml" if config_dir else config_path(f"{name}.yaml")
@@ -105,4 +117,9 @@ def paper_weights() -> tuple[float, ...]:
 
 def paper_cost_pairs() -> tuple[tuple[float, float], ...]:
     """The paper's 11 cost pairs (``costs.yaml``, profile ``paper``), in the order of Fig 7."""
-    return tuple((float(cv), float(cc)) for cv, cc in load_grid(COSTS_GRID, PAPER).cost_pairs)
+    return load_grid(COSTS_GRID, PAPER).pairs
+
+
+def paper_default_pair() -> tuple[float, float]:
+    """The paper's default cost pair (c_v, c_c): the one pair of its w grid (``weight_ratio.yaml``)."""
+    return load_grid(WEIGHT_GRID, PAPER).pairs[0]

@@ -54,7 +54,7 @@ def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
     """The trials of a grid: the product w x cost_pairs x seeds, in that nesting order."""
     points = []
     for w in grid.weights:
-        for cv, cc in grid.cost_pairs:
+        for cv, cc in grid.pairs:
             for seed in grid.seeds:
                 i = len(points)
                 points.append(TrialPoint(name, f"{name}_{i:02d}", float(w), float(cv), float(cc), int(seed)))
@@ -315,7 +315,7 @@ def describe(p: SweepPlan) -> str:
     for name, pts in p.points.items():
         g = p.grids[name]
         lines.append(
-            f"  {name}: {len(g.weights)} w x {len(g.cost_pairs)} cost pair(s) x {len(g.seeds)} seed(s) "
+            f"  {name}: {len(g.weights)} w x {len(g.pairs)} cost pair(s) x {len(g.seeds)} seed(s) "
             f"= {len(pts)} trials{f'  ({g.note})' if g.note else ''}"
         )
     if p.config.tune.bundle_size > 1:

@@ -235,3 +235,34 @@ def test_claims_without_their_data_are_not_decidable():
     statuses = _statuses({"summary": summary[summary["grid"] == "weight_ratio"]})
     assert statuses[4] == "pass" and statuses[6] == "not decidable"
     assert statuses[5] == "fail"  # design.md §6: a missing setting fails claim 5
+
+
+def _priced(summary: pd.DataFrame, scale: float) -> pd.DataFrame:
+    return summary.assign(vision_cost=summary["vision_cost"] * scale, comm_cost=summary["comm_cost"] * scale)
+
+
+@pytest.mark.parametrize("kind", ["pass", "fail"])
+def test_claims_5_and_6_follow_a_study_priced_at_a_multiple_of_the_papers_costs(kind):
+    summary = make_summary() if kind == "pass" else make_summary(margin="falls", cheap_share=0.8)
+    at_paper = {i: _claim({"summary": summary}, i) for i in (5, 6)}
+    doubled = {i: _claim({"summary": _priced(summary, 2.0)}, i) for i in (5, 6)}
+    for i in (5, 6):
+        assert doubled[i].status == at_paper[i].status == kind, doubled[i].numbers
+        assert doubled[i].details["cost_scale"] == 2.0 and "2 x the paper's" in doubled[i].numbers
+    labels = {s["setting"] for s in doubled[5].details["settings"]}
+    assert "(c_v=20, c_c=0.2)" in labels and "(c_v=10, c_c=0.1)" not in labels and len(labels) == 22
+
+
+def test_claims_5_and_6_cannot_be_decided_on_costs_that_are_no_multiple_of_the_papers():
+    summary = make_summary()
+    w_grid = summary["grid"] == "weight_ratio"
+    skewed = summary.assign(vision_cost=np.where(w_grid, 0.3, summary["vision_cost"]))  # (0.3, 0.1)
+    statuses = _statuses({"summary": skewed})
+    assert statuses[5] == statuses[6] == "not decidable"
+    assert "no multiple of the paper's" in _claim({"summary": skewed}, 5).numbers
+    # a costs grid priced at another scale than the w grid misses its 11 pairs: claim 5 fails
+    mixed = summary.assign(
+        vision_cost=np.where(w_grid, summary["vision_cost"], summary["vision_cost"] * 2),
+        comm_cost=np.where(w_grid, summary["comm_cost"], summary["comm_cost"] * 2),
+    )
+    assert _claim({"summary": mixed}, 5).status == "fail" and "missing" in _claim({"summary": mixed}, 5).numbers

@@ -26,6 +26,7 @@ from rayso.sweep.trial import (
     trial_games_rows,
     trial_metrics,
 )
+from rayso.tier2.config import Tier2Config
 
 # ---------------------------------------------------------------- the grids
 
@@ -67,6 +68,20 @@ def test_cost_grid_is_the_papers_pairs_and_seeds():
     points = expand("costs", paper)
     assert len({(p.vision_cost, p.comm_cost, p.seed) for p in points}) == 33
     assert len({p.trial for p in points}) == 33
+
+
+def test_the_scaling_studies_price_every_pair_at_n_over_3_times_the_papers():
+    paper = plan("paper").grids
+    for profile, n in (("quick_n6", 6), ("quick_n6_shared", 6), ("quick_n12", 12)):
+        p = plan(profile)
+        tier2 = Tier2Config.load(p.config.tier2.profile)
+        assert tier2.env.num_agents == p.tier1_config().env.num_agents == n
+        for grid in ("weight_ratio", "costs"):
+            got = [(t.vision_cost, t.comm_cost) for t in p.points[grid]]
+            want = [(cv * n / 3, cc * n / 3) for cv, cc in paper[grid].pairs]
+            assert np.allclose(got, want, rtol=1e-9) and got[0] != paper[grid].pairs[0]
+        # the default setting of the w grid is the Tier II config's, so Figs 3-4 reuse its trial
+        assert (tier2.env.vision_cost, tier2.env.comm_cost) == pytest.approx(p.grids["weight_ratio"].pairs[0])
 
 
 def test_every_yaml_key_is_commented():
@@ -148,6 +163,7 @@ def _grid_file(tmp_path, body: dict) -> str:
         ({"w_logspace": [0.0, 100.0, 11]}, "w_logspace[0]"),
         ({"w": [1.0], "cost_pairs": [[0.2, 0.1], [-0.1, 0.1]]}, "cost_pairs[1][0]"),
         ({"w": [1.0], "cost_pairs": [[0.2, -1.0]]}, "cost_pairs[0][1]"),
+        ({"w": [1.0], "cost_scale": 0.0}, "cost_scale"),
         ({"w": [1.0], "seeds": [0, 0]}, "seeds"),
         ({"w": [1.0], "seeds": [0, 10**9]}, "seeds[1]"),
         ({"w": [1.0], "speed": 3}, "speed"),
