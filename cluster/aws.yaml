@@ -5,6 +5,9 @@
 #   ray up cluster/aws.yaml                  # head + 1 worker; the autoscaler adds up to 3
 #   ray exec cluster/aws.yaml --tmux \
 #     'cd /mnt/efs/rayso && rayso sweep --profile paper --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0'
+#   ray exec cluster/aws.yaml --tmux \
+#     'cd /mnt/efs/rayso && rayso sweep --profile quick_n12 --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0 --bundle-size 1'
+#                                            # or the N = 12 study (docs/scaling.md)
 #   ray dashboard cluster/aws.yaml           # the dashboard on http://127.0.0.1:8265 over SSH
 #   ray attach cluster/aws.yaml --tmux       # back to the sweep's console
 #   ray rsync-down cluster/aws.yaml /mnt/efs/rayso/results/paper results/   # when it is done
@@ -19,7 +22,10 @@
 # Sizing (design.md §4, profile `paper`): 44 Tier II trials (11 w + 11 cost pairs x 3 seeds), one CPU
 # each, 30,000 games + 1,000 held-out games per trial; Tier I first (30,000 games, one trial).
 # Three 16-vCPU workers (48 CPUs) run all 44 trials at once; the head runs no trials (0 CPUs)
-# and hosts the driver, the Figs 3-4 evaluation and the report.
+# and hosts the driver, the Figs 3-4 evaluation and the report. The N = 12 study (profile
+# `quick_n12`: twelve workers sharing one module, 12,000 Tier I games, then two grids of 11
+# trials of 3,000 games, one grid after the other) runs each grid's 11 trials one setting each
+# (`--bundle-size 1`) at once on one of them.
 cluster_name: rayso-paper
 
 max_workers: 3

@@ -141,6 +141,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="trials at once, over tune.max_concurrent_trials (0: as many as the cluster's CPUs allow)",
     )
     p.add_argument(
+        "--bundle-size",
+        type=int,
+        default=None,
+        metavar="K",
+        help="grid settings trained together per trial, over tune.bundle_size (1: one setting per trial, "
+        "fastest on a cluster with a CPU per setting)",
+    )
+    p.add_argument(
         "--seeds",
         type=int,
         default=None,

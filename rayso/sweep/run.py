@@ -619,6 +619,18 @@ def with_concurrency(p: SweepPlan, max_concurrent_trials: int | None) -> SweepPl
     return dataclasses.replace(p, config=dataclasses.replace(p.config, tune=tune_settings))
 
 
+def with_bundle_size(p: SweepPlan, bundle_size: int | None) -> SweepPlan:
+    """``p`` with ``--bundle-size`` over ``tune.bundle_size`` (None: the config's value). Bundles
+    of another size are other Tune trials, so the experiments are new ones (a cluster with a CPU
+    per setting runs them fastest at 1)."""
+    if bundle_size is None:
+        return p
+    if bundle_size < 1:
+        raise ValueError(f"`--bundle-size` = {bundle_size} must be >= 1 (1: one setting per trial)")
+    tune_settings = dataclasses.replace(p.config.tune, bundle_size=bundle_size)
+    return dataclasses.replace(p, config=dataclasses.replace(p.config, tune=tune_settings))
+
+
 def main(args: argparse.Namespace) -> dict[str, Any]:
     """``rayso sweep``: the study at each Tier I training seed it names (``--seeds`` or
     ``tier1.seeds``; 1: the profile's own), every plan validated before anything runs; with more
@@ -656,14 +668,17 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
 
 def make_plan(args: argparse.Namespace, tier1_seed: int | None = None) -> SweepPlan:
     """The plan of ``args`` (at ``tier1_seed``, one study of ``--seeds``)."""
-    return with_concurrency(
-        plan(
-            args.profile,
-            getattr(args, "config", None),
-            getattr(args, "grids", None),
-            getattr(args, "storage_path", None),
-            getattr(args, "workers", None),
-            tier1_seed=tier1_seed,
+    return with_bundle_size(
+        with_concurrency(
+            plan(
+                args.profile,
+                getattr(args, "config", None),
+                getattr(args, "grids", None),
+                getattr(args, "storage_path", None),
+                getattr(args, "workers", None),
+                tier1_seed=tier1_seed,
+            ),
+            getattr(args, "max_concurrent_trials", None),
         ),
-        getattr(args, "max_concurrent_trials", None),
+        getattr(args, "bundle_size", None),
     )

@@ -22,13 +22,19 @@ from support.sweep import REPO
 from rayso.cli import build_parser
 from rayso.cli import main as cli
 from rayso.sweep.config import plan
-from rayso.sweep.run import with_concurrency
+from rayso.sweep.run import with_bundle_size, with_concurrency
 
 CLUSTER = REPO / "cluster"
 
 
 def _paper_trials() -> int:
     return plan("paper").num_trials
+
+
+def _tune_trials(args) -> int:
+    """The Tune trials (bundles) of the largest grid of the sweep these arguments start."""
+    p = with_bundle_size(with_concurrency(plan(args.profile), args.max_concurrent_trials), args.bundle_size)
+    return max(len(p.bundles(g)) if p.config.tune.bundle_size > 1 else len(p.points[g]) for g in p.points)
 
 
 def _all_at_once(args) -> bool:
@@ -117,13 +123,20 @@ def test_rayjob_runs_the_paper_sweep_on_s3_and_is_sized_for_it(rayjob):
     assert cpus >= _paper_trials()
 
 
-def test_launcher_command_in_the_recipe_parses(aws):
-    """The `ray exec` line documented at the top of aws.yaml runs a sweep rayso accepts."""
+def test_launcher_commands_in_the_recipe_parse(aws):
+    """The `ray exec` lines documented at the top of aws.yaml (the paper study and the N = 12
+    study) run sweeps rayso accepts, each with every trial at once on the cluster's CPUs."""
     text = (CLUSTER / "aws.yaml").read_text()
-    line = next(l for l in text.splitlines() if "rayso sweep" in l)
-    args = _sweep_args(line.strip("# '").replace("'", ""))
-    assert args.profile == "paper" and args.storage_path.startswith("s3://")
-    assert _all_at_once(args)
+    lines = [l for l in text.splitlines() if "rayso sweep" in l]
+    runs = {a.profile: a for a in (_sweep_args(l.strip("# '").replace("'", "")) for l in lines)}
+    assert set(runs) == {"paper", "quick_n12"}
+    workers = [t for name, t in aws["available_node_types"].items() if name != aws["head_node_type"]]
+    cpus = sum(t["max_workers"] * t["resources"]["CPU"] for t in workers)
+    for args in runs.values():
+        assert args.storage_path.startswith("s3://") and _all_at_once(args)
+        assert cpus >= _tune_trials(args)
+    assert runs["quick_n12"].bundle_size == 1 and _tune_trials(runs["quick_n12"]) == 11  # one CPU per setting
+    assert plan("quick_n12").tier1_config().env.num_agents == 12
 
 
 def test_max_concurrent_trials_flag(capsys, monkeypatch):
@@ -140,3 +153,14 @@ def test_max_concurrent_trials_flag(capsys, monkeypatch):
     assert err == [
         "rayso sweep: error: `--max-concurrent-trials` = -1 must be >= 0 (0: as many as the cluster's CPUs allow)"
     ]
+
+
+def test_bundle_size_flag(capsys):
+    p = plan("paper")
+    assert with_bundle_size(p, None) == p
+    one = with_bundle_size(p, 1)
+    assert one.config.tune.bundle_size == 1 and p.config.tune.bundle_size > 1
+    assert one.experiment_name("costs") != p.experiment_name("costs")  # other Tune trials: a new experiment
+    assert cli(["sweep", "--profile", "paper", "--bundle-size", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["rayso sweep: error: `--bundle-size` = 0 must be >= 1 (1: one setting per trial)"]

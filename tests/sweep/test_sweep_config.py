@@ -278,7 +278,9 @@ def test_a_seed_study_has_folders_of_its_own_and_the_profiles_seed_is_the_profil
     }
 
 
-@pytest.mark.parametrize(("key", "value"), [("num_agents", 4), ("num_landmarks", 2), ("boosted_vision", 1.5)])
+@pytest.mark.parametrize(
+    ("key", "value"), [("num_agents", 4), ("num_landmarks", 2), ("arena", 2.0), ("boosted_vision", 1.5)]
+)
 @pytest.mark.parametrize("trained", [True, False])
 def test_a_tier2_world_other_than_the_workers_is_refused(tmp_path, capsys, key, value, trained):
     """The manager's world must be its workers' (the checkpoint's, or the Tier I profile's when
