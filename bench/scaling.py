@@ -1,4 +1,5 @@
-"""Cost as the work grows: per 50-step game, for N = L = 3, 6, 12 (N workers, L landmarks).
+"""Cost as the work grows: per 50-step game, for N = L = 3, 6, 12, 24 (N workers, L landmarks), each
+world at the paper's density (``env.arena`` sqrt(N / 3), design.md §1.9).
 
 Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds stepped together):
 
@@ -20,7 +21,7 @@ log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread. Times 
 process's CPU time by default (``--clock wall`` for wall time): on a shared machine the wall
 time of a single-threaded job mostly measures the other jobs.
 
-    python bench/scaling.py [--sizes 3,6,12] [--games 4]
+    python bench/scaling.py [--sizes 3,6,12,24] [--games 4]
 """
 
 from __future__ import annotations
@@ -107,7 +108,9 @@ def ddpg_update(env):
         cfg = Tier1Config.load("paper")
         cfg = dataclasses.replace(
             cfg,
-            env=dataclasses.replace(cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks),
+            env=dataclasses.replace(
+                cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks, arena=env.arena
+            ),
             tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
             ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0),
         )
@@ -167,7 +170,7 @@ def tier2_parts(env, steps: int, updates: int):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", default="3,6,12", help="N = L values")
+    parser.add_argument("--sizes", default="3,6,12,24", help="N = L values")
     parser.add_argument("--games", type=int, default=4, help="games (x 64 worlds) per env timing")
     parser.add_argument("--tier2-steps", type=int, default=6400, help="env steps per Tier II sampling timing")
     parser.add_argument("--tier2-updates", type=int, default=40, help="DQN updates per timing")
@@ -189,7 +192,7 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     rows, parts = {}, {}
     for n in sizes:
-        env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n)
+        env = dataclasses.replace(EnvConfig(), num_agents=n, num_landmarks=n, arena=math.sqrt(n / 3))
         rows[n] = {}
         parts[n] = (
             ddpg_update(env),
