@@ -187,8 +187,27 @@ def _f(x: float) -> str:
     return f"{x:.4g}"
 
 
+def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
+    """One row per (w, costs, seed): the default setting lies in both grids and is counted once."""
+    return rows.drop_duplicates(subset=[k for k in SETTING if k != "grid"], keep="first")
+
+
+def headline(rows: pd.DataFrame) -> str:
+    """Verdict counts over the distinct settings and the mean B − A with its t CI over them."""
+    once = distinct_settings(rows)
+    n = {v: int((once["verdict"] == v).sum()) for v in ("A better", "B better", "not decidable")}
+    ci = stats.t_ci(once["score_diff"].to_numpy())
+    mean = f"mean B − A {_f(ci.mean)}" + (
+        f" [{_f(ci.low)}, {_f(ci.high)}], 95% t CI over settings" if ci.defined else ""
+    )
+    twice = f" (a setting in both grids counted once; {len(rows)} rows below)" if len(once) < len(rows) else ""
+    return (
+        f"**Score: B better at {n['B better']}, A better at {n['A better']}, not decidable at "
+        f"{n['not decidable']} of {len(once)} distinct settings{twice}; {mean}.**"
+    )
+
+
 def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None) -> str:
-    n = {v: int((rows["verdict"] == v).sum()) for v in ("A better", "B better", "not decidable")}
     out = [
         f"# `{a.name}` (A) against `{b.name}` (B)",
         "",
@@ -197,8 +216,7 @@ def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None) -> str:
         "(score = regret + w × cost, lower is better); B − A is the paired per-game difference, mean "
         f"[{stats.BOOTSTRAP_KIND}]; a verdict is given only where that CI excludes 0.",
         "",
-        f"**Score: B better at {n['B better']}, A better at {n['A better']}, not decidable at "
-        f"{n['not decidable']} of {len(rows)} settings.**",
+        headline(rows),
         "",
         "## Learned manager per setting",
         "",

@@ -103,13 +103,27 @@ def test_planted_differences_get_their_verdicts(tmp_path):
     assert by[("costs", 1.0)].score_diff_ci_low > 0
     assert set(rows["games"]) == {GAMES}
     text = (out / REPORT_FILE).read_text()
-    assert "**Score: B better at 1, A better at 1, not decidable at 1 of 3 settings.**" in text
+    head = "**Score: B better at 1, A better at 1, not decidable at 1 of 3 distinct settings; mean B − A "
+    assert head in text
+    mean = float(text.split(head)[1].split(" ")[0])
+    assert mean == pytest.approx(rows["score_diff"].mean(), abs=1e-3) and mean == pytest.approx(-1 / 3, abs=0.25)
     assert (
         "| 3 | Early steps favour vision and both; later steps favour none and communication (Fig 4). | pass | fail |"
         in text
     )
     assert "(a)" in text and "(b)" in text  # both rule trees
     assert (out / "fig4_compare.png").stat().st_size > 1000
+
+
+def test_a_setting_in_both_grids_counts_once_in_the_headline(tmp_path):
+    twice = SETTINGS + [("costs", "costs_01", 1.0, 0.2, 0.1, 0)]  # the w grid's default setting again
+    a = _plant(tmp_path, "a", settings=twice)
+    b = _plant(tmp_path, "b", settings=twice, shift={"weight_ratio_00": 4.0, "weight_ratio_01": 4.0, "costs_01": 4.0})
+    out = tmp_path / "cmp"
+    compare(a, b, out)
+    assert len(pd.read_csv(out / TABLE_FILE)) == 4
+    text = (out / REPORT_FILE).read_text()
+    assert "A better at 2, not decidable at 1 of 3 distinct settings (a setting in both grids counted once" in text
 
 
 def test_only_shared_settings_are_compared(tmp_path):
