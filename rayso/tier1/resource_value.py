@@ -16,6 +16,7 @@ import dataclasses
 import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,6 +82,15 @@ def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[fl
 def prices(env: EnvConfig) -> dict[str, float]:
     """``max_steps * cost`` of each option over one game."""
     return {o: float(env.max_steps * c) for o, c in zip(OPTIONS, env.cost_table)}
+
+
+def repriced(table: Mapping[str, Any], env: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``table`` at a study's costs (``env``, its manifest's world): the same regrets and values,
+    the price that study's manager pays (a larger team pays more, design.md §1.9). Unchanged
+    without an ``env``."""
+    if not env:
+        return dict(table)
+    return {**table, "price": prices(EnvConfig.from_dict(env))}
 
 
 def values(regret: Mapping[str, float]) -> dict[str, float]:

@@ -11,7 +11,7 @@ from pathlib import Path
 from analysis import figures as figs
 from analysis.claims import check_claims
 from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
-from rayso.tier1.resource_value import format_table
+from rayso.tier1.resource_value import format_table, repriced
 
 GUARDED = {"claim": "claims", "manager": "Fig 3", "workers": "resource-value"}  # first header cells
 
@@ -61,7 +61,8 @@ def _recompute(folder: Path) -> dict[str, list[str]]:
     out = [claims_table(_clean(claims)), managers_table(_clean(_managers_table(tables["games"])))]
     tier1 = json.loads((folder / "tier1_eval.json").read_text()).get("resource_value")
     if tier1 and "rows" in tier1:
-        out.append(format_table(tier1, markdown=True))
+        env = json.loads((folder / "manifest.json").read_text()).get("env")
+        out.append(format_table(repriced(tier1, env), markdown=True))
     return {t.splitlines()[0]: t.splitlines() for t in out}
 
 

@@ -127,3 +127,24 @@ def test_heuristics_report_shows_the_table_from_tier1_eval(tmp_path):
     text = "\n".join(section.render(got))
     co = table["rows"]["coordinated"]
     assert "| coordinated |" in text and f"{co['regret']['vision']:.1f}" in text and "| price |" in text
+
+
+def test_a_study_at_other_prices_shows_the_workers_table_at_its_own_prices(tmp_path):
+    """The report's Tier I table keeps the workers' regrets and values and prices them at the
+    study's costs (manifest.json's env): a study at twice the paper's costs pays twice."""
+    import dataclasses
+    import json
+
+    from analysis.tier1_section import tier1_section
+
+    table = resource_table(None, EnvConfig(num_agents=2, num_landmarks=2), games=4, seed=10**9)
+    workers = tmp_path / "tier1"
+    workers.mkdir()
+    (workers / "tier1_eval.json").write_text(json.dumps({"resource_value": table}))
+    study = {"env": dataclasses.asdict(EnvConfig(num_agents=2, num_landmarks=2, vision_cost=0.4, comm_cost=0.2))}
+    (tmp_path / "manifest.json").write_text(json.dumps({**study, "workers_checkpoint": str(workers)}))
+    section = tier1_section(tmp_path)
+    assert table["price"] == {"none": 0.0, "vision": 10.0, "comm": 5.0, "both": pytest.approx(15.0)}
+    assert section["price"] == {"none": 0.0, "vision": 20.0, "comm": 10.0, "both": pytest.approx(30.0)}
+    assert section["rows"] == table["rows"]
+    assert "| price |" in format_table(section, markdown=True) and "20.0" in format_table(section, markdown=True)
