@@ -14,7 +14,8 @@ from rayso.tier1.resource_value import resource_table
 from rayso.tier1.workers import load_workers
 
 DOCS = REPO / "docs" / "results"
-PUBLISHED = ("paper", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12")  # the studies whose workers are published
+# the studies whose workers are published
+PUBLISHED = ("paper", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12")
 
 
 @pytest.mark.parametrize("profile", PUBLISHED)
