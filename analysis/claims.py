@@ -53,7 +53,7 @@ import pandas as pd
 from scipy.stats import spearmanr
 
 from rayso.common import stats
-from rayso.common.grids import paper_cost_pairs, paper_default_pair, paper_weights
+from rayso.common.grids import paper_cost_pairs, paper_default_pair, paper_weights, scale_pairs
 from rayso.common.schema import COSTS_GRID, STATIC_MANAGERS, WEIGHT_GRID
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.settings import aggregate_settings
@@ -393,11 +393,6 @@ def study_cost_scale(summary: pd.DataFrame | None) -> float | None:
     return None
 
 
-def scaled_pairs(pairs, scale: float) -> list[tuple[float, float]]:
-    """``pairs`` at a study's cost scale (rounded as the grids round them)."""
-    return [(float(f"{cv * scale:.6g}"), float(f"{cc * scale:.6g}")) for cv, cc in pairs]
-
-
 def _scale_text(scale: float) -> str:
     return "" if scale == 1.0 else f"cost pairs at {scale:g} x the paper's (design.md §1.9); "
 
@@ -507,7 +502,7 @@ def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> 
     scale = study_cost_scale(summary)
     if scale is None:
         return _no_scale(5)
-    pairs = scaled_pairs(CLAIM_COST_PAIRS, scale)
+    pairs = scale_pairs(CLAIM_COST_PAIRS, scale)
     errored = _errored(trials)
     aggs = {grid: aggregate_settings(summary, grid) for grid in (WEIGHT_GRID, COSTS_GRID)}
     settings = _claim5_settings(aggs, errored, pairs)
@@ -605,7 +600,7 @@ def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = N
         return _no_scale(6)
     parts, verdicts, details = [], [], {"cost_scale": scale}
     for paper_pair, cheap in CLAIM6_PAIRS.items():
-        (pair,) = scaled_pairs([paper_pair], scale)
+        (pair,) = scale_pairs([paper_pair], scale)
         row = _pair_rows(table, pair)
         if row.empty:
             parts.append(f"{_pair_label(pair)}: missing")

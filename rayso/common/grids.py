@@ -92,9 +92,12 @@ class GridConfig:
     def pairs(self) -> tuple[tuple[float, float], ...]:
         """The trials' cost pairs: ``cost_pairs`` times ``cost_scale``, rounded to 6 significant
         digits (design.md §1.9: a larger team pays for more workers)."""
-        return tuple(
-            (float(f"{cv * self.cost_scale:.6g}"), float(f"{cc * self.cost_scale:.6g}")) for cv, cc in self.cost_pairs
-        )
+        return scale_pairs(self.cost_pairs, self.cost_scale)
+
+
+def scale_pairs(pairs, scale: float) -> tuple[tuple[float, float], ...]:
+    """Cost pairs times ``scale``, rounded to 6 significant digits (the trials' and the claims' pairs)."""
+    return tuple((float(f"{cv * scale:.6g}"), float(f"{cc * scale:.6g}")) for cv, cc in pairs)
 
 
 def load_grid(name: str, profile: str, config_dir: str | os.PathLike | None = None) -> GridConfig:
