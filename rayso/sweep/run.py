@@ -548,24 +548,18 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         ray.shutdown()
 
     ts = time.time()
+    # The report distils the learned manager into a rule tree; score it with the same evaluator,
+    # then draw the figures once (Fig 3 with the tree beside the others) and rewrite the report.
+    write_report(p.results, draw_figures=False)
+    tree = evaluate_tree(p)
+    if tree is not None and fig3 is not None:
+        fig3 = pd.concat([fig3, tree])
+    tf = time.time()
     figures = draw_figures(p.results)
-    timings["figures_s"] = round(time.time() - ts, 1)
+    timings["figures_s"] = round(time.time() - tf, 1)
     print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}", flush=True)
-    report = None
-    ts = time.time()
-    try:
-        report, _ = write_report(p.results)
-        # The report distils the learned manager into a rule tree; score it with the same
-        # evaluator, then redraw Fig 3 and rewrite the report with its score beside the others.
-        tree = evaluate_tree(p)
-        if tree is not None:
-            if fig3 is not None:
-                fig3 = pd.concat([fig3, tree])
-            figures = draw_figures(p.results)
-            report, _ = write_report(p.results)
-    except ImportError:  # pragma: no cover - the heuristics issue ships it
-        pass
-    timings["report_s"] = round(time.time() - ts, 1)  # report + tree evaluation + redrawn figures
+    report, _ = write_report(p.results, draw_figures=False)
+    timings["report_s"] = round(time.time() - ts - timings["figures_s"], 1)  # report + tree evaluation
     if report:
         print(f"report: {report}", flush=True)
     record = {
