@@ -26,7 +26,8 @@ The claims, as checked:
 1. CI of (learned - best of the static schemes and random) score lies below 0; "best" = the
    lowest mean score; the differences to the others are shown.
 2. regret(learned) - regret(both) - 25% value(both) <= 0 and cost(learned) - 60% cost(both)
-   <= 0, both paired per game; not decidable while value(both)'s CI contains 0.
+   <= 0, both paired per game; not decidable unless value(both)'s CI lies above 0 (resources
+   worth nothing, or less, make "close to always-both" true of a manager that never grants one).
 3. vision+both share of the learned manager in steps 0-9 >= 0.2 and >= 1.5 x its share in
    steps 20-49, and the phase detector (``phases.segment_phases``) finds >= 2 phases, the first
    ending by step 20. Point estimates over the games of steps.csv.
@@ -227,16 +228,17 @@ def claim2(games: pd.DataFrame | None) -> ClaimResult:
     )
     spend = stats.bootstrap_ci(cost["learned"] - CLAIM2_COST_FRACTION * cost["always_both"])
     v_regret, v_cost = stats.below(excess), stats.below(spend)
-    value_decided = not value.contains(0.0)
-    verdict = stats.combine([v_regret, v_cost]) if value_decided else UNDECIDED
+    premise = stats.above(value, 0.0)  # the resources are worth something to these workers
+    verdict = stats.combine([v_regret, v_cost]) if premise == PASS else UNDECIDED
     numbers = (
         f"value(both) = regret(none) - regret(both) = {value.text()}"
-        + (
-            ""
-            if value_decided
-            else " (CI contains 0: the resources' worth is not established, "
-            "so 'close to always-both' cannot be decided)"
-        )
+        + {
+            PASS: "",
+            UNDECIDED: " (CI contains 0: the resources' worth is not established, "
+            "so 'close to always-both' cannot be decided)",
+            FAIL: " (CI below 0: both resources make these workers worse, so 'close to always-both' "
+            "holds for a manager that never grants them and says nothing)",
+        }[premise]
         + f"; regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both) = "
         f"{_ci_text(excess, 0, v_regret)} (must be <= 0; regret learned "
         f"{_f(regret['learned'].mean())}, both {_f(regret['always_both'].mean())}); "

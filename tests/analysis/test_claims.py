@@ -109,6 +109,12 @@ def test_claim2_is_not_decidable_while_value_both_contains_zero():
     assert c.status == "not decidable" and c.passed is None, c.numbers
     value = c.details["value_both"]
     assert value["ci_low"] < 0 < value["ci_high"] and "CI contains 0" in c.numbers
+    # both makes the workers worse: a manager that never grants it is "close", and proves nothing
+    games = make_games(learned=(40.0, 0.0), always_none=(40, 0), always_both=(46, 50))
+    assert _old_claim2(games)
+    c = _claim({"games": games}, 2)
+    assert c.status == "not decidable" and c.details["value_both"]["ci_high"] < 0, c.numbers
+    assert c.details["regret_excess"]["ci_high"] < 0 and "CI below 0" in c.numbers  # the conditions hold
     # too expensive: fails on cost even where the regret is fine
     assert _statuses({"games": make_games(learned=(40.0, 31.0), w=0.5)})[2] == "fail"
 
