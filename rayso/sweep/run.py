@@ -560,8 +560,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
     print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}", flush=True)
     report, _ = write_report(p.results, draw_figures=False)
     timings["report_s"] = round(time.time() - ts - timings["figures_s"], 1)  # report + tree evaluation
-    if report:
-        print(f"report: {report}", flush=True)
+    print(f"report: {report}", flush=True)
     record = {
         "profile": p.profile,
         "trials": p.num_trials,
@@ -576,7 +575,7 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
         "workers": str(p.workers),
         "workers_fingerprint": fingerprint,
         "figures": [str(f) for f in figures],
-        "report": str(report) if report else None,
+        "report": str(report),
     }
     record["tensorboard"] = tensorboard_command(p)
     write_json(p.results / "sweep.json", record)
