@@ -33,10 +33,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
+from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
-from rayso.common.io import atomic_write, read_json, recorded_folder, write_csv, write_text  # noqa: E402
+from rayso.common.io import atomic_write, read_json, write_csv, write_text  # noqa: E402
 from rayso.common.schema import OPTIONS  # noqa: E402
-from rayso.tier1.resource_value import repriced  # noqa: E402
 
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
 NEEDED = ("manifest.json", "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
@@ -53,18 +53,6 @@ class Study:
     heuristics: dict
     option_by_step: pd.DataFrame
     tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
-
-
-def _tier1(folder: Path, manifest: dict) -> dict | None:
-    """tier1_eval.json of a published folder, or of the sweep's Tier I checkpoint, priced at the
-    study's costs."""
-    if (folder / "tier1_eval.json").is_file():
-        table = read_json(folder / "tier1_eval.json").get("resource_value")
-    else:
-        raw = manifest.get("workers_checkpoint")
-        workers = recorded_folder(raw, folder, "tier1_eval.json") if raw else None
-        table = read_json(workers / "tier1_eval.json").get("resource_value") if workers else None
-    return repriced(table, manifest.get("env")) if table else None
 
 
 def load_study(folder: str | os.PathLike) -> Study:
@@ -87,7 +75,7 @@ def load_study(folder: str | os.PathLike) -> Study:
         games,
         read_json(folder / "heuristics.json"),
         pd.read_csv(folder / "option_by_step.csv"),
-        _tier1(folder, manifest),
+        tier1_section(folder),
     )
 
 

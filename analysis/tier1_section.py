@@ -1,8 +1,10 @@
 """The report's Tier I section: what each resource is worth to the workers (design.md §7).
 
-Reads ``tier1_eval.json`` of the workers the results were played with (``manifest.json``'s
-``workers_checkpoint``) and renders its resource-value table, priced at the study's costs
-(``manifest.json``'s ``env``); absent or older files give None.
+Reads ``tier1_eval.json`` of the workers the results were played with and renders its
+resource-value table, priced at the study's costs (``manifest.json``'s ``env``); absent or older
+files give None. The file lies beside a published study's results, or in the workers folder
+``manifest.json``'s ``workers_checkpoint`` names (absolute, or relative to the working directory
+or to the repository root, as ``rayso.common.io.recorded_folder`` resolves it).
 """
 
 from __future__ import annotations
@@ -12,11 +14,22 @@ import os
 from pathlib import Path
 from typing import Any
 
-from rayso.common.io import display_path
-from rayso.tier1.resource_value import evaluation_file, format_table, repriced
+from rayso.common.io import display_path, recorded_folder
+from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file, format_table, repriced
 
 
-def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None = None) -> dict[str, Any] | None:
+def evaluation_path(results: Path, workers: str | os.PathLike | None) -> Path | None:
+    """The tier1_eval.json the results were played with: the one beside a published study's
+    results, else the one of ``workers`` (a Tier I checkpoint, or a published study's workers/)."""
+    if (results / TIER1_EVAL).is_file():
+        return results / TIER1_EVAL
+    if not workers:
+        return None
+    folder = recorded_folder(workers, results, TIER1_EVAL) or recorded_folder(workers, results, "workers.json")
+    return evaluation_file(folder) if folder is not None else None
+
+
+def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
     """``{"source", "games", "seed", "price", "rows"}`` or None (no manifest / no table)."""
     results = Path(results)
     try:
@@ -25,11 +38,7 @@ def tier1_section(results: str | os.PathLike, workers: str | os.PathLike | None 
         manifest = {}
     if not isinstance(manifest, dict):
         manifest = {}
-    if workers is None:
-        workers = manifest.get("workers_checkpoint")
-    if not workers:
-        return None
-    path = evaluation_file(workers)
+    path = evaluation_path(results, manifest.get("workers_checkpoint"))
     if path is None:
         return None
     try:
@@ -60,4 +69,4 @@ def render(section: dict[str, Any] | None) -> list[str]:
     return out + [format_table(section, markdown=True), ""]
 
 
-__all__ = ["tier1_section", "render"]
+__all__ = ["evaluation_path", "tier1_section", "render"]

@@ -148,3 +148,25 @@ def test_a_study_at_other_prices_shows_the_workers_table_at_its_own_prices(tmp_p
     assert section["price"] == {"none": 0.0, "vision": 20.0, "comm": 10.0, "both": pytest.approx(30.0)}
     assert section["rows"] == table["rows"]
     assert "| price |" in format_table(section, markdown=True) and "20.0" in format_table(section, markdown=True)
+
+
+def test_a_published_study_reads_the_tier1_eval_beside_its_results(tmp_path):
+    """A published folder's own tier1_eval.json is the one its games were played with: it wins
+    over whatever checkpoint now lies at manifest.json's workers_checkpoint; without it, the
+    checkpoint's file is read (a sweep's results folder)."""
+    import json
+
+    from analysis.tier1_section import tier1_section
+
+    cfg = EnvConfig(num_agents=2, num_landmarks=2)
+    played, other = (resource_table(None, cfg, games=4, seed=s) for s in (10**9, 10**9 + 7))
+    assert played["rows"] != other["rows"]
+    checkpoint = tmp_path / "checkpoints" / "tier1"
+    checkpoint.mkdir(parents=True)
+    (checkpoint / "tier1_eval.json").write_text(json.dumps({"resource_value": other}))
+    study = tmp_path / "results" / "p"
+    study.mkdir(parents=True)
+    (study / "manifest.json").write_text(json.dumps({"workers_checkpoint": "checkpoints/tier1"}))
+    assert tier1_section(study)["rows"] == other["rows"]  # resolved from the repository root
+    (study / "tier1_eval.json").write_text(json.dumps({"resource_value": played}))
+    assert tier1_section(study)["rows"] == played["rows"]
