@@ -17,6 +17,7 @@ import pandas as pd
 
 from rayso.common.io import read_json, write_csv, write_text
 from rayso.common.schema import OPTIONS
+from rayso.tier1.resource_value import repriced
 
 CLAIMS = tuple(range(1, 8))
 TABLE_FILE = "seeds.csv"
@@ -138,7 +139,11 @@ def write_seeds(out: str | os.PathLike, profile: str, studies: list[tuple[int, P
     """seeds.csv and README.md under ``out`` (atomically); returns their paths."""
     out = Path(out)
     frame = seeds_frame(studies)
-    price = read_json(Path(studies[0][2]) / "tier1_eval.json")["resource_value"]["price"]
+    # What the study's manager pays: the workers' table at the study's costs (manifest.json's env).
+    _, results, workers = studies[0]
+    manifest = Path(results) / "manifest.json"
+    env = read_json(manifest).get("env") if manifest.is_file() else None
+    price = repriced(read_json(Path(workers) / "tier1_eval.json")["resource_value"], env)["price"]
     table = write_csv(out / TABLE_FILE, frame)
     report = write_text(out / REPORT_FILE, render(profile, frame, price) + "\n")
     return Path(table), Path(report)

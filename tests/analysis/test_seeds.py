@@ -86,3 +86,19 @@ def test_render_states_the_rule(tmp_path):
     studies = [(0, *_plant(tmp_path, "a", PASS7, 10.0))]
     frame = pd.read_csv(write_seeds(tmp_path / "o", "quick", studies)[0])
     assert "7/7 at 1 of 1 seeds" in render("quick", frame, PRICE)
+
+
+def test_the_price_row_is_the_studys_own_costs(tmp_path):
+    """Workers trained at the paper's costs, studied at twice them: the table's price row is what
+    the study's manager pays (20 for vision), not the workers' own (10)."""
+    import dataclasses
+
+    from rayso.env.config import EnvConfig
+
+    results, workers = _plant(tmp_path, "quick_n6", PASS7, 10.0)
+    _, report = write_seeds(tmp_path / "o", "quick_n6", [(0, results, workers)])
+    assert "| price |  |  |  |  | 10.0 | 5.0 | 15.0 |" in report.read_text()
+    env = dataclasses.asdict(EnvConfig(vision_cost=0.4, comm_cost=0.2))
+    (results / "manifest.json").write_text(json.dumps({"env": env}))
+    _, report = write_seeds(tmp_path / "o", "quick_n6", [(0, results, workers)])
+    assert "| price |  |  |  |  | 20.0 | 10.0 | 30.0 |" in report.read_text()
