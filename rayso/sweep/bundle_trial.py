@@ -107,10 +107,12 @@ def train_and_evaluate_bundle(
     on_result=None,
     on_trained=None,
     workers_fingerprint: str | None = None,
+    node: dict[str, Any] | None = None,
 ) -> dict[str, str]:
     """Bring every member of ``points`` to ``finished`` or ``failed`` in ``out/<trial id>/``,
     starting from what ``out`` already holds; each member's state at the end. ``on_result(iteration,
-    row)`` gets each training iteration, ``on_trained()`` is called once the managers are saved.
+    row)`` gets each training iteration, ``on_trained()`` is called once the managers are saved;
+    ``node`` (where it runs) is recorded in the ``trial.json`` of each member it evaluates.
     Runs outside Tune too."""
     t0 = time.time()
     attempts = json.loads((out / BUNDLE_FILE).read_text())["attempts"] if (out / BUNDLE_FILE).is_file() else []
@@ -187,6 +189,7 @@ def train_and_evaluate_bundle(
                 },
                 "pid": os.getpid(),
                 "finished_at": time.time(),
+                **({"node": node} if node else {}),
             }
             write_json(folder / TRIAL_FILE, info)
             state[pt.trial] = "finished"
@@ -254,14 +257,8 @@ def run_bundle(config: dict[str, Any]) -> None:
         profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
         train_and_evaluate_bundle(
             points, profile, overrides, workers, games, eval_seed, out,
-            on_result=on_result, on_trained=on_trained, workers_fingerprint=fingerprint,
+            on_result=on_result, on_trained=on_trained, workers_fingerprint=fingerprint, node=node_info(),
         )  # fmt: skip
-        node = node_info()
-        for m in members:
-            if member_state(out / m) == "finished":
-                info = json.loads((out / m / TRIAL_FILE).read_text())
-                if "node" not in info:
-                    write_json(out / m / TRIAL_FILE, {**info, "node": node})
         tune.report(
             {**bundle_metrics(out, members), "resumed_finished": 0},
             checkpoint=tune.Checkpoint.from_directory(str(out)),

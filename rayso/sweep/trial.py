@@ -246,11 +246,12 @@ def train_and_evaluate(
     out: Path,
     on_result=None,
     workers_fingerprint: str | None = None,
+    node: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train a manager at ``point`` into ``out/manager``, evaluate learned + random, write the
     trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too.
     With ``workers_fingerprint``, the Tier I checkpoint is checked before training and before
-    evaluation."""
+    evaluation; ``node`` (where it runs, ``node_info``) is recorded in ``trial.json``."""
 
     t0 = time.time()
     cfg = tier2.Tier2Config.load(tier2_profile, overrides=tier2_overrides(point, overrides))
@@ -289,6 +290,7 @@ def train_and_evaluate(
         "workers_fingerprint": workers_fingerprint,
         "pid": os.getpid(),
         "finished_at": time.time(),
+        **({"node": node} if node else {}),
     }
     write_json(out / TRIAL_FILE, info)
     return info
@@ -391,13 +393,11 @@ def run_trial(config: dict[str, Any]) -> None:
     with tempfile.TemporaryDirectory(prefix="rayso_trial_") as tmp:
         out = Path(tmp)
         profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
+        # Where it runs (node): the sweep's trial records (sweep.json) and a multi-node test read it.
         info = train_and_evaluate(
             point, profile, overrides, workers, games, eval_seed, out,
-            on_result=on_result, workers_fingerprint=fingerprint,
+            on_result=on_result, workers_fingerprint=fingerprint, node=node_info(),
         )  # fmt: skip
-        # Where it ran: the sweep's trial records (sweep.json) and a multi-node test read it.
-        info["node"] = node_info()
-        write_json(out / TRIAL_FILE, info)
         tune.report(
             {**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
             checkpoint=tune.Checkpoint.from_directory(str(out)),
