@@ -38,6 +38,7 @@ from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_tabl
 from rayso.tier1.workers import load_workers, write_manifest
 
 ENV_NAME = "rayso_sos"
+ROUNDS_PER_ITERATION = 10  # sampling rounds (one game per env each) per training iteration
 
 
 # -- the RLlib side -------------------------------------------------------------------------
@@ -131,7 +132,10 @@ def build_ddpg_config(cfg: Tier1Config):
         )
         # The learner (and, with num_env_runners 0, the sampling) runs torch_threads threads.
         .resources(num_cpus_for_main_process=threads)
-        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=env.max_steps * run.num_envs * 10)
+        .reporting(
+            min_time_s_per_iteration=0,
+            min_sample_timesteps_per_iteration=env.max_steps * run.num_envs * ROUNDS_PER_ITERATION,
+        )
         # NaN/inf gradients cannot arise from these losses; skipping RLlib's per-tensor
         # finiteness scan saves ~10% of every update on the CPU.
         .framework("torch", torch_skip_nan_gradients=True)
@@ -177,8 +181,7 @@ def experiment_name(out: str | Path) -> str:
 
 def iterations_per_checkpoint(cfg: Tier1Config) -> int:
     """Training iterations between Tune checkpoints (``tier1.checkpoint_games``)."""
-    games_per_iteration = build_ddpg_config(cfg).min_sample_timesteps_per_iteration / cfg.env.max_steps
-    return max(1, round(cfg.tier1.checkpoint_games / games_per_iteration))
+    return max(1, round(cfg.tier1.checkpoint_games / (cfg.tier1.num_envs * ROUNDS_PER_ITERATION)))
 
 
 def train(
@@ -200,6 +203,9 @@ def train(
     # Never ask Tune for more CPUs than the cluster has (the trial would wait forever).
     cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
     config.resources(num_cpus_for_main_process=min(config.torch_threads, cpus))
+    if not cfg.tier1.torch_threads:
+        n = config.torch_threads
+        print(f"Tier I: {n} torch thread{'s' if n > 1 else ''} (tier1.torch_threads 0: the cores idle now)", flush=True)
     t0 = time.time()
     name = experiment_name(out)
     path = storage / name
