@@ -16,16 +16,17 @@ from typing import Any
 
 from rayso.common.io import display_path, recorded_folder
 from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file, format_table, repriced
+from rayso.tier1.workers import MANIFEST
 
 
-def evaluation_path(results: Path, workers: str | os.PathLike | None) -> Path | None:
+def _evaluation_path(results: Path, workers: str | os.PathLike | None) -> Path | None:
     """The tier1_eval.json the results were played with: the one beside a published study's
     results, else the one of ``workers`` (a Tier I checkpoint, or a published study's workers/)."""
     if (results / TIER1_EVAL).is_file():
         return results / TIER1_EVAL
     if not workers:
         return None
-    folder = recorded_folder(workers, results, TIER1_EVAL) or recorded_folder(workers, results, "workers.json")
+    folder = recorded_folder(workers, results, TIER1_EVAL) or recorded_folder(workers, results, MANIFEST)
     return evaluation_file(folder) if folder is not None else None
 
 
@@ -38,7 +39,7 @@ def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
         manifest = {}
     if not isinstance(manifest, dict):
         manifest = {}
-    path = evaluation_path(results, manifest.get("workers_checkpoint"))
+    path = _evaluation_path(results, manifest.get("workers_checkpoint"))
     if path is None:
         return None
     try:
@@ -69,4 +70,4 @@ def render(section: dict[str, Any] | None) -> list[str]:
     return out + [format_table(section, markdown=True), ""]
 
 
-__all__ = ["evaluation_path", "tier1_section", "render"]
+__all__ = ["tier1_section", "render"]
