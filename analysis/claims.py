@@ -9,7 +9,7 @@ Every threshold is a named constant below, written as design.md §6 states it. A
 * **not decidable**: the data cannot decide it: a CI that contains its limit, a CI that is
   undefined, or data that are absent. It is never a pass.
 
-**The CI rule** (``rayso.stats``). Managers play the same held-out seeds, so every comparison
+**The CI rule** (``rayso.common.stats``). Managers play the same held-out seeds, so every comparison
 of two managers uses the per-game differences on the shared ``seed``: their mean and a 95%
 bootstrap CI (seeded: a rebuilt report shows the same numbers). With several training seeds at
 a sweep setting, the CI is the t CI over seeds of the per-seed differences. A condition

@@ -1,7 +1,7 @@
 """Figures 5-8: the two sweeps of ``summary.csv``, learned manager vs the random baseline.
 
 ``aggregate_settings`` is the one process step: it collapses the sweep trials of one grid to one
-row per (setting, manager) with the mean over seeds and a 95% CI (``rayso.stats``). Its rule for
+row per (setting, manager) with the mean over seeds and a 95% CI (``rayso.common.stats``). Its rule for
 the CI, written into the ``err_kind`` column and the figure legends:
 
 * two or more training seeds at a setting: the t CI over seeds of the per-seed mean score;

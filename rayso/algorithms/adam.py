@@ -3,7 +3,7 @@
 ``torch.optim.Adam`` on the CPU defaults to a Python loop of ~10 tensor ops per parameter.
 For Tier II's 256x128 Q network that loop was a quarter of a DQN update (1.1 of 5 ms, torch
 profiler); ``fused=True`` does the same arithmetic (same moments, same bias correction, same
-update, up to float rounding) in one kernel per step, about 0.3 ms. ``tests/test_adam.py``
+update, up to float rounding) in one kernel per step, about 0.3 ms. ``tests/algorithms/test_adam.py``
 checks the steps against the loop.
 """
 

@@ -17,7 +17,7 @@ TEAM_STEP_COLUMNS = (*STEP_COLUMNS, "unit", "group")
 # results/<profile>/summary.csv: one row per (sweep trial, manager). score_ci_low/high: the 95%
 # bootstrap CI of the mean score over the trial's games; diff_random*: the paired per-game
 # score difference to the random manager on the same seeds (mean, 95% bootstrap CI), empty on
-# the random manager's own row (rayso.stats).
+# the random manager's own row (rayso.common.stats).
 SUMMARY_COLUMNS = (
     "grid",
     "trial",

@@ -1,7 +1,7 @@
 """The study's confidence intervals and how a claim reads them, in one place.
 
-Used by the sweep's summary rows (``rayso.sweep_trial``), the figures' aggregation
-(``analysis.fig_sweeps``), the claims and the report (``rayso.heuristics``).
+Used by the sweep's summary rows (``rayso.sweep.trial``), the figures' aggregation
+(``analysis.fig_sweeps``), the claims and the report (``analysis.claims``, ``analysis.report``).
 
 * **Over games** (one trained manager, 1,000 held-out games): the mean and a 95% bootstrap CI,
   ``scipy.stats.bootstrap`` (BCa, ``N_RESAMPLES`` resamples, generator seeded with

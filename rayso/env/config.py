@@ -99,7 +99,7 @@ class EnvConfig:
 
     @property
     def cost_table(self) -> np.ndarray:
-        """Resource cost per step, indexed by option id (``rayso.schema.OPTIONS``)."""
+        """Resource cost per step, indexed by option id (``rayso.common.schema.OPTIONS``)."""
         c_v, c_c = self.vision_cost, self.comm_cost
         return np.array([0.0, c_v, c_c, c_v + c_c], dtype=np.float64)
 

@@ -84,7 +84,7 @@ def option_names(options: pd.Series) -> pd.Series:
 def summary_rows(point: TrialPoint, games: pd.DataFrame, steps: pd.DataFrame, iterations: int) -> pd.DataFrame:
     """One row per manager: mean score / regret / cost over games, sd and 95% bootstrap CI of the
     score over games, the paired score difference to the random manager on the shared game
-    seeds with its CI (``rayso.stats``; NaN on random's own row or without random), the share of
+    seeds with its CI (``rayso.common.stats``; NaN on random's own row or without random), the share of
     steps spent on each option."""
     keys = {k: getattr(point, k) for k in TRIAL_KEYS}
     options = option_names(steps["option"])

@@ -1,12 +1,12 @@
 """Resource value: what each static option is worth to a set of workers (design.md §7).
 
 On the same held-out games, a policy plays every game once under each of the four static
-options (``rayso.schema.OPTIONS``). ``value(o) = regret(none) - regret(o)`` is what the resource
+options (``rayso.common.schema.OPTIONS``). ``value(o) = regret(none) - regret(o)`` is what the resource
 saves; ``price(o) = max_steps * cost(o)`` is what the manager pays for it over a game. The paper
 calibrates the costs so that the two are about equal.
 
 Rows: the learned workers and two scripted references, ``reference`` (full information, a
-ceiling) and ``coordinated`` (the masked coordinating worker, ``rayso.policies``), all batched
+ceiling) and ``coordinated`` (the masked coordinating worker, ``rayso.env.policies``), all batched
 (one ``SoSVectorEnv`` of all games per option).
 """
 
@@ -66,7 +66,7 @@ def option_regrets(
 
 
 def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[float]]]:
-    """95% bootstrap CIs over games (``rayso.stats``) of each option's mean regret and of each
+    """95% bootstrap CIs over games (``rayso.common.stats``) of each option's mean regret and of each
     value, the latter paired per game: ``regret(none) - regret(o)`` on the same game."""
 
     def ci(x: np.ndarray) -> list[float]:

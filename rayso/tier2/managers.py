@@ -1,7 +1,7 @@
 """Managers: anything that maps the omniscient view to one resource option per world.
 
 Protocol: ``manager(full_obs (B, N*D) float32, t (B,) int) -> options (B,) int64`` with options
-indexing ``rayso.schema.OPTIONS``. A manager may have ``reset()``; the evaluator calls it before
+indexing ``rayso.common.schema.OPTIONS``. A manager may have ``reset()``; the evaluator calls it before
 each batch of games so that a stochastic manager replays the same draws every run.
 
     learned        the Tier II DQN, greedy (``LearnedManager``, from a Tier II checkpoint)
@@ -167,7 +167,7 @@ def load_tree(path: str | Path) -> Callable:
 def make_manager(
     name: str, *, checkpoint: str | Path | None = None, seed: int = 0, tree: str | Path | None = None
 ) -> Manager:
-    """The manager called ``name`` (one of ``rayso.schema.MANAGERS``).
+    """The manager called ``name`` (one of ``rayso.common.schema.MANAGERS``).
 
     ``checkpoint``: the Tier II run folder for ``learned``; ``tree``: the pickle for ``tree``;
     ``seed``: the random manager's seed."""

@@ -182,4 +182,4 @@ def test_static_shares_fall_back_to_option_by_step():
     assert np.allclose(from_counts[["resource_vision", "resource_comm", "resource_both"]].sum(axis=1), 1)
 
 
-# ---------------------------------------------------------------- rayso.stats
+# ---------------------------------------------------------------- rayso.common.stats

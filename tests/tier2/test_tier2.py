@@ -85,7 +85,7 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
     There no static manager is good: vision pays off while some worker sees no landmark, not
     once all see one (a hand-written state rule scores ~69 against always-vision's ~81).
     Threshold: on 500 held-out games the learned manager beats every static manager and random:
-    the 95% paired bootstrap CI (rayso.stats.paired_diff) of its per-game score difference lies
+    the 95% paired bootstrap CI (rayso.common.stats.paired_diff) of its per-game score difference lies
     below 0 (two runs: -11 and -13.5 vs always-vision, -6 and -8 vs random, CI half-widths < 3.5;
     63-112 s wall under load 15-20). A manager that collapsed to a constant option cannot pass (it
     ties a static one)."""
@@ -120,7 +120,7 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
         **{name: make_manager(name) for name in STATIC_MANAGERS},
     }
     games, _ = evaluate(managers, GreedyWorkers(cfg.env), cfg.env, 500, cfg.eval.seed)
-    # learned - other per game on the shared world seeds, with rayso.stats' seeded bootstrap CI
+    # learned - other per game on the shared world seeds, with rayso.common.stats' seeded bootstrap CI
     gaps = {m: paired_diff(games, "learned", m) for m in managers if m != "learned"}
     shown = {m: ci.text(3) for m, ci in gaps.items()}
     print("learned - other: mean [95% paired bootstrap CI]", shown)

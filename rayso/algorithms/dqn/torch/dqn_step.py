@@ -12,7 +12,7 @@ objects:
     zero_grad, backward, clip_gradients(global_norm), nan/inf -> 0, optimizer.step()
     learner.after_gradient_based_update(...)     (RLlib's target-network rule, lr logging)
 
-``tests/test_tier2.py`` checks the loss against RLlib's and the step against
+``tests/tier2/test_tier2_fast.py`` checks the loss against RLlib's and the step against
 ``LearnerGroup.update`` on the same batch.
 """
 
