@@ -341,7 +341,7 @@ def render_markdown(content: dict) -> str:
         "its limit, shown with the CI that is too wide, or absent data); not decidable is never a pass. "
         "Managers are compared on the same held-out seeds: paired per-game differences, mean "
         f"[95% CI]; CIs: {content['thresholds']['claims']['CI']}. Thresholds are the `CLAIM*` "
-        "constants of `rayso/heuristics/claims.py` (listed at the end).",
+        f"constants of `{claims_mod.__name__.replace('.', '/')}.py` (listed at the end).",
         "",
     ]
     out += [claims_table(content["claims"]), ""]

@@ -182,3 +182,84 @@ def combine(verdicts: Iterable[str]) -> str:
     if verdicts and all(v == PASS for v in verdicts):
         return PASS
     return UNDECIDED
+
+
+# ---------------------------------------------------------------- one rule for every condition
+
+POINT_KIND = "point estimate (no resampling unit)"
+DRAWS_KIND = f"{CONFIDENCE:.0%} stratified bootstrap CI over training draws (percentile, seed {BOOTSTRAP_SEED})"
+DRAWS_GAMES_KIND = (
+    f"{CONFIDENCE:.0%} stratified bootstrap CI over training draws and their games (percentile, seed {BOOTSTRAP_SEED})"
+)
+OPS = ("<", "<=", ">", ">=")
+
+
+def point(value: float) -> Interval:
+    """A statistic with nothing to resample (one draw of a Spearman, a share): the CI is the value."""
+    v = float(value)
+    return Interval(v, v, v, 1, POINT_KIND)
+
+
+def decide(ci: Interval, op: str, limit: float) -> str:
+    """Verdict of "quantity ``op`` limit": pass when every value of the CI satisfies it, fail when
+    none does, not decidable otherwise or when the CI is undefined. A point (``point``) is decided
+    by its value alone; ``<=`` and ``>=`` count a value equal to the limit as satisfying."""
+    if op not in OPS:
+        raise ValueError(f"unknown comparison `{op}` (one of {', '.join(OPS)})")
+    if not ci.defined:
+        return UNDECIDED
+    low, high = ci.low, ci.high
+    # pass: every value of [low, high] satisfies the comparison; fail: none does
+    passes, fails = {
+        "<": (high < limit, low >= limit),
+        "<=": (high <= limit, low > limit),
+        ">": (low > limit, high <= limit),
+        ">=": (low >= limit, high < limit),
+    }[op]
+    if passes:
+        return PASS
+    if fails:
+        return FAIL
+    return UNDECIDED
+
+
+def iqm(values) -> float:
+    """Interquartile mean (rliable): the mean of the middle 50% of the values (25% trimmed each end)."""
+    x = np.asarray(values, dtype=float).ravel()
+    return float(sps.trim_mean(x, 0.25)) if len(x) else math.nan
+
+
+def across_draws(
+    values,
+    games: list | None = None,
+    *,
+    aggregate=np.mean,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> Interval:
+    """``aggregate`` over training draws of one statistic (one value per draw) with rliable's
+    stratified bootstrap CI (percentile): draws resampled with replacement; when ``games`` gives
+    each draw's per-game values (whose mean is that draw's value), each resampled draw is also a
+    resample of its own games, so the CI carries the evaluation noise as well as the training
+    noise. Fewer than two finite draws leave the CI undefined."""
+    x = np.asarray(values, dtype=float).ravel()
+    kind = DRAWS_KIND if games is None else DRAWS_GAMES_KIND
+    keep = np.isfinite(x)
+    if keep.sum() < 2:
+        return Interval(float(aggregate(x[keep])) if keep.any() else math.nan, math.nan, math.nan, int(keep.sum()), kind)
+    x = x[keep]
+    rng = np.random.default_rng(seed)
+    d = len(x)
+    picks = rng.integers(0, d, size=(n_resamples, d))  # (R, D): which draw fills each slot
+    if games is None:
+        samples = x[picks]  # (R, D)
+    else:
+        per_draw = [np.asarray(g, dtype=float) for g, k in zip(games, keep) if k]
+        # (D, R): each draw's mean over a resample of its own games
+        means = np.stack([g[rng.integers(0, len(g), size=(n_resamples, len(g)))].mean(axis=1) for g in per_draw])
+        samples = means[picks, np.arange(n_resamples)[:, None]]  # (R, D)
+    stat = np.apply_along_axis(aggregate, 1, samples) if aggregate is not np.mean else samples.mean(axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(stat, [alpha, 1 - alpha])
+    return Interval(float(aggregate(x)), float(low), float(high), d, kind)
