@@ -27,16 +27,14 @@ from analysis.fig_managers import MANAGER_LABELS, score_table
 from analysis.units import render_units, units_section
 from rayso.common import stats
 from rayso.common.io import atomic_write, display_path, write_json, write_text
-from rayso.common.schema import COSTS_GRID, OPTIONS, RESOURCE_OPTIONS
+from rayso.common.schema import COSTS_GRID, DECISIONS_FILE, OPTIONS, RESOURCE_OPTIONS, TRIALS_FILE
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics.settings import aggregate_settings, cost_pair_label
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
 from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
 
-DECISIONS_FILE = "decisions.npz"
 DECISION_ARRAYS = ("full_obs", "t", "option", "game")
 DECISION_SCALARS = ("num_agents", "num_landmarks", "base_vision")
-TRIALS_FILE = "trials.json"  # written by the sweep: every planned trial, finished or errored
 TREE_FILE = "tree_manager.pkl"
 REPORT_FILE = "report.md"
 JSON_FILE = "heuristics.json"

@@ -71,3 +71,9 @@ SHARE_COLUMNS = tuple(f"share_{o}" for o in OPTIONS)
 
 
 RESOURCE_OPTIONS = tuple(o for o in OPTIONS if o != "none")
+
+# File names that one stage writes and later stages read, spelled once for all of them.
+WORKERS_MANIFEST = "workers.json"  # in a Tier I checkpoint or published workers/: what the workers are
+TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
+TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
+DECISIONS_FILE = "decisions.npz"  # beside games.csv: the learned manager's observed states and options

@@ -24,7 +24,7 @@ from typing import Any
 
 from rayso.common.config import build, config_path, deep_merge, load_profile, require
 from rayso.common.grids import GridConfig, load_grid
-from rayso.common.schema import MANAGERS
+from rayso.common.schema import MANAGERS, WORKERS_MANIFEST
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.tier1.config import Tier1Config
 
@@ -230,7 +230,7 @@ def workers_fingerprint(path: str | os.PathLike) -> str | None:
     """A hash of what the trials read from a Tier I checkpoint (``workers.json`` and the module
     folders it names), or None while it does not exist. A retrained Tier I changes it."""
     path = Path(path)
-    manifest = path / "workers.json"
+    manifest = path / WORKERS_MANIFEST
     if not manifest.is_file():
         return None
     h = hashlib.sha1(manifest.read_bytes())

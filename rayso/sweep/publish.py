@@ -23,25 +23,26 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from analysis.report import JSON_FILE, REPORT_FILE
 from analysis.seeds import REPORT_FILE as SEEDS_README
 from analysis.seeds import TABLE_FILE as SEEDS_TABLE
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
+from rayso.common.schema import TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
 
 MAX_BYTES = 5 * 1024 * 1024
 COPIED = (
-    "report.md",
+    REPORT_FILE,
     "summary.csv",
     "games.csv",
     "option_by_step.csv",
-    "heuristics.json",
+    JSON_FILE,
     "manifest.json",
-    "trials.json",
+    TRIALS_FILE,
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
 OPTIONAL = ("trial_games.csv", "units.csv")
-TIMINGS = "timings.json"
 SEEDS_FILES = (SEEDS_TABLE, SEEDS_README)  # a folder of `rayso sweep --seeds`
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
@@ -57,7 +58,7 @@ def _workers_dir(manifest: dict, results: Path) -> tuple[Path, Path]:
     raw = manifest.get("workers_checkpoint")
     if not raw:
         raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
-    folder = recorded_folder(raw, results, "workers.json")
+    folder = recorded_folder(raw, results, WORKERS_MANIFEST)
     evaluation = evaluation_file(folder) if folder is not None else None
     if evaluation is None:
         raise ValueError(f"`{raw}` (manifest.json's workers_checkpoint) holds no {TIER1_EVAL}")
@@ -68,8 +69,8 @@ def _timings(results: Path, manifest: dict, workers: Path, evaluation: Path) -> 
     """timings.json of the sweep, or (a sweep from before it was written) the stage times its
     other records hold: Tier I training (workers.json), each grid and the total (sweep.json),
     the Figs 3-4 evaluation (manifest.json); the figures and the report were not timed."""
-    if (results / TIMINGS).is_file():
-        timings = {"source": f"{TIMINGS} of the sweep", **read_json(results / TIMINGS)}
+    if (results / TIMINGS_FILE).is_file():
+        timings = {"source": f"{TIMINGS_FILE} of the sweep", **read_json(results / TIMINGS_FILE)}
         # A sweep that reused its Tier I checkpoint timed ~0 s for it: add the checkpoint's own
         # training time (tier1_eval.json), which a reader needs to size a rerun.
         # (train_s: Tune's training time over every resume; wall_s in an older tier1_eval.json)
@@ -77,9 +78,9 @@ def _timings(results: Path, manifest: dict, workers: Path, evaluation: Path) -> 
         trained = ev.get("train_s", ev.get("wall_s"))
         return {**timings, "tier1_train_s": trained}
     if not (results / "sweep.json").is_file():
-        raise ValueError(f"`{results}` holds neither {TIMINGS} nor sweep.json: the stage times are unknown")
+        raise ValueError(f"`{results}` holds neither {TIMINGS_FILE} nor sweep.json: the stage times are unknown")
     sweep = read_json(results / "sweep.json")
-    train = read_json(workers / "workers.json").get("wall_s") if (workers / "workers.json").is_file() else None
+    train = read_json(workers / WORKERS_MANIFEST).get("wall_s") if (workers / WORKERS_MANIFEST).is_file() else None
     return {
         "source": "sweep.json, workers.json and manifest.json (this sweep predates timings.json)",
         "tier1_train_s": train,
@@ -134,11 +135,11 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
     # A published record names no machine's absolute paths.
     files["manifest.json"] = _portable_json(manifest)
-    read_json(results / "heuristics.json"), read_json(results / "trials.json")
-    files["report.md"] = _rewrite_images(files["report.md"].decode(), {p.name for p in pngs}, results).encode()
+    read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)
+    files[REPORT_FILE] = _rewrite_images(files[REPORT_FILE].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
     files[TIER1_EVAL] = _portable_json(read_json(evaluation))
-    files[TIMINGS] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
+    files[TIMINGS_FILE] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
     if evaluation.parent != workers:  # a published study's workers: named by the manifest, not copied
         return files
     # The study's workers, inference only (their actors, checksummed): a reader can evaluate

@@ -43,7 +43,7 @@ from analysis.report import TREE_FILE, write_report
 from rayso.common.console import GamesProgress, TrialsProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
-from rayso.common.schema import SUMMARY_COLUMNS, UNIT_COLUMNS
+from rayso.common.schema import SUMMARY_COLUMNS, TIMINGS_FILE, TRIALS_FILE, UNIT_COLUMNS, WORKERS_MANIFEST
 from rayso.env.config import EnvConfig
 from rayso.sweep.bundle_trial import run_bundle
 from rayso.sweep.collect import collect, trial_point, trial_records
@@ -107,7 +107,7 @@ def validate(p: SweepPlan) -> None:
             for members in p.bundles(grid).values():
                 check_members([cfgs[m.trial] for m in members])
     tier1_cfg = p.tier1_config()
-    if (p.workers / "workers.json").is_file() and not p.workers_named:
+    if (p.workers / WORKERS_MANIFEST).is_file() and not p.workers_named:
         check_fresh_workers(p, tier1_cfg)
     check_world(p, tier1_cfg, cfgs_by_grid)
 
@@ -116,7 +116,7 @@ def check_world(p: SweepPlan, tier1_cfg: Tier1Config, cfgs_by_grid: dict[str, di
     """``ValueError`` before Ray starts if a trial's world (N, L, horizon, vision, regret) is not
     the one its workers were trained in: the checkpoint's (``workers.json``), or the Tier I
     profile's when the sweep is to train it."""
-    manifest = p.workers / "workers.json"
+    manifest = p.workers / WORKERS_MANIFEST
     if manifest.is_file():
         env, source = workers_env(p.workers), f"the Tier I workers' (`{manifest}`)"
     else:
@@ -156,7 +156,7 @@ def check_fresh_workers(p: SweepPlan, cfg: Tier1Config) -> None:
 def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
     """The shared Tier I checkpoint, trained once if it is missing (progress in games; Tune's
     status table and RLlib's config only with ``verbose``)."""
-    if (p.workers / "workers.json").is_file():
+    if (p.workers / WORKERS_MANIFEST).is_file():
         print(f"Tier I: reusing {p.workers}", flush=True)
         return p.workers
 
@@ -312,10 +312,6 @@ def aggregate(
         # A previous table written before a column existed gets that column empty.
         out.append(frame.reindex(columns=list(columns)))
     return tuple(out)
-
-
-TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
-TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 
 
 def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig3_4: bool = False) -> dict[str, Any]:

@@ -24,11 +24,10 @@ from ray.rllib.core.rl_module.rl_module import RLModule
 
 from rayso.common.config import to_dict
 from rayso.common.io import write_json
+from rayso.common.schema import WORKERS_MANIFEST as MANIFEST  # the checkpoint's manifest
 from rayso.env.config import EnvConfig
 from rayso.tier1.actors import ACTORS_DIR, FORMAT, load_actors, save_actor
 from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
-
-MANIFEST = "workers.json"
 
 
 class FrozenWorkers:

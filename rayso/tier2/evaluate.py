@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from rayso.common.io import atomic_write, write_json
-from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, TEAM_STEP_COLUMNS
+from rayso.common.schema import DECISIONS_FILE, GAME_COLUMNS, OPTIONS, STEP_COLUMNS, TEAM_STEP_COLUMNS
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
 from rayso.tier2.config import Tier2Config
@@ -43,7 +43,6 @@ from rayso.tier2.teams import Team
 from rayso.tier2.train import default_paths, read_run_info, workers_spec
 
 DEFAULT_MANAGERS = ("learned", "always_none", "always_vision", "always_comm", "always_both", "random")
-DECISIONS_FILE = "decisions.npz"
 PACKAGES = ("rayso", "ray", "torch", "gymnasium", "numpy", "pandas", "pettingzoo")
 
 
