@@ -59,6 +59,7 @@ from ray.rllib.utils.typing import RLModuleSpecType
 from rayso.algorithms.ddpg.flat_replay import FlatTransitionReplay
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
+    ACTIVATIONS,
     DefaultDDPGTorchRLModule,
 )
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
@@ -143,7 +144,7 @@ class DDPGConfig(SACConfig):
         Args:
             actor_hiddens: Hidden layer sizes of the actor mu(o).
             critic_hiddens: Hidden layer sizes of the critic Q(o, a).
-            activation: Hidden activation ("relu", "tanh", "elu", "silu").
+            activation: Hidden activation, a name of ``ACTIVATIONS`` (``default_ddpg_torch_rl_module``).
             updates_per_step: Gradient updates per sampled env step (e.g. 1.0: one update
                 per step; 1/50: one update per 50-step game). None: RLlib's native ratio.
             noise_type: "gaussian" (independent per step) or "ou" (Ornstein-Uhlenbeck).
@@ -203,8 +204,8 @@ class DDPGConfig(SACConfig):
             sizes = getattr(self, name)
             if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
                 raise ValueError(f"`{name}` must be a non-empty list of positive ints, got {sizes}")
-        if self.activation not in ("relu", "tanh", "elu", "silu"):
-            raise ValueError(f"`activation` must be relu, tanh, elu or silu, got {self.activation!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"`activation` must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("actor_lr", "critic_lr"):
             value = getattr(self, name)
             if not callable(value) and not isinstance(value, (list, tuple)) and not value > 0:

@@ -26,6 +26,8 @@ from torch import nn
 
 from rayso.algorithms.ddpg.ddpg_learner import Q_CURR, QF_PREDS, QF_TARGET_NEXT
 
+# The hidden activations DDPG offers (``DDPGConfig.activation``), by name; each name is also its
+# function in ``torch.nn.functional`` (the stacked learner's batched nets use that form).
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
 
 

@@ -35,8 +35,9 @@ from torch import nn
 from rayso.algorithms.adam import adam
 from rayso.algorithms.ddpg.ddpg_learner import QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATIONS
 
-ACT_FNS = {"relu": torch.relu, "tanh": torch.tanh, "elu": F.elu, "silu": F.silu}
+ACT_FNS = {name: getattr(F, name) for name in ACTIVATIONS}  # the RLModule's activations, as functions
 NETS = ("pi", "qf", "target_pi", "target_qf")
 
 
