@@ -159,18 +159,23 @@ def _check_type(value: Any, tp: Any, key: str) -> Any:
 
 
 def build(cls: type[T], data: Mapping[str, Any] | None, prefix: str = "") -> T:
-    """Build dataclass ``cls`` from ``data``; unknown keys and wrong types name the key."""
+    """Build dataclass ``cls`` from ``data``; unknown keys, missing keys (a field without a
+    default) and wrong types name the key."""
     data = dict(data or {})
     if isinstance(data, cls):  # already built
         return data  # type: ignore[return-value]
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    fields = [f for f in dataclasses.fields(cls) if f.init]
+    names = {f.name for f in fields}
     for key in data:
         if key not in names:
             raise ValueError(f"unknown config key `{prefix + '.' if prefix else ''}{key}`")
     kwargs = {
         key: _check_type(value, hints[key], f"{prefix + '.' if prefix else ''}{key}") for key, value in data.items()
     }
+    for f in fields:
+        if f.name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ValueError(f"missing config key `{prefix + '.' if prefix else ''}{f.name}`")
     return cls(**kwargs)
 
 

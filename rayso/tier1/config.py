@@ -5,15 +5,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from rayso.common.config import build, config_path, load_profile, require, to_dict
 from rayso.common.seeding import TIER1_EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
-
-ACTOR_HIDDENS = [256, 128]
 
 # What a Tier I checkpoint's training record covers: the sections that decide what the workers
 # learn, less the keys that only say how the run was carried out.
@@ -23,9 +21,6 @@ RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games")}
 # a record still matches a config at that value (workers trained before `env.arena` existed
 # started in MPE's arena).
 ADDED_KEYS = {("env", "arena"): 1.0}
-
-
-CRITIC_HIDDENS = [512, 512, 256]
 
 
 @dataclass(frozen=True)
@@ -48,25 +43,29 @@ class Tier1RunSettings:
         require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
 
 
+# One home for the study's DDPG values: `ddpg:` of tune_configs/tier1.yaml (its `defaults` and
+# profiles). These fields take no defaults, so a key missing there is refused by name instead of
+# silently taking a second copy of the value. `DDPGConfig.__init__` keeps the algorithm's own
+# defaults for standalone use, as every RLlib config does; Tier I sets each key below on it.
 @dataclass(frozen=True)
 class DDPGSettings:
-    actor_hiddens: tuple[int, ...] = tuple(ACTOR_HIDDENS)
-    critic_hiddens: tuple[int, ...] = tuple(CRITIC_HIDDENS)
-    actor_lr: float = 1e-4
-    critic_lr: float = 1e-3
-    gamma: float = 0.95
-    tau: float = 0.01
-    batch_size: int = 256
-    buffer_size: int = 1_000_000
-    updates_per_step: float = 1.0
-    learning_starts: int = 2_500
-    initial_random_steps: int = 2_500
-    noise_type: Literal["gaussian", "ou"] = "gaussian"
-    exploration_noise: float = 0.3
-    final_exploration_noise: float = 0.05
-    exploration_noise_steps: int = 1_000_000
-    fast_path: bool = True
-    centralised_critic: bool = False
+    actor_hiddens: tuple[int, ...]
+    critic_hiddens: tuple[int, ...]
+    actor_lr: float
+    critic_lr: float
+    gamma: float
+    tau: float
+    batch_size: int
+    buffer_size: int
+    updates_per_step: float
+    learning_starts: int
+    initial_random_steps: int
+    noise_type: Literal["gaussian", "ou"]
+    exploration_noise: float
+    final_exploration_noise: float
+    exploration_noise_steps: int
+    fast_path: bool
+    centralised_critic: bool
 
     def __post_init__(self) -> None:
         require(
@@ -92,10 +91,10 @@ class Tier1EvalSettings:
 
 @dataclass(frozen=True)
 class Tier1Config:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    tier1: Tier1RunSettings = field(default_factory=Tier1RunSettings)
-    ddpg: DDPGSettings = field(default_factory=DDPGSettings)
-    eval: Tier1EvalSettings = field(default_factory=Tier1EvalSettings)
+    env: EnvConfig
+    tier1: Tier1RunSettings
+    ddpg: DDPGSettings  # no defaults (see DDPGSettings): every section comes from tier1.yaml
+    eval: Tier1EvalSettings
 
     @classmethod
     def load(cls, profile: str = "quick", path: str | Path | None = None) -> Tier1Config:

@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
+from rayso.algorithms.ddpg import DDPGConfig
 from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import DefaultDDPGTorchRLModule
 from rayso.env.config import EnvConfig
-from rayso.tier1.config import ACTOR_HIDDENS, CRITIC_HIDDENS
 
 
 def module_ids(env: EnvConfig, shared: bool) -> list[str]:
@@ -28,18 +28,18 @@ def _map_all_to_worker(agent_id: str, episode=None, **kwargs) -> str:
     return "worker"
 
 
-def worker_module_spec(
-    env: EnvConfig, actor_hiddens=ACTOR_HIDDENS, critic_hiddens=CRITIC_HIDDENS, inference_only: bool = True
-):
-    """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,))."""
+def worker_module_spec(env: EnvConfig, actor_hiddens=None, critic_hiddens=None, inference_only: bool = True):
+    """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,)); layer sizes
+    not given, and the activation, are DDPG's own defaults (``DDPGConfig``, the paper's)."""
+    ddpg = DDPGConfig()
     return RLModuleSpec(
         module_class=DefaultDDPGTorchRLModule,
         observation_space=gym.spaces.Box(-np.inf, np.inf, (env.obs_dim,), np.float32),
         action_space=gym.spaces.Box(-1.0, 1.0, (2,), np.float32),
         inference_only=inference_only,
         model_config={
-            "actor_hiddens": list(actor_hiddens),
-            "critic_hiddens": list(critic_hiddens),
-            "activation": "relu",
+            "actor_hiddens": list(ddpg.actor_hiddens if actor_hiddens is None else actor_hiddens),
+            "critic_hiddens": list(ddpg.critic_hiddens if critic_hiddens is None else critic_hiddens),
+            "activation": ddpg.activation,
         },
     )

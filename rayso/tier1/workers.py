@@ -62,7 +62,7 @@ class FrozenWorkers:
 
     @classmethod
     def random_init(cls, env: EnvConfig, seed: int = 0, shared: bool = False) -> FrozenWorkers:
-        """Untrained actors with the Tier I architecture (for tests and smoke runs)."""
+        """Untrained actors with DDPG's default architecture, the paper's (for tests and smoke runs)."""
         torch.manual_seed(seed)
         modules = {mid: worker_module_spec(env).build() for mid in module_ids(env, shared)}
         return cls(modules, policy_mapping(env, shared), env)

@@ -8,10 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+import yaml
 from ray.rllib.core.columns import Columns
 from support.tier1 import tiny_tier1
 
 from rayso.cli import main as cli
+from rayso.common.config import config_path
 from rayso.env.config import EnvConfig
 from rayso.tier1.config import Tier1Config
 from rayso.tier1.modules import module_ids, policy_mapping
@@ -223,4 +225,14 @@ def test_config_rejects_unknown_and_bad_keys(tmp_path):
         Tier1Config.load("quick", p)
     p.write_text("defaults:\n  tier1: {games: 0}\nprofiles: {quick: {}}\n")
     with pytest.raises(ValueError, match="tier1.games"):
+        Tier1Config.load("quick", p)
+
+
+def test_config_refuses_a_missing_ddpg_key_by_name(tmp_path):
+    """tier1.yaml is the one home of the DDPG values: a key it lacks is refused, not defaulted."""
+    data = yaml.safe_load(config_path("tier1.yaml").read_text())
+    del data["defaults"]["ddpg"]["tau"]
+    p = tmp_path / "t.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError, match="missing config key `ddpg.tau`"):
         Tier1Config.load("quick", p)

@@ -72,7 +72,9 @@ class DDPGConfig(SACConfig):
 
     Defaults follow Chen & Heydari (2022) for what the paper fixes (actor 256x128, critic
     512x512x256, Adam with actor lr 1e-4 and critic lr 1e-3) and MADDPG's MPE settings
-    (Lowe et al., 2017) for what it leaves open (gamma 0.95, tau 0.01).
+    (Lowe et al., 2017) for what it leaves open (gamma 0.95, tau 0.01). They are the algorithm's
+    defaults for standalone use; the study's values live in ``tune_configs/tier1.yaml`` (``ddpg:``),
+    which Tier I sets key by key (``rayso.tier1.train.build_ddpg_config``).
     """
 
     def __init__(self, algo_class=None):
