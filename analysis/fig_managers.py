@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from rayso.common.schema import OPTIONS  # noqa: E402
+from rayso.common.stats import normal_half_width  # noqa: E402
 from rayso.heuristics.settings import manager_order  # noqa: E402
 
 # One colour and one display name per option, shared by every figure of the study.
@@ -35,7 +36,6 @@ MANAGER_LABELS = {
 }
 REGRET_COLOR = "#4c72b0"
 COST_COLOR = "#dd8452"
-CI_Z = 1.96  # error bars of Fig 3: normal 95% confidence interval of the mean over games
 
 
 def infer_weight(games: pd.DataFrame) -> float | None:
@@ -59,7 +59,7 @@ def score_table(games: pd.DataFrame) -> pd.DataFrame:
             values = g[col].to_numpy(float)
             row[col] = float(values.mean())
             row[f"{col}_sd"] = float(values.std(ddof=1)) if n > 1 else 0.0
-            row[f"{col}_ci95"] = CI_Z * row[f"{col}_sd"] / np.sqrt(n)
+            row[f"{col}_ci95"] = normal_half_width(values)  # Fig 3's error bars
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -11,6 +11,8 @@ Used by the sweep's summary rows (``rayso.sweep.trial``), the figures' aggregati
   CI above. ``paired`` lines the managers up (only the seeds all of them played).
 * **Several training seeds at a setting**: the mean over seeds of the per-seed means and the
   t-distribution CI ``mean ± t(0.975, n-1) · sd / sqrt(n)``.
+* **Fig 3's error bars** (``normal_half_width``): the normal-approximation half-width
+  ``NORMAL_Z · sd / sqrt(n)`` of a mean over games.
 * Degenerate data: constant values give the CI ``[v, v]``; fewer than two values give a NaN CI,
   which no verdict reads as decided.
 
@@ -125,6 +127,19 @@ def t_ci(values, *, confidence: float = CONFIDENCE) -> Interval:
     n, mean = len(x), float(x.mean())
     half = float(sps.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / math.sqrt(n))
     return Interval(mean, mean - half, mean + half, n, T_KIND)
+
+
+# z of the two-sided normal CI at CONFIDENCE (norm.ppf(0.975) = 1.95996...), rounded to 1.96 as
+# Fig 3 has always drawn it.
+NORMAL_Z = 1.96
+
+
+def normal_half_width(values) -> float:
+    """Half-width ``NORMAL_Z · sd / sqrt(n)`` of the normal-approximation CI of the mean of
+    ``values`` (sd with ddof 1; one value gives 0): the error bars of Fig 3."""
+    x = np.asarray(values, dtype=float).ravel()
+    sd = float(x.std(ddof=1)) if len(x) > 1 else 0.0
+    return NORMAL_Z * sd / np.sqrt(len(x))
 
 
 def paired(games: pd.DataFrame, managers: Iterable[str], column: str = "score", on: str = "seed") -> pd.DataFrame:

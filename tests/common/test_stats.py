@@ -44,3 +44,13 @@ def test_stats_bootstrap_is_seeded_and_pairs_on_seed():
     assert list(wide.index) == [1, 2, 3] and list(wide["a"] - wide["b"]) == [-3.0, -2.0, -1.0]
     with pytest.raises(ValueError, match="share no"):
         rstats.paired(games.assign(seed=[1, 2, 3, 4, 5, 6, 7]), ["a", "b"])
+
+
+def test_normal_half_width_is_z_sd_over_root_n():
+    """Fig 3's error bars: 1.96 (the 95% normal z, to 1e-3) times the ddof-1 sd over sqrt(n)."""
+    from rayso.common import stats as rstats
+
+    assert rstats.NORMAL_Z == pytest.approx(stats.norm.ppf(0.5 + rstats.CONFIDENCE / 2), abs=1e-3)
+    # values 1, 2, 3, 6: mean 3, squared deviations 4 + 1 + 0 + 9 = 14, sd = sqrt(14 / 3)
+    assert rstats.normal_half_width([1.0, 2.0, 3.0, 6.0]) == pytest.approx(1.96 * np.sqrt(14 / 3) / 2, rel=1e-12)
+    assert rstats.normal_half_width([5.0]) == 0.0
