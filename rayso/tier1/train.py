@@ -96,7 +96,7 @@ def build_ddpg_config(cfg: Tier1Config):
             # One whole game per env per sampling round: episodes enter the buffer complete.
             rollout_fragment_length=env.max_steps,
             num_cpus_per_env_runner=1,
-            # The batched SoS runner (rayso/env_runner.py) or RLlib's stock multi-agent one.
+            # The batched SoS runner (rayso/tier1/env_runner.py) or RLlib's stock multi-agent one.
             env_runner_cls=SoSEnvRunner if run.fast_runner else None,
         )
         .multi_agent(

@@ -47,7 +47,7 @@ ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
 RANDOM_INIT = "random_init"
 GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
-COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md §7; rayso/policies.py)
+COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md §7; rayso/env/policies.py)
 SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs")

@@ -150,7 +150,7 @@ def load_learned(path: str | Path) -> LearnedManager | TeamManager:
 
 
 def load_tree(path: str | Path) -> Callable:
-    """A pickled ``rayso.heuristics.TreeManager`` (``tree_manager.pkl``)."""
+    """A pickled ``rayso.heuristics.tree.TreeManager`` (``tree_manager.pkl``)."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"tree manager `{path}` does not exist")

@@ -4,7 +4,7 @@ curves that really exist.
 The Tier I test trains a tiny DDPG run (4 games, one iteration) through ``rayso.tier1.train``
 with the sweep's progress callback at Tune verbosity 0: the games line is printed, RLlib's config
 is not, and the Tune folder holds an event file with the learning curves' scalars. The Tier II
-trials' event files are checked by tests/test_sweep_cluster.py.
+trials' event files are checked by tests/sweep/test_sweep_cluster.py.
 """
 
 from __future__ import annotations
