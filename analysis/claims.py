@@ -1,52 +1,55 @@
-"""The paper's seven claims (design.md §6) as checks a run can pass or fail, computed from the CSVs.
+"""The paper's seven claims (design.md §6) as data: each claim is a list of conditions, and one
+judge decides every condition, over one training draw or many.
 
-Every threshold is a named constant below, written as design.md §6 states it. All scores are losses
-(lower is better). Each claim gets one of three verdicts:
+A **condition** has a name, a per-draw statistic (a pure function of one draw's tables: games.csv,
+steps.csv, summary.csv, option_by_step.csv, trials.json), a comparison (``<``, ``<=``, ``>``,
+``>=``) and a limit; its role is *judged* (it decides the claim), *premise* (the claim can only be
+decided when it passes) or *shown* (printed beside the others, never judged). A statistic that its
+tables cannot give raises ``NoData`` with the verdict that absence means (claim 5 fails on a
+missing or errored setting; the others are not decidable).
 
-* **pass**: every condition of the claim holds, each one decided by its numbers;
-* **fail**: some condition is decided against the claim (or, claims 4-6, a setting it needs
-  errored or is missing: claim 5 fails then, claims 4 and 6 are not decidable);
-* **not decidable**: the data cannot decide it: a CI that contains its limit, a CI that is
-  undefined, or data that are absent. It is never a pass.
+**The one CI rule** (``rayso.common.stats``). Over one draw, a statistic that is a mean over the
+held-out games (every manager plays the same seeds, so comparisons are per-game paired
+differences) gets its seeded bootstrap CI over games; one read from a summary row keeps the CI the
+row gives (over games, or the t CI over Tier II seeds); any other statistic (a share, a
+Spearman, a count of phases) is a point, decided by its value. Over several draws every statistic
+gets the same CI: the mean over draws with rliable's stratified bootstrap over draws, each
+resampled draw also resampling its games when the statistic has them. The verdict reads that
+CI against the limit (``stats.decide``): pass, fail, or not decidable; not decidable is never a
+pass. A claim fails if a judged condition fails, passes only if every judged condition and
+premise passes, and is otherwise not decidable.
 
-**The CI rule** (``rayso.common.stats``). Managers play the same held-out seeds, so every comparison
-of two managers uses the per-game differences on the shared ``seed``: their mean and a 95%
-bootstrap CI (seeded: a rebuilt report shows the same numbers). With several training seeds at
-a sweep setting, the CI is the t CI over seeds of the per-seed differences. A condition
-"quantity < limit" passes when the whole CI lies below the limit, fails when the whole CI lies
-above it, and is not decidable when the CI straddles the limit ("quantity > limit" mirrors
-this). A claim of several conditions fails if any fails and passes only if all pass.
+Definitions (design.md §6): ``value(o) = regret(always_none) - regret(always_o)`` (paired per
+game); ``price(o) = max_steps * c(o)``, read from games.csv as the mean cost of an always_o game.
 
-Definitions (design.md §6): ``value(o) = regret(always_none) - regret(always_o)`` (paired per game);
-``price(o) = max_steps * c(o)``, read from games.csv as the mean cost of an always_o game (a
-game costs c(o) at each of its max_steps steps).
+The claims, as judged:
 
-The claims, as checked:
-
-1. CI of (learned - best of the static schemes and random) score lies below 0; "best" = the
-   lowest mean score; the differences to the others are shown.
-2. regret(learned) - regret(both) - 25% value(both) <= 0 and cost(learned) - 60% cost(both)
-   <= 0, both paired per game; not decidable unless value(both)'s CI lies above 0 (resources
-   worth nothing, or less, make "close to always-both" true of a manager that never grants one).
-3. vision+both share of the learned manager in steps 0-9 >= 0.2 and >= 1.5 x its share in
-   steps 20-49, and the phase detector (``phases.segment_phases``) finds >= 2 phases, the first
-   ending by step 20. Point estimates over the games of steps.csv.
+1. learned - best of the static schemes and random, score per game < 0 ("best" = lowest mean
+   score over every draw); the differences to the others are shown.
+2. premise value(both) > 0 (resources worth nothing, or less, make "close to always-both" true of
+   a manager that never grants one); regret(learned) - regret(both) - 25% value(both) <= 0 and
+   cost(learned) - 60% cost(both) <= 0, paired per game.
+3. The learned manager's vision+both share in steps 0-9 >= 0.2, that share minus 1.5 x its share
+   in steps 20-49 >= 0, and the phase detector (``phases.segment_phases``) finds >= 2 phases, the
+   first ending by step 20. From steps.csv, or else from option_by_step.csv at the default setting
+   (the weight grid at w = 1: the same manager and games as the Figs 3-4 evaluation).
 4. Spearman(w, sum_o share(o) c(o)) over the 11 settings of the w grid <= -0.8 and share(none)
    >= 0.9 at the largest w.
 5. At each of the 22 settings (``CLAIM_W_GRID`` x the w grid's cost pair, and ``CLAIM_COST_PAIRS``
-   times the study's cost scale, ``study_cost_scale``)
-   the CI of (learned - random) lies below 0; a missing or errored setting (``trials.json``)
-   fails the claim and is named. Spearman(|log(c_v/c_c)|, relative margin (random - learned) /
-   random, mean over seeds) over the 11 pairs >= 0.6.
-6. At (10, 0.1) and (0.1, 10) (times the study's cost scale): the cheap resource alone >= 90% of the steps that use any
-   resource, and >= 5% of all steps use a resource.
-7. value(vision) >= 0.5 price(vision) and value(both) >= 0.5 price(both) (paired CIs against
-   the limit); value(comm) is shown against its price, not judged.
+   times the study's cost scale, ``study_cost_scale``) learned - random < 0 (a missing or errored
+   setting fails the claim and is named), and Spearman(|log(c_v/c_c)|, relative margin (random -
+   learned) / random, mean over seeds) over the 11 pairs >= 0.6.
+6. At (10, 0.1) and (0.1, 10) (times the study's cost scale): the cheap resource alone >= 90% of the
+   steps that use any resource, and >= 5% of all steps use a resource.
+7. value(vision) >= 0.5 price(vision) and value(both) >= 0.5 price(both); value(comm) against half
+   its price is shown, not judged.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -61,6 +64,7 @@ from rayso.heuristics.settings import aggregate_settings
 from rayso.heuristics.static import shares_by_setting
 
 PASS, FAIL, UNDECIDED = stats.PASS, stats.FAIL, stats.UNDECIDED
+JUDGED, PREMISE, SHOWN = "judged", "premise", "shown"
 
 # The settings of the study (design.md §4): the paper's grids of tune_configs/weight_ratio.yaml
 # (11 w log-spaced 0.01..100) and tune_configs/costs.yaml (11 cost pairs).
@@ -80,6 +84,7 @@ CLAIM3_MIN_EARLY_SHARE = 0.2
 CLAIM3_MIN_RATIO = 1.5
 CLAIM3_MIN_PHASES = 2
 CLAIM3_FIRST_PHASE_END = 20  # the first phase's last step is <= this
+CLAIM3_DEFAULT_W = 1.0  # the Figs 3-4 setting's w, where option_by_step.csv stands in for steps.csv
 # Claim 4: cost-weighted resource use falls with w; almost none at the largest w.
 CLAIM4_MAX_SPEARMAN = -0.8
 CLAIM4_MIN_NONE_AT_MAX_W = 0.9
@@ -97,8 +102,8 @@ CLAIM7_SHOWN = ("vision", "comm", "both")
 
 # The constants above in a JSON-ready form, for the report.
 THRESHOLDS = {
-    "CI": f"{stats.CONFIDENCE:.0%}; over games: {stats.BOOTSTRAP_KIND}, {stats.N_RESAMPLES} resamples; "
-    f"over seeds: {stats.T_KIND}",
+    "CI": f"{stats.CONFIDENCE:.0%}; one draw: over games {stats.BOOTSTRAP_KIND}, {stats.N_RESAMPLES} resamples, "
+    f"over Tier II seeds {stats.T_KIND}, else a point; several draws: {stats.DRAWS_KIND}",
     "CLAIM_W_GRID": [round(w, 6) for w in CLAIM_W_GRID],
     "CLAIM_COST_PAIRS": [list(p) for p in CLAIM_COST_PAIRS],
     "CLAIM_DEFAULT_PAIR": list(CLAIM_DEFAULT_PAIR),
@@ -111,6 +116,7 @@ THRESHOLDS = {
     "CLAIM3_MIN_RATIO": CLAIM3_MIN_RATIO,
     "CLAIM3_MIN_PHASES": CLAIM3_MIN_PHASES,
     "CLAIM3_FIRST_PHASE_END": CLAIM3_FIRST_PHASE_END,
+    "CLAIM3_DEFAULT_W": CLAIM3_DEFAULT_W,
     "CLAIM4_MAX_SPEARMAN": CLAIM4_MAX_SPEARMAN,
     "CLAIM4_MIN_NONE_AT_MAX_W": CLAIM4_MIN_NONE_AT_MAX_W,
     "CLAIM5_MIN_MARGIN_SPEARMAN": CLAIM5_MIN_MARGIN_SPEARMAN,
@@ -133,13 +139,103 @@ CLAIM_TEXT = {
     "performance: value(vision) >= 0.5 price(vision), value(both) >= 0.5 price(both).",
 }
 
+Tables = Mapping[str, pd.DataFrame]
+
+
+# ---------------------------------------------------------------- conditions and the judge
+
+
+class NoData(Exception):
+    """A statistic its tables cannot give; ``verdict`` is what that absence means for the claim."""
+
+    def __init__(self, reason: str, verdict: str = UNDECIDED):
+        super().__init__(reason)
+        self.reason, self.verdict = reason, verdict
+
+
+@dataclasses.dataclass(frozen=True)
+class Estimate:
+    """One draw's value of a statistic, with what its CI over that draw is made of: ``games``
+    (the per-game values whose mean it is) or ``interval`` (a CI computed upstream); neither for
+    a point."""
+
+    value: float
+    games: np.ndarray | None = None
+    interval: stats.Interval | None = None
+
+    def ci(self) -> stats.Interval:
+        """The CI of this draw alone (the module docstring's rule)."""
+        if self.interval is not None:
+            return self.interval
+        if self.games is not None:
+            return stats.bootstrap_ci(self.games)
+        return stats.point(self.value)
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One condition of a claim: ``statistic(tables) op limit``."""
+
+    name: str  # stable key: claim<id>.<what>, and the setting when there is one
+    label: str  # what the report prints before the number
+    statistic: Callable[[Tables], Estimate]
+    op: str
+    limit: float
+    role: str = JUDGED
+    group: str | None = None  # conditions of one group (claim 5's settings) are summarised together
+
+
+@dataclasses.dataclass(frozen=True)
+class Judged:
+    """A condition decided: its verdict, the CI it read, and each draw's own estimate and verdict."""
+
+    condition: Condition
+    verdict: str
+    ci: stats.Interval | None
+    iqm: float | None = None  # the interquartile mean over draws (several draws only)
+    draws: tuple[float, ...] = ()
+    draw_verdicts: tuple[str, ...] = ()
+    reason: str = ""  # why there is no estimate
+
+    def to_dict(self) -> dict[str, Any]:
+        c = self.condition
+        out: dict[str, Any] = {"name": c.name, "label": c.label, "op": c.op, "limit": c.limit, "role": c.role}
+        out["verdict"] = self.verdict
+        out.update(self.ci.to_dict() if self.ci is not None else {"reason": self.reason})
+        if len(self.draws) > 1:
+            out.update(iqm=self.iqm, draws=list(self.draws), draw_verdicts=list(self.draw_verdicts))
+        return out
+
+
+def judge(condition: Condition, draws: Sequence[Tables]) -> Judged:
+    """Decide ``condition`` over the draws' tables (one CI rule, the module docstring's)."""
+    estimates, reasons = [], []
+    for tables in draws:
+        try:
+            estimates.append(condition.statistic(tables))
+        except NoData as missing:
+            reasons.append(missing)
+    if reasons:  # a draw without the data decides nothing across draws either
+        first = reasons[0]
+        verdict = first.verdict if condition.role == JUDGED else UNDECIDED
+        return Judged(condition, verdict, None, reason=first.reason)
+    own = [e.ci() for e in estimates]
+    verdicts = tuple(stats.decide(ci, condition.op, condition.limit) for ci in own)
+    if len(estimates) == 1:
+        return Judged(condition, verdicts[0], own[0], draws=(estimates[0].value,), draw_verdicts=verdicts)
+    values = [e.value for e in estimates]
+    games = [e.games for e in estimates] if all(e.games is not None for e in estimates) else None
+    ci = stats.across_draws(values, games)
+    return Judged(condition, stats.decide(ci, condition.op, condition.limit), ci, stats.iqm(values),
+                  tuple(values), verdicts)  # fmt: skip
+
 
 class ClaimResult(NamedTuple):
     claim_id: int
     text: str
     status: str  # pass / fail / not decidable
-    numbers: str  # the numbers (and CIs) that decide it
-    details: dict[str, Any] = {}  # the deciding numbers, JSON-ready
+    numbers: str  # the numbers (and CIs) that decide it, rendered from the judged conditions
+    details: dict[str, Any] = {}  # the judged conditions by name, JSON-ready
 
     @property
     def passed(self) -> bool | None:
@@ -157,209 +253,325 @@ class ClaimResult(NamedTuple):
         }
 
 
-def _result(claim_id: int, status: str, numbers: str, **details) -> ClaimResult:
-    assert status in stats.VERDICTS, status
-    return ClaimResult(claim_id, CLAIM_TEXT[claim_id], status, numbers, details)
+def combine(judged: Sequence[Judged]) -> str:
+    """A claim's verdict: a failed judged condition fails it; it passes only when every judged
+    condition and premise passes; anything else is not decidable."""
+    verdicts = [j.verdict for j in judged if j.condition.role == JUDGED]
+    premises = [j.verdict for j in judged if j.condition.role == PREMISE]
+    verdict = stats.combine(verdicts)
+    return verdict if all(p == PASS for p in premises) else UNDECIDED
 
 
-def _f(x: float) -> str:
+# ---------------------------------------------------------------- rendering
+
+
+def _f(x: float | None) -> str:
     return f"{x:.4g}" if x is not None and math.isfinite(x) else "nan"
 
 
-def _ci_text(ci: stats.Interval, limit: float, verdict: str) -> str:
-    """``mean [low, high]`` and, when the CI cannot decide, that it contains the limit."""
-    text = ci.text()
-    if verdict == UNDECIDED:
-        text += " (CI undefined)" if not ci.defined else f" (CI contains {_f(limit)}: too wide)"
+def _judged_text(j: Judged) -> str:
+    c = j.condition
+    if j.ci is None:
+        return f"{c.label}: {j.reason}"
+    number = _f(j.ci.mean) if j.ci.kind == stats.POINT_KIND else j.ci.text()
+    text = f"{c.label} = {number}"
+    if j.iqm is not None:
+        text += f" (IQM {_f(j.iqm)}; per draw {', '.join(_f(v) for v in j.draws)})"
+    if c.role == SHOWN:
+        return text + f" (shown, not judged; {c.op} {_f(c.limit)}: {j.verdict})"
+    text += f" (must be {c.op} {_f(c.limit)})"
+    if j.verdict == UNDECIDED:
+        text += " (CI undefined)" if not j.ci.defined else " (CI contains the limit: too wide)"
+    elif c.role == PREMISE and j.verdict == FAIL:
+        text += " (premise fails: the claim says nothing here)"
     return text
 
 
-def _missing_managers(games: pd.DataFrame, needed) -> list[str]:
-    present = set(games["manager"])
-    return [m for m in needed if m not in present]
+def _group_text(group: str, judged: Sequence[Judged]) -> str:
+    wins = sum(j.verdict == PASS for j in judged)
+    kinds = " / ".join(sorted({j.ci.kind for j in judged if j.ci is not None})) or "no CI"
+    parts = [f"{group} at {wins}/{len(judged)} settings ({kinds})"]
+    for verdict, what in ((FAIL, "against"), (UNDECIDED, "CI contains the limit (too wide)")):
+        bad = [j for j in judged if j.verdict == verdict]
+        if bad:
+            items = [j.condition.label + (f" {j.ci.text()}" if j.ci is not None else f": {j.reason}") for j in bad]
+            parts.append(f"{what}: " + "; ".join(items))
+    return "; ".join(parts)
+
+
+def render(judged: Sequence[Judged]) -> str:
+    """The claim's deciding numbers: one phrase per condition, a group's conditions summarised."""
+    parts, groups = [], {}
+    for j in judged:
+        g = j.condition.group
+        if g is None:
+            parts.append(_judged_text(j))
+        elif g not in groups:
+            groups[g] = [k for k in judged if k.condition.group == g]
+            parts.append(_group_text(g, groups[g]))
+    return "; ".join(parts)
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """A claim: its text and the conditions it is made of (built from the study's draws: the
+    settings it reads and the limits that depend on the study, such as a price)."""
+
+    claim_id: int
+    conditions: Callable[[Sequence[Tables]], list[Condition]]
+    note: Callable[[Sequence[Tables]], str] | None = None  # context printed after the conditions
+
+    @property
+    def text(self) -> str:
+        return CLAIM_TEXT[self.claim_id]
+
+    def judge(self, draws: Sequence[Tables]) -> ClaimResult:
+        try:
+            conditions = self.conditions(draws)
+        except NoData as missing:
+            return ClaimResult(self.claim_id, self.text, missing.verdict, missing.reason, {})
+        judged = [judge(c, draws) for c in conditions]
+        details = {"draws": len(draws), "conditions": {j.condition.name: j.to_dict() for j in judged}}
+        numbers = render(judged)
+        if self.note is not None:
+            try:
+                numbers += f"; {self.note(draws)}"
+            except NoData:
+                pass  # the conditions already say what is missing
+        return ClaimResult(self.claim_id, self.text, combine(judged), numbers, details)
+
+
+# ---------------------------------------------------------------- statistics over the tables
+
+
+def _table(tables: Tables, name: str) -> pd.DataFrame:
+    frame = tables.get(name)
+    if frame is None:
+        raise NoData(f"{name}.csv absent")
+    return frame
+
+
+def _paired(tables: Tables, managers: Sequence[str], column: str) -> pd.DataFrame:
+    games = _table(tables, "games")
+    missing = [m for m in managers if m not in set(games["manager"])]
+    if missing:
+        raise NoData(f"games.csv lacks manager(s) {', '.join(missing)}")
+    try:
+        return stats.paired(games, managers, column)
+    except ValueError as err:
+        raise NoData(f"games.csv cannot be paired: {err}") from None
+
+
+def per_game(fn: Callable[[Tables], pd.Series | np.ndarray]) -> Callable[[Tables], Estimate]:
+    """A statistic that is the mean over the held-out games of per-game values."""
+
+    def statistic(tables: Tables) -> Estimate:
+        x = np.asarray(fn(tables), dtype=float)
+        return Estimate(float(x.mean()) if len(x) else math.nan, games=x)
+
+    return statistic
+
+
+def point_of(fn: Callable[[Tables], float]) -> Callable[[Tables], Estimate]:
+    """A statistic with nothing to resample within a draw."""
+    return lambda tables: Estimate(float(fn(tables)))
+
+
+def _diff(a: str, b: str, column: str = "score") -> Callable[[Tables], Estimate]:
+    def values(tables: Tables) -> pd.Series:
+        wide = _paired(tables, (a, b), column)
+        return wide[a] - wide[b]
+
+    return per_game(values)
+
+
+def _mean_over_draws(draws: Sequence[Tables], manager: str, column: str) -> float:
+    means = []
+    for tables in draws:
+        games = _table(tables, "games")
+        rows = games[games["manager"] == manager]
+        if rows.empty:
+            raise NoData(f"games.csv lacks manager(s) {manager}")
+        means.append(float(rows[column].mean()))
+    return float(np.mean(means))
 
 
 # ---------------------------------------------------------------- claims 1, 2, 7 (games.csv)
 
 
-def claim1(games: pd.DataFrame | None) -> ClaimResult:
-    if games is None:
-        return _result(1, UNDECIDED, "games.csv absent")
-    missing = _missing_managers(games, ("learned", *CLAIM1_BASELINES))
-    if missing:
-        return _result(1, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
-    try:
-        wide = stats.paired(games, ("learned", *CLAIM1_BASELINES), "score")
-    except ValueError as err:
-        return _result(1, UNDECIDED, f"games.csv cannot be paired: {err}")
-    means = wide.mean()
-    best = str(means[list(CLAIM1_BASELINES)].idxmin())
-    diffs = {m: stats.bootstrap_ci(wide["learned"] - wide[m]) for m in CLAIM1_BASELINES}
-    verdict = stats.below(diffs[best])
-    others = "; ".join(f"{m} {diffs[m].text()}" for m in CLAIM1_BASELINES if m != best)
-    return _result(
-        1,
-        verdict,
-        f"learned - best ({best}, mean score {_f(means[best])}) = "
-        f"{_ci_text(diffs[best], 0, verdict)} over {len(wide)} paired games (must lie "
-        f"below 0); learned - others: {others}",
-        best=best,
-        diff={m: d.to_dict() for m, d in diffs.items()},
-    )
+def _claim1(draws: Sequence[Tables]) -> list[Condition]:
+    means = {m: _mean_over_draws(draws, m, "score") for m in CLAIM1_BASELINES}
+    _mean_over_draws(draws, "learned", "score")  # the learned manager must be there too
+    best = min(CLAIM1_BASELINES, key=lambda m: means[m])
+    conditions = [Condition("claim1.learned_minus_best", f"learned - best ({best}, mean score {_f(means[best])})",
+                            _diff("learned", best), "<", 0.0)]  # fmt: skip
+    for m in CLAIM1_BASELINES:
+        if m != best:
+            conditions.append(Condition(f"claim1.learned_minus_{m}", f"learned - {m}", _diff("learned", m), "<", 0.0,
+                                        role=SHOWN))  # fmt: skip
+    return conditions
 
 
-def claim2(games: pd.DataFrame | None) -> ClaimResult:
-    if games is None:
-        return _result(2, UNDECIDED, "games.csv absent")
-    needed = ("learned", "always_none", "always_both")
-    missing = _missing_managers(games, needed)
-    if missing:
-        return _result(2, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
-    try:
-        regret = stats.paired(games, needed, "regret")
-        cost = stats.paired(games, needed, "cost").loc[regret.index]
-    except ValueError as err:
-        return _result(2, UNDECIDED, f"games.csv cannot be paired: {err}")
-    value = stats.bootstrap_ci(regret["always_none"] - regret["always_both"])
-    excess = stats.bootstrap_ci(
-        regret["learned"]
-        - regret["always_both"]
-        - CLAIM2_VALUE_FRACTION * (regret["always_none"] - regret["always_both"])
-    )
-    spend = stats.bootstrap_ci(cost["learned"] - CLAIM2_COST_FRACTION * cost["always_both"])
-    v_regret, v_cost = stats.below(excess), stats.below(spend)
-    premise = stats.above(value, 0.0)  # the resources are worth something to these workers
-    verdict = stats.combine([v_regret, v_cost]) if premise == PASS else UNDECIDED
-    numbers = (
-        f"value(both) = regret(none) - regret(both) = {value.text()}"
-        + {
-            PASS: "",
-            UNDECIDED: " (CI contains 0: the resources' worth is not established, "
-            "so 'close to always-both' cannot be decided)",
-            FAIL: " (CI below 0: both resources make these workers worse, so 'close to always-both' "
-            "holds for a manager that never grants them and says nothing)",
-        }[premise]
-        + f"; regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both) = "
-        f"{_ci_text(excess, 0, v_regret)} (must be <= 0; regret learned "
-        f"{_f(regret['learned'].mean())}, both {_f(regret['always_both'].mean())}); "
-        f"cost(learned) - {CLAIM2_COST_FRACTION:.0%} cost(both) = {_ci_text(spend, 0, v_cost)} "
-        f"(must be <= 0; cost learned {_f(cost['learned'].mean())}, both "
-        f"{_f(cost['always_both'].mean())})"
-    )
-    return _result(
-        2, verdict, numbers, value_both=value.to_dict(), regret_excess=excess.to_dict(), cost_excess=spend.to_dict()
-    )
+def _claim2(draws: Sequence[Tables]) -> list[Condition]:
+    def value_both(tables: Tables) -> pd.Series:
+        r = _paired(tables, ("always_none", "always_both"), "regret")
+        return r["always_none"] - r["always_both"]
+
+    def regret_excess(tables: Tables) -> pd.Series:
+        r = _paired(tables, ("learned", "always_none", "always_both"), "regret")
+        value = r["always_none"] - r["always_both"]
+        return r["learned"] - r["always_both"] - CLAIM2_VALUE_FRACTION * value
+
+    def cost_excess(tables: Tables) -> pd.Series:
+        c = _paired(tables, ("learned", "always_both"), "cost")
+        return c["learned"] - CLAIM2_COST_FRACTION * c["always_both"]
+
+    return [
+        Condition(
+            "claim2.value_both",
+            "value(both) = regret(none) - regret(both)",
+            per_game(value_both),
+            ">",
+            0.0,
+            role=PREMISE,
+        ),  # fmt: skip
+        Condition(
+            "claim2.regret_excess",
+            f"regret(learned) - regret(both) - {CLAIM2_VALUE_FRACTION:.0%} value(both)",
+            per_game(regret_excess),
+            "<=",
+            0.0,
+        ),  # fmt: skip
+        Condition(
+            "claim2.cost_excess",
+            f"cost(learned) - {CLAIM2_COST_FRACTION:.0%} cost(both)",
+            per_game(cost_excess),
+            "<=",
+            0.0,
+        ),  # fmt: skip
+    ]
+
+
+def _value(option: str) -> Callable[[Tables], Estimate]:
+    def values(tables: Tables) -> pd.Series:
+        r = _paired(tables, ("always_none", f"always_{option}"), "regret")
+        return r["always_none"] - r[f"always_{option}"]
+
+    return per_game(values)
+
+
+def _claim7(draws: Sequence[Tables]) -> list[Condition]:
+    conditions = []
+    for o in CLAIM7_SHOWN:
+        price = _mean_over_draws(draws, f"always_{o}", "cost")  # max_steps x c(o): the same every game
+        limit = CLAIM7_MIN_VALUE_FRACTION * price
+        conditions.append(
+            Condition(
+                f"claim7.value_{o}",
+                f"value({o}) vs price {_f(price)}",
+                _value(o),
+                ">=",
+                limit,
+                role=JUDGED if o in CLAIM7_JUDGED else SHOWN,
+            )  # fmt: skip
+        )
+    return conditions
 
 
 def resource_values(games: pd.DataFrame | None) -> list[dict] | None:
-    """Claim 7's table from the static schemes' games: per resource option, value(o) with its
-    paired CI, price(o) (the mean cost of an always_o game = max_steps x c(o)), the ratio, and
-    whether value >= 50% price (pass / fail / not decidable; only vision and both are judged)."""
+    """Claim 7's table from the static schemes' games of one draw: per resource option, value(o)
+    with its paired CI, price(o), the ratio, and the verdict of value >= 50% price (only vision
+    and both are judged)."""
     if games is None:
         return None
-    needed = [f"always_{o}" for o in ("none", *CLAIM7_SHOWN)]
-    if _missing_managers(games, needed):
-        return None
     try:
-        regret = stats.paired(games, needed, "regret")
-        cost = stats.paired(games, needed, "cost").loc[regret.index]
-    except ValueError:
+        conditions = _claim7([{"games": games}])
+    except NoData:
         return None
     rows = []
-    for o in CLAIM7_SHOWN:
-        value = stats.bootstrap_ci(regret["always_none"] - regret[f"always_{o}"])
-        price = float(cost[f"always_{o}"].mean())
-        limit = CLAIM7_MIN_VALUE_FRACTION * price
+    for c in conditions:
+        j = judge(c, [{"games": games}])
+        if j.ci is None:
+            return None
+        price = c.limit / CLAIM7_MIN_VALUE_FRACTION
         rows.append(
             {
-                "option": o,
-                "value": value.mean,
-                "value_ci_low": value.low,
-                "value_ci_high": value.high,
+                "option": c.name.rsplit("_", 1)[1],
+                "value": j.ci.mean,
+                "value_ci_low": j.ci.low,
+                "value_ci_high": j.ci.high,
                 "price": price,
-                "value_over_price": value.mean / price if price > 0 else math.nan,
-                "limit": limit,
-                "judged": o in CLAIM7_JUDGED,
-                "verdict": stats.above(value, limit) if o in CLAIM7_JUDGED else "shown",
-                "games": value.n,
+                "value_over_price": j.ci.mean / price if price > 0 else math.nan,
+                "limit": c.limit,
+                "judged": c.role == JUDGED,
+                "verdict": j.verdict if c.role == JUDGED else "shown",
+                "games": j.ci.n,
             }
         )
     return rows
 
 
-def claim7(games: pd.DataFrame | None) -> ClaimResult:
-    if games is None:
-        return _result(7, UNDECIDED, "games.csv absent")
-    missing = _missing_managers(games, [f"always_{o}" for o in ("none", *CLAIM7_SHOWN)])
-    if missing:
-        return _result(7, UNDECIDED, f"games.csv lacks manager(s) {', '.join(missing)}")
-    rows = resource_values(games)
-    if rows is None:
-        return _result(7, UNDECIDED, "games.csv: the static managers' games cannot be paired by seed")
-    parts = []
-    for r in rows:
-        ci = stats.Interval(r["value"], r["value_ci_low"], r["value_ci_high"], r["games"], stats.BOOTSTRAP_KIND)
-        text = f"value({r['option']}) = {ci.text()} vs price {_f(r['price'])} (ratio {_f(r['value_over_price'])})"
-        if r["judged"]:
-            text += f", must be >= {_f(r['limit'])}"
-            if r["verdict"] == UNDECIDED:
-                text += " (CI contains the limit: too wide)"
-            text += f": {r['verdict']}"
-        else:
-            text += " (shown, not judged)"
-        parts.append(text)
-    verdict = stats.combine(r["verdict"] for r in rows if r["judged"])
-    return _result(7, verdict, "; ".join(parts), values=rows)
-
-
-# ---------------------------------------------------------------- claim 3 (steps.csv)
-
-
-def claim3(steps: pd.DataFrame | None) -> ClaimResult:
-    if steps is None:
-        return _result(3, UNDECIDED, "steps.csv absent")
-    rows = steps[steps["manager"] == "learned"]
-    if rows.empty:
-        return _result(3, UNDECIDED, "steps.csv has no learned-manager steps")
-    (e0, e1), (l0, l1) = CLAIM3_EARLY_STEPS, CLAIM3_LATE_STEPS
-    early, late = rows[rows["t"].between(e0, e1)], rows[rows["t"].between(l0, l1)]
-    if early.empty or late.empty:
-        return _result(
-            3,
-            UNDECIDED,
-            f"steps.csv has no learned steps in {e0}-{e1} or in {l0}-{l1} (steps {rows['t'].min()}-{rows['t'].max()})",
-        )
-    share = lambda frame: float(frame["option"].isin(("vision", "both")).mean())  # noqa: E731
-    ve, vl = share(early), share(late)
-    split = phases_mod.segment_phases(phases_mod.counts_from_steps(steps))
-    n_phases, first_end = len(split.phases), split.phases[0].end
-    conditions = {
-        "early_share": ve >= CLAIM3_MIN_EARLY_SHARE,
-        "early_vs_late": ve >= CLAIM3_MIN_RATIO * vl,
-        "phases": n_phases >= CLAIM3_MIN_PHASES and first_end <= CLAIM3_FIRST_PHASE_END,
-    }
-    verdict = PASS if all(conditions.values()) else FAIL
-    return _result(
-        3,
-        verdict,
-        f"vision+both share steps {e0}-{e1}: {ve:.3f} (must be >= {CLAIM3_MIN_EARLY_SHARE}); "
-        f"steps {l0}-{l1}: {vl:.3f} (early must be >= {CLAIM3_MIN_RATIO} x late = "
-        f"{CLAIM3_MIN_RATIO * vl:.3f}); phase detector: {n_phases} phase(s), the first ending "
-        f"at step {first_end} (need >= {CLAIM3_MIN_PHASES}, first ending by step "
-        f"{CLAIM3_FIRST_PHASE_END}): {split.rule}",
-        early_share=ve,
-        late_share=vl,
-        phases=n_phases,
-        first_phase_end=first_end,
-        conditions=conditions,
-    )
-
-
-# ---------------------------------------------------------------- claims 4-6 (summary.csv)
+# ---------------------------------------------------------------- claim 3 (steps or option_by_step)
 
 
 def _match(values, target: float) -> np.ndarray:
     return np.isclose(np.asarray(values, float), target, rtol=1e-4, atol=1e-9)
+
+
+def learned_counts(tables: Tables) -> pd.DataFrame:
+    """The learned manager's option counts per step (index t, columns ``OPTIONS``) of the Figs 3-4
+    evaluation: from steps.csv, or from option_by_step.csv at the default setting (the same
+    manager and games)."""
+    steps = tables.get("steps")
+    if steps is not None:
+        if not (steps["manager"] == "learned").any():
+            raise NoData("steps.csv has no learned-manager steps")
+        return phases_mod.counts_from_steps(steps)
+    obs = tables.get("option_by_step")
+    if obs is None:
+        raise NoData("steps.csv absent")
+    rows = obs[(obs["manager"] == "learned") & (obs["grid"] == WEIGHT_GRID) & _match(obs["w"], CLAIM3_DEFAULT_W)]
+    if rows.empty:
+        raise NoData(f"steps.csv absent, and option_by_step.csv has no learned rows at w = {CLAIM3_DEFAULT_W:g}")
+    return phases_mod.counts_from_option_by_step(rows)
+
+
+def _share(counts: pd.DataFrame, steps: tuple[int, int]) -> float:
+    rows = counts.loc[(counts.index >= steps[0]) & (counts.index <= steps[1])]
+    if rows.to_numpy().sum() == 0:
+        raise NoData(f"no learned steps in {steps[0]}-{steps[1]} (steps {counts.index.min()}-{counts.index.max()})")
+    return float(rows[["vision", "both"]].to_numpy().sum() / rows.to_numpy().sum())
+
+
+def _early_excess(tables: Tables) -> float:
+    counts = learned_counts(tables)
+    return _share(counts, CLAIM3_EARLY_STEPS) - CLAIM3_MIN_RATIO * _share(counts, CLAIM3_LATE_STEPS)
+
+
+def _phases(tables: Tables) -> phases_mod.PhaseSplit:
+    return phases_mod.segment_phases(learned_counts(tables))
+
+
+def _claim3(draws: Sequence[Tables]) -> list[Condition]:
+    (e0, e1), (l0, l1) = CLAIM3_EARLY_STEPS, CLAIM3_LATE_STEPS
+    try:
+        late = [_share(learned_counts(t), CLAIM3_LATE_STEPS) for t in draws]
+        late_text = f" (late share {', '.join(f'{x:.3f}' for x in late)})"
+    except NoData:
+        late_text = ""
+    return [
+        Condition("claim3.early_share", f"vision+both share steps {e0}-{e1}",
+                  point_of(lambda t: _share(learned_counts(t), CLAIM3_EARLY_STEPS)), ">=", CLAIM3_MIN_EARLY_SHARE),
+        Condition("claim3.early_vs_late", f"early share - {CLAIM3_MIN_RATIO} x share steps {l0}-{l1}{late_text}",
+                  point_of(_early_excess), ">=", 0.0),
+        Condition("claim3.phases", "phases found by the detector", point_of(lambda t: len(_phases(t).phases)),
+                  ">=", CLAIM3_MIN_PHASES),
+        Condition("claim3.first_phase_end", "last step of the first phase",
+                  point_of(lambda t: _phases(t).phases[0].end), "<=", CLAIM3_FIRST_PHASE_END),
+    ]  # fmt: skip
+
+
+# ---------------------------------------------------------------- claims 4-6 (summary.csv)
 
 
 def _pair_rows(frame: pd.DataFrame, pair) -> pd.DataFrame:
@@ -395,52 +607,57 @@ def study_cost_scale(summary: pd.DataFrame | None) -> float | None:
     return None
 
 
-def _scale_text(scale: float) -> str:
-    return "" if scale == 1.0 else f"cost pairs at {scale:g} x the paper's (design.md §1.9); "
+def _scale(draws: Sequence[Tables]) -> float:
+    scale = study_cost_scale(draws[0].get("summary"))
+    if scale is None:
+        raise NoData(
+            f"the study's cost pairs are no multiple of the paper's: no single pair with the paper's default "
+            f"ratio c_v/c_c = {CLAIM_DEFAULT_PAIR[0] / CLAIM_DEFAULT_PAIR[1]:g} to scale them by"
+        )
+    return scale
 
 
-def claim4(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
-    table = shares_by_setting(summary, option_by_step).get(WEIGHT_GRID)
+def _scale_label(scale: float) -> str:
+    return "" if scale == 1.0 else f"cost pairs at {scale:g} x the paper's (design.md §1.9): "
+
+
+def _shares(tables: Tables, grid: str) -> pd.DataFrame:
+    table = shares_by_setting(tables.get("summary"), tables.get("option_by_step")).get(grid)
     if table is None:
-        return _result(4, UNDECIDED, "no weight_ratio shares (summary.csv / option_by_step.csv)")
+        raise NoData(f"no {grid} shares (summary.csv / option_by_step.csv)")
+    return table
+
+
+def _w_table(tables: Tables) -> pd.DataFrame:
+    table = _shares(tables, WEIGHT_GRID)
     rows, missing = [], []
     for w in CLAIM_W_GRID:
         hit = table[_match(table["w"], w)]
-        if hit.empty:
-            missing.append(_w_label(w))
-        else:
-            rows.append(hit.iloc[0])
+        (missing.append(_w_label(w)) if hit.empty else rows.append(hit.iloc[0]))
     if missing:
-        return _result(
-            4,
-            UNDECIDED,
-            f"weight_ratio grid lacks {len(missing)} of {len(CLAIM_W_GRID)} settings: {', '.join(missing)}",
-            missing=missing,
-        )
-    t = pd.DataFrame(rows)
+        raise NoData(f"weight_ratio grid lacks {len(missing)} of {len(CLAIM_W_GRID)} settings: {', '.join(missing)}")
+    return pd.DataFrame(rows)
+
+
+def _use_spearman(tables: Tables) -> float:
+    t = _w_table(tables)
     use = (
         t["share_vision"] * t["vision_cost"]
         + t["share_comm"] * t["comm_cost"]
         + t["share_both"] * (t["vision_cost"] + t["comm_cost"])
     )
-    rho = float(spearmanr(t["w"], use).statistic) if use.nunique() > 1 else math.nan
-    none_at_max = float(t["share_none"].iloc[-1])
-    verdict = (
-        PASS
-        if (math.isfinite(rho) and rho <= CLAIM4_MAX_SPEARMAN and none_at_max >= CLAIM4_MIN_NONE_AT_MAX_W)
-        else FAIL
-    )
-    rho_text = "undefined (constant use)" if not math.isfinite(rho) else f"{rho:.3f}"
-    return _result(
-        4,
-        verdict,
-        f"Spearman(w, sum share(o) c(o)) = {rho_text} over {len(t)} settings (must be <= "
-        f"{CLAIM4_MAX_SPEARMAN}); share_none at w={t['w'].iloc[-1]:g}: {none_at_max:.3f} "
-        f"(must be >= {CLAIM4_MIN_NONE_AT_MAX_W})",
-        spearman=rho,
-        none_at_max_w=none_at_max,
-        cost_weighted_use=list(map(float, use)),
-    )
+    if use.nunique() < 2:  # use that does not move with w does not fall with it
+        raise NoData("undefined (constant use)", FAIL)
+    return float(spearmanr(t["w"], use).statistic)
+
+
+def _claim4(draws: Sequence[Tables]) -> list[Condition]:
+    return [
+        Condition("claim4.spearman", f"Spearman(w, sum share(o) c(o)) over {len(CLAIM_W_GRID)} settings",
+                  point_of(_use_spearman), "<=", CLAIM4_MAX_SPEARMAN),
+        Condition("claim4.none_at_max_w", f"share_none at w={CLAIM_W_GRID[-1]:g}",
+                  point_of(lambda t: float(_w_table(t)["share_none"].iloc[-1])), ">=", CLAIM4_MIN_NONE_AT_MAX_W),
+    ]  # fmt: skip
 
 
 def _errored(trials: pd.DataFrame | None) -> pd.DataFrame:
@@ -450,16 +667,29 @@ def _errored(trials: pd.DataFrame | None) -> pd.DataFrame:
     return bad.assign(error=bad["error"] if "error" in bad else "errored")
 
 
-def _relative_margins(summary: pd.DataFrame) -> pd.DataFrame:
-    """Per costs-grid trial: (random - learned) / |random|, from the trial's two summary rows."""
-    rows = summary[summary["grid"] == COSTS_GRID]
-    wide = rows.pivot_table(
-        index=["trial", "vision_cost", "comm_cost"], columns="manager", values="score"
-    ).reset_index()
-    if not {"learned", "random"} <= set(wide.columns):
-        return pd.DataFrame(columns=["vision_cost", "comm_cost", "margin"])
-    wide["margin"] = (wide["random"] - wide["learned"]) / wide["random"].abs()
-    return wide
+def _setting_rows(frame: pd.DataFrame, grid: str, w: float | None, pair) -> pd.DataFrame:
+    rows = frame[frame["grid"] == grid]
+    return rows[_match(rows["w"], w)] if grid == WEIGHT_GRID else _pair_rows(rows, pair)
+
+
+def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables], Estimate]:
+    """Claim 5 at one setting: learned - random from its summary rows (mean over Tier II seeds,
+    with the CI those rows give)."""
+
+    def statistic(tables: Tables) -> Estimate:
+        bad = _setting_rows(_errored(tables.get("trials")), grid, w, pair)
+        if len(bad):
+            raise NoData(f"trial {', '.join(map(str, bad['trial']))} errored ({str(bad['error'].iloc[0])[:80]})", FAIL)
+        agg = aggregate_settings(_table(tables, "summary"), grid)
+        learned = _setting_rows(agg[agg["manager"] == "learned"], grid, w, pair)
+        if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
+            raise NoData("missing", FAIL)
+        r = learned.iloc[0]
+        ci = stats.Interval(float(r["diff_random"]), float(r["diff_random_ci_low"]), float(r["diff_random_ci_high"]),
+                            int(r["seeds"]), str(r["err_kind"]))  # fmt: skip
+        return Estimate(ci.mean, interval=ci)
+
+    return statistic
 
 
 def _same_setting(a: tuple, b: tuple) -> bool:
@@ -471,14 +701,16 @@ def _same_setting(a: tuple, b: tuple) -> bool:
     return bool(_match([a[2][0]], b[2][0])[0] and _match([a[2][1]], b[2][1])[0])
 
 
-def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame, pairs: list[tuple]) -> list[tuple]:
+def _claim5_settings(tables: Tables, pairs) -> list[tuple]:
     """The 22 settings of the study, then any other setting the sweep ran or tried (an errored
     trial off the study's grid is named too)."""
     settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in pairs]
+    summary, errored = tables.get("summary"), _errored(tables.get("trials"))
     for grid in (WEIGHT_GRID, COSTS_GRID):
+        agg = aggregate_settings(summary, grid)
         seen = pd.concat(
             [
-                aggs[grid][aggs[grid]["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
+                agg[agg["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
                 errored[errored["grid"] == grid][["w", "vision_cost", "comm_cost"]],
             ]
         )
@@ -489,157 +721,114 @@ def _claim5_settings(aggs: dict[str, pd.DataFrame], errored: pd.DataFrame, pairs
     return settings
 
 
-def _no_scale(claim_id: int) -> ClaimResult:
-    return _result(
-        claim_id,
-        UNDECIDED,
-        f"the study's cost pairs are no multiple of the paper's: no single pair with the paper's default "
-        f"ratio c_v/c_c = {CLAIM_DEFAULT_PAIR[0] / CLAIM_DEFAULT_PAIR[1]:g} to scale them by",
-    )
+def _margin_spearman(pairs) -> Callable[[Tables], float]:
+    def statistic(tables: Tables) -> float:
+        rows = _table(tables, "summary")
+        rows = rows[rows["grid"] == COSTS_GRID]
+        wide = rows.pivot_table(index=["trial", "vision_cost", "comm_cost"], columns="manager", values="score")
+        wide = wide.reset_index()
+        if not {"learned", "random"} <= set(wide.columns):
+            raise NoData("the costs grid has no learned and random rows")
+        wide["margin"] = (wide["random"] - wide["learned"]) / wide["random"].abs()
+        points = [(abs(math.log(p[0] / p[1])), float(_pair_rows(wide, p)["margin"].mean())) for p in pairs]
+        points = [(x, m) for x, m in points if math.isfinite(m)]
+        if len(points) < len(pairs):
+            raise NoData(f"margins at {len(points)} of {len(pairs)} pairs", FAIL)
+        if len({m for _, m in points}) < 2:
+            raise NoData("constant margin", FAIL)
+        return float(spearmanr(*zip(*points)).statistic)
+
+    return statistic
 
 
-def claim5(summary: pd.DataFrame | None, trials: pd.DataFrame | None = None) -> ClaimResult:
-    if summary is None:
-        return _result(5, UNDECIDED, "summary.csv absent")
-    scale = study_cost_scale(summary)
-    if scale is None:
-        return _no_scale(5)
+def _margins_text(summary: pd.DataFrame, pairs) -> str:
+    rows = summary[summary["grid"] == COSTS_GRID]
+    means = rows.pivot_table(index=["vision_cost", "comm_cost"], columns="manager", values="score").reset_index()
+    parts = []
+    for p in pairs:
+        hit = _pair_rows(means, p)
+        if len(hit) and {"learned", "random"} <= set(hit.columns):
+            r = hit.iloc[0]
+            parts.append(f"({p[0]:g}, {p[1]:g}) {(r['random'] - r['learned']) / abs(r['random']):.1%}")
+    return ", ".join(parts)
+
+
+def _claim5(draws: Sequence[Tables]) -> list[Condition]:
+    _table(draws[0], "summary")
+    scale = _scale(draws)
     pairs = scale_pairs(CLAIM_COST_PAIRS, scale)
-    errored = _errored(trials)
-    aggs = {grid: aggregate_settings(summary, grid) for grid in (WEIGHT_GRID, COSTS_GRID)}
-    settings = _claim5_settings(aggs, errored, pairs)
-    verdicts, lost, undecided, failed_trials, missing = [], [], [], [], []
-    per_setting = []
-    for grid, w, pair in settings:
+    group = f"{_scale_label(scale)}learned - random < 0"
+    conditions = []
+    for grid, w, pair in _claim5_settings(draws[0], pairs):
         label = _w_label(w) if grid == WEIGHT_GRID else _pair_label(pair)
-        agg, err = aggs[grid], errored[errored["grid"] == grid]
-        if grid == WEIGHT_GRID:
-            learned, bad = agg[(agg["manager"] == "learned") & _match(agg["w"], w)], err[_match(err["w"], w)]
-        else:
-            learned, bad = _pair_rows(agg[agg["manager"] == "learned"], pair), _pair_rows(err, pair)
-        if len(bad):
-            failed_trials.append(
-                f"{label}: trial {', '.join(map(str, bad['trial']))} errored ({str(bad['error'].iloc[0])[:80]})"
-            )
-            verdicts.append(FAIL)
-            continue
-        if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
-            missing.append(label)
-            verdicts.append(FAIL)
-            continue
-        r = learned.iloc[0]
-        ci = stats.Interval(
-            float(r["diff_random"]),
-            float(r["diff_random_ci_low"]),
-            float(r["diff_random_ci_high"]),
-            int(r["seeds"]),
-            str(r["err_kind"]),
-        )
-        v = stats.below(ci)
-        verdicts.append(v)
-        per_setting.append({"setting": label, "seeds": int(r["seeds"]), **ci.to_dict(), "verdict": v})
-        if v == FAIL:
-            lost.append(f"{label} {ci.text()}")
-        elif v == UNDECIDED:
-            undecided.append(f"{label} {ci.text()}")
-    # The margin's growth over the 11 pairs.
-    margins = _relative_margins(summary)
-    points = []
-    for pair in pairs:
-        hit = _pair_rows(margins, pair)
-        if len(hit):
-            points.append((abs(math.log(pair[0] / pair[1])), float(hit["margin"].mean()), pair))
-    if len(points) == len(pairs) and len({m for _, m, _ in points}) > 1:
-        rho = float(spearmanr([x for x, _, _ in points], [m for _, m, _ in points]).statistic)
-    else:
-        rho = math.nan
-    margin_verdict = PASS if math.isfinite(rho) and rho >= CLAIM5_MIN_MARGIN_SPEARMAN else FAIL
-    verdict = stats.combine([*verdicts, margin_verdict])
-    n = len(settings)
-    wins = sum(v == PASS for v in verdicts)
-    kinds = " / ".join(sorted({s["ci"] for s in per_setting})) or "no CI"
-    parts = [f"{_scale_text(scale)}learned - random CI below 0 at {wins}/{n} settings ({kinds})"]
-    if failed_trials:
-        parts.append("errored: " + "; ".join(failed_trials))
-    if missing:
-        parts.append("missing: " + ", ".join(missing))
-    if lost:
-        parts.append("random better: " + "; ".join(lost))
-    if undecided:
-        parts.append("CI contains 0 (too wide): " + "; ".join(undecided))
-    margin_text = ", ".join(f"({p[0]:g}, {p[1]:g}) {m:.1%}" for _, m, p in points)
-    rho_text = (
-        f"{rho:.3f}"
-        if math.isfinite(rho)
-        else (
-            f"undefined ({len(points)} of {len(pairs)} pairs)"
-            if len(points) < len(pairs)
-            else "undefined (constant margin)"
-        )
+        name = f"claim5.{grid}.{label}"
+        conditions.append(Condition(name, label, _learned_minus_random(grid, w, pair), "<", 0.0, group=group))
+    conditions.append(
+        Condition(
+            "claim5.margin_spearman",
+            "Spearman(|log(c_v/c_c)|, relative margin)",
+            point_of(_margin_spearman(pairs)),
+            ">=",
+            CLAIM5_MIN_MARGIN_SPEARMAN,
+        )  # fmt: skip
     )
-    parts.append(
-        f"Spearman(|log(c_v/c_c)|, relative margin) = {rho_text} (must be >= "
-        f"{CLAIM5_MIN_MARGIN_SPEARMAN}); margins (random - learned)/random: {margin_text}"
-    )
-    return _result(
-        5,
-        verdict,
-        "; ".join(parts),
-        settings=per_setting,
-        errored=failed_trials,
-        missing=missing,
-        margin_spearman=rho,
-        cost_scale=scale,
-    )
+    return conditions
 
 
-def claim6(summary: pd.DataFrame | None, option_by_step: pd.DataFrame | None = None) -> ClaimResult:
-    table = shares_by_setting(summary, option_by_step).get(COSTS_GRID)
-    if table is None:
-        return _result(6, UNDECIDED, "no costs-grid shares (summary.csv / option_by_step.csv)")
-    scale = study_cost_scale(summary)
-    if scale is None:
-        return _no_scale(6)
-    parts, verdicts, details = [], [], {"cost_scale": scale}
+def _claim5_note(draws: Sequence[Tables]) -> str:
+    pairs = scale_pairs(CLAIM_COST_PAIRS, _scale(draws))
+    return "margins (random - learned)/random: " + " | ".join(_margins_text(_table(t, "summary"), pairs) for t in draws)
+
+
+def _cheap(pair, cheap: str, column: str) -> Callable[[Tables], float]:
+    def statistic(tables: Tables) -> float:
+        row = _pair_rows(_shares(tables, COSTS_GRID), pair)
+        if row.empty:
+            raise NoData("missing")
+        used = 1.0 - float(row["share_none"].iloc[0])
+        return used if column == "used" else float(row[f"resource_{cheap}"].iloc[0])
+
+    return statistic
+
+
+def _claim6(draws: Sequence[Tables]) -> list[Condition]:
+    _shares(draws[0], COSTS_GRID)
+    scale = _scale(draws)
+    conditions = []
     for paper_pair, cheap in CLAIM6_PAIRS.items():
         (pair,) = scale_pairs([paper_pair], scale)
-        row = _pair_rows(table, pair)
-        if row.empty:
-            parts.append(f"{_pair_label(pair)}: missing")
-            verdicts.append(UNDECIDED)
-            continue
-        used = 1.0 - float(row["share_none"].iloc[0])
-        share = float(row[f"resource_{cheap}"].iloc[0])
-        ok = used >= CLAIM6_MIN_RESOURCE_SHARE and math.isfinite(share) and share >= CLAIM6_MIN_CHEAP_SHARE
-        verdicts.append(PASS if ok else FAIL)
-        share_text = (
-            "no resource used at all"
-            if not math.isfinite(share)
-            else f"{cheap} alone {share:.3f} of the resource steps"
-        )
-        parts.append(f"{_pair_label(pair)}: {share_text}, resource steps {used:.4f} of all steps")
-        details[f"{pair[0]:g},{pair[1]:g}"] = {"cheap": cheap, "cheap_share": share, "resource_share": used}
-    verdict = stats.combine(verdicts)
-    return _result(
-        6,
-        verdict,
-        _scale_text(scale) + "; ".join(parts) + f" (cheap share must be >= {CLAIM6_MIN_CHEAP_SHARE}, "
-        f"resource steps >= {CLAIM6_MIN_RESOURCE_SHARE})",
-        **details,
-    )
+        label, key = _scale_label(scale) + _pair_label(pair), f"{pair[0]:g},{pair[1]:g}"
+        conditions += [
+            Condition(f"claim6.{key}.cheap_share", f"{label}: {cheap} alone, share of the resource steps",
+                      point_of(_cheap(pair, cheap, "cheap")), ">=", CLAIM6_MIN_CHEAP_SHARE),
+            Condition(f"claim6.{key}.resource_share", f"{label}: resource steps, share of all steps",
+                      point_of(_cheap(pair, cheap, "used")), ">=", CLAIM6_MIN_RESOURCE_SHARE),
+        ]  # fmt: skip
+    return conditions
 
 
-def check_claims(tables: dict[str, pd.DataFrame]) -> list[ClaimResult]:
-    """All seven claims from the tables of ``analysis.figures.load_results`` (any may be absent),
-    plus ``trials`` (``trials.json``'s rows: which sweep trials errored)."""
-    games, steps = tables.get("games"), tables.get("steps")
-    summary, obs = tables.get("summary"), tables.get("option_by_step")
-    return [
-        claim1(games),
-        claim2(games),
-        claim3(steps),
-        claim4(summary, obs),
-        claim5(summary, tables.get("trials")),
-        claim6(summary, obs),
-        claim7(games),
-    ]
+# ---------------------------------------------------------------- the claims
+
+CLAIMS = {
+    1: Claim(1, _claim1),
+    2: Claim(2, _claim2),
+    3: Claim(3, _claim3, lambda draws: "phases: " + " | ".join(_phases(t).rule for t in draws)),
+    4: Claim(4, _claim4),
+    5: Claim(5, _claim5, _claim5_note),
+    6: Claim(6, _claim6),
+    7: Claim(7, _claim7),
+}
+
+
+def judge_claims(draws: Sequence[Tables], ids: Sequence[int] = tuple(CLAIMS)) -> list[ClaimResult]:
+    """The claims ``ids`` judged over the training draws' tables (one dict per draw, as
+    ``analysis.figures.load_results`` gives them, plus ``trials``: which sweep trials errored).
+    One draw is today's single study; several are judged by the across-draw CI."""
+    if not draws:
+        raise ValueError("no draws to judge")
+    return [CLAIMS[i].judge(draws) for i in ids]
+
+
+def check_claims(tables: Tables, ids: Sequence[int] = tuple(CLAIMS)) -> list[ClaimResult]:
+    """All seven claims (or ``ids``) over one study's tables."""
+    return judge_claims([tables], ids)

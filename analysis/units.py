@@ -41,10 +41,10 @@ def units_section(tables: dict[str, pd.DataFrame], decisions: dict | None, seed:
     for (unit, group), rows in learned.groupby(["unit", "group"], sort=True):
         shares = rows["option"].value_counts(normalize=True)
         own = units[units["unit"] == unit] if units is not None else None
+        summary = own if own is not None and len(own) else None
         verdicts = [
-            claims_mod.claim3(rows),
-            claims_mod.claim4(own if own is not None and len(own) else None),
-            claims_mod.claim6(own if own is not None and len(own) else None),
+            *claims_mod.check_claims({"steps": rows}, ids=(3,)),
+            *claims_mod.check_claims({"summary": summary} if summary is not None else {}, ids=(4, 6)),
         ]
         split = phases_mod.segment_phases(phases_mod.counts_from_steps(rows))
         out.append(

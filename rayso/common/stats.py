@@ -262,7 +262,9 @@ def across_draws(
     kind = DRAWS_KIND if games is None else DRAWS_GAMES_KIND
     keep = np.isfinite(x)
     if keep.sum() < 2:
-        return Interval(float(aggregate(x[keep])) if keep.any() else math.nan, math.nan, math.nan, int(keep.sum()), kind)
+        return Interval(
+            float(aggregate(x[keep])) if keep.any() else math.nan, math.nan, math.nan, int(keep.sum()), kind
+        )
     x = x[keep]
     rng = np.random.default_rng(seed)
     d = len(x)

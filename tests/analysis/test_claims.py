@@ -9,7 +9,7 @@ from scipy import stats
 from scipy.stats import spearmanr
 from support.synthetic import BOTH, NONE, VISION, W_GRID, make_games, make_steps, make_summary
 
-from analysis.claims import check_claims
+from analysis.claims import check_claims, resource_values
 from rayso.heuristics.static import shares_by_setting
 
 
@@ -19,6 +19,11 @@ def _statuses(tables) -> dict[int, str]:
 
 def _claim(tables, claim_id):
     return next(c for c in check_claims(tables) if c.claim_id == claim_id)
+
+
+def _cond(claim, name: str) -> dict:
+    """One judged condition of a claim result (``details["conditions"]``)."""
+    return claim.details["conditions"][name]
 
 
 def _old_claim1(games):
@@ -71,7 +76,7 @@ def test_claims_pass_on_data_built_to_pass():
     assert "best (always_none" in results[0].numbers and "25% value(both)" in results[1].numbers
     assert "Spearman" in results[3].numbers and "22/22" in results[4].numbers
     # claim 7's table: value(vision) = 70 - 50 = 20 vs price 30, value(both) = 32 vs 50
-    values = {r["option"]: r for r in results[6].details["values"]}
+    values = {r["option"]: r for r in resource_values(make_games())}
     assert values["vision"]["value"] == pytest.approx(20, abs=0.6) and values["vision"]["price"] == 30
     assert values["both"]["value"] == pytest.approx(32, abs=0.6) and values["comm"]["verdict"] == "shown"
     assert values["vision"]["value_ci_low"] < values["vision"]["value"] < values["vision"]["value_ci_high"]
@@ -86,7 +91,8 @@ def test_claim1_paired_ci_straddling_zero_is_not_decidable():
     assert _old_claim1(games)  # the old strict comparison of means passed it
     c = _claim({"games": games}, 1)
     assert c.status == "not decidable" and "too wide" in c.numbers, c.numbers
-    d = c.details["diff"]["always_none"]
+    d = _cond(c, "claim1.learned_minus_best")
+    assert "always_none" in d["label"] and d["verdict"] == "not decidable"
     assert d["ci_low"] < 0 < d["ci_high"] and d["mean"] == pytest.approx(-0.1)
     # beaten with a CI above 0: fail
     assert _statuses({"games": make_games(learned=(72.0, 10.0))})[1] == "fail"
@@ -99,7 +105,7 @@ def test_claim2_always_none_is_not_close_to_always_both_when_both_is_worth_somet
     assert _old_claim2(games)
     c = _claim({"games": games}, 2)
     assert c.status == "fail", c.numbers
-    assert c.details["value_both"]["ci_low"] > 0 and c.details["regret_excess"]["ci_low"] > 0
+    assert _cond(c, "claim2.value_both")["ci_low"] > 0 and _cond(c, "claim2.regret_excess")["ci_low"] > 0
 
 
 def test_claim2_is_not_decidable_while_value_both_contains_zero():
@@ -107,14 +113,15 @@ def test_claim2_is_not_decidable_while_value_both_contains_zero():
     assert _old_claim2(games)
     c = _claim({"games": games}, 2)
     assert c.status == "not decidable" and c.passed is None, c.numbers
-    value = c.details["value_both"]
-    assert value["ci_low"] < 0 < value["ci_high"] and "CI contains 0" in c.numbers
+    value = _cond(c, "claim2.value_both")
+    assert value["ci_low"] < 0 < value["ci_high"] and value["role"] == "premise" and "too wide" in c.numbers
     # both makes the workers worse: a manager that never grants it is "close", and proves nothing
     games = make_games(learned=(40.0, 0.0), always_none=(40, 0), always_both=(46, 50))
     assert _old_claim2(games)
     c = _claim({"games": games}, 2)
-    assert c.status == "not decidable" and c.details["value_both"]["ci_high"] < 0, c.numbers
-    assert c.details["regret_excess"]["ci_high"] < 0 and "CI below 0" in c.numbers  # the conditions hold
+    assert c.status == "not decidable" and _cond(c, "claim2.value_both")["ci_high"] < 0, c.numbers
+    assert _cond(c, "claim2.regret_excess")["verdict"] == "pass"  # the judged conditions hold
+    assert "premise fails" in c.numbers
     # too expensive: fails on cost even where the regret is fine
     assert _statuses({"games": make_games(learned=(40.0, 31.0), w=0.5)})[2] == "fail"
 
@@ -125,8 +132,8 @@ def test_claim3_none_ninety_percent_throughout_fails():
     assert _old_claim3(steps)
     c = _claim({"steps": steps}, 3)
     assert c.status == "fail", c.numbers
-    assert c.details["early_share"] == pytest.approx(0.1, abs=0.02)
-    assert not c.details["conditions"]["early_share"]  # 0.1 < 0.2: not "favours vision and both"
+    assert _cond(c, "claim3.early_share")["mean"] == pytest.approx(0.1, abs=0.02)
+    assert _cond(c, "claim3.early_share")["verdict"] == "fail"  # 0.1 < 0.2: not "favours vision and both"
     assert _statuses({"steps": make_steps(early=NONE, late=BOTH)})[3] == "fail"
     assert _statuses({"steps": make_steps(early=VISION, mid=VISION, late=VISION)})[3] == "fail"
 
@@ -137,8 +144,8 @@ def test_claim3_needs_the_phase_detector_to_agree():
     steps = make_steps(early=BOTH, mid=BOTH, late=NONE)
     assert _old_claim3(steps)
     c = _claim({"steps": steps}, 3)
-    assert c.details["conditions"]["early_share"] and c.details["conditions"]["early_vs_late"]
-    assert c.status == "fail" and c.details["first_phase_end"] == 24, c.numbers
+    assert _cond(c, "claim3.early_share")["verdict"] == _cond(c, "claim3.early_vs_late")["verdict"] == "pass"
+    assert c.status == "fail" and _cond(c, "claim3.first_phase_end")["mean"] == 24, c.numbers
 
 
 def test_claim4_uses_the_cost_weighted_resource_use():
@@ -151,7 +158,7 @@ def test_claim4_uses_the_cost_weighted_resource_use():
     summary = make_summary(w_shares=shares)
     assert _old_claim4(summary)
     c = _claim({"summary": summary}, 4)
-    assert c.status == "fail" and c.details["spearman"] == pytest.approx(-0.4545, abs=1e-3), c.numbers
+    assert c.status == "fail" and _cond(c, "claim4.spearman")["mean"] == pytest.approx(-0.4545, abs=1e-3), c.numbers
     assert _statuses({"summary": make_summary(none_at_max=0.6)})[4] == "fail"
 
 
@@ -179,18 +186,22 @@ def test_claim5_an_errored_trial_fails_the_claim_and_is_named():
     assert c.status == "fail" and f"w={w4:.3g}: trial {trial} errored" in c.numbers, c.numbers
     # without trials.json the setting is still missing, and named
     c = _claim({"summary": kept}, 5)
-    assert c.status == "fail" and c.details["missing"] == [f"w={w4:.3g}"]
+    missing = _cond(c, f"claim5.weight_ratio.w={w4:.3g}")
+    assert c.status == "fail" and missing["reason"] == "missing" and missing["verdict"] == "fail"
     # an errored trial off the study's grid is named too
     off = trials.assign(w=10.0, trial="weight_ratio_99")
     c = _claim({"summary": summary, "trials": off}, 5)
-    assert c.status == "fail" and c.details["errored"][0].startswith("w=10: trial weight_ratio_99 errored")
+    assert c.status == "fail" and _cond(c, "claim5.weight_ratio.w=10")["reason"].startswith(
+        "trial weight_ratio_99 errored"
+    )
+    assert "w=10: trial weight_ratio_99 errored" in c.numbers
 
 
 def test_claim5_looks_at_all_eleven_pairs_and_paired_cis():
     falls = make_summary(margin="falls in between")
     assert _old_claim5(falls)  # the extremes beat the balanced pair
     c = _claim({"summary": falls}, 5)
-    assert c.status == "fail" and c.details["margin_spearman"] < 0.6, c.numbers
+    assert c.status == "fail" and _cond(c, "claim5.margin_spearman")["mean"] < 0.6, c.numbers
     # one seed per setting and paired CIs of +-60 around a difference of -12 at the cost pairs
     wide = make_summary(seeds=1, diff_ci=60.0)
     assert _old_claim5(wide)
@@ -202,12 +213,12 @@ def test_claim5_looks_at_all_eleven_pairs_and_paired_cis():
 def test_claim5_with_several_seeds_uses_the_t_ci_over_seeds():
     summary = make_summary(seeds=3)
     c = _claim({"summary": summary}, 5)
-    setting = c.details["settings"][0]
+    setting = _cond(c, f"claim5.weight_ratio.w={W_GRID[0]:.3g}")
     diffs = summary[
         (summary["grid"] == "weight_ratio") & (summary["manager"] == "learned") & np.isclose(summary["w"], W_GRID[0])
     ]["diff_random"]
     half = stats.t.ppf(0.975, 2) * diffs.std(ddof=1) / np.sqrt(3)
-    assert setting["seeds"] == 3 and "t CI over seeds" in setting["ci"]
+    assert setting["n"] == 3 and "t CI over seeds" in setting["ci"]
     assert setting["ci_low"] == pytest.approx(diffs.mean() - half)
     assert setting["ci_high"] == pytest.approx(diffs.mean() + half)
 
@@ -216,7 +227,8 @@ def test_claim6_one_cheap_step_in_fifty_thousand_fails():
     summary = make_summary(resource_share=1 / 50_000, cheap_share=1.0)
     assert _old_claim6(summary)
     c = _claim({"summary": summary}, 6)
-    assert c.status == "fail" and "resource steps 0.0000" in c.numbers, c.numbers
+    used = _cond(c, "claim6.10,0.1.resource_share")
+    assert c.status == "fail" and used["verdict"] == "fail" and used["mean"] == pytest.approx(2e-5), c.numbers
     assert _statuses({"summary": make_summary(cheap_share=0.8)})[6] == "fail"
 
 
@@ -225,7 +237,7 @@ def test_claim7_calibration_fails_when_vision_is_worth_less_than_half_its_price(
     statuses = _statuses({"games": make_games(always_vision=(65, 30))})
     assert statuses == {**statuses, 1: "pass", 2: "pass", 7: "fail"}
     c = _claim({"games": make_games(always_vision=(65, 30))}, 7)
-    assert "value(vision) = 5" in c.numbers and "must be >= 15" in c.numbers
+    assert "value(vision) vs price 30 = 5" in c.numbers and "must be >= 15" in c.numbers
     # worth exactly half its price: the CI contains the limit
     c = _claim({"games": make_games(always_vision=(55, 30))}, 7)
     assert c.status == "not decidable" and "too wide" in c.numbers, c.numbers
@@ -254,8 +266,8 @@ def test_claims_5_and_6_follow_a_study_priced_at_a_multiple_of_the_papers_costs(
     doubled = {i: _claim({"summary": _priced(summary, 2.0)}, i) for i in (5, 6)}
     for i in (5, 6):
         assert doubled[i].status == at_paper[i].status == kind, doubled[i].numbers
-        assert doubled[i].details["cost_scale"] == 2.0 and "2 x the paper's" in doubled[i].numbers
-    labels = {s["setting"] for s in doubled[5].details["settings"]}
+        assert "2 x the paper's" in doubled[i].numbers
+    labels = {d["label"] for d in doubled[5].details["conditions"].values() if d["name"] != "claim5.margin_spearman"}
     assert "(c_v=20, c_c=0.2)" in labels and "(c_v=10, c_c=0.1)" not in labels and len(labels) == 22
 
 

@@ -114,10 +114,10 @@ def test_report_shows_the_ci_too_wide_to_decide(tmp_path):
     )
     md, content = report.read_text(), json.loads(data.read_text())
     claim2 = next(c for c in content["claims"] if c["id"] == 2)
-    value = claim2["details"]["value_both"]
+    value = claim2["details"]["conditions"]["claim2.value_both"]
     assert claim2["status"] == "not decidable" and value["ci_low"] < 0 < value["ci_high"]
     cells = _md_row(md, "2")
-    assert cells[1] == "not decidable" and "CI contains 0" in cells[3]
+    assert cells[1] == "not decidable" and "too wide" in cells[3]
     ci = f"[{value['ci_low']:.4g}, {value['ci_high']:.4g}]"
     assert ci in cells[3]
     assert _md_row(md, "7")[1] == "fail"  # value(both) ~ 0 against a price of 50

@@ -54,10 +54,8 @@ def recomputed_tables(folder: Path) -> dict[str, list[str]]:
 def _recompute(folder: Path) -> dict[str, list[str]]:
     tables = figs.load_results(folder)
     tables["trials"] = load_trials(folder / "trials.json")
+    # steps.csv is not published: claim 3 reads the default setting's option_by_step.csv rows
     claims = [c.to_dict() for c in check_claims(tables)]
-    if "steps" not in tables:  # not published: claim 3 as the report run computed it
-        saved = {c["id"]: c for c in json.loads((folder / "heuristics.json").read_text())["claims"]}
-        claims = [saved[3] if c["id"] == 3 else c for c in claims]
     out = [claims_table(_clean(claims)), managers_table(_clean(_managers_table(tables["games"])))]
     tier1 = json.loads((folder / "tier1_eval.json").read_text()).get("resource_value")
     if tier1 and "rows" in tier1:

@@ -176,6 +176,20 @@ def make_option_by_step(summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=[*keys.columns, "manager", "t", "option", "count"])
 
 
+def with_default_steps(option_by_step: pd.DataFrame, steps: pd.DataFrame) -> pd.DataFrame:
+    """``option_by_step`` whose rows at the default setting (the weight grid at w = 1) count the
+    learned manager's steps of ``steps``: in a study they are the same manager on the same games."""
+    counts = pd.crosstab(
+        steps.loc[steps["manager"] == "learned", "t"], steps.loc[steps["manager"] == "learned", "option"]
+    )
+    counts = counts.reindex(columns=list(OPTIONS), fill_value=0)
+    default = (option_by_step["grid"] == "weight_ratio") & np.isclose(option_by_step["w"], 1.0)
+    rows = option_by_step[default]
+    out = option_by_step.copy()
+    out.loc[default, "count"] = [int(counts.at[t, o]) for t, o in zip(rows["t"], rows["option"])]
+    return out
+
+
 def write_results(folder, with_tree=True):
     games, steps, summary = make_games(), make_steps(games=60), make_summary()
     summary = summary[summary["w"].isin(W_GRID[[0, 5, 10]]) | (summary["grid"] == "costs")]
@@ -185,7 +199,7 @@ def write_results(folder, with_tree=True):
     write_csv(folder / "games.csv", games)
     write_csv(folder / "steps.csv", steps)
     write_csv(folder / "summary.csv", summary)
-    write_csv(folder / "option_by_step.csv", make_option_by_step(summary))
+    write_csv(folder / "option_by_step.csv", with_default_steps(make_option_by_step(summary), steps))
     if with_tree:
         obs, t, game = make_observations(40, seed=2)
         option = planted_rule(state_features(obs, t, N, L, VISION_RANGE))
