@@ -18,6 +18,9 @@ Every score is a loss, ``regret + w * cost``: lower is better.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -66,33 +69,39 @@ def _manager_rows(agg: pd.DataFrame, manager: str) -> pd.DataFrame:
     return agg[agg["manager"] == manager].reset_index(drop=True)
 
 
+def _score_lines(ax, agg: pd.DataFrame, x: Callable[[pd.DataFrame], Any]) -> None:
+    """Figs 5 and 7: the learned and the random manager's mean score with its error bars, each
+    manager's rows drawn at ``x(rows)``."""
+    for manager, style, name in (
+        ("learned", LEARNED_STYLE, "learned manager"),
+        ("random", RANDOM_STYLE, "random manager"),
+    ):
+        rows = _manager_rows(agg, manager)
+        if len(rows):
+            ax.errorbar(x(rows), rows["score"], yerr=error_bars(rows), label=f"{name} ({_err_note(rows)})", **style)
+
+
+def _score_axes(ax, agg: pd.DataFrame, xlabel: str, title: str) -> None:
+    """Figs 5 and 7: the loss axis, the labels, the legend and the grid."""
+    _loss_axis(ax, agg["score"])
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("mean loss per game (lower is better)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, which="both")
+
+
 def plot_score_vs_w(agg: pd.DataFrame) -> plt.Figure:
     """Fig 5: mean score vs weight ratio w (log axis), learned vs random."""
     fig, ax = plt.subplots(figsize=(8.0, 4.8), layout="constrained")
-    learned, random = _manager_rows(agg, "learned"), _manager_rows(agg, "random")
-    if len(learned):
-        ax.errorbar(
-            learned["w"],
-            learned["score"],
-            yerr=error_bars(learned),
-            label=f"learned manager ({_err_note(learned)})",
-            **LEARNED_STYLE,
-        )
-    if len(random):
-        ax.errorbar(
-            random["w"],
-            random["score"],
-            yerr=error_bars(random),
-            label=f"random manager ({_err_note(random)})",
-            **RANDOM_STYLE,
-        )
+    _score_lines(ax, agg, lambda rows: rows["w"])
     ax.set_xscale("log")
-    _loss_axis(ax, agg["score"])
-    ax.set_xlabel("weight ratio w (loss = regret + w·cost)")
-    ax.set_ylabel("mean loss per game (lower is better)")
-    ax.set_title("Fig 5 — score vs weight ratio w: learned vs random manager\nlower is better")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
+    _score_axes(
+        ax,
+        agg,
+        "weight ratio w (loss = regret + w·cost)",
+        "Fig 5 — score vs weight ratio w: learned vs random manager\nlower is better",
+    )
     return fig
 
 
@@ -124,26 +133,14 @@ def plot_score_vs_costs(agg: pd.DataFrame) -> plt.Figure:
     labels = list(dict.fromkeys(agg["label"]))
     pos = {label: i for i, label in enumerate(labels)}
     fig, ax = plt.subplots(figsize=(9.0, 5.0), layout="constrained")
-    for manager, style, name in (
-        ("learned", LEARNED_STYLE, "learned manager"),
-        ("random", RANDOM_STYLE, "random manager"),
-    ):
-        rows = _manager_rows(agg, manager)
-        if len(rows):
-            ax.errorbar(
-                [pos[label] for label in rows["label"]],
-                rows["score"],
-                yerr=error_bars(rows),
-                label=f"{name} ({_err_note(rows)})",
-                **style,
-            )
+    _score_lines(ax, agg, lambda rows: [pos[label] for label in rows["label"]])
     ax.set_xticks(range(len(labels)), labels, rotation=35, ha="right")
-    _loss_axis(ax, agg["score"])
-    ax.set_xlabel("resource cost pair (vision cost c_v, communication cost c_c)")
-    ax.set_ylabel("mean loss per game (lower is better)")
-    ax.set_title("Fig 7 — score vs resource cost pair: learned vs random manager\nlower is better")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
+    _score_axes(
+        ax,
+        agg,
+        "resource cost pair (vision cost c_v, communication cost c_c)",
+        "Fig 7 — score vs resource cost pair: learned vs random manager\nlower is better",
+    )
     return fig
 
 

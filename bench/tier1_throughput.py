@@ -69,10 +69,9 @@ def sac_config(ddpg_config, cfg):
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
 
     from rayso.tier1.modules import _map_agent_to_worker, module_ids
-    from rayso.tier1.train import ENV_NAME
+    from rayso.tier1.train import ENV_NAME, off_policy_training
 
     mids = module_ids(cfg.env, False)
-    d = cfg.ddpg
     return (
         SACConfig()
         .environment(ENV_NAME, env_config=ddpg_config.env_config)
@@ -86,13 +85,7 @@ def sac_config(ddpg_config, cfg):
         )
         .training(
             twin_q=False,
-            actor_lr=d.actor_lr,
-            critic_lr=d.critic_lr,
-            gamma=d.gamma,
-            tau=d.tau,
-            train_batch_size_per_learner=d.batch_size,
-            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
-            num_steps_sampled_before_learning_starts=d.learning_starts,
+            **off_policy_training(cfg.ddpg),
             training_intensity=ddpg_config.training_intensity,
         )
         .reporting(

@@ -31,7 +31,7 @@ from rayso.common.console import GamesProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_json
 from rayso.env import parallel_env
-from rayso.tier1.config import Tier1Config, record_fingerprint
+from rayso.tier1.config import DDPGSettings, Tier1Config, record_fingerprint
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_table, progress_fraction, resource_table
@@ -81,6 +81,20 @@ def register_env() -> None:
     _register(ENV_NAME, _make_env)
 
 
+def off_policy_training(d: DDPGSettings) -> dict[str, Any]:
+    """The ``training()`` arguments that any of RLlib's off-policy actor-critics (DDPG, SAC) reads
+    from ``ddpg:`` the same way: learning rates, discount, Polyak rate, batch, replay, warm-up."""
+    return dict(
+        actor_lr=d.actor_lr,
+        critic_lr=d.critic_lr,
+        gamma=d.gamma,
+        tau=d.tau,
+        train_batch_size_per_learner=d.batch_size,
+        replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
+        num_steps_sampled_before_learning_starts=d.learning_starts,
+    )
+
+
 def build_ddpg_config(cfg: Tier1Config):
     """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE."""
     register_env()
@@ -110,14 +124,8 @@ def build_ddpg_config(cfg: Tier1Config):
         .training(
             actor_hiddens=list(d.actor_hiddens),
             critic_hiddens=list(d.critic_hiddens),
-            actor_lr=d.actor_lr,
-            critic_lr=d.critic_lr,
-            gamma=d.gamma,
-            tau=d.tau,
-            train_batch_size_per_learner=d.batch_size,
-            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size},
+            **off_policy_training(d),
             updates_per_step=d.updates_per_step,
-            num_steps_sampled_before_learning_starts=d.learning_starts,
             initial_random_steps=d.initial_random_steps,
             noise_type=d.noise_type,
             exploration_noise=d.exploration_noise,

@@ -43,18 +43,11 @@ from support.sweep import (
     write_tiny_config,
 )
 
+from analysis.figures import FIGURES
 from rayso.common.faults import ENV_VAR as KILL_ENV
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, SUMMARY_COLUMNS
 from rayso.sweep.trial import FINISHED_FILES, OPTION_BY_STEP_COLUMNS, TRIAL_FILE, option_names
 
-FIGURES = (
-    "fig3_scores",
-    "fig4_option_by_step",
-    "fig5_score_vs_w",
-    "fig6_shares_vs_w",
-    "fig7_score_vs_costs",
-    "fig8_shares_vs_costs",
-)
 FINISHED = ("weight_ratio_00", "costs_00")
 ALWAYS_FAILS = "weight_ratio_01"
 COSTS_W = 2.0  # costs_00 finishes at w != 1: a w that never reached the trial would show
@@ -347,6 +340,7 @@ def test_fig3_4_tables_cover_all_six_managers(sweep):
 def test_every_figure_is_a_readable_image_with_data(sweep):
     import matplotlib.image as mpimg
 
+    assert [name[:4] for name in FIGURES] == [f"fig{k}" for k in range(3, 9)]  # the paper's Figs 3-8
     for name in FIGURES:
         png = sweep.results / "figures" / f"{name}.png"
         image = mpimg.imread(png)
