@@ -54,17 +54,6 @@ def option_game_regrets(
     return {o: rollout_regret(policy, dataclasses.replace(env, resource=o), games, seed) for o in options}
 
 
-def option_regrets(
-    policy: Callable[[np.ndarray, np.ndarray], np.ndarray],
-    env: EnvConfig,
-    games: int,
-    seed: int,
-    options: tuple[str, ...] = OPTIONS,
-) -> dict[str, float]:
-    """Mean episode regret under each static option."""
-    return {o: float(r.mean()) for o, r in option_game_regrets(policy, env, games, seed, options).items()}
-
-
 def intervals(per_game: Mapping[str, np.ndarray]) -> dict[str, dict[str, list[float]]]:
     """95% bootstrap CIs over games (``rayso.common.stats``) of each option's mean regret and of each
     value, the latter paired per game: ``regret(none) - regret(o)`` on the same game."""
@@ -124,7 +113,8 @@ def resource_table(
     rows = {}
     for name, pol in policies.items():
         if name == "reference":  # full information: the option changes nothing it sees, play once
-            rows[name] = {"regret": dict.fromkeys(OPTIONS, option_regrets(pol, env, games, seed, ("both",))["both"])}
+            both = float(option_game_regrets(pol, env, games, seed, ("both",))["both"].mean())
+            rows[name] = {"regret": dict.fromkeys(OPTIONS, both)}
         else:
             per_game = option_game_regrets(pol, env, games, seed)
             rows[name] = {"regret": {o: float(r.mean()) for o, r in per_game.items()}}
