@@ -7,7 +7,7 @@ again), then the learned and the random manager on the held-out games, then one 
 trial made::
 
     checkpoint_<k>/
-      manager/             the Tier II checkpoint (rayso.tier2.load_manager reads it)
+      manager/             the Tier II checkpoint (rayso.tier2.train.load_manager reads it)
       games.csv steps.csv  per game / per step, learned and random (schema GAME/STEP_COLUMNS)
       summary.csv          this trial's rows of results/<profile>/summary.csv
       option_by_step.csv   this trial's rows of results/<profile>/option_by_step.csv
