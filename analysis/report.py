@@ -13,7 +13,6 @@ import argparse
 import json
 import math
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -26,16 +25,16 @@ from analysis import tier1_section as resource_value  # the Tier I resource-valu
 from analysis.fig_managers import MANAGER_LABELS, score_table
 from analysis.units import render_units, units_section
 from rayso.common import stats
-from rayso.common.io import atomic_write, display_path, write_json, write_text
+from rayso.common.io import display_path, write_json, write_text
 from rayso.common.schema import COSTS_GRID, DECISIONS_FILE, OPTIONS, RESOURCE_OPTIONS, TRIALS_FILE
 from rayso.heuristics import phases as phases_mod
+from rayso.heuristics import tree as tree_mod
 from rayso.heuristics.settings import aggregate_settings, cost_pair_label
 from rayso.heuristics.static import shares_by_manager, shares_by_setting
-from rayso.heuristics.tree import DEPTH_RULE, TreeManager, fit_rule_tree, state_features
+from rayso.heuristics.tree import DEPTH_RULE
 
 DECISION_ARRAYS = ("full_obs", "t", "option", "game")
 DECISION_SCALARS = ("num_agents", "num_landmarks", "base_vision")
-TREE_FILE = "tree_manager.pkl"
 REPORT_FILE = "report.md"
 JSON_FILE = "heuristics.json"
 FIGURE_TITLES = {
@@ -170,32 +169,17 @@ def _setting_label(grid: str, w: float, vision_cost: float, comm_cost: float) ->
     return cost_pair_label(vision_cost, comm_cost) if grid == COSTS_GRID else f"w={w:g}"
 
 
-def _tree_section(results: Path, decisions: dict | None, seed: int) -> dict:
-    if decisions is None:
-        return {
-            "skipped": f"no `{DECISIONS_FILE}` in the results folder: the rule tree needs the "
-            "learned manager's decisions with full observations"
-        }
-    features = state_features(
-        decisions["full_obs"],
-        decisions["t"],
-        decisions["num_agents"],
-        decisions["num_landmarks"],
-        decisions["base_vision"],
+def _tree_section(results: Path, decisions: dict | None, seed: int, decisions_path: Path | None = None) -> dict:
+    """The rule tree's section: the fit saved beside the decisions it was fitted to (the sweep fits
+    it once, then plays it), else a fit made now (not saved: building the report writes nothing)."""
+    saved = tree_mod.load_section(results, decisions_path or results / DECISIONS_FILE)
+    if saved is not None:
+        return saved
+    missing = (
+        f"no `{DECISIONS_FILE}` in the results folder: the rule tree needs the learned manager's "
+        "decisions with full observations"
     )
-    if np.ndim(decisions["option"]) == 2:
-        return {"skipped": "several managers: one tree per manager, in the section on each manager"}
-    raw = np.column_stack([decisions["full_obs"], decisions["t"]])  # (M, N*D + 1)
-    fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed, raw_state=raw)
-    manager = TreeManager.from_fit(fit, decisions["num_agents"], decisions["num_landmarks"], decisions["base_vision"])
-    atomic_write(results / TREE_FILE, lambda tmp: Path(tmp).write_bytes(pickle.dumps(manager)))
-    return {
-        **fit.to_dict(),
-        "tree_manager": TREE_FILE,
-        "num_agents": decisions["num_agents"],
-        "num_landmarks": decisions["num_landmarks"],
-        "base_vision": decisions["base_vision"],
-    }
+    return tree_mod.distil(decisions, seed, missing=missing).section
 
 
 def build_report(
@@ -204,8 +188,10 @@ def build_report(
     decisions: dict | None = None,
     figure_paths=(),
     seed: int = 0,
+    decisions_path: str | os.PathLike | None = None,
 ) -> dict:
-    """The report's content as one JSON-ready dict (the markdown renders exactly this)."""
+    """The report's content as one JSON-ready dict (the markdown renders exactly this). It reads
+    and fits nothing new but for a rule tree with no saved fit (``_tree_section``)."""
     results = Path(results)
     content: dict[str, Any] = {
         "results": display_path(results),
@@ -239,7 +225,8 @@ def build_report(
                 }
             )
     content["phases"] = {"criterion": phases_mod.CRITERION, "main": _clean(main), "settings": _clean(settings)}
-    content["tree"] = _clean(_tree_section(results, decisions, seed))
+    saved_at = Path(decisions_path) if decisions_path is not None else None
+    content["tree"] = _clean(_tree_section(results, decisions, seed, saved_at))
     content["resource_value"] = _clean(resource_value.tier1_section(results))
     content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
     content["units"] = _clean(units_section(tables, decisions, seed))
@@ -551,12 +538,14 @@ def write_report(
         raise ValueError(f"`{results}` holds none of {names}, {DECISIONS_FILE}")
     if (results / TRIALS_FILE).is_file():
         tables["trials"] = load_trials(results / TRIALS_FILE)
+    if decisions is not None and tree_mod.load_section(results, decisions_path) is None:
+        tree_mod.save(results, tree_mod.distil(decisions, seed), decisions_path)  # the tree, fitted once
     if draw_figures:
         figure_paths = figs.draw_figures(results, tables)
     else:
         names = (*figs.FIGURES, *figs.TEAM_FIGURES)
         figure_paths = [p for name in names if (p := results / "figures" / f"{name}.png").is_file()]
-    content = build_report(results, tables, decisions, figure_paths, seed)
+    content = build_report(results, tables, decisions, figure_paths, seed, decisions_path)
     report = write_text(results / REPORT_FILE, render_markdown(content))
     data = write_json(results / JSON_FILE, content)
     return report, data

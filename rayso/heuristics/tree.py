@@ -14,15 +14,21 @@ extra level doubles the rules a reader must hold in mind.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import pickle
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.tree import DecisionTreeClassifier, export_text
 
-from rayso.common.schema import OPTIONS
+from rayso.common.io import atomic_write, write_json
+from rayso.common.schema import OPTIONS, TREE_FILE, TREE_FIT_FILE
 
 FIDELITY_TOLERANCE = 0.01
 DEPTHS = range(1, 6)
@@ -252,3 +258,55 @@ class TreeManager:
 
     def rules(self) -> str:
         return tree_rules_text(self.tree, self.feature_names)
+
+
+@dataclass(frozen=True)
+class Distilled:
+    """The rule tree distilled from a learned manager's decisions: ``manager`` plays it, ``section``
+    is the report's account of the fit (JSON-ready); ``manager`` is None when there is no tree
+    (``section["skipped"]`` says why)."""
+
+    manager: TreeManager | None
+    section: dict
+
+
+def distil(decisions: Mapping | None, seed: int = 0, missing: str = "no decisions") -> Distilled:
+    """Fit the rule tree to ``decisions`` (the arrays of decisions.npz: full_obs, t, option, game,
+    num_agents, num_landmarks, base_vision), once; ``missing`` says why there is none."""
+    if decisions is None:
+        return Distilled(None, {"skipped": missing})
+    if np.ndim(decisions["option"]) == 2:
+        return Distilled(None, {"skipped": "several managers: one tree per manager, in the section on each manager"})
+    n, l, vision = int(decisions["num_agents"]), int(decisions["num_landmarks"]), float(decisions["base_vision"])
+    features = state_features(decisions["full_obs"], decisions["t"], n, l, vision)
+    raw = np.column_stack([decisions["full_obs"], decisions["t"]])  # (M, N*D + 1)
+    fit = fit_rule_tree(features, decisions["option"], games=decisions["game"], seed=seed, raw_state=raw)
+    section = {**fit.to_dict(), "tree_manager": TREE_FILE, "num_agents": n, "num_landmarks": l, "base_vision": vision}
+    return Distilled(TreeManager.from_fit(fit, n, l, vision), section)
+
+
+def _digest(decisions_file: Path) -> str:
+    return hashlib.sha256(decisions_file.read_bytes()).hexdigest()
+
+
+def save(folder: str | Path, distilled: Distilled, decisions_file: str | Path) -> Path | None:
+    """tree_manager.pkl and tree.json in ``folder`` (each atomically), tree.json stamped with the
+    digest of the decisions file it was fitted to; the pickle's path, or None when there is no
+    tree (tree.json still says why)."""
+    folder = Path(folder)
+    if distilled.manager is not None:
+        atomic_write(folder / TREE_FILE, lambda tmp: Path(tmp).write_bytes(pickle.dumps(distilled.manager)))
+    write_json(folder / TREE_FIT_FILE, {**distilled.section, "decisions_sha256": _digest(Path(decisions_file))})
+    return folder / TREE_FILE if distilled.manager is not None else None
+
+
+def load_section(folder: str | Path, decisions_file: str | Path) -> dict | None:
+    """The saved account of the fit to ``decisions_file`` (tree.json), or None when the folder
+    has none, or one fitted to other decisions (a later evaluation replaced them)."""
+    path, decisions_file = Path(folder) / TREE_FIT_FILE, Path(decisions_file)
+    if not path.is_file() or not decisions_file.is_file():
+        return None
+    section = json.loads(path.read_text())
+    if section.pop("decisions_sha256", None) != _digest(decisions_file):
+        return None
+    return section

@@ -39,12 +39,19 @@ import ray
 from ray import tune
 
 from analysis.figures import draw_figures
-from analysis.report import TREE_FILE, write_report
+from analysis.report import write_report
 from rayso.common.console import GamesProgress, TrialsProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
-from rayso.common.schema import SUMMARY_COLUMNS, TIMINGS_FILE, TRIALS_FILE, UNIT_COLUMNS, WORKERS_MANIFEST
-from rayso.env.config import EnvConfig
+from rayso.common.schema import (
+    DECISIONS_FILE,
+    SUMMARY_COLUMNS,
+    TIMINGS_FILE,
+    TRIALS_FILE,
+    UNIT_COLUMNS,
+    WORKERS_MANIFEST,
+)
+from rayso.heuristics import tree as tree_mod
 from rayso.sweep.bundle_trial import run_bundle
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
@@ -68,7 +75,7 @@ from rayso.tier1.config import Tier1Config, record_differences
 from rayso.tier1.workers import training_record, workers_env
 from rayso.tier2.bundle import check_members
 from rayso.tier2.config import Tier2Config
-from rayso.tier2.evaluate import build_manifest, evaluate, summarize, write_results
+from rayso.tier2.evaluate import build_manifest, decision_scalars, evaluate, summarize, write_results
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import make_manager
 
@@ -437,6 +444,18 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     managers = {n: make_manager(n, checkpoint=manager_path, seed=seed) for n in names}
     t0 = time.time()
     games_df, steps_df = evaluate(managers, workers, env, p.config.eval.games, seed)
+    decisions = games_df.attrs.get("decisions")
+    # The rule tree, distilled from the learned manager's decisions once, then played on the
+    # same held-out games as the others: games.csv and steps.csv are written once, with it.
+    distilled = tree_mod.distil(
+        None if decisions is None else {**vars(decisions), **decision_scalars(env)},
+        missing=f"manager `learned` was not evaluated: {', '.join(names)}",
+    )
+    if distilled.manager is not None:
+        tree_games, tree_steps = evaluate({"tree": distilled.manager}, workers, env, p.config.eval.games, seed)
+        games_df = pd.concat([games_df, tree_games], ignore_index=True)
+        steps_df = pd.concat([steps_df, tree_steps], ignore_index=True)
+        names = [*names, "tree"]
     manifest = build_manifest(
         profile=p.profile,
         env=dataclasses.asdict(env),
@@ -449,35 +468,13 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
         manager_grid=manager_grid,
         wall_s=round(time.time() - t0, 2),
     )
-    write_results(p.results, games_df, steps_df, manifest, env=env)
+    write_results(p.results, games_df, steps_df, manifest, decisions=decisions, env=env)
+    tree_mod.save(p.results, distilled, p.results / DECISIONS_FILE)
     print(
         f"Figs 3-4: {len(names)} managers x {p.config.eval.games} games at w={env.weight:g}, "
         f"c_v={env.vision_cost:g}, c_c={env.comm_cost:g}; learned manager from {source}",
         flush=True,
     )
-    return summarize(games_df)
-
-
-def evaluate_tree(p: SweepPlan) -> pd.DataFrame | None:
-    """Play the distilled rule tree (``tree_manager.pkl``, written by the report) on the same
-    held-out games as the Figs 3-4 managers and add it to games.csv / steps.csv as manager
-    ``tree``, so it is scored side by side with them. None if there is no tree."""
-    tree = p.results / TREE_FILE
-    manifest_path = p.results / "manifest.json"
-    if not tree.is_file() or not manifest_path.is_file():
-        return None
-    manifest = json.loads(manifest_path.read_text())
-    env = EnvConfig.from_dict(manifest["env"])
-    games, seed = int(manifest["games"]), int(manifest["seed"])
-    workers = resolve_workers(manifest["workers_checkpoint"], env)
-    games_df, steps_df = evaluate({"tree": make_manager("tree", tree=tree)}, workers, env, games, seed)
-    tables = {}
-    for name, new in (("games.csv", games_df), ("steps.csv", steps_df)):
-        old = pd.read_csv(p.results / name)
-        tables[name] = pd.concat([old[old["manager"] != "tree"], new], ignore_index=True)
-    for name, frame in tables.items():
-        write_csv(p.results / name, frame)
-    print(f"rule tree: {games} games on the Figs 3-4 seeds -> manager `tree` in games.csv", flush=True)
     return summarize(games_df)
 
 
@@ -536,26 +533,21 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
                 flush=True,
             )
             games = pd.read_csv(p.results / "games.csv")
-            fig3 = summarize(games[games["manager"] != "tree"])
+            fig3 = summarize(games)
         elif outputs or p.config.eval.default_grid not in p.points:
             fig3 = evaluate_default(p, outputs, fingerprint)
         timings["eval_fig3_4_s"] = round(time.time() - ts, 1)
     finally:
         ray.shutdown()
 
-    ts = time.time()
-    # The report distils the learned manager into a rule tree; score it with the same evaluator,
-    # then draw the figures once (Fig 3 with the tree beside the others) and rewrite the report.
-    write_report(p.results, draw_figures=False)
-    tree = evaluate_tree(p)
-    if tree is not None and fig3 is not None:
-        fig3 = pd.concat([fig3, tree])
+    # Every table is written: the figures once, then the report once.
     tf = time.time()
     figures = draw_figures(p.results)
     timings["figures_s"] = round(time.time() - tf, 1)
     print(f"figures: {len({Path(f).stem for f in figures})} figures (PNG + PDF) -> {p.results / 'figures'}", flush=True)
+    ts = time.time()
     report, _ = write_report(p.results, draw_figures=False)
-    timings["report_s"] = round(time.time() - ts - timings["figures_s"], 1)  # report + tree evaluation
+    timings["report_s"] = round(time.time() - ts, 1)
     print(f"report: {report}", flush=True)
     record = {
         "profile": p.profile,

@@ -308,6 +308,12 @@ def build_manifest(**fields: Any) -> dict[str, Any]:
     return {**fields, "packages": package_versions(), "git_commit": git_commit()}
 
 
+def decision_scalars(env: EnvConfig) -> dict[str, Any]:
+    """The world scalars stored beside a manager's decisions (decisions.npz), which the rule tree's
+    state features need."""
+    return {"num_agents": env.num_agents, "num_landmarks": env.num_landmarks, "base_vision": env.base_vision}
+
+
 def write_results(
     out_dir: str | Path,
     games_df: pd.DataFrame,
@@ -335,9 +341,7 @@ def write_results(
             t=decisions.t,
             option=decisions.option,
             game=decisions.game,
-            num_agents=env.num_agents,
-            num_landmarks=env.num_landmarks,
-            base_vision=env.base_vision,
+            **decision_scalars(env),
         )
         npz = buf.getvalue()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 
 import numpy as np
@@ -25,7 +26,9 @@ from support.synthetic import (
     planted_rule,
 )
 
+from rayso.common.io import json_text
 from rayso.common.schema import OPTIONS
+from rayso.heuristics import tree as tree_mod
 from rayso.heuristics.phases import counts_from_option_by_step, phases_per_setting, segment_phases
 from rayso.heuristics.static import shares_by_setting
 from rayso.heuristics.tree import TreeManager, fit_rule_tree, state_features, tree_rules_text
@@ -183,3 +186,25 @@ def test_static_shares_fall_back_to_option_by_step():
 
 
 # ---------------------------------------------------------------- rayso.common.stats
+
+
+def test_the_tree_is_fitted_once_and_its_fit_is_read_back_only_for_its_own_decisions(tmp_path):
+    """``distil`` fits the tree; ``save`` stamps tree.json with the decisions it was fitted to;
+    ``load_section`` gives that fit back, and nothing once the decisions file has changed."""
+    obs, t, game = make_observations(60, seed=0)
+    option = planted_rule(state_features(obs, t, N, L, VISION_RANGE))
+    decisions = {"full_obs": obs, "t": t, "option": option, "game": game,
+                 "num_agents": N, "num_landmarks": L, "base_vision": VISION_RANGE}  # fmt: skip
+    npz = tmp_path / "decisions.npz"
+    np.savez(npz, **decisions)
+    distilled = tree_mod.distil(decisions, seed=0)
+    assert distilled.manager is not None and distilled.section["depth"] == 2
+    assert tree_mod.save(tmp_path, distilled, npz) == tmp_path / "tree_manager.pkl"
+    assert tree_mod.load_section(tmp_path, npz) == json.loads(json_text(distilled.section))  # as JSON keeps it
+    restored = pickle.loads((tmp_path / "tree_manager.pkl").read_bytes())
+    assert np.array_equal(restored(obs, t), distilled.manager(obs, t))
+    np.savez(npz, **{**decisions, "option": np.zeros_like(option)})  # a later evaluation's decisions
+    assert tree_mod.load_section(tmp_path, npz) is None
+    assert tree_mod.distil(None, missing="no decisions here") == tree_mod.Distilled(
+        None, {"skipped": "no decisions here"}
+    )
