@@ -4,7 +4,7 @@ of a grid's ``ResultGrid`` from its finished checkpoint, and names every one tha
 A one-setting trial is finished when its checkpoint holds ``trial.json`` and its tables
 (``rayso.sweep.trial.is_finished``); Tune's own checkpoint is used, else the trial folder's newest
 (a trial re-reported after a driver crash carries none). A bundle's checkpoint holds one such
-folder per member (``rayso.sweep.bundle_trial``): finished members are read like trials, stopped
+folder per member (``rayso.sweep.trial``): finished members are read like trials, stopped
 ones named with their setting and reason, and unreached ones with the bundle's error.
 """
 
@@ -19,9 +19,18 @@ import pandas as pd
 import pyarrow.fs as pafs
 from ray import tune
 
-from rayso.sweep.bundle_trial import failure_reason, is_bundle_checkpoint, member_state
 from rayso.sweep.config import TrialPoint
-from rayso.sweep.trial import TRIAL_FILE, UNITS_FILE, TrialFailure, TrialOutput, is_finished, trial_games_rows
+from rayso.sweep.trial import (
+    TRIAL_FILE,
+    UNITS_FILE,
+    TrialFailure,
+    TrialOutput,
+    failure_reason,
+    is_bundle_checkpoint,
+    is_finished,
+    member_state,
+    trial_games_rows,
+)
 
 
 def trial_point(config: dict[str, Any]) -> TrialPoint:

@@ -5,7 +5,7 @@
          --address / RAY_ADDRESS (checked for reachability first)
       -> Tier I, once, if its checkpoint is missing
       -> one Tune experiment per grid: ``rayso.sweep.trial.run_trial`` per point, or, at
-         ``tune.bundle_size`` > 1, ``rayso.sweep.bundle_trial.run_bundle`` per bundle of points;
+         ``tune.bundle_size`` > 1, per bundle of points (one Tier II run of its K settings);
          a rerun of the same config restores it (``Tuner.can_restore`` / ``Tuner.restore``):
          finished trials are kept, unfinished and errored ones run again
       -> ``rayso.sweep.collect``: every finished trial's (or member's) tables, every other named
@@ -52,7 +52,6 @@ from rayso.common.schema import (
     WORKERS_MANIFEST,
 )
 from rayso.heuristics import tree as tree_mod
-from rayso.sweep.bundle_trial import run_bundle
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
@@ -73,11 +72,11 @@ from rayso.sweep.trial import (
 from rayso.tier1 import train as tier1
 from rayso.tier1.config import Tier1Config, record_differences
 from rayso.tier1.workers import training_record, workers_env
-from rayso.tier2.bundle import check_members
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import build_manifest, decision_scalars, evaluate, summarize, write_results
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import make_manager
+from rayso.tier2.train import check_members
 
 DEFAULT_TRIAL_DIR = "default_trial"  # <checkpoints>/<profile>/ when no grid trial is reusable
 
@@ -229,7 +228,7 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
     tune_trials = len(p.bundles(grid)) if bundled else len(p.points[grid])
     progress = TrialsProgress(grid, tune_trials, unit="bundles" if bundled else "trials")
     callbacks = [progress, *kill_switch(path)]
-    trainable = tune.with_resources(run_bundle if bundled else run_trial, {"cpu": t.cpus_per_trial})
+    trainable = tune.with_resources(run_trial, {"cpu": t.cpus_per_trial})
     if tune.Tuner.can_restore(path):
         print(f"{grid}: resuming the Tune experiment {path} (finished trials are kept)", flush=True)
         tuner = tune.Tuner.restore(path, trainable=trainable, resume_unfinished=True, resume_errored=True)

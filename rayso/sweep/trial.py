@@ -1,21 +1,28 @@
 """One sweep trial, as a Tune function trainable, and the tidy rows it contributes.
 
-``run_trial(config)``: Tier II training at the trial's setting over the shared Tier I checkpoint
-(one ``tune.report`` per training iteration, no checkpoint: a trial cut off mid-training starts
-again), then the learned and the random manager on the held-out games, then one final
-``tune.report`` with the evaluation metrics and a ``tune.Checkpoint`` holding everything the
-trial made::
+``run_trial(config)`` is the trainable of every trial: one grid setting, or a bundle of K of them
+(``tune.bundle_size`` > 1). Its settings train as one Tier II run over the shared Tier I
+checkpoint (``rayso.tier2.train.train_members``; one ``tune.report`` per training iteration),
+then their learned managers and the random one play the held-out games as one batch, and each
+setting leaves the same files, ``trial.json`` built in one place (``trial_record``)::
 
-    checkpoint_<k>/
-      manager/             the Tier II checkpoint (rayso.tier2.train.load_manager reads it)
+    checkpoint_<k>/                 (a bundle's: bundle.json, its members and attempts, and one
+      manager/                       <trial id>/ folder per member holding these)
       games.csv steps.csv  per game / per step, learned and random (schema GAME/STEP_COLUMNS)
       summary.csv          this trial's rows of results/<profile>/summary.csv
       option_by_step.csv   this trial's rows of results/<profile>/option_by_step.csv
       trial.json           the point, the final metrics, iterations, wall time
+      manager/failed.json  instead of the above, a member that was stopped, and why
 
-A trial whose checkpoint already holds ``trial.json`` is finished: restarted (a driver killed
-before Tune saved the trial as terminated), it re-reports its metrics, trains nothing and leaves
-the checkpoint as it is (the driver finds it in the trial folder).
+Two checkpoints are reported: after training (every member's manager) and after evaluation. A
+trial restarted from one (a retry, or a driver killed and resumed) trains only the members that
+have no manager, or were stopped, and evaluates only those without ``trial.json``; one whose
+every member is finished re-reports its metrics, trains nothing and leaves the checkpoint as it
+is (the driver finds it in the trial folder). A trial with a stopped member reports its finished
+members, then raises ``MembersFailed`` naming each stopped one, so Tune marks it errored and a
+rerun of the sweep trains just those members (Tune's own retries, ``tune.max_failures``, do the
+same). ``tune.kill_attempts`` (tests only) makes the first n attempts of a trial SIGKILL their own
+process right after saving the trained managers: the retry must resume from that checkpoint.
 """
 
 from __future__ import annotations
@@ -23,10 +30,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
+import signal
 import socket
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,9 +61,11 @@ from rayso.common.schema import (
 )
 from rayso.sweep.config import TrialPoint, workers_fingerprint
 from rayso.tier2 import train as tier2
-from rayso.tier2.evaluate import evaluate
+from rayso.tier2.config import Tier2Config
+from rayso.tier2.evaluate import evaluate_bundle
 from rayso.tier2.manager_env import resolve_workers
-from rayso.tier2.managers import make_manager
+from rayso.tier2.managers import RUN_INFO, load_learned, make_manager
+from rayso.tier2.train import FAILED_FILE
 
 TRIAL_FILE = "trial.json"
 MANAGER_DIR = "manager"
@@ -62,6 +73,8 @@ TRIAL_MANAGERS = ("learned", "random")
 TRIAL_KEYS = SUMMARY_COLUMNS[: SUMMARY_COLUMNS.index("manager")]  # grid, trial, w, costs, seed
 OPTION_BY_STEP_COLUMNS = (*TRIAL_KEYS, "manager", "t", "option", "count")
 ATTEMPTS_FILE = ".rayso_attempts"
+KILL_MARKER = ".rayso_kills"  # attempts of tune.kill_attempts, in the trial's folder
+BUNDLE_FILE = "bundle.json"  # a bundle's members and its attempts, in its checkpoint
 TABLES = ("games.csv", "steps.csv", "summary.csv", "option_by_step.csv")
 # trial.json is written last, but Tune may persist the folder's files in any order.
 FINISHED_FILES = (TRIAL_FILE, *TABLES, MANAGER_DIR)
@@ -236,6 +249,151 @@ def check_workers(workers_path: str, fingerprint: str | None) -> None:
         )
 
 
+class MembersFailed(RuntimeError):
+    """Members of a trial that were stopped; the others' results are in its checkpoint."""
+
+
+def member_state(folder: Path) -> str:
+    """``finished`` (every file a finished trial writes), ``trained`` (a manager, no evaluation),
+    ``failed`` (stopped: ``manager/failed.json``) or ``missing``."""
+    if all((folder / name).exists() for name in FINISHED_FILES):
+        return "finished"
+    if (folder / MANAGER_DIR / FAILED_FILE).is_file():
+        return "failed"
+    if (folder / MANAGER_DIR / RUN_INFO).is_file():
+        return "trained"
+    return "missing"
+
+
+def failure_reason(folder: Path) -> str:
+    """A stopped member's one-line reason, with its setting (``manager/failed.json``)."""
+    info = json.loads((folder / MANAGER_DIR / FAILED_FILE).read_text())
+    return (
+        f"stopped in its run (w={info['w']:g}, c_v={info['vision_cost']:g}, c_c={info['comm_cost']:g}, "
+        f"seed {info['seed']}): {info['reason']}"
+    )
+
+
+def trial_record(
+    point: TrialPoint,
+    summary: pd.DataFrame,
+    run: Mapping[str, Any],
+    eval_s: float,
+    games: int,
+    seed: int,
+    workers_path: str,
+    workers_fingerprint: str | None,
+    node: dict[str, Any] | None,
+    bundle: Sequence[str] | None,
+) -> dict[str, Any]:
+    """The contents of a finished trial's (or member's) ``trial.json``; ``run`` is its manager's
+    ``tier2.json`` (the training run it came from, shared by the run's K members) and ``eval_s``
+    its share of the evaluation."""
+    iterations = len(run.get("curve", []))
+    members = run.get("members", {}).get("members", 1)
+    return {
+        "point": point.__dict__,
+        "metrics": trial_metrics(summary),
+        "iterations": iterations,
+        # A member's share of its run's time: each of the K members paid 1/K of the batch.
+        "train_s": round(float(run.get("wall_s", 0.0)) / members, 2),
+        "wall_s": round(float(run.get("wall_s", 0.0)) / members + eval_s, 2),
+        "eval_games": games,
+        "eval_seed": seed,
+        "manager": MANAGER_DIR,
+        "workers": str(workers_path),
+        "workers_fingerprint": workers_fingerprint,
+        # Its bundle's members, and how many trained together with it (a retry trains fewer).
+        **({"bundle": {"members": list(bundle), "trained_with": members}} if bundle else {}),
+        "pid": os.getpid(),
+        "finished_at": time.time(),
+        **({"node": node} if node else {}),
+    }
+
+
+def train_and_evaluate_members(
+    points: Sequence[TrialPoint],
+    tier2_profile: str,
+    overrides: Mapping[str, Any],
+    workers_path: str,
+    games: int,
+    eval_seed: int | None,
+    folders: Mapping[str, Path],
+    on_result=None,
+    on_trained=None,
+    workers_fingerprint: str | None = None,
+    node: dict[str, Any] | None = None,
+    record: Path | None = None,
+) -> dict[str, str]:
+    """Bring every member of ``points`` to ``finished`` or ``failed`` in its ``folders[trial]``,
+    starting from what the folders already hold: the members without a manager (or stopped) train
+    as one Tier II run (``rayso.tier2.train.train_members``), those without ``trial.json`` are
+    evaluated as one batch (learned and random, on the held-out games); each member's state at the
+    end. ``on_result(iteration, row, trained)`` gets each training iteration, ``on_trained()`` is
+    called once the managers are saved; ``record`` (a bundle's ``bundle.json``) lists each
+    attempt's trained and evaluated members. With ``workers_fingerprint`` the Tier I checkpoint is
+    checked before training and before evaluation; ``node`` (where it runs) is recorded in each
+    ``trial.json``. Runs outside Tune too."""
+    t0 = time.time()
+    attempts = json.loads(record.read_text())["attempts"] if record is not None and record.is_file() else []
+    attempt = {"trained": [], "evaluated": [], "failed": []}
+    attempts.append(attempt)
+    bundle = [pt.trial for pt in points] if record is not None else None
+
+    def save_record(**extra: Any) -> None:
+        if record is not None:
+            write_json(record, {"members": bundle, "attempts": attempts, **extra})
+
+    state = {pt.trial: member_state(folders[pt.trial]) for pt in points}
+    cfgs = {pt.trial: Tier2Config.load(tier2_profile, overrides=tier2_overrides(pt, overrides)) for pt in points}
+    check_workers(workers_path, workers_fingerprint)
+    to_train = [pt for pt in points if state[pt.trial] in ("missing", "failed")]
+    if to_train:
+        for pt in to_train:  # a member stopped in an earlier attempt trains again from scratch
+            shutil.rmtree(folders[pt.trial] / MANAGER_DIR, ignore_errors=True)
+        trained_ids = [pt.trial for pt in to_train]
+
+        def progress(row: dict) -> None:
+            if on_result is not None:
+                on_result(row["training_iteration"], row, trained_ids)
+
+        outcome = tier2.train_members(
+            [cfgs[t] for t in trained_ids], workers_path, [folders[t] / MANAGER_DIR for t in trained_ids],
+            on_result=progress,
+        )  # fmt: skip
+        for k, t in enumerate(trained_ids):
+            state[t] = "failed" if k in outcome.failed else "trained"
+        attempt["trained"] = trained_ids
+        attempt["failed"] = [t for k, t in enumerate(trained_ids) if k in outcome.failed]
+        save_record()
+        if on_trained is not None:
+            on_trained()
+    to_eval = [pt for pt in points if state[pt.trial] == "trained"]
+    if to_eval:
+        check_workers(workers_path, workers_fingerprint)
+        t1 = time.time()
+        envs = [cfgs[pt.trial].env for pt in to_eval]
+        seed = eval_seed if eval_seed is not None else cfgs[to_eval[0].trial].eval.seed
+        workers = resolve_workers(str(workers_path), envs[0])
+        learned = [load_learned(folders[pt.trial] / MANAGER_DIR) for pt in to_eval]
+        # The random manager draws from the evaluation seed, like `rayso evaluate`'s.
+        tables = evaluate_bundle(
+            learned, envs, workers, games, seed, shared={"random": make_manager("random", seed=seed)}
+        )
+        eval_s = (time.time() - t1) / len(to_eval)
+        for pt, (games_df, steps_df) in zip(to_eval, tables):
+            folder = folders[pt.trial]
+            run = json.loads((folder / MANAGER_DIR / RUN_INFO).read_text())
+            summary = write_tables(pt, games_df, steps_df, len(run.get("curve", [])), folder)
+            info = trial_record(pt, summary, run, eval_s, games, seed, workers_path, workers_fingerprint, node, bundle)
+            write_json(folder / TRIAL_FILE, info)
+            state[pt.trial] = "finished"
+        attempt["evaluated"] = [pt.trial for pt in to_eval]
+    attempt.update(wall_s=round(time.time() - t0, 2))
+    save_record(state=state)
+    return state
+
+
 def train_and_evaluate(
     point: TrialPoint,
     tier2_profile: str,
@@ -248,52 +406,15 @@ def train_and_evaluate(
     workers_fingerprint: str | None = None,
     node: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Train a manager at ``point`` into ``out/manager``, evaluate learned + random, write the
-    trial's tables into ``out``; the contents of ``trial.json``. Runs outside Tune too.
-    With ``workers_fingerprint``, the Tier I checkpoint is checked before training and before
-    evaluation; ``node`` (where it runs, ``node_info``) is recorded in ``trial.json``."""
-
-    t0 = time.time()
-    cfg = tier2.Tier2Config.load(tier2_profile, overrides=tier2_overrides(point, overrides))
-    iterations = 0
-
-    def _on_result(metrics: Mapping[str, Any]) -> None:
-        nonlocal iterations
-        iterations += 1
-        if on_result is not None:
-            on_result(iterations, metrics)
-
-    check_workers(workers_path, workers_fingerprint)
-    manager_path = tier2.train(cfg, workers_path, out / MANAGER_DIR, progress=False, on_result=_on_result)
-    train_s = time.time() - t0
-    check_workers(workers_path, workers_fingerprint)
-    env = cfg.env
-    workers = resolve_workers(str(workers_path), env)
-    seed = eval_seed if eval_seed is not None else cfg.eval.seed
-    # The random manager draws from the evaluation seed, like `rayso evaluate`'s.
-    managers = {
-        "learned": make_manager("learned", checkpoint=manager_path),
-        "random": make_manager("random", seed=seed),
-    }
-    games_df, steps_df = evaluate(managers, workers, env, games, seed)
-    summary = write_tables(point, games_df, steps_df, iterations, out)
-    info = {
-        "point": point.__dict__,
-        "metrics": trial_metrics(summary),
-        "iterations": iterations,
-        "train_s": round(train_s, 2),
-        "wall_s": round(time.time() - t0, 2),
-        "eval_games": games,
-        "eval_seed": seed,
-        "manager": MANAGER_DIR,
-        "workers": str(workers_path),
-        "workers_fingerprint": workers_fingerprint,
-        "pid": os.getpid(),
-        "finished_at": time.time(),
-        **({"node": node} if node else {}),
-    }
-    write_json(out / TRIAL_FILE, info)
-    return info
+    """``train_and_evaluate_members`` of one setting into ``out`` (``out/manager``, the tables,
+    ``trial.json``); the contents of ``trial.json``, or ``MembersFailed`` if it was stopped."""
+    state = train_and_evaluate_members(
+        [point], tier2_profile, overrides, workers_path, games, eval_seed, {point.trial: out},
+        on_result=on_result, workers_fingerprint=workers_fingerprint, node=node,
+    )  # fmt: skip
+    if state[point.trial] == "failed":
+        raise MembersFailed(f"trial `{point.trial}` {failure_reason(out)}")
+    return json.loads((out / TRIAL_FILE).read_text())
 
 
 # ---------------------------------------------------------------- the trainable
@@ -323,17 +444,19 @@ def saved_checkpoints() -> list:
     return candidates
 
 
-def _finished_checkpoint():
-    """The trial's checkpoint that holds ``trial.json``, if any (``saved_checkpoints``)."""
-    return next((c for c in saved_checkpoints() if is_finished(c)), None)
-
-
-def is_finished(checkpoint) -> bool:
-    """Whether a checkpoint holds every file a finished trial writes (a driver killed while Tune
-    was persisting it leaves a partial one: that trial is not finished and runs again)."""
-    fs, path = checkpoint.filesystem, checkpoint.path
+def is_finished(checkpoint, member: str | None = None) -> bool:
+    """Whether a checkpoint holds every file a finished trial writes (in ``member``'s folder, for a
+    bundle's); a driver killed while Tune was persisting it leaves a partial one: that trial is
+    not finished and runs again."""
+    fs, path = checkpoint.filesystem, checkpoint.path if member is None else f"{checkpoint.path}/{member}"
     infos = fs.get_file_info([f"{path}/{name}" for name in FINISHED_FILES])
     return all(i.type != pafs.FileType.NotFound for i in infos)
+
+
+def is_bundle_checkpoint(checkpoint) -> bool:
+    """Whether a (Tune) checkpoint is a bundle's: it holds ``bundle.json``."""
+    info = checkpoint.filesystem.get_file_info(f"{checkpoint.path}/{BUNDLE_FILE}")
+    return info.type != pafs.FileType.NotFound
 
 
 def count_attempt(marker: str = ATTEMPTS_FILE) -> int:
@@ -368,40 +491,87 @@ def trial_inputs(config: Mapping[str, Any]) -> tuple[str, dict, str, int, int | 
     )
 
 
+def trial_members(config: Mapping[str, Any]) -> tuple[list[TrialPoint], bool]:
+    """The settings a Tune trial trains (one, or a bundle's members) and whether it is a bundle."""
+    bundled = "bundles" in config
+    ids = list(config["bundles"][config["trial"]]) if bundled else [config["trial"]]
+    return [TrialPoint(**config["points"][m]) for m in ids], bundled
+
+
+def member_folders(out: Path, points: Sequence[TrialPoint], bundled: bool) -> dict[str, Path]:
+    """Where each member's files go in a trial's checkpoint: its own ``<trial id>/`` in a bundle's,
+    the checkpoint itself in a one-setting trial's."""
+    return {pt.trial: (out / pt.trial if bundled else out) for pt in points}
+
+
+def trial_report(folders: Mapping[str, Path], bundled: bool) -> dict[str, float]:
+    """A trial's Tune metrics: a one-setting trial's evaluation metrics and iterations; a bundle's,
+    each finished member's metrics under its trial id (``weight_ratio_03/eval/score``...) and how
+    many members finished and failed."""
+    states = {m: member_state(f) for m, f in folders.items()}
+    infos = {m: json.loads((f / TRIAL_FILE).read_text()) for m, f in folders.items() if states[m] == "finished"}
+    if not bundled:
+        (info,) = infos.values() or [{"metrics": {}, "iterations": 0}]
+        return {**info["metrics"], "train/iterations": info["iterations"]}
+    metrics = {f"{m}/{k}": float(v) for m, info in infos.items() for k, v in info["metrics"].items()}
+    metrics["members_finished"] = float(sum(s == "finished" for s in states.values()))
+    metrics["members_failed"] = float(sum(s == "failed" for s in states.values()))
+    return metrics
+
+
+def _restore(out: Path, members: Sequence[str], bundled: bool) -> None:
+    """Copy the trial's saved checkpoint (if any) into ``out``: one where every member is finished,
+    else the newest (a resumed trial trains and evaluates only what it lacks)."""
+    candidates = saved_checkpoints()
+    done = [c for c in candidates if all(is_finished(c, m if bundled else None) for m in members)]
+    chosen = next(iter(done or candidates), None)
+    if chosen is not None:
+        with chosen.as_directory() as d:
+            shutil.copytree(d, out, dirs_exist_ok=True)
+
+
 def run_trial(config: dict[str, Any]) -> None:
-    """The Tune function trainable of every sweep trial (see the module docstring)."""
-    point = TrialPoint(**config["points"][config["trial"]])
-    finished = _finished_checkpoint()
-    if finished is not None:
-        with finished.as_directory() as d:
-            info = json.loads((Path(d) / TRIAL_FILE).read_text())
-        # No checkpoint in this report: Tune would copy the folder anew and drop the original.
-        tune.report({**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 1})
-        return
-    maybe_fail(point.trial, config.get("fail_attempts") or {})
-
-    torch.set_num_threads(max(1, int(config.get("cpus", 1))))
-
-    def on_result(iteration: int, metrics: Mapping[str, Any]) -> None:
-        numbers = {
-            f"train/{k}": float(v)
-            for k, v in _flat(metrics).items()
-            if isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
-        }
-        tune.report({**numbers, "train/iterations": iteration})
-
+    """The Tune function trainable of every sweep trial, of one setting or a bundle (module docstring)."""
+    trial = config["trial"]
+    points, bundled = trial_members(config)
+    members = [pt.trial for pt in points]
     with tempfile.TemporaryDirectory(prefix="rayso_trial_") as tmp:
         out = Path(tmp)
+        _restore(out, members, bundled)
+        folders = member_folders(out, points, bundled)
+        if all(member_state(f) == "finished" for f in folders.values()):
+            # No checkpoint in this report: Tune would copy the folder anew and drop the original.
+            tune.report({**trial_report(folders, bundled), "resumed_finished": 1})
+            return
+        maybe_fail(trial, config.get("fail_attempts") or {})
+        torch.set_num_threads(max(1, int(config.get("cpus", 1))))
+
+        def on_result(iteration: int, row: Mapping[str, Any], trained: Sequence[str]) -> None:
+            returns = dict(zip(trained, row["episode_return_mean"]))
+            numbers = {f"train/{m}/episode_return_mean": float(r) for m, r in returns.items()} if bundled else {}
+            numbers["train/episode_return_mean"] = float(np.mean(list(returns.values())))
+            numbers.update({f"train/{k}": float(row[k]) for k in ("games", "env_steps", "time_s")})
+            tune.report({**numbers, "train/iterations": iteration})
+
+        def on_trained() -> None:
+            tune.report({"train/saved": 1}, checkpoint=tune.Checkpoint.from_directory(str(out)))
+            if count_attempt(KILL_MARKER) <= int((config.get("kill_attempts") or {}).get(trial, 0)):
+                os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash right after saving
+
         profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
         # Where it runs (node): the sweep's trial records (sweep.json) and a multi-node test read it.
-        info = train_and_evaluate(
-            point, profile, overrides, workers, games, eval_seed, out,
-            on_result=on_result, workers_fingerprint=fingerprint, node=node_info(),
+        train_and_evaluate_members(
+            points, profile, overrides, workers, games, eval_seed, folders,
+            on_result=on_result, on_trained=on_trained, workers_fingerprint=fingerprint, node=node_info(),
+            record=out / BUNDLE_FILE if bundled else None,
         )  # fmt: skip
         tune.report(
-            {**info["metrics"], "train/iterations": info["iterations"], "resumed_finished": 0},
+            {**trial_report(folders, bundled), "resumed_finished": 0},
             checkpoint=tune.Checkpoint.from_directory(str(out)),
         )
+        failed = [m for m in members if member_state(folders[m]) == "failed"]
+        if failed:
+            raise MembersFailed("; ".join(f"member `{m}` {failure_reason(folders[m])}" for m in failed))
 
 
 def node_info() -> dict[str, Any]:
@@ -411,14 +581,3 @@ def node_info() -> dict[str, Any]:
         "node_ip": ray.util.get_node_ip_address(),
         "hostname": socket.gethostname(),
     }
-
-
-def _flat(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in metrics.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flat(v, f"{key}/"))
-        else:
-            out[key] = v
-    return out

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 from ray.tune.registry import register_env
 
+from rayso.algorithms.dqn.members import PLAN_KEY
 from rayso.common.schema import OPTIONS
 from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
 from rayso.env.config import EnvConfig
@@ -50,7 +51,7 @@ GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no
 COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md §7; rayso/env/policies.py)
 SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
-_EXTRA_KEYS = ("workers", "workers_seed", "num_envs")
+_EXTRA_KEYS = ("workers", "workers_seed", "num_envs", "members", "team", PLAN_KEY)
 
 
 def split_env_config(env_config: Mapping[str, Any] | None) -> tuple[EnvConfig, Any, int]:
@@ -58,7 +59,8 @@ def split_env_config(env_config: Mapping[str, Any] | None) -> tuple[EnvConfig, A
     data = dict(env_config or {})
     workers = data.pop("workers", RANDOM_INIT)
     seed = int(data.pop("workers_seed", 0))
-    data.pop("num_envs", None)
+    for key in _EXTRA_KEYS[2:]:
+        data.pop(key, None)
     if "w" in data:
         data["weight"] = data.pop("w")
     return EnvConfig.from_dict(data), workers, seed
@@ -255,6 +257,16 @@ class ManagerWorlds:
         return self.observation(), reward, truncated, info["regret"].sum(axis=1), costs.sum(axis=1)
 
 
+@dataclasses.dataclass(frozen=True)
+class _TeamKeys:
+    """The ``tier2`` keys ``Team.of`` reads, as a vector env's ``team`` config carries them."""
+
+    groups: Any = None
+    observe: str = "group"
+    manager_reward: str = "team"
+    manager_sharing: str = "independent"
+
+
 def manager_spaces(env: EnvConfig) -> tuple[gym.spaces.Box, gym.spaces.Discrete]:
     obs = gym.spaces.Box(-np.inf, np.inf, (env.manager_obs_dim,), np.float32)
     return obs, gym.spaces.Discrete(len(OPTIONS))
@@ -300,6 +312,13 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
     Every world plays 50-step games in lockstep, so all sub-envs end together; autoreset is
     gymnasium's NEXT_STEP mode (what RLlib's EnvRunner expects): the call after the last step
     ignores the actions and returns the first observation of new games, reward 0.
+
+    A training run's worlds (``rayso.tier2.train``) add two config keys: ``members``, K rows of
+    (w, c_v, c_c, seed), splits the B = K x E worlds into K member blocks of E, member-major,
+    each world booked at its member's setting (``ManagerWorlds(settings=...)``) and, seeded with
+    an int, drawing its worlds from its member's own seed streams (``SeedSequence(seed_k).spawn(E)``,
+    so a member plays the worlds it plays alone); ``team`` (``Team.of``'s ``tier2`` keys) plays
+    the team's units: options (B, M), observations (B, M, obs_dim), rewards (B, M).
     """
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
@@ -311,10 +330,22 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         self.config = env
         self.num_envs = num_envs
         self.workers = resolve_workers(workers if workers is not None else spec, env, wseed)
+        members = np.asarray(config.get("members") or [[env.weight, env.vision_cost, env.comm_cost, 0]], np.float64)
+        if members.ndim != 2 or members.shape[1] != 4 or num_envs % len(members):
+            raise ValueError(f"`members` must be K rows of (w, c_v, c_c, seed) with K dividing num_envs = "
+                             f"{num_envs}, got shape {members.shape}")  # fmt: skip
+        self.members = len(members)
+        self._member_seeds = [int(s) for s in members[:, 3]] if config.get("members") else None
+        settings = np.repeat(members[:, :3], num_envs // self.members, axis=0)  # (B, 3) member-major
+        self.team = Team.of(env, _TeamKeys(**config["team"])) if config.get("team") else None
         self.single_observation_space, self.single_action_space = manager_spaces(env)
+        if self.team is not None:
+            units, width = self.team.units, self.team.obs_dim
+            self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (units, width), np.float32)
+            self.single_action_space = gym.spaces.MultiDiscrete([len(OPTIONS)] * units)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_envs)
-        self._worlds = ManagerWorlds(env, self.workers, num_envs)
+        self._worlds = ManagerWorlds(env, self.workers, num_envs, settings=settings, team=self.team)
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = True
         self._running = False
@@ -323,7 +354,11 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         if isinstance(seed, (int, np.integer)):
             # A run seed (what RLlib's EnvRunner passes): sub-env i draws its worlds from its own
             # stream, SeedSequence(seed).spawn(B)[i], so runs seeded 0, 1, 2 share none.
-            self._rngs = spawn_generators(int(seed), self.num_envs)
+            if self._member_seeds is not None:  # a training run: each member's own streams
+                per = self.num_envs // self.members
+                self._rngs = [g for s in self._member_seeds for g in spawn_generators(s, per)]
+            else:
+                self._rngs = spawn_generators(int(seed), self.num_envs)
             return self._new_games(), {}
         if seed is None:
             seeds = [None] * self.num_envs
@@ -351,7 +386,7 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         if not self._running:  # NEXT_STEP autoreset: this call starts new games
             obs = self._new_games()
             return obs, np.zeros(n), np.zeros(n, dtype=bool), np.zeros(n, dtype=bool), {}
-        options = np.asarray(actions).reshape(n)
+        options = np.asarray(actions).reshape((n, self.team.units) if self.team is not None else n)
         obs, reward, truncated, regret, cost = self._worlds.step(options)
         self._running = not bool(truncated[0])  # lockstep: all worlds end together
         return obs, reward, np.zeros(n, dtype=bool), truncated.copy(), {}

@@ -27,8 +27,7 @@ from rayso.common.config import build
 from rayso.common.schema import MANAGERS, OPTIONS, STATIC_MANAGERS
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import single_thread_torch
-from rayso.tier2.team_env import module_ids
-from rayso.tier2.teams import Team
+from rayso.tier2.teams import Team, module_ids
 
 MODULE_DIR = "manager"  # the RLModule checkpoint inside a Tier II run folder
 RUN_INFO = "tier2.json"  # beside it: the config it was trained with, its workers, its curve

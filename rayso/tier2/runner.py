@@ -1,151 +1,130 @@
-"""The manager's EnvRunner: RLlib's single-agent runner with a lean sampling loop for
-``ManagerVectorEnv``.
+"""The Tier II EnvRunner: RLlib's single-agent EnvRunner over a run's K x E worlds, holding the
+run's ``MultiRLModule`` of member modules and playing them epsilon-greedy.
 
-RLlib's ``SingleAgentEnvRunner._sample`` spends ~80 % of Tier II's sampling time outside the env
-(per-world episode bookkeeping, connector pipelines, an action distribution object per step):
-~12,000 env steps/s at 64 worlds where the env and the Q forward allow ~50,000. This runner
-keeps RLlib's runner (spaces, module, weight sync, metrics, ``sample()``) and replaces only
-the loop of an exploring sample over the manager's vector env:
+A Tier II run trains K members (grid settings: their own w, costs and seed), each a manager of
+M units (``tier2.groups``; M = 1 is the paper's manager) with one Q module per unit, or one
+``shared`` module per member. Their K x E worlds step together in one ``ManagerVectorEnv``
+(member-major blocks of E, each world booked at its member's setting, one worker forward for
+all), and one sample is whole games of every world:
 
-    obs (B, K) -> Q module's ``compute_q_values`` -> epsilon-greedy (the module's own epsilon
-    schedule, at the same timestep RLlib's loop would use) -> ``env.step`` (B worlds)
+    views (K*E, M, width) -> each module's Q values, all modules as one stacked forward
+    (``stacked_q``: the runner's modules' parameters are views of its stack, so RLlib's weight
+    sync writes into it) -> epsilon-greedy per unit (the module's own RLlib epsilon schedule at
+    the member's env step, the unit's own random stream) -> ``env.step`` (K*E worlds)
 
-and turns the arrays into ``SingleAgentEpisode`` chunks once per call (one per world). The
-episodes, the epsilon at every step and the metrics are those of RLlib's loop; the env's
-NEXT_STEP autoreset is used as RLlib uses it (the call after a game's last step starts new
-games, counts no step). Anything else (inference, random actions, ``num_episodes``, another
-env) falls back to RLlib's loop.
+RLlib's per-world episode objects and connector pipelines cost more than the env here
+(~80 % of sampling time), so a sample is returned as arrays, one ``Rollout`` per round of games,
+which ``ManagerDQN`` writes into its members' replays. Step counts and per-member returns are
+logged under RLlib's metric names.
 """
 
 from __future__ import annotations
 
-import itertools
-import time
-import uuid
+import math
 
 import numpy as np
 import torch
-from ray.rllib.algorithms.dqn.default_dqn_rl_module import QF_PREDS
-from ray.rllib.core.columns import Columns
 from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
-from ray.rllib.env.single_agent_episode import SingleAgentEpisode
 from ray.rllib.utils.annotations import override
+from ray.rllib.utils.metrics import EPISODE_LEN_MEAN, EPISODE_RETURN_MEAN
 
-from rayso.tier2.manager_env import ManagerVectorEnv
+from rayso.algorithms.dqn.members import Rollout, StackPlan, unit_seed
+from rayso.algorithms.dqn.torch.stacked_q import stack_modules, stacked_q
+from rayso.tier2.manager_env import PLAN_KEY, ManagerVectorEnv
 
-# Episode ids: unique across processes (a prefix per process), cheap per game (a counter).
-_PREFIX = uuid.uuid4().hex[:12]
-_IDS = itertools.count()
-
-
-def _new_ids(n: int) -> list[str]:
-    return [f"{_PREFIX}-{next(_IDS)}" for _ in range(n)]
+MODULE_RETURN_MEAN = "module_episode_return_mean"  # RLlib's per-module return metric
 
 
 class ManagerEnvRunner(SingleAgentEnvRunner):
-    """``SingleAgentEnvRunner`` whose exploring ``sample(num_timesteps=...)`` over
-    ``ManagerVectorEnv`` runs the lean loop (see the module docstring)."""
+    """RLlib's EnvRunner over ``ManagerVectorEnv`` with the run's member modules (module docstring)."""
 
-    _lean_obs = None  # list of (B, K) since the chunk started; [0] is the chunk's first obs
+    @override(SingleAgentEnvRunner)
+    def make_env(self) -> None:
+        # The run's worlds as one vector env (no gymnasium wrappers: the loop below is the only caller).
+        self.env = ManagerVectorEnv(dict(self.config.env_config), num_envs=self.config.num_envs_per_env_runner)
+        self.num_envs = self.env.num_envs
+        self._needs_initial_reset = True
 
-    def _lean_applies(self, num_timesteps, num_episodes, explore, random_actions) -> bool:
-
-        return (
-            num_timesteps is not None
-            and num_episodes is None
-            and explore
-            and not random_actions
-            and self.module is not None
-            and hasattr(self.module, "epsilon_schedule")
-            and isinstance(self.env.unwrapped, ManagerVectorEnv)
-        )
+    @override(SingleAgentEnvRunner)
+    def make_module(self) -> None:
+        self.plan = StackPlan.from_dict(self.config.env_config[PLAN_KEY])
+        self.module = self.config.get_multi_rl_module_spec(inference_only=True).build()
+        self._layers = stack_modules([self.module[mid] for mid in self.plan.module_ids], trainable=False)
+        p = self.plan
+        seeds = [unit_seed(s, m) for s in p.seeds for m in range(p.units)]  # (K * M,)
+        self._explore = [torch.Generator().manual_seed(s) for s in seeds]
+        self._member_steps = 0  # env steps each member has sampled (its epsilon's timestep)
 
     @override(SingleAgentEnvRunner)
     def _sample(self, *, num_timesteps=None, num_episodes=None, explore, random_actions=False, force_reset=False):
-        if not self._lean_applies(num_timesteps, num_episodes, explore, random_actions):
-            if self._lean_obs is not None:  # RLlib's loop keeps its own episodes: start afresh
-                self._lean_obs, self._needs_initial_reset = None, True
-            return super()._sample(
-                num_timesteps=num_timesteps,
-                num_episodes=num_episodes,
-                explore=explore,
-                random_actions=random_actions,
-                force_reset=force_reset,
-            )
-        return self._lean_sample(num_timesteps, force_reset)
-
-    def _lean_start(self, obs: np.ndarray) -> None:
-        self._lean_obs, self._lean_actions, self._lean_rewards = [obs], [], []
-        self._lean_t0 = time.perf_counter()
-
-    def _lean_sample(self, num_timesteps: int, force_reset: bool):
-        env, B = self.env.unwrapped, self.num_envs
-        if force_reset or self._needs_initial_reset or self._lean_obs is None:
-            # As RLlib's runner: seed only the very first reset.
-            obs, _ = env.reset(seed=self._seed if self._needs_initial_reset else None)
+        if num_timesteps is None or num_episodes is not None or not explore or random_actions:
+            raise ValueError("the Tier II runner samples exploring rounds of whole games (`num_timesteps` only)")
+        env, B, T = self.env, self.num_envs, self.env.config.max_steps
+        if self._needs_initial_reset:
+            self._obs, _ = env.reset(seed=0)  # the members' own seed streams (ManagerVectorEnv's `members`)
             self._needs_initial_reset = False
-            self._ongoing_episodes_for_metrics.clear()
-            self._lean_ids, self._lean_started = _new_ids(B), 0
-            self._lean_over = False
-            self._lean_start(np.asarray(obs, np.float32))
-        runners = self.config.num_env_runners or 1
-        schedule = self.module.epsilon_schedule
-        done: list[SingleAgentEpisode] = []
-        ts = 0
-        while ts < num_timesteps:
-            if self._lean_over:  # NEXT_STEP autoreset: this step starts new games, counts nothing
-                obs = env.step(np.zeros(B, np.int64))[0]
-                self._lean_ids, self._lean_started, self._lean_over = _new_ids(B), 0, False
-                self._lean_start(np.asarray(obs, np.float32))
-                continue
-            # The timestep RLlib's loop passes to forward_exploration (epsilon schedule).
-            schedule.update((self.num_env_steps_sampled_lifetime // runners + ts) * runners)
-            epsilon = schedule.get_current_value()
-            with torch.no_grad():
-                q = self.module.compute_q_values({Columns.OBS: torch.from_numpy(self._lean_obs[-1])})[QF_PREDS]
-                greedy = q.argmax(dim=-1)
-                explore = torch.rand(B) < epsilon
-                actions = torch.where(explore, torch.randint(0, q.shape[-1], (B,)), greedy).numpy()
-            obs, rewards, terminated, truncated, _ = env.step(actions)
-            ts += B
-            self._lean_actions.append(actions)
-            self._lean_rewards.append(np.asarray(rewards, np.float64))
-            self._lean_obs.append(np.asarray(obs, np.float32))
-            if bool(terminated[0]) or bool(truncated[0]):  # lockstep: all worlds end together
-                done.extend(self._lean_chunks(bool(terminated[0]), bool(truncated[0])))
-                self._lean_over = True
-        ongoing = []
-        if not self._lean_over and self._lean_actions:  # cut the running games, continue them next call
-            ongoing = self._lean_chunks(False, False)
-            for ep in ongoing:
-                self._ongoing_episodes_for_metrics[ep.id_].append(ep)
-            self._lean_started += len(self._lean_actions)
-            self._lean_start(self._lean_obs[-1])
-        self._done_episodes_for_metrics.extend(done)
-        self._log_env_steps(metric=self._metrics_num_env_steps_sampled, num_steps=ts)
-        self._increase_sampled_metrics(ts, len(done))
-        return done + ongoing
+        rounds = max(1, math.ceil(num_timesteps / (B * T)))
+        out = [self._round() for _ in range(rounds)]
+        steps = sum(r.env_steps for r in out)
+        self._log_env_steps(metric=self._metrics_num_env_steps_sampled, num_steps=steps)
+        self._increase_sampled_metrics(steps, rounds * B)
+        return out
 
-    def _lean_chunks(self, terminated: bool, truncated: bool) -> list[SingleAgentEpisode]:
-        """One ``SingleAgentEpisode`` per world from the arrays since the chunk started."""
-        obs = np.stack(self._lean_obs)  # (T + 1, B, K)
-        actions = np.stack(self._lean_actions)  # (T, B)
-        rewards = np.stack(self._lean_rewards)  # (T, B)
-        duration = time.perf_counter() - self._lean_t0
-        spaces = dict(observation_space=self.env.single_observation_space, action_space=self.env.single_action_space)
-        chunks = []
-        for i, eid in enumerate(self._lean_ids):
-            ep = SingleAgentEpisode(
-                eid,
-                observations=list(obs[:, i]),
-                actions=list(actions[:, i]),
-                rewards=list(rewards[:, i]),
-                terminated=terminated,
-                truncated=truncated,
-                t_started=self._lean_started,
-                len_lookback_buffer=0,
-                **spaces,
-            )
-            ep._start_time, ep._last_step_time = self._lean_t0, self._lean_t0 + duration
-            chunks.append(ep.to_numpy())
-        return chunks
+    def _q_values(self, obs: np.ndarray) -> torch.Tensor:
+        """(K*E, M, width) views -> (K, E, M, A) Q values of every unit."""
+        p = self.plan
+        K, M = p.members, p.units
+        x = torch.from_numpy(obs).view(K, -1, M, obs.shape[-1])  # (K, E, M, width)
+        E = x.shape[1]
+        if p.shared:
+            return stacked_q(self._layers, x.reshape(K, E * M, -1)).view(K, E, M, -1)
+        out = stacked_q(self._layers, x.transpose(1, 2).reshape(K * M, E, -1))  # (K*M, E, A)
+        return out.view(K, M, E, -1).transpose(1, 2)
+
+    def _round(self) -> Rollout:
+        """One game in every world, epsilon-greedy; its per-member returns logged."""
+        p, env = self.plan, self.env
+        K, M, B, T = p.members, p.units, self.num_envs, env.config.max_steps
+        E = B // K
+        obs = [self._obs]  # (K*E, M, width)
+        actions, rewards = [], []
+        schedules = [self.module[p.member_modules(k)[0]].epsilon_schedule for k in range(K)]
+        member_steps = self._member_steps  # each member's env steps before this round
+        for t in range(T):
+            # The timestep RLlib's loop passes to forward_exploration: the member's env steps so far.
+            eps = []
+            for schedule in schedules:
+                schedule.update(member_steps + t * E)
+                eps.append(schedule.get_current_value())
+            epsilon = torch.tensor(eps, dtype=torch.float32).repeat_interleave(M).view(K, M, 1)  # (K, M, 1)
+            with torch.no_grad():
+                qs = self._q_values(obs[-1])  # (K, E, M, A)
+            greedy = qs.argmax(-1)  # (K, E, M)
+            draws = torch.stack([torch.rand(E, generator=g) for g in self._explore]).view(K, M, E)
+            uniform = torch.stack([torch.randint(0, qs.shape[-1], (E,), generator=g) for g in self._explore])
+            a = torch.where((draws < epsilon).transpose(1, 2), uniform.view(K, M, E).transpose(1, 2), greedy)
+            a = a.reshape(B, M).numpy()
+            o, r, _, _, _ = env.step(a)
+            obs.append(o)
+            actions.append(a)
+            rewards.append(np.asarray(r, np.float64).reshape(B, M))
+        # The games are over: the env's NEXT_STEP autoreset call starts the next round's.
+        self._obs = env.step(np.zeros_like(a))[0]
+        rollout = Rollout(np.stack(obs), np.stack(actions), np.stack(rewards))
+        self._member_steps += T * E
+        self._log_returns(rollout)
+        return rollout
+
+    def _log_returns(self, rollout: Rollout) -> None:
+        """Each member's mean game return this round (the team's under the team reward, else the
+        units' sum), windowed over an iteration's games (``metrics_num_episodes_for_smoothing``)."""
+        p = self.plan
+        rw = rollout.rewards  # (T, K*E, M)
+        team = rw[..., 0] if p.team_reward else rw.sum(axis=-1)  # (T, K*E)
+        per_member = team.sum(axis=0).reshape(p.members, -1).mean(axis=1)  # (K,)
+        E = rw.shape[1] // p.members
+        window = max(1, math.ceil(self.config.metrics_num_episodes_for_smoothing / E))  # rounds
+        for k, ret in enumerate(per_member.tolist()):
+            self.metrics.log_value((MODULE_RETURN_MEAN, p.member_modules(k)[0]), ret, window=window)
+        self.metrics.log_value(EPISODE_RETURN_MEAN, float(per_member.mean()), window=window)
+        self.metrics.log_value(EPISODE_LEN_MEAN, rw.shape[0], window=window)

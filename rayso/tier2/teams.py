@@ -169,3 +169,17 @@ class Team:
             return -(self.unit_regret(regret) + w * costs)
         team = -(regret.sum(axis=1, keepdims=True) + w * costs.sum(axis=1, keepdims=True))
         return np.repeat(team, self.units, axis=1)
+
+
+SHARED_ID = "shared"  # the module id of a team's one shared network
+
+
+def unit_id(m: int) -> str:
+    """Manager m's name, and its module id when the managers do not share one."""
+    return f"manager_{m}"
+
+
+def module_ids(team: Team) -> list[str]:
+    """Each manager's module id in a saved team, in manager order (``shared`` for all with one
+    network): the keys of the ``MultiRLModule`` a team's manager is saved as."""
+    return [SHARED_ID] * team.units if team.sharing == "shared" else [unit_id(m) for m in range(team.units)]

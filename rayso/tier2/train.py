@@ -1,36 +1,44 @@
 """Tier II: train the DQN resource manager over the frozen Tier I workers.
 
-config (tune_configs/tier2.yaml) -> RLlib ``DQNConfig`` on the single-agent EnvRunner, which
-samples ``ManagerVectorEnv`` through gymnasium's ``vector_entry_point`` (64 worlds per call, one
-batched worker forward per step) -> ``algo.train()`` until the game budget is spent (callable
-from a Tune function trainable: ``on_result`` gets every iteration's metrics) -> the Q module
-saved alone under ``<out>/manager`` (``RLModule.from_checkpoint`` restores it) and
-``<out>/tier2.json`` (config, workers checkpoint, training curve).
-
-On the single-agent runner RLlib names the module ``default_policy``; the saved folder is the
-manager's name, ``manager``.
+One engine for every run: K >= 1 members (grid settings that differ only in w, costs and seed;
+one setting is K = 1) trained as one RLlib DQN run (``ManagerDQN``). Each member is a module of
+the run's ``MultiRLModule`` (one per unit with several managers, ``tier2.groups``) with its own
+world settings, replay, exploration stream and seeds; ``ManagerEnvRunner`` samples the K x E
+worlds, ``StackedDQNTorchLearner`` updates every member in one batched step. ``algo.train()``
+runs until each member has played ``tier2.games`` games (``on_result`` gets every iteration's
+per-member returns, for a Tune function trainable); then each member is saved as a manager
+alone: its Q module under ``<out_k>/manager`` (``RLModule.from_checkpoint`` restores it; a
+team's as a ``MultiRLModule`` keyed ``manager_<m>`` or ``shared``) and ``<out_k>/tier2.json``
+(config, workers checkpoint, training curve). A member whose loss or weights go non-finite is
+stopped and named (``<out_k>/failed.json`` instead) while the others finish.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import ray
+import torch
 from ray.rllib.algorithms.dqn import DQNConfig
 from ray.rllib.core import DEFAULT_MODULE_ID
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
+from ray.rllib.core.rl_module.multi_rl_module import MultiRLModule, MultiRLModuleSpec
+from ray.rllib.policy.policy import PolicySpec
 
 from rayso.algorithms.dqn.dqn import ManagerDQN
-from rayso.algorithms.dqn.torch.fused_adam_dqn_torch_learner import FusedAdamDQNTorchLearner
+from rayso.algorithms.dqn.members import PLAN_KEY, StackPlan
+from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import INIT_SEEDS, STACK_ORDER, StackedDQNTorchLearner
+from rayso.algorithms.dqn.torch.stacked_q import linears
 from rayso.common.config import to_dict
 from rayso.common.io import write_json
 from rayso.tier2.config import Tier2Config
@@ -44,8 +52,13 @@ from rayso.tier2.manager_env import (
     single_thread_torch,
 )
 from rayso.tier2.managers import MODULE_DIR, RUN_INFO, load_learned
-from rayso.tier2.runner import ManagerEnvRunner
-from rayso.tier2.team_env import TEAM_ENV_NAME, module_ids, register_team_env, unit_id
+from rayso.tier2.runner import MODULE_RETURN_MEAN, ManagerEnvRunner
+from rayso.tier2.teams import Team, module_ids
+
+FAILED_FILE = "failed.json"  # in a stopped member's folder, instead of its manager
+GAMES_PER_ITERATION = 200  # each member's games per RLlib iteration: a progress line every few seconds
+# What members of one run may differ in: their setting and their seed. Anything else is the run's.
+MEMBER_KEYS = {("env", "weight"), ("env", "vision_cost"), ("env", "comm_cost"), ("tier2", "seed")}
 
 
 def default_paths(profile: str) -> tuple[Path, Path]:
@@ -79,7 +92,7 @@ def run_info(
         "config": cfg.to_dict(),
         "workers_checkpoint": workers_spec(workers_path),
         "module": MODULE_DIR,
-        "rllib_module_id": "default_policy" if cfg.team.single else "per manager (tier2.groups)",
+        "rllib_module_id": "per member of the run (rayso.algorithms.dqn.members)",
         "games_trained": games_trained,
         "wall_s": round(wall_s, 1),
         "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
@@ -112,66 +125,115 @@ def dqn_training(cfg: Tier2Config) -> dict[str, Any]:
     )
 
 
-def team_dqn_config(cfg: Tier2Config, workers: str) -> DQNConfig:
-    """RLlib's multi-agent DQN over ``ManagerTeamEnv`` (several managers): the single manager's
-    hyperparameters, one module per manager id (``module_ids``) and the policy mapping."""
-    register_team_env()
-    team = cfg.team
-    ids = dict(zip([unit_id(m) for m in range(team.units)], module_ids(team)))
-    return (
-        DQNConfig()
-        .environment(TEAM_ENV_NAME, env_config={"tier2_config": cfg.to_dict(), "workers": workers})
-        .framework("torch")
-        .env_runners(num_env_runners=0, num_envs_per_env_runner=1, rollout_fragment_length=cfg.env.max_steps)
-        .multi_agent(policies=set(ids.values()), policy_mapping_fn=lambda agent_id, *args, **kwargs: ids[agent_id])
-        .rl_module(model_config=q_model_config(cfg))
-        .training(
-            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": cfg.dqn.buffer_size},
-            **dqn_training(cfg),
-        )
-        .reporting(min_time_s_per_iteration=0, min_sample_timesteps_per_iteration=10 * cfg.env.max_steps)
-        .debugging(seed=cfg.tier2.seed, log_level="ERROR")
+def check_members(cfgs: Sequence[Tier2Config]) -> None:
+    """ValueError naming the first key (``section.key``) in which a member differs from the first
+    other than its setting and seed."""
+    if not cfgs:
+        raise ValueError("a Tier II run needs at least one member")
+    first = dataclasses.asdict(cfgs[0])
+    for k, cfg in enumerate(cfgs[1:], start=1):
+        for section, values in dataclasses.asdict(cfg).items():
+            for key, value in values.items():
+                if (section, key) not in MEMBER_KEYS and value != first[section][key]:
+                    raise ValueError(
+                        f"member {k} differs from member 0 in `{section}.{key}` ({value!r} vs "
+                        f"{first[section][key]!r}): only w, costs and seed may differ"
+                    )
+
+
+def stack_plan(cfgs: Sequence[Tier2Config]) -> StackPlan:
+    """The run's modules: per member ``m<k>_<manager id>`` (one per unit, or ``m<k>_shared``)."""
+    team = cfgs[0].team
+    names = list(dict.fromkeys(module_ids(team)))
+    return StackPlan(
+        module_ids=tuple(f"m{k}_{name}" for k in range(len(cfgs)) for name in names),
+        members=len(cfgs),
+        units=team.units,
+        shared=team.sharing == "shared",
+        seeds=tuple(int(c.tier2.seed) for c in cfgs),
+        team_reward=team.reward == "team",
     )
 
 
-def build_dqn_config(cfg: Tier2Config, workers_path: str | os.PathLike):
-    """The DQNConfig of Tier II: single-agent runner over the native vector env."""
+def unit_widths(team: Team) -> list[int]:
+    """Each network's input width: a unit's own view, or the padded view with its index when shared."""
+    return [team.obs_dim] if team.sharing == "shared" else list(team.view_dims)
+
+
+def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: str | os.PathLike) -> DQNConfig:
+    """The DQNConfig of a Tier II run of the members ``cfgs`` (one config: K = 1): ``ManagerDQN``
+    over ``ManagerEnvRunner``'s K x E worlds, one module per member (and unit), the stacked Learner."""
+    cfgs = [cfgs] if isinstance(cfgs, Tier2Config) else list(cfgs)
+    check_members(cfgs)
     register_manager_env()
-    d, run, env = cfg.dqn, cfg.tier2, cfg.env
-    # Only the capacity is read (by ManagerDQN's TransitionReplay); the type keeps DQN's
-    # config validation happy.
-    replay = {"type": "EpisodeReplayBuffer", "capacity": d.buffer_size}
+    cfg, K = cfgs[0], len(cfgs)
+    d, run, env, team = cfg.dqn, cfg.tier2, cfg.env, cfg.team
+    plan = stack_plan(cfgs)
+    widths = unit_widths(team)
+    specs = {
+        mid: manager_module_spec(cfgs[i // plan.nets], inference_only=False, obs_dim=widths[i % plan.nets])
+        for i, mid in enumerate(plan.module_ids)
+    }
+    members = [[c.env.weight, c.env.vision_cost, c.env.comm_cost, c.tier2.seed] for c in cfgs]
+    team_keys = {k: getattr(run, k) for k in ("groups", "observe", "manager_reward", "manager_sharing")}
+    env_cfg = {**env_config(cfg, workers_path), "members": members, "team": team_keys}
+    env_cfg[PLAN_KEY] = dataclasses.asdict(plan)
+    # Only the capacity is read (by ManagerDQN's replays); the type keeps DQN's validation happy.
+    replay = {"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size}
+    mids = list(plan.module_ids)
     return (
         DQNConfig(algo_class=ManagerDQN)
-        .environment(ENV_NAME, env_config=env_config(cfg, workers_path))
+        .environment(ENV_NAME, env_config=env_cfg)
         .framework("torch")
         .env_runners(
-            env_runner_cls=ManagerEnvRunner,  # RLlib's runner, lean loop over the vector env
+            env_runner_cls=ManagerEnvRunner,
             num_env_runners=0,  # sample in the trainer's process: the vector env is the parallelism
-            num_envs_per_env_runner=run.num_envs,
-            gym_env_vectorize_mode="vector_entry_point",
+            num_envs_per_env_runner=K * run.num_envs,
             rollout_fragment_length=env.max_steps,  # whole games: n-step returns are never cut
+            # The runner reads the worlds' arrays itself (runner.py): no connector pipelines.
+            add_default_connectors_to_env_to_module_pipeline=False,
+            add_default_connectors_to_module_to_env_pipeline=False,
         )
-        .learners(num_learners=0, learner_class=FusedAdamDQNTorchLearner)  # RLlib's DQN learner, fused Adam
-        .rl_module(model_config=q_model_config(cfg))
-        .training(replay_buffer_config=replay, **dqn_training(cfg))
-        # One iteration = 200 games: a progress line every few seconds.
+        .learners(
+            num_learners=0,
+            learner_class=StackedDQNTorchLearner,
+            learner_config_dict={
+                STACK_ORDER: mids,
+                INIT_SEEDS: [[c.tier2.seed, list(plan.member_modules(k))] for k, c in enumerate(cfgs)],
+            },
+        )
+        # RLlib's multi-agent setup in its module sense: one module per member (and unit), each
+        # with its own spaces; the runner maps worlds to modules itself, so no agent is ever mapped.
+        .multi_agent(
+            policies={
+                mid: PolicySpec(observation_space=sp.observation_space, action_space=sp.action_space)
+                for mid, sp in specs.items()
+            },
+            policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id,
+        )
+        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=specs))
+        .training(
+            replay_buffer_config=replay,
+            **dqn_training(cfg),
+        )
+        # One iteration = GAMES_PER_ITERATION games of each member (the runner counts all K x E worlds).
         .reporting(
             min_time_s_per_iteration=0,
-            min_sample_timesteps_per_iteration=200 * env.max_steps,
-            metrics_num_episodes_for_smoothing=200,
+            min_sample_timesteps_per_iteration=GAMES_PER_ITERATION * env.max_steps * K,
+            metrics_num_episodes_for_smoothing=GAMES_PER_ITERATION,
         )
         .debugging(seed=run.seed, log_level="ERROR")
     )
 
 
 def manager_module_spec(cfg: Tier2Config, inference_only: bool = True, obs_dim: int | None = None):
-    """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), without an env;
-    ``obs_dim``: another input width (a unit of several managers, ``rayso.tier2.teams``)."""
+    """The RLModuleSpec of the manager's Q module (Box(N*D) -> 4 Q values), RLlib's DQN module
+    of ``dqn``; ``obs_dim``: another input width (a unit of several managers, ``rayso.tier2.teams``)."""
     spaces = manager_spaces(cfg.env)
     if obs_dim is not None:
         spaces = (gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32), spaces[1])
-    return build_dqn_config(cfg, RANDOM_INIT).get_rl_module_spec(
+    config = DQNConfig().framework("torch").rl_module(model_config=q_model_config(cfg)).training(**dqn_training(cfg))
+    return config.get_rl_module_spec(
         spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only
     )
 
@@ -194,41 +256,50 @@ def _save_module(module, out: Path) -> Path:
     return target
 
 
-def train(
-    cfg: Tier2Config,
-    workers_path: str | os.PathLike,
-    out_dir: str | os.PathLike,
-    progress: bool = True,
-    on_result: Callable[[dict], None] | None = None,
-) -> Path:
-    """Train the manager for ``cfg.tier2.games`` games; returns ``out_dir`` (a Tier II checkpoint
-    that ``load_manager`` reads). Validates the workers before anything starts."""
+@dataclasses.dataclass(frozen=True)
+class TrainOutcome:
+    """The members' folders: ``trained`` (member -> folder with its manager) and ``failed``
+    (member -> why it was stopped: a loss or weights that went non-finite)."""
 
-    out = Path(out_dir)
+    trained: dict[int, Path]
+    failed: dict[int, str]
+
+
+def train_members(
+    cfgs: Sequence[Tier2Config],
+    workers_path: str | os.PathLike,
+    out_dirs: Sequence[str | os.PathLike],
+    progress: bool = False,
+    on_result: Callable[[dict], None] | None = None,
+) -> TrainOutcome:
+    """Train one manager per member of ``cfgs`` (same world, workers and DQN settings; own w,
+    costs and seed) as one RLlib run; write member k to ``out_dirs[k]``. ``on_result`` gets one
+    row per iteration: games and env steps per member, each member's mean return (a list).
+    Validates the members and the workers before anything starts."""
+    cfgs = list(cfgs)
+    check_members(cfgs)
+    if len(out_dirs) != len(cfgs):
+        raise ValueError(f"`out_dirs` holds {len(out_dirs)} folders for {len(cfgs)} members")
     # Fail now, naming the checkpoint, not later inside RLlib.
-    resolve_workers(workers_spec(workers_path), cfg.env, cfg.tier2.workers_seed)
+    resolve_workers(workers_spec(workers_path), cfgs[0].env, cfgs[0].tier2.workers_seed)
     single_thread_torch()
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    team = cfg.team
-    # One manager: RLlib's DQN on the single-agent runner over the vector env. Several: RLlib's
-    # DQN over the multi-agent env, one module per manager (or one shared), a policy mapping.
-    config = build_dqn_config(cfg, workers_path) if team.single else team_dqn_config(cfg, workers_spec(workers_path))
-    algo = config.build_algo()
-    # A team's episode return sums its managers' rewards: M times the team's under the team reward.
-    per_team = team.units if team.reward == "team" else 1
+    cfg, K = cfgs[0], len(cfgs)
+    plan = stack_plan(cfgs)
+    algo = build_dqn_config(cfgs, workers_path).build_algo()
     target, t0, curve = cfg.env_steps, time.time(), []
     try:
-        steps = 0
-        while steps < target:
+        while algo.member_steps < target:
             result = algo.train()
-            runners = result.get("env_runners", {})
-            steps = int(runners.get("num_env_steps_sampled_lifetime", 0))
+            per_module = result.get("env_runners", {}).get(MODULE_RETURN_MEAN, {})
+            returns = [float(per_module.get(plan.member_modules(k)[0], float("nan"))) for k in range(K)]
+            steps = algo.member_steps
             row = {
                 "iteration": int(result.get("training_iteration", len(curve) + 1)),
                 "games": steps // cfg.env.max_steps,
                 "env_steps": steps,
-                "episode_return_mean": float(runners.get("episode_return_mean", float("nan"))) / per_team,
+                "episode_return_mean": returns,
                 "time_s": round(time.time() - t0, 2),
             }
             curve.append(row)
@@ -237,17 +308,73 @@ def train(
             if progress:
                 print(
                     f"  iter {row['iteration']:4d}  games {row['games']:7d}/{cfg.tier2.games}  "
-                    f"return {row['episode_return_mean']:8.2f}  {row['time_s']:7.1f} s",
+                    f"return {float(np.mean(returns)):8.2f}  {row['time_s']:7.1f} s",
                     flush=True,
                 )
-        out.mkdir(parents=True, exist_ok=True)
-        _save_module(algo.get_module() if team.single else algo.env_runner.module, out)
-        timers = {k: round(v, 2) for k, v in getattr(algo, "timers", {}).items()}
+        learner = algo.learner
+        learner.check_weights()
+        timers = {k: round(v, 2) for k, v in algo.timers.items()}  # the run's, shared by its members
+        trained, failed = {}, {}
+        for k, (c, out) in enumerate(zip(cfgs, out_dirs)):
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            stopped = [learner.failed[mid] for mid in plan.member_modules(k) if mid in learner.failed]
+            if stopped:  # stopped: named, no manager saved, the other members unaffected
+                failed[k] = stopped[0]
+                record = {"member": k, "members": K, "w": c.env.weight, "vision_cost": c.env.vision_cost,
+                          "comm_cost": c.env.comm_cost, "seed": c.tier2.seed, "reason": stopped[0]}  # fmt: skip
+                write_json(out / FAILED_FILE, record)
+                continue
+            _save_module(member_module(c, [learner.module[mid] for mid in plan.member_modules(k)]), out)
+            member_curve = [{**row, "episode_return_mean": row["episode_return_mean"][k]} for row in curve]
+            games = curve[-1]["games"] if curve else 0
+            info = run_info(c, workers_path, games, time.time() - t0, timers, member_curve,
+                            members={"members": K, "member": k})  # fmt: skip
+            write_json(out / RUN_INFO, info)
+            trained[k] = out
     finally:
         algo.stop()
-    games = curve[-1]["games"] if curve else 0
-    write_json(out / RUN_INFO, run_info(cfg, workers_path, games, time.time() - t0, timers, curve))
-    return out
+    return TrainOutcome(trained, failed)
+
+
+def member_module(cfg: Tier2Config, trained: Sequence[Any]):
+    """A member's trained networks as it is saved: its one RLlib DQN module (no target networks),
+    or a team's ``MultiRLModule`` keyed as ``rayso.tier2.managers`` loads it (``manager_<m>`` per
+    manager, or one ``shared``)."""
+    team = cfg.team
+    widths = unit_widths(team)
+    specs = [
+        manager_module_spec(cfg, inference_only=False, obs_dim=None if team.single else widths[i])
+        for i in range(len(trained))
+    ]
+    modules = [spec.build() for spec in specs]
+    with torch.no_grad():
+        for fresh, learned in zip(modules, trained):
+            for a, b in zip(linears(fresh), linears(learned)):
+                a.weight.copy_(b.weight)
+                a.bias.copy_(b.bias)
+    if team.single:
+        return modules[0]
+    ids = list(dict.fromkeys(module_ids(team)))
+    multi = MultiRLModule(rl_module_specs=dict(zip(ids, specs)))
+    for i, module in zip(ids, modules):
+        multi[i].set_state(module.get_state())
+    return multi
+
+
+def train(
+    cfg: Tier2Config,
+    workers_path: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    progress: bool = True,
+    on_result: Callable[[dict], None] | None = None,
+) -> Path:
+    """``train_members`` of one setting: ``out_dir`` (a Tier II checkpoint that ``load_manager``
+    reads), or a ValueError naming why the manager was stopped."""
+    outcome = train_members([cfg], workers_path, [out_dir], progress=progress, on_result=on_result)
+    if outcome.failed:
+        raise ValueError(f"Tier II training at w = {cfg.env.weight} stopped: {outcome.failed[0]}")
+    return outcome.trained[0]
 
 
 def read_run_info(path: str | os.PathLike) -> dict[str, Any]:

@@ -36,13 +36,8 @@ def test_adam_is_fused_on_cpu_floats_and_the_loop_otherwise():
 
 
 def test_tier2_learner_steps_with_fused_adam():
-    from ray.rllib.core import DEFAULT_MODULE_ID
-
     from rayso.tier2.config import Tier2Config
-    from rayso.tier2.manager_env import manager_spaces
     from rayso.tier2.train import build_dqn_config
 
-    cfg = Tier2Config.load("quick")
-    learner = build_dqn_config(cfg, "random_init").build_learner(spaces={DEFAULT_MODULE_ID: manager_spaces(cfg.env)})
-    optimizers = [opt for _, opt in learner.get_optimizers_for_module(DEFAULT_MODULE_ID)]
-    assert optimizers and all(g["fused"] for opt in optimizers for g in opt.param_groups)
+    learner = build_dqn_config(Tier2Config.load("quick"), "random_init").build_learner()
+    assert learner.optimizer.param_groups and all(g["fused"] for g in learner.optimizer.param_groups)

@@ -5,6 +5,7 @@ env-step count, so RLlib's check passed at most once per round)."""
 from __future__ import annotations
 
 import pytest
+import torch
 
 from rayso.algorithms.dqn.dqn import update_stamp
 from rayso.tier2.config import Tier2Config
@@ -33,17 +34,7 @@ def test_update_stamps_spread_a_round_over_its_updates():
     assert [update_stamp(7, 7, k, 3) for k in range(3)] == [2, 4, 7]
 
 
-def test_target_copies_follow_target_update_steps_per_gradient_update(ray_local, monkeypatch):
-    from ray.rllib.algorithms.dqn import dqn_learner
-
-    copies = []
-    real = dqn_learner.update_target_network
-
-    def counting(*, main_net, target_net, tau):
-        copies.append(tau)
-        return real(main_net=main_net, target_net=target_net, tau=tau)
-
-    monkeypatch.setattr(dqn_learner, "update_target_network", counting)
+def test_target_copies_follow_target_update_steps_per_gradient_update(ray_local):
     cfg = Tier2Config.load(
         "quick",
         overrides={
@@ -60,15 +51,20 @@ def test_target_copies_follow_target_update_steps_per_gradient_update(ray_local,
     )
     algo = build_dqn_config(cfg, RANDOM_INIT).build_algo()
     try:
-        learner = algo.learner_group._learner
-        pairs = len(learner.module["default_policy"].unwrapped().get_target_network_pairs())
-        # The stamp each gradient update hands to RLlib's target rule (DQNLearner's hook).
-        updates = []
+        learner = algo.learner
+        mid = learner.mids[0]
+        # The stamp each gradient update hands to RLlib's target rule, and whether it copied.
+        updates, copies = [], []
         real_after = learner.after_gradient_based_update
 
         def recording_after(*, timesteps):
+            before = learner.last_update_ts_by_mid[mid]
             updates.append(timesteps["num_env_steps_sampled_lifetime"])
-            return real_after(timesteps=timesteps)
+            real_after(timesteps=timesteps)
+            if learner.last_update_ts_by_mid[mid] != before:
+                copies.append(updates[-1])
+                for online, target in zip(learner.params, learner.targets):
+                    assert torch.equal(online, target)  # tau = 1: a copy
 
         learner.after_gradient_based_update = recording_after
         for _ in range(ROUNDS):
@@ -83,7 +79,7 @@ def test_target_copies_follow_target_update_steps_per_gradient_update(ray_local,
     ]
     want = _expected_copies(ROUNDS, sampled, per_round, FREQ)
     assert want == ROUNDS * per_round * (sampled // per_round) // FREQ == 12  # one copy per 5 updates
-    assert len(copies) == want * pairs and set(copies) == {cfg.dqn.tau}
+    assert len(copies) == want and cfg.dqn.tau == 1.0
     assert want > ROUNDS  # what one shared stamp per round could at most give
 
 

@@ -68,24 +68,22 @@ def test_tier1_equal_seeds_equal_games_different_seeds_different_games(tier1_run
     assert not any(o.tobytes() in first0 for o in obs1[:, 0])
 
 
-# -- Tier II: RLlib's single-agent runner over the manager's vector env -----------------------
+# -- Tier II: the run's runner over the manager's vector env ---------------------------------
 def _tier2_games(seed: int) -> tuple[np.ndarray, np.ndarray]:
     """(world seeds (ROUNDS, B), observations of the rounds' games (ROUNDS, B, T, K)) of a run."""
-    from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
-
     from rayso.tier2.config import Tier2Config
+    from rayso.tier2.runner import ManagerEnvRunner
     from rayso.tier2.train import build_dqn_config
 
     cfg = Tier2Config.load("quick", overrides={"seed": seed, "tier2": {"num_envs": NUM_ENVS}, "dqn": {"hiddens": [16]}})
-    runner = SingleAgentEnvRunner(config=build_dqn_config(cfg, RANDOM_INIT))
+    runner = ManagerEnvRunner(config=build_dqn_config(cfg, RANDOM_INIT))
     seeds, obs = [], []
     try:
         for _ in range(ROUNDS):
-            episodes = runner.sample(num_timesteps=NUM_ENVS * cfg.env.max_steps, explore=True)
-            seeds.append(runner.env.unwrapped.world_seeds.copy())
-            done = [ep for ep in episodes if ep.is_done]
-            assert len(done) == NUM_ENVS
-            obs.append(np.stack([np.asarray(ep.get_observations())[:-1] for ep in done]))
+            (rollout,) = runner.sample(num_timesteps=NUM_ENVS * cfg.env.max_steps, explore=True)
+            seeds.append(runner.env.world_seeds.copy())
+            assert rollout.actions.shape[:2] == (cfg.env.max_steps, NUM_ENVS)
+            obs.append(rollout.obs[:-1, :, 0].transpose(1, 0, 2))  # (T, B, K) -> (B, T, K)
     finally:
         runner.stop()
     return np.stack(seeds), np.stack(obs)

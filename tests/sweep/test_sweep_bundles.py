@@ -70,7 +70,7 @@ def test_the_plan_and_the_stopped_member_are_named(sweep):
     assert "weight_ratio: 4 trials in 2 bundles" in out
     lines = [line for line in err.splitlines() if line.startswith("rayso sweep: error:")]
     assert len(lines) == 1, err[-3000:]
-    assert f"trial `{STOPPED}` failed: stopped in its bundle (w=1e+300, c_v=0.2, c_c=0.1, seed 0)" in lines[0]
+    assert f"trial `{STOPPED}` failed: stopped in its run (w=1e+300, c_v=0.2, c_c=0.1, seed 0)" in lines[0]
     assert "not finite" in lines[0]
     status = {t["trial"]: t for t in sweep.trials}
     assert status[STOPPED]["status"] == "errored" and "not finite" in status[STOPPED]["error"]
@@ -144,4 +144,4 @@ def test_a_rerun_trains_only_the_stopped_member(sweep):
     for member, before in sweep.before.items():
         bundle = "weight_ratio_bundle_00" if member == "weight_ratio_00" else KILLED
         assert (_bundle_dir(sweep.storage, bundle) / member / TRIAL_FILE).read_bytes() == before
-    assert f"trial `{STOPPED}` failed: stopped in its bundle" in sweep.second.stderr
+    assert f"trial `{STOPPED}` failed: stopped in its run" in sweep.second.stderr

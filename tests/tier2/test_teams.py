@@ -1,6 +1,7 @@
 """Several managers over a partition of the workers (``tier2.groups``, rayso.tier2.teams).
 
-The single manager through the team code is the single manager, bit for bit; a partition's units
+A one-group team sees, grants and pays as the single manager (training runs every manager through
+the team code: tests/tier2/test_tier2_fast.py holds its games to the single manager's); a partition's units
 see, grant, pay and are paid as design.md §8 says; three managers train and evaluate end to end
 from the command line; every bad partition is refused with one line, by every command, before
 anything is written.
@@ -14,22 +15,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-import torch
 import yaml
-from ray.rllib.core.rl_module.rl_module import RLModule
 
 import rayso.common.config
 from rayso.cli import main as cli
 from rayso.common.config import CONFIG_DIR, deep_merge
 from rayso.env.config import EnvConfig
 from rayso.env.core import SoSCore
-from rayso.tier2.bundle import train_bundle
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate
 from rayso.tier2.manager_env import ManagerWorlds, resolve_workers
 from rayso.tier2.managers import TeamManager, load_learned, make_manager
 from rayso.tier2.teams import Team
-from rayso.tier2.train import manager_module_spec
+from rayso.tier2.train import train_members
 
 # A tiny budget that still makes updates: 200 games of 8 worlds, updates from game 4 on.
 TINY = {
@@ -45,32 +43,7 @@ def tiny(**tier2) -> list[Tier2Config]:
     return [Tier2Config.load("quick", overrides=deep_merge(TINY, {"w": w, "tier2": tier2})) for w in (1.0, 3.0)]
 
 
-def states(folder: Path) -> dict[str, torch.Tensor]:
-    return {k: torch.as_tensor(v) for k, v in RLModule.from_checkpoint(str(folder / "manager")).get_state().items()}
-
-
 # ------------------------------------------------------------------ one manager is the paper's
-
-
-def test_single_manager_through_the_team_code_is_bit_identical(tmp_path):
-    """The default (one group of all workers) trained through the team path (views, per-worker
-    options, cost shares, unit replays) ends with exactly the weights and the curve of the
-    single-manager path, on the same seeds."""
-    cfgs = tiny()
-    plain = train_bundle(cfgs, "greedy", [tmp_path / "plain" / m for m in "ab"])
-    team = train_bundle(cfgs, "greedy", [tmp_path / "team" / m for m in "ab"], team_path=True)
-    assert not plain.failed and not team.failed
-    for m in "ab":
-        a, b = states(tmp_path / "plain" / m), states(tmp_path / "team" / m)
-        assert a.keys() == b.keys()
-        assert all(torch.equal(a[k], b[k]) for k in a), f"member {m}: weights differ"
-        curves = [pd.read_json(tmp_path / run / m / "tier2.json", typ="series")["curve"] for run in ("plain", "team")]
-        assert [r["episode_return_mean"] for r in curves[0]] == [r["episode_return_mean"] for r in curves[1]]
-    # ... and they moved from their initial weights: two untrained networks would agree too
-    torch.manual_seed(cfgs[0].tier2.seed)
-    fresh = manager_module_spec(cfgs[0], inference_only=False).build().get_state()
-    trained = states(tmp_path / "plain" / "a")
-    assert any(not torch.equal(torch.as_tensor(fresh[k]), trained[k]) for k in trained)
 
 
 def test_one_group_team_sees_grants_and_pays_as_the_single_manager():
@@ -186,7 +159,7 @@ def set_quick(configs: Path, tier2: dict, extra: dict | None = None) -> Path:
 
 
 def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_path, ray_local):
-    """`rayso train-manager` (RLlib's multi-agent DQN, one module per manager) then `rayso
+    """`rayso train-manager` (the Tier II run, one module per manager) then `rayso
     evaluate` with one manager per worker on a tiny budget (40 games, updates from game 4 on):
     an RLlib MultiRLModule of three managers, steps.csv with a row per unit and its group."""
     path = set_quick(configs, {"groups": [[0], [1], [2]], "games": 40}, {"dqn": TINY["dqn"]})
@@ -210,12 +183,12 @@ def test_three_managers_train_and_evaluate_from_the_command_line(configs, tmp_pa
 
 @pytest.mark.parametrize("sharing", ["independent", "shared"])
 def test_a_bundle_of_teams_trains_saves_and_evaluates(tmp_path, sharing):
-    """The population loop with two managers of unequal groups (their views zero-padded to one
+    """A run of two members, each two managers of unequal groups (their views zero-padded to one
     width) saves each member as a MultiRLModule that loads as a team and plays held-out games;
     the members, trained at w = 1 and 3, differ."""
     cfgs = tiny(groups=[[0, 1], [2]], manager_sharing=sharing, observe="all")
     outs = [tmp_path / m for m in "ab"]
-    assert not train_bundle(cfgs, "greedy", outs).failed
+    assert not train_members(cfgs, "greedy", outs).failed
     managers = [load_learned(out) for out in outs]
     assert all(isinstance(m, TeamManager) and m.team.labels() == ["0+1", "2"] for m in managers)
     workers = resolve_workers("greedy", ENV)

@@ -1,12 +1,10 @@
-"""The Tier II DQN: RLlib's DQN whose training step replays flat transitions."""
+"""The Tier II DQN: RLlib's DQN over a run of K >= 1 members, all updated in one stacked step."""
 
 from __future__ import annotations
 
 import time
 
 from ray.rllib.algorithms.dqn import DQN
-from ray.rllib.core import DEFAULT_MODULE_ID
-from ray.rllib.execution.rollout_ops import synchronous_parallel_sample
 from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import (
     ENV_RUNNER_RESULTS,
@@ -15,8 +13,7 @@ from ray.rllib.utils.metrics import (
     NUM_ENV_STEPS_SAMPLED_LIFETIME,
 )
 
-from rayso.algorithms.dqn.replay import TransitionReplay
-from rayso.algorithms.dqn.torch.dqn_step import DQNStep
+from rayso.algorithms.dqn.members import PLAN_KEY, MemberReplays, StackPlan
 
 
 def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
@@ -27,47 +24,55 @@ def update_stamp(steps: int, sampled: int, k: int, updates: int) -> int:
 
 
 class ManagerDQN(DQN):
-    """DQN whose training step replays flat transitions (``TransitionReplay``).
+    """RLlib's DQN whose modules are a run's K members (``members.StackPlan``), each with its own
+    world settings, replay, exploration stream and seeds, updated together by the stacked
+    Learner (``StackedDQNTorchLearner.stacked_update``).
 
-    Sampling, the Q module, the double-DQN loss, epsilon schedule and target updates are
-    RLlib's own; only the replay path differs. ``training_intensity`` keeps its meaning:
-    transitions replayed per transition sampled. Each update carries its own env-step stamp
-    (``update_stamp``), so ``target_update_steps`` is the number of sampled env steps between
-    target copies even when one round makes many updates."""
+    Sampling (the runner's whole games of every world), the Q modules, the double-DQN loss, the
+    epsilon schedule and the target rule are RLlib's; the replay is flat (``TransitionReplay``
+    per unit). Counts are per member: the runner samples K x E worlds, a member E of them, so a
+    member's env steps are the run's divided by K, and every schedule (learning starts,
+    ``training_intensity``: transitions replayed per transition sampled, epsilon, target copies)
+    runs on them, as it would for the member alone. Each update carries its own env-step stamp
+    (``update_stamp``), so ``target_network_update_freq`` is the number of a member's sampled env
+    steps between target copies even when one round makes many updates."""
 
     @override(DQN)
     def setup(self, config) -> None:
         super().setup(config)
-        K = self.env_runner.env.single_observation_space.shape[0]
-        self.transitions = TransitionReplay(
-            config.replay_buffer_config["capacity"], K, int(config.n_step), config.gamma, config.seed or 0
+        self.plan = StackPlan.from_dict(config.env_config[PLAN_KEY])
+        width = self.env_runner.env.single_observation_space.shape[-1]
+        self.replays = MemberReplays(
+            self.plan, config.replay_buffer_config["capacity"], width, int(config.n_step), config.gamma
         )
         self._replay_credit = 0.0
-        self._step = None  # DQNStep on the local learner, built on first use
+        self.member_steps = 0  # env steps sampled per member
         self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
+
+    @property
+    def learner(self):
+        """The local stacked Learner (Tier II runs its learner in the trainer's process)."""
+        return self.learner_group._learner
 
     @override(DQN)
     def training_step(self) -> None:
         t0 = time.perf_counter()
-        episodes, runner_metrics = synchronous_parallel_sample(
-            worker_set=self.env_runner_group,
-            concat=True,
-            sample_timeout_s=self.config.sample_timeout_s,
-            _uses_new_env_runners=True,
-            _return_metrics=True,
-        )
-        self.metrics.aggregate(runner_metrics, key=ENV_RUNNER_RESULTS)
-        sampled = self.transitions.add_episodes(episodes)
+        runner = self.env_runner_group.local_env_runner  # the vector env is the parallelism
+        rollouts = runner.sample()
+        self.metrics.aggregate([runner.get_metrics()], key=ENV_RUNNER_RESULTS)
+        for rollout in rollouts:
+            self.replays.add(rollout)
+        sampled = sum(r.env_steps for r in rollouts) // self.plan.members  # per member
+        self.member_steps += sampled
         self.timers["sample_s"] += time.perf_counter() - t0
-        steps = self.metrics.peek((ENV_RUNNER_RESULTS, NUM_ENV_STEPS_SAMPLED_LIFETIME), default=0)
+        steps = self.member_steps
         if steps < self.config.num_steps_sampled_before_learning_starts:
             return
         batch_size = self.config.total_train_batch_size
         self._replay_credit += self.config.training_intensity * sampled / batch_size
         updates, self._replay_credit = int(self._replay_credit), self._replay_credit % 1
-        if self._step is None:
-            self._step = DQNStep(self.learner_group._learner, DEFAULT_MODULE_ID)
         t0 = time.perf_counter()
+        learner = self.learner
         for k in range(updates):
             # Update k of this round is stamped with the env steps sampled "by then", the
             # round's steps spread evenly over its updates: RLlib copies the target once the
@@ -75,12 +80,13 @@ class ManagerDQN(DQN):
             # per gradient update (one shared stamp would copy once per round at most).
             stamp = update_stamp(steps, sampled, k, updates)
             timesteps = {NUM_ENV_STEPS_SAMPLED_LIFETIME: stamp, NUM_AGENT_STEPS_SAMPLED_LIFETIME: stamp}
-            # RLlib's DQN step on the learner's module and optimizer (torch/dqn_step.py)
-            self._step.step(self.transitions.sample(batch_size), timesteps)
+            learner.stacked_update(self.replays.sample(batch_size), timesteps)
         if updates:
-            self.metrics.aggregate([self._step.results()], key=LEARNER_RESULTS)
+            self.metrics.aggregate([learner.results()], key=LEARNER_RESULTS)
             self.env_runner_group.sync_weights(
-                from_worker_or_learner_group=self.learner_group, policies=[DEFAULT_MODULE_ID], inference_only=True
+                from_worker_or_learner_group=self.learner_group,
+                policies=list(self.plan.module_ids),
+                inference_only=True,
             )
         self.timers["update_s"] += time.perf_counter() - t0
         self.timers["updates"] += updates
