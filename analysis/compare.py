@@ -36,10 +36,10 @@ from analysis.claims import CLAIM_TEXT  # noqa: E402
 from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, read_json, write_csv, write_text  # noqa: E402
-from rayso.common.schema import OPTIONS  # noqa: E402
+from rayso.common.schema import MANIFEST_FILE, OPTIONS  # noqa: E402
 
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
-NEEDED = ("manifest.json", "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
+NEEDED = (MANIFEST_FILE, "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
 TABLE_FILE, REPORT_FILE, FIGURE_FILE = "compare.csv", "compare.md", "fig4_compare.png"
 METRICS = ("score", "regret", "cost")
 
@@ -67,7 +67,7 @@ def load_study(folder: str | os.PathLike) -> Study:
     settings = summary[summary["manager"] == "learned"][["trial", *SETTING]].drop_duplicates("trial")
     games = pd.read_csv(folder / "trial_games.csv").drop(columns=["grid"]).rename(columns={"seed": "game_seed"})
     games = games.merge(settings, on="trial")
-    manifest = read_json(folder / "manifest.json")
+    manifest = read_json(folder / MANIFEST_FILE)
     return Study(
         folder.name,
         folder,

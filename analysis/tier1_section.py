@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from rayso.common.io import display_path, recorded_folder
+from rayso.common.schema import MANIFEST_FILE
 from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file, format_table, repriced
 from rayso.tier1.workers import MANIFEST
 
@@ -34,7 +35,7 @@ def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
     """``{"source", "games", "seed", "price", "rows"}`` or None (no manifest / no table)."""
     results = Path(results)
     try:
-        manifest = json.loads((results / "manifest.json").read_text())
+        manifest = json.loads((results / MANIFEST_FILE).read_text())
     except (OSError, json.JSONDecodeError):
         manifest = {}
     if not isinstance(manifest, dict):

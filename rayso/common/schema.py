@@ -76,6 +76,7 @@ RESOURCE_OPTIONS = tuple(o for o in OPTIONS if o != "none")
 WORKERS_MANIFEST = "workers.json"  # in a Tier I checkpoint or published workers/: what the workers are
 TRIALS_FILE = "trials.json"  # results/<profile>/: every planned trial, finished or errored
 TIMINGS_FILE = "timings.json"  # results/<profile>/: wall seconds of each stage, over the runs that built it
+MANIFEST_FILE = "manifest.json"  # beside games.csv: the evaluation's record (commit, packages, env, workers)
 DECISIONS_FILE = "decisions.npz"  # beside games.csv: the learned manager's observed states and options
 TREE_FILE = "tree_manager.pkl"  # beside decisions.npz: the rule tree distilled from them, as a manager
 TREE_FIT_FILE = "tree.json"  # beside it: how the tree was fitted (depths, fidelity, rules)

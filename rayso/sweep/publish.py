@@ -27,7 +27,7 @@ from analysis.report import JSON_FILE, REPORT_FILE
 from analysis.seeds import REPORT_FILE as SEEDS_README
 from analysis.seeds import TABLE_FILE as SEEDS_TABLE
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
-from rayso.common.schema import TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
+from rayso.common.schema import MANIFEST_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
 
@@ -38,7 +38,7 @@ COPIED = (
     "games.csv",
     "option_by_step.csv",
     JSON_FILE,
-    "manifest.json",
+    MANIFEST_FILE,
     TRIALS_FILE,
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
@@ -57,7 +57,7 @@ def _workers_dir(manifest: dict, results: Path) -> tuple[Path, Path]:
     workers' tier1_eval.json (``rayso.tier1.resource_value.evaluation_file``)."""
     raw = manifest.get("workers_checkpoint")
     if not raw:
-        raise ValueError(f"`{results / 'manifest.json'}` has no `workers_checkpoint`")
+        raise ValueError(f"`{results / MANIFEST_FILE}` has no `workers_checkpoint`")
     folder = recorded_folder(raw, results, WORKERS_MANIFEST)
     evaluation = evaluation_file(folder) if folder is not None else None
     if evaluation is None:
@@ -127,14 +127,14 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
         missing.append("figures/*.png")
     if missing:
         raise ValueError(f"`{results}` is incomplete: no {', '.join(missing)} (has the sweep finished?)")
-    manifest = read_json(results / "manifest.json")
+    manifest = read_json(results / MANIFEST_FILE)
     lacking = [k for k in ("git_commit", "packages") if not manifest.get(k)]
     if lacking:
-        raise ValueError(f"`{results / 'manifest.json'}` lacks {', '.join(lacking)}")
+        raise ValueError(f"`{results / MANIFEST_FILE}` lacks {', '.join(lacking)}")
     workers, evaluation = _workers_dir(manifest, results)
     files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
     # A published record names no machine's absolute paths.
-    files["manifest.json"] = _portable_json(manifest)
+    files[MANIFEST_FILE] = _portable_json(manifest)
     read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)
     files[REPORT_FILE] = _rewrite_images(files[REPORT_FILE].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})

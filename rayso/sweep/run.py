@@ -45,6 +45,7 @@ from rayso.common.faults import kill_switch
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import (
     DECISIONS_FILE,
+    MANIFEST_FILE,
     SUMMARY_COLUMNS,
     TIMINGS_FILE,
     TRIALS_FILE,
@@ -420,7 +421,7 @@ def kept_default(p: SweepPlan) -> str | None:
     workers: it is kept, so Figs 3-4 do not depend on how a study was split over ``--grids`` runs
     (``--grids costs`` after the w grid would otherwise evaluate a costs-grid manager)."""
     grid = p.config.eval.default_grid
-    files = [p.results / n for n in ("manifest.json", "games.csv", "steps.csv")]
+    files = [p.results / n for n in (MANIFEST_FILE, "games.csv", "steps.csv")]
     if grid in p.points or not all(f.is_file() for f in files):
         return None
     try:

@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from rayso.common.io import atomic_write, write_json
-from rayso.common.schema import DECISIONS_FILE, GAME_COLUMNS, OPTIONS, STEP_COLUMNS, TEAM_STEP_COLUMNS
+from rayso.common.schema import DECISIONS_FILE, GAME_COLUMNS, MANIFEST_FILE, OPTIONS, STEP_COLUMNS, TEAM_STEP_COLUMNS
 from rayso.env.config import EnvConfig
 from rayso.env.vector import SoSVectorEnv
 from rayso.tier2.config import Tier2Config
@@ -360,7 +360,7 @@ def write_results(
                 f.write(npz)
 
         paths.append(atomic_write(out / DECISIONS_FILE, _wb))
-    paths.append(write_json(out / "manifest.json", dict(manifest)))
+    paths.append(write_json(out / MANIFEST_FILE, dict(manifest)))
     return paths
 
 
