@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import claims as claims_mod
+from analysis import draws as draws_mod
 from analysis import figures as figs
 from analysis import tier1_section as resource_value  # the Tier I resource-value table
 from analysis.fig_managers import MANAGER_LABELS, score_table
@@ -200,6 +201,8 @@ def build_report(
         "score_convention": "every number is a loss: score = regret + w * cost, lower is better",
         "figures": {Path(p).stem: os.path.relpath(p, results) for p in figure_paths if Path(p).suffix == ".png"},
     }
+    per_draw = draws_mod.split(tables)  # one draw: the study's own tables
+    tables = per_draw[0]  # the sections before the claims describe draw 0
     games, steps = tables.get("games"), tables.get("steps")
     summary, option_by_step = tables.get("summary"), tables.get("option_by_step")
 
@@ -228,7 +231,11 @@ def build_report(
     saved_at = Path(decisions_path) if decisions_path is not None else None
     content["tree"] = _clean(_tree_section(results, decisions, seed, saved_at))
     content["resource_value"] = _clean(resource_value.tier1_section(results))
-    content["claims"] = [c.to_dict() for c in claims_mod.check_claims(tables)]
+    # Claims across the study's draws (one draw: today's single study); each draw's own verdicts beside.
+    content["draws"] = len(per_draw)
+    content["claims"] = [c.to_dict() for c in claims_mod.judge_claims(per_draw)]
+    if len(per_draw) > 1:
+        content["claims_per_draw"] = [[c.status for c in claims_mod.check_claims(d)] for d in per_draw]
     content["units"] = _clean(units_section(tables, decisions, seed))
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
@@ -275,6 +282,22 @@ def _figure(content: dict, name: str) -> list[str]:
 
 SHARES = [f"share_{o}" for o in OPTIONS]
 RESOURCE = [f"resource_{o}" for o in RESOURCE_OPTIONS]
+
+
+def per_draw_table(claims: list[dict], per_draw: list[list[str]]) -> str:
+    """Claim x draw: the across-draw verdict, then each draw's own, then how many draws pass."""
+    header = ["claim", "across draws", *(f"draw {d}" for d in range(len(per_draw))), "draws passing"]
+    rows = [
+        [
+            str(c["id"]),
+            c["status"],
+            *(draw[i] for draw in per_draw),
+            f"{sum(d[i] == 'pass' for d in per_draw)}/{len(per_draw)}",
+        ]
+        for i, c in enumerate(claims)
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join([*lines, *("| " + " | ".join(r) + " |" for r in rows)])
 
 
 def claims_table(claims: list[dict]) -> str:
@@ -329,7 +352,17 @@ def render_markdown(content: dict) -> str:
         f"constants of `{claims_mod.__name__.replace('.', '/')}.py` (listed at the end).",
         "",
     ]
+    draws = content.get("draws", 1)
+    if draws > 1:
+        out += [
+            f"**{draws} training draws.** Each verdict below reads the across-draw CI (the mean over draws, "
+            "a stratified bootstrap over draws and their games); the IQM and each draw's own value are shown "
+            "beside it, and each draw's own verdict in the table after it. The other sections describe draw 0.",
+            "",
+        ]
     out += [claims_table(content["claims"]), ""]
+    if draws > 1:
+        out += [per_draw_table(content["claims"], content["claims_per_draw"]), ""]
 
     out += ["### Claim 7: what each resource is worth against its price", ""]
     values = content.get("resource_values")

@@ -207,6 +207,9 @@ DRAWS_GAMES_KIND = (
     f"{CONFIDENCE:.0%} stratified bootstrap CI over training draws and their games (percentile, seed {BOOTSTRAP_SEED})"
 )
 OPS = ("<", "<=", ">", ">=")
+# Fewer draws than this give no across-draw CI (a bootstrap over two values covers nothing): such a
+# study's verdicts are not decidable, and each draw's own verdict is still shown.
+MIN_DRAWS = 3
 
 
 def point(value: float) -> Interval:
@@ -257,11 +260,11 @@ def across_draws(
     stratified bootstrap CI (percentile): draws resampled with replacement; when ``games`` gives
     each draw's per-game values (whose mean is that draw's value), each resampled draw is also a
     resample of its own games, so the CI carries the evaluation noise as well as the training
-    noise. Fewer than two finite draws leave the CI undefined."""
+    noise. Fewer than ``MIN_DRAWS`` finite draws leave the CI undefined."""
     x = np.asarray(values, dtype=float).ravel()
     kind = DRAWS_KIND if games is None else DRAWS_GAMES_KIND
     keep = np.isfinite(x)
-    if keep.sum() < 2:
+    if keep.sum() < MIN_DRAWS:
         return Interval(
             float(aggregate(x[keep])) if keep.any() else math.nan, math.nan, math.nan, int(keep.sum()), kind
         )

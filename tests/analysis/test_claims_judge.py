@@ -81,10 +81,10 @@ def test_five_draws_four_passing_widely_and_one_failing():
 
 
 def test_across_draws_resamples_games_within_each_draw():
-    """Two draws, each a mean over games: the CI over draws and games is wider than the CI over
+    """Three draws, each a mean over games: the CI over draws and games is wider than the CI over
     draws alone, and centred on the mean of the draws' means."""
     rng = np.random.default_rng(0)
-    games = [rng.normal(1.0, 5.0, 200), rng.normal(1.2, 5.0, 200)]
+    games = [rng.normal(1.0, 5.0, 200), rng.normal(1.2, 5.0, 200), rng.normal(0.9, 5.0, 200)]
     over_draws = stats.across_draws([g.mean() for g in games])
     with_games = stats.across_draws([g.mean() for g in games], games)
     assert with_games.mean == pytest.approx(over_draws.mean)
@@ -103,3 +103,11 @@ def test_one_claim_definition_serves_one_draw_and_many():
             other = b.details["conditions"][name]
             assert other["mean"] == pytest.approx(cond["mean"]), name
             assert other["draw_verdicts"] == [cond["verdict"]] * 3, name
+
+
+def test_fewer_draws_than_the_minimum_decide_nothing_across_draws():
+    """Two draws that both pass widely: each draw's own verdict is pass, but two values give no
+    across-draw CI, so the verdict is not decidable (``stats.MIN_DRAWS``)."""
+    judged = claims.judge(_point_condition(), [_draw(1.0), _draw(2.0)])
+    assert stats.MIN_DRAWS == 3 and judged.draw_verdicts == ("pass", "pass")
+    assert judged.verdict == "not decidable" and not judged.ci.defined and judged.ci.mean == pytest.approx(1.5)
