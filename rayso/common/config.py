@@ -194,3 +194,15 @@ def require(condition: bool, key: str, message: str) -> None:
     """Raise ``ValueError`` naming ``key`` unless ``condition`` holds."""
     if not condition:
         raise ValueError(f"`{key}` {message}")
+
+
+def require_held_out(games: int, seed: int | None, base: int) -> None:
+    """The rule of every ``eval:`` block: at least one game, and a first seed in the held-out
+    range, at or above ``base`` (the games trained on draw their seeds below it); ``None`` leaves
+    the seed to a default that is."""
+    require(games >= 1, "eval.games", f"must be >= 1, got {games}")
+    require(
+        seed is None or seed >= base,
+        "eval.seed",
+        f"must be >= {base} (the held-out range: training draws its seeds below it), got {seed}",
+    )

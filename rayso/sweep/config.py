@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rayso.common.config import build, config_path, deep_merge, load_profile, require
+from rayso.common.config import build, config_path, deep_merge, load_profile, require, require_held_out
 from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS, WORKERS_MANIFEST
 from rayso.common.seeding import EVAL_SEED_BASE
@@ -107,12 +107,7 @@ class SweepEvalSettings:
     default_grid: str = "weight_ratio"
 
     def __post_init__(self) -> None:
-        require(self.games >= 1, "eval.games", f"= {self.games} must be >= 1")
-        require(
-            self.seed is None or self.seed >= EVAL_SEED_BASE,
-            "eval.seed",
-            f"= {self.seed} must be >= {EVAL_SEED_BASE} (training worlds use seeds below it) or null",
-        )
+        require_held_out(self.games, self.seed, EVAL_SEED_BASE)  # seed None: the Tier II profile's
         for i, m in enumerate(self.managers):
             require(m in MANAGERS, f"eval.managers[{i}]", f"= {m!r} is not one of {', '.join(MANAGERS)}")
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from rayso.common.config import build, config_path, load_profile, require, to_dict
+from rayso.common.config import build, config_path, load_profile, require, require_held_out, to_dict
 from rayso.common.seeding import TIER1_EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 
@@ -85,8 +85,7 @@ class Tier1EvalSettings:
     seed: int = TIER1_EVAL_SEED_BASE
 
     def __post_init__(self) -> None:
-        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
-        require(self.seed >= TIER1_EVAL_SEED_BASE, "eval.seed", f"must be >= {TIER1_EVAL_SEED_BASE} (held-out range)")
+        require_held_out(self.games, self.seed, TIER1_EVAL_SEED_BASE)
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from rayso.common.config import build, config_path, deep_merge, load_profile, require, to_dict
+from rayso.common.config import build, config_path, deep_merge, load_profile, require, require_held_out, to_dict
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 from rayso.tier2.teams import Team, check_groups
@@ -93,12 +93,7 @@ class Tier2EvalSettings:
     seed: int = EVAL_SEED_BASE
 
     def __post_init__(self) -> None:
-        require(self.games >= 1, "eval.games", f"must be >= 1, got {self.games}")
-        require(
-            self.seed >= EVAL_SEED_BASE,
-            "eval.seed",
-            f"must be >= {EVAL_SEED_BASE} (training worlds use seeds below it), got {self.seed}",
-        )
+        require_held_out(self.games, self.seed, EVAL_SEED_BASE)
 
 
 @dataclass(frozen=True)

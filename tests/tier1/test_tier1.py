@@ -226,6 +226,9 @@ def test_config_rejects_unknown_and_bad_keys(tmp_path):
     p.write_text("defaults:\n  tier1: {games: 0}\nprofiles: {quick: {}}\n")
     with pytest.raises(ValueError, match="tier1.games"):
         Tier1Config.load("quick", p)
+    p.write_text("defaults:\n  eval: {seed: 499999999}\nprofiles: {quick: {}}\n")  # a training seed
+    with pytest.raises(ValueError, match="`eval.seed` must be >= 500000000"):
+        Tier1Config.load("quick", p)
 
 
 def test_config_refuses_a_missing_ddpg_key_by_name(tmp_path):
