@@ -5,9 +5,12 @@ A and B are results folders (``results/<profile>/`` of a sweep, or a published
 
 - ``compare.csv``: one row per grid setting both studies trained (grid, w, costs, seed): each
   study's learned-manager score, regret and cost over the held-out games, and the paired
-  per-game difference B − A of each with its 95% bootstrap CI; the score's verdict is
-  ``A better`` / ``B better`` (scores are losses: the CI lies above / below 0) or
-  ``not decidable`` (the CI holds 0);
+  per-game difference B − A of each with its 95% CI; the score's verdict is ``A better`` /
+  ``B better`` (scores are losses: the CI lies above / below 0) or ``not decidable`` (the CI
+  holds 0). With one training draw the CI is the bootstrap over games; with several
+  (``analysis.draws``: draw k of A is paired with draw k of B, on the same held-out games) it is
+  the across-draw CI (``stats.across_draws``: draws resampled, and the games within them), and
+  the row gives how many draws B is better at;
 - ``compare.md``: that table, the seven claims side by side, the Tier I resource-value tables,
   the distilled rule trees with their fidelity, and the figure;
 - ``fig4_compare.png``: Fig 4 of both studies on one figure (the share of games choosing each
@@ -15,7 +18,8 @@ A and B are results folders (``results/<profile>/`` of a sweep, or a published
 
 Refused, before anything is written, with a ``ValueError`` naming what differs: a folder without
 a file the comparison needs; studies not evaluated on the same held-out games (the Figs 3–4
-games, or the games of a shared setting); studies that share no grid setting.
+games, or the games of a shared setting at a draw); studies of other draws; studies that share
+no grid setting.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
+from analysis.draws import DRAW  # noqa: E402
 from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, read_json, write_csv, write_text  # noqa: E402
@@ -63,10 +68,12 @@ def load_study(folder: str | os.PathLike) -> Study:
     if missing:
         why = " (a sweep from before trial_games.csv was written: rerun it)" if "trial_games.csv" in missing else ""
         raise ValueError(f"`{folder}` holds no {', '.join(missing)}{why}")
-    summary = pd.read_csv(folder / "summary.csv")
-    settings = summary[summary["manager"] == "learned"][["trial", *SETTING]].drop_duplicates("trial")
-    games = pd.read_csv(folder / "trial_games.csv").drop(columns=["grid"]).rename(columns={"seed": "game_seed"})
-    games = games.merge(settings, on="trial")
+    summary = _with_draw(pd.read_csv(folder / "summary.csv"))
+    settings = summary[summary["manager"] == "learned"][[DRAW, "trial", *SETTING]].drop_duplicates([DRAW, "trial"])
+    games = _with_draw(pd.read_csv(folder / "trial_games.csv")).drop(columns=["grid"])
+    games = games.rename(columns={"seed": "game_seed"}).merge(settings, on=[DRAW, "trial"])
+    if "manager" in games:  # trial_games.csv may hold other managers' games too
+        games = games[games["manager"] == "learned"].drop(columns="manager")
     manifest = read_json(folder / MANIFEST_FILE)
     return Study(
         folder.name,
@@ -77,6 +84,15 @@ def load_study(folder: str | os.PathLike) -> Study:
         pd.read_csv(folder / "option_by_step.csv"),
         tier1_section(folder),
     )
+
+
+def _with_draw(frame: pd.DataFrame) -> pd.DataFrame:
+    """A single-draw study's table as draw 0's."""
+    return frame if DRAW in frame else frame.assign(**{DRAW: 0})
+
+
+def draws_of(study: Study) -> list[int]:
+    return sorted(int(d) for d in study.games[DRAW].unique())
 
 
 def _setting_label(key: tuple) -> str:
@@ -93,6 +109,11 @@ def check_comparable(a: Study, b: Study) -> list[tuple]:
             f"`{a.folder}` and `{b.folder}` were not evaluated on the same held-out games: "
             f"{ea[0]} games from seed {ea[1]} against {eb[0]} from seed {eb[1]} (manifest.json)"
         )
+    if draws_of(a) != draws_of(b):
+        raise ValueError(
+            f"`{a.folder}` and `{b.folder}` are studies of other training draws ({draws_of(a)} and {draws_of(b)}): "
+            "draw k of one is compared with draw k of the other"
+        )
     keys_a = set(a.games[list(SETTING)].itertuples(index=False, name=None))
     keys_b = set(b.games[list(SETTING)].itertuples(index=False, name=None))
     shared = sorted(keys_a & keys_b)
@@ -102,17 +123,21 @@ def check_comparable(a: Study, b: Study) -> list[tuple]:
             f"first of each: {_setting_label(min(keys_a))}; {_setting_label(min(keys_b))})"
         )
     for key in shared:
-        sa, sb = (set(_at(s, key)["game_seed"]) for s in (a, b))
-        if sa != sb:
-            raise ValueError(
-                f"`{a.folder}` and `{b.folder}` were not evaluated on the same held-out games at "
-                f"{_setting_label(key)} ({len(sa)} and {len(sb)} games, {len(sa & sb)} shared)"
-            )
+        for d in draws_of(a):
+            sa, sb = (set(_at(s, key, d)["game_seed"]) for s in (a, b))
+            if sa != sb:
+                at = f" at draw {d}" if len(draws_of(a)) > 1 else ""
+                raise ValueError(
+                    f"`{a.folder}` and `{b.folder}` were not evaluated on the same held-out games at "
+                    f"{_setting_label(key)}{at} ({len(sa)} and {len(sb)} games, {len(sa & sb)} shared)"
+                )
     return shared
 
 
-def _at(study: Study, key: tuple) -> pd.DataFrame:
+def _at(study: Study, key: tuple, draw: int | None = None) -> pd.DataFrame:
     mask = (study.games[list(SETTING)] == pd.Series(key, index=list(SETTING))).all(axis=1)
+    if draw is not None:
+        mask &= study.games[DRAW] == draw
     return study.games[mask]
 
 
@@ -123,20 +148,37 @@ def verdict(ci: stats.Interval) -> str:
     return "B better" if ci.high < 0 else "A better"
 
 
+def _pairs(a: Study, b: Study, key: tuple) -> list[pd.DataFrame]:
+    """Per draw, the two studies' games at ``key`` paired on the held-out game seed."""
+    return [_at(a, key, d).merge(_at(b, key, d), on="game_seed", suffixes=("_a", "_b")) for d in draws_of(a)]
+
+
+def difference(pairs: list[pd.DataFrame], metric: str) -> stats.Interval:
+    """B − A of ``metric`` with its CI: over the games of one draw, or across several draws."""
+    per_game = [(p[f"{metric}_b"] - p[f"{metric}_a"]).to_numpy() for p in pairs]
+    if len(pairs) == 1:
+        return stats.bootstrap_ci(per_game[0])
+    return stats.across_draws([g.mean() for g in per_game], per_game)
+
+
 def setting_rows(a: Study, b: Study, shared: list[tuple]) -> pd.DataFrame:
     rows = []
     for key in shared:
-        pair = _at(a, key).merge(_at(b, key), on="game_seed", suffixes=("_a", "_b"))
+        pairs = _pairs(a, b, key)
         row = dict(zip(SETTING, key))
-        row["games"] = len(pair)
+        row["games"] = len(pairs[0])
+        row["draws"] = len(pairs)
         for m in METRICS:
-            ci = stats.bootstrap_ci((pair[f"{m}_b"] - pair[f"{m}_a"]).to_numpy())
+            ci = difference(pairs, m)
+            mean_a = float(sum(p[f"{m}_a"].mean() for p in pairs) / len(pairs))
+            mean_b = float(sum(p[f"{m}_b"].mean() for p in pairs) / len(pairs))
             row.update(
-                {f"{m}_a": pair[f"{m}_a"].mean(), f"{m}_b": pair[f"{m}_b"].mean(), f"{m}_diff": ci.mean}
+                {f"{m}_a": mean_a, f"{m}_b": mean_b, f"{m}_diff": ci.mean}
                 | {f"{m}_diff_ci_low": ci.low, f"{m}_diff_ci_high": ci.high}
             )
             if m == "score":
                 row["verdict"] = verdict(ci)
+                row["draws_b_better"] = sum(p["score_b"].mean() < p["score_a"].mean() for p in pairs)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -184,14 +226,23 @@ def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
     return rows.drop_duplicates(subset=[k for k in SETTING if k != "grid"], keep="first")
 
 
-def headline(rows: pd.DataFrame) -> str:
-    """Verdict counts over the distinct settings and the mean B − A with its t CI over them."""
+def overall(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval:
+    """The mean B − A score over the distinct settings: with one draw its t CI over the settings;
+    with several, each draw's mean over the settings, and the across-draw CI of those."""
+    once = distinct_settings(rows)
+    if len(draws_of(a)) == 1:
+        return stats.t_ci(once["score_diff"].to_numpy())
+    keys = [tuple(r[k] for k in SETTING) for _, r in once.iterrows()]
+    per_key = [[(p["score_b"] - p["score_a"]).mean() for p in _pairs(a, b, key)] for key in keys]  # (S, D)
+    return stats.across_draws(pd.DataFrame(per_key).mean(axis=0).to_numpy())
+
+
+def headline(rows: pd.DataFrame, ci: stats.Interval) -> str:
+    """Verdict counts over the distinct settings and the mean B − A over them with its CI."""
     once = distinct_settings(rows)
     n = {v: int((once["verdict"] == v).sum()) for v in ("A better", "B better", "not decidable")}
-    ci = stats.t_ci(once["score_diff"].to_numpy())
-    mean = f"mean B − A {_f(ci.mean)}" + (
-        f" [{_f(ci.low)}, {_f(ci.high)}], 95% t CI over settings" if ci.defined else ""
-    )
+    over = "95% t CI over settings" if ci.kind == stats.T_KIND else ci.kind
+    mean = f"mean B − A {_f(ci.mean)}" + (f" [{_f(ci.low)}, {_f(ci.high)}], {over}" if ci.defined else "")
     twice = f" (a setting in both grids counted once; {len(rows)} rows below)" if len(once) < len(rows) else ""
     return (
         f"**Score: B better at {n['B better']}, A better at {n['A better']}, not decidable at "
@@ -199,28 +250,37 @@ def headline(rows: pd.DataFrame) -> str:
     )
 
 
-def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None) -> str:
+def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: stats.Interval) -> str:
+    draws = len(draws_of(a))
+    kind = stats.BOOTSTRAP_KIND if draws == 1 else f"{stats.DRAWS_GAMES_KIND}, draw k of A against draw k of B"
     out = [
         f"# `{a.name}` (A) against `{b.name}` (B)",
         "",
         f"Both evaluated on the same {a.manifest.get('games')} held-out games (seeds from "
-        f"{a.manifest.get('seed')}) at each of {len(rows)} shared grid settings. Scores are losses "
-        "(score = regret + w × cost, lower is better); B − A is the paired per-game difference, mean "
-        f"[{stats.BOOTSTRAP_KIND}]; a verdict is given only where that CI excludes 0.",
+        f"{a.manifest.get('seed')}) at each of {len(rows)} shared grid settings"
+        + (f", over {draws} training draws" if draws > 1 else "")
+        + ". Scores are losses (score = regret + w × cost, lower is better); B − A is the paired per-game "
+        f"difference, mean [{kind}]; a verdict is given only where that CI excludes 0.",
         "",
-        headline(rows),
+        headline(rows, total),
         "",
         "## Learned manager per setting",
         "",
-        "| setting | score A | score B | score B − A [95% CI] | verdict | regret B − A | cost B − A |",
-        "|---|---|---|---|---|---|---|",
+    ]
+    by_draw = draws > 1
+    out += [
+        "| setting | score A | score B | score B − A [95% CI] | verdict | "
+        + ("B better at draws | " if by_draw else "")
+        + "regret B − A | cost B − A |",
+        "|---|---|---|---|---|---|---|" + ("---|" if by_draw else ""),
     ]
     for _, r in rows.iterrows():
         key = tuple(r[k] for k in SETTING)
         diff = {m: f"{_f(r[f'{m}_diff'])} [{_f(r[f'{m}_diff_ci_low'])}, {_f(r[f'{m}_diff_ci_high'])}]" for m in METRICS}
+        at_draws = f"{int(r['draws_b_better'])}/{int(r['draws'])} | " if by_draw else ""
         out.append(
             f"| {_setting_label(key)} | {_f(r['score_a'])} | {_f(r['score_b'])} | {diff['score']} | {r['verdict']} "
-            f"| {diff['regret']} | {diff['cost']} |"
+            f"| {at_draws}{diff['regret']} | {diff['cost']} |"
         )
     out += ["", "## The seven claims", "", "| claim | claim text | A | B |", "|---|---|---|---|"]
     claims = [{c["id"]: c for c in s.heuristics.get("claims", [])} for s in (a, b)]
@@ -295,7 +355,7 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
     out = Path(out)
     figure = draw_fig4(a, b, out)
     table = write_csv(out / TABLE_FILE, rows)
-    report = write_text(out / REPORT_FILE, render(a, b, rows, figure) + "\n")
+    report = write_text(out / REPORT_FILE, render(a, b, rows, figure, overall(a, b, rows)) + "\n")
     return [Path(p) for p in (report, table, figure) if p is not None]
 
 

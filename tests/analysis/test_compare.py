@@ -171,3 +171,55 @@ def test_a_study_without_per_trial_games_is_named(tmp_path, capsys):
     (b / "trial_games.csv").unlink()
     out = tmp_path / "cmp"
     _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "holds no trial_games.csv")
+
+
+def _plant_draws(folder, name, draws=5, shift=None, draw_shift=(0.0, 1.5, -1.0, 0.5, 2.0)):
+    """A study of ``draws`` training draws: draw k is ``_plant``'s study with every score moved by
+    ``draw_shift[k]`` (the draws differ), and by ``shift[trial]`` in every draw."""
+    parts = []
+    for d in range(draws):
+        moved = {s[1]: (shift or {}).get(s[1], 0.0) + draw_shift[d] for s in SETTINGS}
+        parts.append(_plant(folder / f".{name}_draws", f"{name}{d}", shift=moved))  # own noise per study and draw
+    out = folder / name
+    out.mkdir(parents=True)
+    for f in parts[0].iterdir():
+        if f.suffix == ".csv":
+            frames = [pd.read_csv(p / f.name).assign(draw=d) for d, p in enumerate(parts)]
+            pd.concat(frames).to_csv(out / f.name, index=False)
+        else:
+            (out / f.name).write_bytes(f.read_bytes())
+    return out
+
+
+def test_across_draws_b_better_at_every_draw(tmp_path):
+    """Five draws; B is 3 better than A at weight_ratio_00 in every draw and equal elsewhere: that
+    setting's across-draw CI lies below 0 (B better at 5/5 draws), the others' contain 0."""
+    a = _plant_draws(tmp_path, "a")
+    b = _plant_draws(tmp_path, "b", shift={"weight_ratio_00": -3.0})
+    out = tmp_path / "cmp"
+    compare(a, b, out)
+    rows = pd.read_csv(out / TABLE_FILE).set_index("w")
+    better = rows.loc[0.1]
+    assert better["draws"] == 5 and better["draws_b_better"] == 5 and better["verdict"] == "B better"
+    assert better["score_diff_ci_high"] < 0 and better["score_diff"] == pytest.approx(-3.0, abs=0.3)
+    assert (rows.drop(index=0.1)["verdict"] == "not decidable").all()  # the draws' shifts cancel in B − A
+    text = (out / REPORT_FILE).read_text()
+    assert "over 5 training draws" in text and "stratified bootstrap CI over training draws" in text
+    assert "| 5/5 |" in text
+
+
+def test_studies_of_other_draws_are_refused(tmp_path, capsys):
+    a, b = _plant_draws(tmp_path, "a", draws=3), _plant_draws(tmp_path, "b", draws=4)
+    out = tmp_path / "cmp"
+    _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "studies of other training draws")
+
+
+def test_a_draw_played_on_other_games_is_refused_naming_the_setting_and_draw(tmp_path, capsys):
+    a, b = _plant_draws(tmp_path, "a", draws=3), _plant_draws(tmp_path, "b", draws=3)
+    games = pd.read_csv(b / "trial_games.csv")
+    games.loc[(games["trial"] == "costs_00") & (games["draw"] == 2), "seed"] += 7
+    games.to_csv(b / "trial_games.csv", index=False)
+    out = tmp_path / "cmp"
+    _refused(
+        capsys, ["compare", str(a), str(b), "--out", str(out)], out, "at costs w=1 c_v=0.5 c_c=0.1 seed 0 at draw 2"
+    )
