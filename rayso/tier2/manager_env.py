@@ -35,6 +35,8 @@ import numpy as np
 import torch
 from ray.tune.registry import register_env
 
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATIONS as DDPG_ACTIVATIONS
 from rayso.algorithms.dqn.members import PLAN_KEY
 from rayso.common.schema import OPTIONS
 from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
@@ -105,9 +107,11 @@ class StackedWorkers:
     (N, B, ·) instead of one small forward per module (18 torch calls -> 6 per step).
 
     Same function as ``FrozenWorkers.__call__`` (up to float32 rounding); built only when every
-    actor is a plain ``Sequential`` of Linear / ReLU / Tanh layers followed by DDPG's tanh."""
+    actor is a plain ``Sequential`` of Linear layers and DDPG's activation layers, followed by
+    DDPG's tanh."""
 
-    ACTIVATIONS = ("ReLU", "Tanh")
+    # Each of DDPG's activation layers, by class name, and the function it computes.
+    ACTIVATIONS = {layer.__name__: ACTIVATION_FUNCTIONS[name] for name, layer in DDPG_ACTIVATIONS.items()}
 
     def __init__(self, weights, biases, activations, env: EnvConfig):
         self.weights, self.biases, self.activations, self.env = weights, biases, activations, env
@@ -138,7 +142,7 @@ class StackedWorkers:
                     biases.append(torch.stack([net[k].bias[None] for net in nets]).contiguous().clone())
                     activations.append(None)
                 else:
-                    activations[-1] = torch.relu if name == "ReLU" else torch.tanh
+                    activations[-1] = cls.ACTIVATIONS[name]
         return cls(weights, biases, activations, env)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

@@ -23,12 +23,14 @@ from ray.rllib.utils.annotations import override
 from ray.rllib.utils.schedules.scheduler import Scheduler
 from ray.rllib.utils.typing import NetworkType
 from torch import nn
+from torch.nn import functional as F
 
 from rayso.algorithms.ddpg.ddpg_learner import Q_CURR, QF_PREDS, QF_TARGET_NEXT
 
-# The hidden activations DDPG offers (``DDPGConfig.activation``), by name; each name is also its
-# function in ``torch.nn.functional`` (the stacked learner's batched nets use that form).
+# The hidden activations DDPG offers (``DDPGConfig.activation``), by name, as layers; each name
+# is also its function in ``torch.nn.functional``, the form stacked (batched) nets run.
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
+ACTIVATION_FUNCTIONS = {name: getattr(F, name) for name in ACTIVATIONS}
 
 
 def mlp(in_dim: int, hiddens: list[int], out_dim: int, activation: str) -> nn.Sequential:

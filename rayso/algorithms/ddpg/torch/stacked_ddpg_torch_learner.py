@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import torch
-import torch.nn.functional as F
 from ray.rllib.algorithms.dqn.dqn_learner import DQNLearner
 from ray.rllib.core.columns import Columns
 from ray.rllib.core.learner.learner import POLICY_LOSS_KEY
@@ -35,9 +34,8 @@ from torch import nn
 from rayso.algorithms.adam import adam
 from rayso.algorithms.ddpg.ddpg_learner import QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
-from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATIONS
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS
 
-ACT_FNS = {name: getattr(F, name) for name in ACTIVATIONS}  # the RLModule's activations, as functions
 NETS = ("pi", "qf", "target_pi", "target_qf")
 
 
@@ -134,7 +132,7 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
             layers = {
                 net: _stack_net([getattr(m, net) for m in mods], trainable=not net.startswith("target")) for net in NETS
             }
-            group = _Group(mids, layers, ACT_FNS[arch[0]])
+            group = _Group(mids, layers, ACTIVATION_FUNCTIONS[arch[0]])
             self._groups.append(group)
             cfg = self.config.get_config_for_module(mids[0])
             for name, net, lr in (("qf", "qf", cfg.critic_lr), ("policy", "pi", cfg.actor_lr)):
