@@ -87,15 +87,19 @@ class Progress:
 class GamesProgress(Callback):
     """Tier I: games played (env steps sampled / steps per game) out of the training budget."""
 
-    def __init__(self, games: int, steps_per_game: int, desc: str = "Tier I", file: TextIO | None = None) -> None:
-        self.games, self.steps_per_game, self.desc, self.file = games, steps_per_game, desc, file
+    def __init__(
+        self, games: int, steps_per_game: int, desc: str = "Tier I", file: TextIO | None = None, runs: int = 1
+    ) -> None:
+        """``games``: each run's budget; ``runs``: the draws trained at once (their games add up)."""
+        self.games, self.steps_per_game, self.desc, self.file = games * runs, steps_per_game, desc, file
         self.progress: Progress | None = None
+        self.steps: dict[str, int] = {}  # trial id -> its env steps so far
 
     def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict, **info) -> None:
         if self.progress is None:
             self.progress = Progress(self.desc, self.games, "games", every=max(1, self.games // 10), file=self.file)
-        steps = result.get("num_env_steps_sampled_lifetime") or 0
-        self.progress.update(int(steps) // self.steps_per_game)
+        self.steps[str(getattr(trial, "trial_id", trial))] = int(result.get("num_env_steps_sampled_lifetime") or 0)
+        self.progress.update(sum(self.steps.values()) // self.steps_per_game)
 
     def on_experiment_end(self, trials: list, **info) -> None:
         if self.progress is not None:

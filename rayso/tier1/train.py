@@ -10,6 +10,7 @@ full-information reference, written to ``<out>/tier1_eval.json``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import os
@@ -187,6 +188,12 @@ def experiment_name(out: str | Path) -> str:
     return f"tier1_{out.parent.name}_{out.name}_{digest}"
 
 
+def draws_experiment_name(outs: list[Path]) -> str:
+    """The Tune experiment of several draws' Tier I runs: one per set of output folders."""
+    digest = hashlib.sha1("\n".join(str(Path(o).resolve()) for o in outs).encode()).hexdigest()[:8]
+    return f"tier1_{Path(outs[0]).parent.name}_{len(outs)}_draws_{digest}"
+
+
 def iterations_per_checkpoint(cfg: Tier1Config) -> int:
     """Training iterations between Tune checkpoints (``tier1.checkpoint_games``)."""
     return max(1, round(cfg.tier1.checkpoint_games / (cfg.tier1.num_envs * ROUNDS_PER_ITERATION)))
@@ -201,11 +208,50 @@ def train(
 ) -> Path:
     """Train the workers through Tune (progress + TensorBoard), export them to ``out``;
     ``callbacks``: extra Tune callbacks (the sweep's progress line)."""
+    return train_draws([cfg], [out], storage_path, verbose, callbacks)[0]
 
-    out = Path(out).resolve()
+
+def check_draws(cfgs: list[Tier1Config]) -> None:
+    """``ValueError`` naming the first key (``section.key``) in which a draw's config differs from
+    the first draw's other than ``tier1.seed``: draws are one recipe at several seeds."""
+    first = to_dict(cfgs[0])
+    for k, cfg in enumerate(cfgs[1:], start=1):
+        for section, values in to_dict(cfg).items():
+            for key, value in values.items() if isinstance(values, dict) else ():
+                if (section, key) != ("tier1", "seed") and value != first[section][key]:
+                    raise ValueError(
+                        f"Tier I draw {k} differs from draw 0 in `{section}.{key}` ({value!r} vs "
+                        f"{first[section][key]!r}): draws differ only in `tier1.seed`"
+                    )
+
+
+def train_draws(
+    cfgs: list[Tier1Config],
+    outs: list[str | Path],
+    storage_path: str | Path | None = None,
+    verbose: int = 1,
+    callbacks: list | None = None,
+) -> list[Path]:
+    """Train one set of workers per config (the draws of a study: the same recipe at several
+    ``tier1.seed``) as the trials of one Tune experiment, as many at once as the cluster's CPUs
+    hold (one torch thread each when several run and ``tier1.torch_threads`` is auto), on any node
+    of the cluster; export draw k to ``outs[k]``. A cut-off experiment resumes: finished trials
+    are kept, the others continue from their latest checkpoint."""
+    if len(cfgs) != len(outs) or not cfgs:
+        raise ValueError(f"{len(cfgs)} Tier I configs for {len(outs)} output folders")
+    check_draws(cfgs)
+    outs = [Path(o).resolve() for o in outs]
+    many = len(cfgs) > 1
+    cfg = cfgs[0]
+    if many and not cfg.tier1.torch_threads:
+        # Concurrent draws: one thread each (two threads on shared cores spin against each other).
+        cfg = dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, torch_threads=1))
     config = build_ddpg_config(cfg)
+    seeds = [c.tier1.seed for c in cfgs]
+    if many:
+        config.debugging(seed=tune.grid_search(seeds))  # one Tune trial per draw
     steps = cfg.tier1.games * cfg.env.max_steps
-    storage = Path(storage_path or out.parent / "tune").resolve()
+    storage = Path(storage_path or outs[0].parent / "tune").resolve()
     if not ray.is_initialized():
         ray.init(include_dashboard=False, log_to_driver=verbose > 1)
     # Never ask Tune for more CPUs than the cluster has (the trial would wait forever).
@@ -215,13 +261,13 @@ def train(
         n = config.torch_threads
         print(f"Tier I: {n} torch thread{'s' if n > 1 else ''} (tier1.torch_threads 0: the cores idle now)", flush=True)
     t0 = time.time()
-    name = experiment_name(out)
+    name = experiment_name(outs[0]) if not many else draws_experiment_name(outs)
     path = storage / name
     callbacks = [*(callbacks or []), *kill_switch(path)]
     if tune.Tuner.can_restore(path):
-        # A cut-off run: continue the trial from its latest checkpoint (a finished one is kept).
+        # A cut-off run: continue each trial from its latest checkpoint (a finished one is kept).
         # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
-        print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoint", flush=True)
+        print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoints", flush=True)
         tuner = tune.Tuner.restore(
             str(path), trainable=DDPG, param_space=config, resume_unfinished=True, resume_errored=True
         )
@@ -241,15 +287,20 @@ def train(
                 callbacks=callbacks,
             ),
         )
-    result = tuner.fit()[0]
-    if result.error:
-        raise RuntimeError(f"Tier I training failed: {result.error}")
-    # Rebuild the algorithm from Tune's final checkpoint and export the worker modules.
+    results = {int(r.config.get("seed", seeds[0])): r for r in tuner.fit()}
+    failed = [f"seed {s}: {r.error}" for s, r in results.items() if r.error]
+    if failed:
+        raise RuntimeError(f"Tier I training failed: {'; '.join(failed)}")
+    wall = time.time() - t0
+    return [_export(results[c.tier1.seed], c, out, config.torch_threads, wall) for c, out in zip(cfgs, outs)]
+
+
+def _export(result, cfg: Tier1Config, out: Path, threads: int, wall: float) -> Path:
+    """Rebuild one draw's algorithm from Tune's final checkpoint, export its worker modules to
+    ``out`` and evaluate them on the held-out games (``tier1_eval.json``)."""
     algo = DDPG.from_checkpoint(result.checkpoint.path)
     export_workers(algo, cfg, out)
     algo.stop()
-    wall = time.time() - t0
-
     workers = load_workers(out)
     scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
     games_trained, env_steps = run_counters(result.metrics)
@@ -257,12 +308,12 @@ def train(
         "config": to_dict(cfg),
         "games_trained": games_trained,
         "env_steps": env_steps,
-        "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), export, no evaluation
+        "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), no export or evaluation
         # Tune's time_total_s: the trial's training time summed over every run that resumed it
         "train_s": round(float(result.metrics.get("time_total_s", float("nan"))), 1),
         # Threads of this invocation (auto picks them from the idle cores): a seed fixes a run
         # at one thread count only (design.md §8.1).
-        "torch_threads": config.torch_threads,
+        "torch_threads": threads,
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,

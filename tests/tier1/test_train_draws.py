@@ -1,0 +1,41 @@
+"""Tier I draws: several seeds of one recipe as the concurrent trials of one Tune experiment."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from support.tier1 import tiny_tier1
+
+from rayso.tier1.resource_value import TIER1_EVAL
+from rayso.tier1.train import check_draws, train, train_draws
+from rayso.tier1.workers import load_workers
+
+
+def _actions(folder, cfg) -> np.ndarray:
+    obs = np.random.default_rng(0).normal(size=(64, cfg.env.num_agents, cfg.env.obs_dim)).astype(np.float32)
+    return load_workers(folder)(obs)
+
+
+def test_draws_train_together_and_each_equals_its_seed_trained_alone(ray_local, tmp_path):
+    """Two tiny draws (seeds 3 and 4) in one experiment: each is exported with its own record,
+    the two differ, and draw 1 acts exactly as seed 4 trained alone at one torch thread."""
+    cfgs = [tiny_tier1(seed=s, torch_threads=1, eval_games=20) for s in (3, 4)]
+    outs = train_draws(cfgs, [tmp_path / "d0", tmp_path / "d1"], storage_path=tmp_path / "tune", verbose=0)
+    assert [o.name for o in outs] == ["d0", "d1"]
+    records = [json.loads((o / TIER1_EVAL).read_text()) for o in outs]
+    assert [r["config"]["tier1"]["seed"] for r in records] == [3, 4] and all(r["games_trained"] >= 4 for r in records)
+    a0, a1 = _actions(outs[0], cfgs[0]), _actions(outs[1], cfgs[1])
+    assert not np.allclose(a0, a1)
+    alone = train(cfgs[1], tmp_path / "alone", storage_path=tmp_path / "tune_alone", verbose=0)
+    np.testing.assert_array_equal(_actions(alone, cfgs[1]), a1)
+
+
+def test_draws_differ_only_in_their_seed():
+    cfg = tiny_tier1()
+    other = dataclasses.replace(cfg, ddpg=dataclasses.replace(cfg.ddpg, actor_lr=cfg.ddpg.actor_lr * 2))
+    check_draws([cfg, dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, seed=9))])
+    with pytest.raises(ValueError, match=r"draw 1 differs from draw 0 in `ddpg.actor_lr`"):
+        check_draws([cfg, other])
