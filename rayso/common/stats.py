@@ -13,6 +13,11 @@ Used by the sweep's summary rows (``rayso.sweep.trial``), the figures' aggregati
   t-distribution CI ``mean ± t(0.975, n-1) · sd / sqrt(n)``.
 * **Fig 3's error bars** (``normal_half_width``): the normal-approximation half-width
   ``NORMAL_Z · sd / sqrt(n)`` of a mean over games.
+* **Across training draws** (rliable): ``across_draws``, the stratified bootstrap over draws (each
+  resampled draw also resampling its games); ``improvement_across_draws``, the probability that
+  one manager's draw beats another's with its CI (the two sides resampled independently);
+  ``score_profile`` and ``profile_band``, the performance profile and its band. Scores here are
+  losses: every comparison says which way is better (``LOWER`` / ``HIGHER``).
 * Degenerate data: constant values give the CI ``[v, v]``; fewer than two values give a NaN CI,
   which no verdict reads as decided.
 
@@ -283,3 +288,134 @@ def across_draws(
     alpha = (1 - confidence) / 2
     low, high = np.quantile(stat, [alpha, 1 - alpha])
     return Interval(float(aggregate(x)), float(low), float(high), d, kind)
+
+
+# ---------------------------------------------------------------- comparisons across draws (rliable)
+
+# Which way a score is better. rliable's own convention is higher; this study's scores are losses.
+LOWER, HIGHER = "lower", "higher"
+POI_KIND = (
+    f"{CONFIDENCE:.0%} stratified bootstrap CI over training draws, each side's draws resampled independently "
+    f"(percentile, seed {BOOTSTRAP_SEED})"
+)
+
+
+def _runs_by_tasks(values) -> np.ndarray:
+    """(runs, tasks): a 1-D array is one task; a 1-D array drops its non-finite runs, a 2-D one
+    must be finite (a run missing on one task has no place in the others' columns)."""
+    x = np.asarray(values, dtype=float)
+    if x.ndim == 1:
+        return x[np.isfinite(x)][:, None]
+    if x.ndim != 2 or not np.isfinite(x).all():
+        raise ValueError(f"scores must be (runs,) or finite (runs, tasks), got shape {x.shape}")
+    return x
+
+
+def _signed(better: str) -> float:
+    if better not in (LOWER, HIGHER):
+        raise ValueError(f"`better` must be {LOWER!r} or {HIGHER!r}, got {better!r}")
+    return -1.0 if better == LOWER else 1.0  # a loss is compared as a reward by its negative
+
+
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """P(X > Y) of (..., n, T) against (..., m, T): per task the mean over all (i, j) of
+    [x_i > y_j] + 0.5 [x_i == y_j] (the Mann-Whitney U over n m), then the mean over tasks."""
+    xi, yj = x[..., :, None, :], y[..., None, :, :]  # (..., n, 1, T) vs (..., 1, m, T)
+    wins = (xi > yj).mean(axis=(-3, -2)) + 0.5 * (xi == yj).mean(axis=(-3, -2))  # (..., T)
+    return wins.mean(axis=-1)
+
+
+def probability_of_improvement(x, y, *, better: str) -> float:
+    """rliable's probability of improvement of X over Y: the chance that a run of X is better than
+    a run of Y, ties counting half, averaged over tasks. ``x`` and ``y`` are (runs,) or
+    (runs, tasks) with the same tasks (here a run is a training draw, and its value the manager's
+    mean score over the held-out games). ``better`` is required: ``LOWER`` for losses (this
+    study's scores: "X better" is X's score below Y's), ``HIGHER`` for rewards (rliable's own)."""
+    sign = _signed(better)
+    x, y = _runs_by_tasks(x), _runs_by_tasks(y)
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"X has {x.shape[1]} tasks, Y has {y.shape[1]}")
+    if not len(x) or not len(y):
+        return math.nan
+    return float(_improvement(sign * x, sign * y))
+
+
+def improvement_across_draws(
+    x,
+    y,
+    *,
+    better: str,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = N_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> Interval:
+    """``probability_of_improvement`` with rliable's CI for it: the stratified bootstrap over runs,
+    X's and Y's runs resampled independently within each task (rliable's
+    ``StratifiedIndependentBootstrap``), percentile. Fewer than ``MIN_DRAWS`` runs on either side
+    leave the CI undefined, as ``across_draws`` does."""
+    sign = _signed(better)
+    value = probability_of_improvement(x, y, better=better)
+    x, y = sign * _runs_by_tasks(x), sign * _runs_by_tasks(y)
+    n, m, tasks = len(x), len(y), x.shape[1]
+    if min(n, m) < MIN_DRAWS:
+        return Interval(value, math.nan, math.nan, min(n, m), POI_KIND)
+    rng = np.random.default_rng(seed)
+    cols = np.arange(tasks)
+    stat = np.empty(n_resamples)
+    for start in range(0, n_resamples, 1000):  # chunks keep the (R, n, m, T) comparison small
+        r = min(1000, n_resamples - start)
+        xs = x[rng.integers(0, n, size=(r, n, tasks)), cols]  # (r, n, T): runs drawn per task
+        ys = y[rng.integers(0, m, size=(r, m, tasks)), cols]  # (r, m, T)
+        stat[start : start + r] = _improvement(xs, ys)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(stat, [alpha, 1 - alpha])
+    return Interval(value, float(low), float(high), min(n, m), POI_KIND)
+
+
+def score_profile(scores, taus, *, better: str) -> np.ndarray:
+    """rliable's performance profile (its score distribution) at each threshold of ``taus``: the
+    fraction of all (run, task) scores that reach it; for losses (``LOWER``) the fraction <= tau,
+    for rewards (``HIGHER``, rliable's own) the fraction > tau."""
+    _signed(better)
+    x = np.sort(np.asarray(scores, dtype=float).ravel())
+    taus = np.asarray(taus, dtype=float)
+    if not len(x):
+        return np.full(len(taus), math.nan)
+    below = np.searchsorted(x, taus, side="right") / len(x)  # fraction <= tau
+    return below if better == LOWER else 1.0 - below
+
+
+def profile_band(
+    scores,
+    taus,
+    *,
+    better: str,
+    confidence: float = CONFIDENCE,
+    n_resamples: int = 2000,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The percentile CI of ``score_profile`` at each tau under rliable's stratified bootstrap of a
+    (runs, tasks) array: within each task (column), runs are drawn with replacement. Here the runs
+    are training draws and the tasks the held-out games every draw plays. ``n_resamples`` is
+    rliable's default for profiles (2,000)."""
+    _signed(better)
+    x = np.asarray(scores, dtype=float)
+    if x.ndim != 2 or not np.isfinite(x).all():
+        raise ValueError(f"scores must be finite (runs, tasks), got shape {x.shape}")
+    taus = np.asarray(taus, dtype=float)
+    runs, tasks = x.shape
+    # reached[d, g, k]: run d reaches tau k on task g; a resample's profile is then the mean over
+    # (slot, task) of reached[pick, task, k], i.e. counts of each run per task times reached.
+    reached = (x[:, :, None] > taus) if better == HIGHER else (x[:, :, None] <= taus)  # (D, G, K)
+    flat = reached.reshape(runs * tasks, len(taus)).astype(float)  # (D G, K)
+    rng = np.random.default_rng(seed)
+    out = np.empty((n_resamples, len(taus)))
+    for start in range(0, n_resamples, 250):
+        r = min(250, n_resamples - start)
+        picks = rng.integers(0, runs, size=(r, runs, tasks))  # (r, D slots, G)
+        counts = np.zeros((r, runs, tasks))
+        np.add.at(counts, (np.arange(r)[:, None, None], picks, np.arange(tasks)), 1.0)
+        out[start : start + r] = counts.reshape(r, runs * tasks) @ flat / (runs * tasks)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(out, [alpha, 1 - alpha], axis=0)
+    return low, high

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from analysis.draws import tag
 from rayso.common.grids import paper_cost_pairs
 from rayso.common.io import write_csv
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS
@@ -214,3 +215,27 @@ def write_results(folder, with_tree=True):
             base_vision=VISION_RANGE,
         )
     return games, steps, summary
+
+
+SCORED = ("games", "summary", "trial_games")  # the tables whose rows carry a manager's score
+
+
+def make_draws(k: int, tables, shift: float = 1.0, manager: str = "learned") -> dict[str, pd.DataFrame]:
+    """``k`` training draws of planted tables, tidy (one ``draw`` column): ``tables`` is one dict of
+    single-draw tables, copied for every draw, or a list of ``k`` such dicts. In draw d, the
+    ``manager``'s score and regret (games.csv, summary.csv) are ``d * shift`` higher (worse: scores
+    are losses), so draws differ by a planted amount."""
+    per = list(tables) if isinstance(tables, (list, tuple)) else [tables] * k
+    if len(per) != k:
+        raise ValueError(f"{len(per)} tables for {k} draws")
+    out: dict[str, list[pd.DataFrame]] = {}
+    for d, one in enumerate(per):
+        for name, frame in one.items():
+            frame = frame.copy()
+            if name in SCORED and "manager" in frame:
+                rows = frame["manager"] == manager
+                for col in ("score", "regret"):
+                    if col in frame:
+                        frame.loc[rows, col] = frame.loc[rows, col] + d * shift
+            out.setdefault(name, []).append(tag(frame, d))
+    return {name: pd.concat(frames, ignore_index=True) for name, frames in out.items()}
