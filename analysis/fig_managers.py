@@ -1,4 +1,5 @@
-"""Figures 3 and 4: the managers side by side, and the learned manager's choices over a game.
+"""Figures 3 and 4: the managers side by side, and the learned manager's choices over a game;
+with several training draws, the same two across draws and the managers' performance profiles.
 
 Each figure goes process -> plot: ``score_table`` / ``option_shares_by_step`` turn the tidy CSV
 frames (``games.csv``, ``steps.csv``) into the numbers drawn, and ``plot_*`` draws them and
@@ -152,4 +153,80 @@ def plot_option_by_step(shares: pd.DataFrame, games: int | None = None, manager:
         f"step{over}\n(shares at each step sum to 1)"
     )
     ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="option")
+    return fig
+
+
+# ---------------------------------------------------------------- several training draws (analysis.across)
+
+
+def plot_scores_across(table: pd.DataFrame, w: float | None = None) -> plt.Figure:
+    """Fig 3 across draws: per manager, the mean over draws of its per-draw mean regret with the
+    weighted cost stacked on top; the error bar is the score's band across draws
+    (``analysis.across.managers_table``)."""
+    x = np.arange(len(table))
+    fig, ax = plt.subplots(figsize=(10.0, 5.0), layout="constrained")
+    ax.bar(x, table["regret"], color=REGRET_COLOR, label="regret (workers)")
+    ax.bar(x, table["weighted_cost"], bottom=table["regret"], color=COST_COLOR, label="w × resource cost")
+    low = np.nan_to_num(np.clip(table["score"] - table["score_ci_low"], 0, None))
+    high = np.nan_to_num(np.clip(table["score_ci_high"] - table["score"], 0, None))
+    kind = " / ".join(sorted(set(table["ci"])))
+    ax.errorbar(x, table["score"], yerr=[low, high], fmt="none", ecolor="black", capsize=3, lw=1, label=kind)
+    for xi, score in zip(x, table["score"]):
+        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points", ha="center", fontsize=8)
+    top = float(np.nanmax(np.maximum(table["score_ci_high"].fillna(table["score"]), table["score"])))
+    ax.set_ylim(0, top * 1.12 if top > 0 else 1)
+    ax.set_xticks(x, [MANAGER_LABELS.get(m, m) for m in table["manager"]], rotation=20, ha="right")
+    ax.set_xlabel("manager")
+    ax.set_ylabel("mean loss per game, mean over draws (lower is better)")
+    w_text = f"w = {w:.3g}" if w is not None else "w unknown (no cost paid)"
+    draws = int(table["draws"].max()) if len(table) else 0
+    ax.set_title(
+        f"Fig 3 — score = regret + w·cost per manager over {draws} training draws ({w_text})\n"
+        "bars: mean over draws of each draw's mean over games; number = mean score; lower is better"
+    )
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.25), fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    return fig
+
+
+def plot_option_by_step_across(shares: dict, manager: str = "learned") -> plt.Figure:
+    """Fig 4 across draws: each option's share of games at each step, mean over draws (line) with
+    its band across draws (``analysis.across.shares_by_step``)."""
+    fig, ax = plt.subplots(figsize=(8.5, 4.5), layout="constrained")
+    mean, low, high = shares["mean"], shares["low"], shares["high"]
+    t = mean.index.to_numpy()
+    for o in OPTIONS:
+        ax.plot(t, mean[o], color=OPTION_COLORS[o], lw=1.6, label=OPTION_LABELS[o])
+        ax.fill_between(t, low[o], high[o], color=OPTION_COLORS[o], alpha=0.25, lw=0)
+    ax.set_xlim(t.min(), t.max())
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("time step t of the game")
+    ax.set_ylabel("share of games choosing the option")
+    ax.set_title(
+        f"Fig 4 — {MANAGER_LABELS.get(manager, manager)} manager: option ratio at each step over "
+        f"{shares['draws']} training draws\nline: mean over draws; band: {shares['kind']}"
+    )
+    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="option")
+    return fig
+
+
+def plot_profiles(profiles: dict) -> plt.Figure:
+    """Performance profiles (rliable's score distributions, for losses): per manager the fraction
+    of its (draw, game) scores at or below tau, with its band across draws
+    (``analysis.across.profiles``). A curve above another is better."""
+    fig, ax = plt.subplots(figsize=(8.5, 4.8), layout="constrained")
+    taus = profiles["taus"]
+    colors = plt.get_cmap("tab10")
+    for i, (m, p) in enumerate(profiles["managers"].items()):
+        ax.plot(taus, p["profile"], color=colors(i), lw=1.6, label=MANAGER_LABELS.get(m, m))
+        ax.fill_between(taus, p["low"], p["high"], color=colors(i), alpha=0.2, lw=0)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("score threshold τ (loss per game = regret + w·cost; lower is better)")
+    ax.set_ylabel("fraction of (draw, game) scores ≤ τ")
+    ax.set_title(
+        f"Performance profiles over {profiles['draws']} training draws (higher curve is better)\n"
+        f"band: {profiles['kind']}"
+    )
+    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), title="manager")
+    ax.grid(alpha=0.3)
     return fig

@@ -19,7 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from analysis import fig_managers, fig_sweeps  # noqa: E402
+from analysis import across, fig_managers, fig_sweeps  # noqa: E402
+from analysis import draws as draws_mod  # noqa: E402
 from rayso.common import schema  # noqa: E402
 from rayso.common.io import atomic_write  # noqa: E402
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS, UNIT_COLUMNS  # noqa: E402
@@ -44,6 +45,7 @@ FIGURES = (
     "fig8_shares_vs_costs",
 )
 TEAM_FIGURES = ("fig4_option_by_step_units",)  # several managers (tier2.groups): Fig 4 per manager
+DRAW_FIGURES = ("fig_profiles",)  # several training draws: the managers' performance profiles
 FORMATS = ("png", "pdf")
 DPI = 150
 
@@ -94,19 +96,23 @@ def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
 
 
 def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
-    """The figures the tables allow, keyed by the names of ``FIGURES`` and ``TEAM_FIGURES``."""
+    """The figures the tables allow, keyed by the names of ``FIGURES`` and ``TEAM_FIGURES``; with
+    several training draws, Figs 3-4 across draws and ``DRAW_FIGURES`` (``_across_draws``)."""
     figs: dict[str, plt.Figure] = {}
+    if len(draws_mod.draw_ids(tables)) > 1:
+        figs.update(_across_draws(draws_mod.split(tables)))
     games = tables.get("games")
-    if games is not None and len(games):
+    if games is not None and len(games) and "fig3_scores" not in figs:
         figs["fig3_scores"] = fig_managers.plot_scores(
             fig_managers.score_table(games), w=fig_managers.infer_weight(games)
         )
     steps = tables.get("steps")
     if steps is not None and (steps["manager"] == "learned").any():
         learned = steps[steps["manager"] == "learned"]
-        figs["fig4_option_by_step"] = fig_managers.plot_option_by_step(
-            fig_managers.option_shares_by_step(steps), games=learned["game"].nunique()
-        )
+        if "fig4_option_by_step" not in figs:
+            figs["fig4_option_by_step"] = fig_managers.plot_option_by_step(
+                fig_managers.option_shares_by_step(steps), games=learned["game"].nunique()
+            )
         if "unit" in steps.columns:
             figs["fig4_option_by_step_units"] = fig_managers.plot_option_by_step_units(steps)
     summary = tables.get("summary")
@@ -121,6 +127,23 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
             figs["fig7_score_vs_costs"] = fig_sweeps.plot_score_vs_costs(costs)
             if (costs["manager"] == "learned").any():
                 figs["fig8_shares_vs_costs"] = fig_sweeps.plot_shares_vs_costs(costs)
+    return figs
+
+
+def _across_draws(per_draw: list[dict[str, pd.DataFrame]]) -> dict[str, plt.Figure]:
+    """Figs 3 and 4 across the study's draws (mean over draws, band across them) and the
+    performance profiles, as far as every draw's tables allow. Figs 5-8 read summary.csv as one
+    draw does, every draw's trials at a setting pooled as its seeds."""
+    figs: dict[str, plt.Figure] = {}
+    if all(t.get("games") is not None and len(t["games"]) for t in per_draw):
+        games = pd.concat([t["games"] for t in per_draw])
+        figs["fig3_scores"] = fig_managers.plot_scores_across(
+            across.managers_table(per_draw), w=fig_managers.infer_weight(games)
+        )
+        figs["fig_profiles"] = fig_managers.plot_profiles(across.profiles(per_draw))
+    shares = across.shares_by_step(per_draw)
+    if shares is not None:
+        figs["fig4_option_by_step"] = fig_managers.plot_option_by_step_across(shares)
     return figs
 
 

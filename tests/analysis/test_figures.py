@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 from matplotlib.container import BarContainer, ErrorbarContainer
 from scipy import stats as scipy_stats
+from support.synthetic import make_draws
 
-from analysis import figures
+from analysis import across, draws, figures
 from analysis.fig_managers import option_shares_by_step, score_table
 from rayso.common import schema
 from rayso.common.grids import paper_cost_pairs
@@ -276,3 +277,67 @@ def test_fig8_bars_are_the_resource_shares(tables):
         bottom += shares[option].to_numpy()
     np.testing.assert_allclose(bottom, 1.0)
     assert [t.get_text() for t in ax.get_xticklabels()] == list(learned["label"])
+
+
+# ---------------------------------------------------------------- several training draws
+
+
+def _pixels(fig) -> np.ndarray:
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba()).copy()
+
+
+def test_one_draw_figures_are_the_same_with_or_without_a_draw_column(tables):
+    plain = {name: _pixels(fig) for name, fig in figures.build_figures(tables).items()}
+    tagged = figures.build_figures({name: draws.tag(frame, 0) for name, frame in tables.items()})
+    assert set(tagged) == set(plain) == set(figures.FIGURES)  # no across-draw figure for one draw
+    for name, fig in tagged.items():
+        np.testing.assert_array_equal(_pixels(fig), plain[name], err_msg=name)
+
+
+@pytest.fixture
+def three_draws():
+    import matplotlib.pyplot as plt
+
+    per = []
+    for d in range(3):
+        rng = np.random.default_rng(10 + d)
+        per.append({"games": _games(rng), "steps": _steps(rng), "summary": _summary(rng)})
+    yield make_draws(3, per, shift=2.0)
+    plt.close("all")
+
+
+def test_several_draws_draw_figs_3_4_across_draws_and_the_profiles(three_draws):
+    per_draw = draws.split(three_draws)
+    built = figures.build_figures(three_draws)
+    assert set(built) == {*figures.FIGURES, *figures.DRAW_FIGURES}
+
+    table = across.managers_table(per_draw)
+    ax = built["fig3_scores"].axes[0]
+    regret, cost = _bars(ax)
+    np.testing.assert_allclose([p.get_y() + p.get_height() for p in cost], table["score"])
+    means = np.mean([d["games"].groupby("manager")["score"].mean()[table["manager"]] for d in per_draw], axis=0)
+    np.testing.assert_allclose(table["score"], means)  # the mean over draws of each draw's mean
+    ((label, (x, _, low, high)),) = _errorbars(ax).items()
+    np.testing.assert_allclose(low, table["score_ci_low"])
+    np.testing.assert_allclose(high, table["score_ci_high"])
+    assert "training draws" in label and (high - low > 0).all()
+
+    shares = across.shares_by_step(per_draw)
+    ax = built["fig4_option_by_step"].axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    own = np.mean([option_shares_by_step(d["steps"])["both"].to_numpy() for d in per_draw], axis=0)
+    np.testing.assert_allclose(lines["both"].get_ydata(), own)
+    np.testing.assert_allclose(lines["none"].get_ydata(), shares["mean"]["none"])
+    assert len(ax.collections) == len(schema.OPTIONS)  # one band per option
+
+    profiles = across.profiles(per_draw)
+    ax = built["fig_profiles"].axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    np.testing.assert_allclose(lines["learned (DQN)"].get_ydata(), profiles["managers"]["learned"]["profile"])
+    assert "lower is better" in ax.get_xlabel() and "≤ τ" in ax.get_ylabel()
+
+
+def test_several_draws_are_written_with_the_profiles(tmp_path, three_draws):
+    written = figures.draw_figures(tmp_path, three_draws)
+    assert {p.name for p in written} >= {"fig_profiles.png", "fig_profiles.pdf", "fig3_scores.png"}
