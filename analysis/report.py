@@ -4,7 +4,8 @@ Both files carry the same content, built once by ``build_report`` from whatever 
 folder holds: the CSVs (read through ``analysis.figures.load_results``, so columns are checked the
 same way as for the figures) and, optionally, ``decisions.npz`` (the learned manager's decisions
 with its full observations) for the rule tree. Every section whose data is absent says so
-instead of disappearing. All writes are atomic.
+instead of disappearing. The paper-ready tables (``analysis.tables``) are written beside them from
+the same content. All writes are atomic.
 """
 
 from __future__ import annotations
@@ -19,15 +20,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from analysis import across
 from analysis import claims as claims_mod
 from analysis import draws as draws_mod
 from analysis import figures as figs
+from analysis import tables as tables_mod
 from analysis import tier1_section as resource_value  # the Tier I resource-value table
 from analysis.fig_managers import MANAGER_LABELS, score_table
 from analysis.units import render_units, units_section
 from rayso.common import stats
 from rayso.common.io import display_path, write_json, write_text
-from rayso.common.schema import COSTS_GRID, DECISIONS_FILE, OPTIONS, RESOURCE_OPTIONS, TRIALS_FILE
+from rayso.common.schema import COSTS_GRID, DECISIONS_FILE, OPTIONS, RESOURCE_OPTIONS, TRIALS_FILE, WEIGHT_GRID
 from rayso.heuristics import phases as phases_mod
 from rayso.heuristics import tree as tree_mod
 from rayso.heuristics.settings import aggregate_settings, cost_pair_label
@@ -45,6 +48,7 @@ FIGURE_TITLES = {
     "fig6_shares_vs_w": "Fig 6 — option shares vs weight ratio w",
     "fig7_score_vs_costs": "Fig 7 — score vs cost pair",
     "fig8_shares_vs_costs": "Fig 8 — resource shares vs cost pair (none excluded)",
+    "fig_profiles": "Performance profiles across training draws",
 }
 
 
@@ -183,6 +187,26 @@ def _tree_section(results: Path, decisions: dict | None, seed: int, decisions_pa
     return tree_mod.distil(decisions, seed, missing=missing).section
 
 
+def _across_section(per_draw: list[dict[str, pd.DataFrame]]) -> tuple[dict, dict]:
+    """Several draws: the across-draw numbers of Fig 3 and Figs 5-8 (``analysis.across``), and the
+    probability that the learned manager beats each baseline."""
+    section: dict[str, Any] = {
+        "settings": {grid: _records(across.settings_table(per_draw, grid)) for grid in (WEIGHT_GRID, COSTS_GRID)}
+    }
+    try:
+        section["managers"] = _records(across.managers_table(per_draw))
+        rows = across.improvement(per_draw)
+    except ValueError:  # a draw without games.csv: no manager to compare
+        section["managers"], rows = [], []
+    improvement = {
+        "better": "lower score (scores are losses): P(learned better than Y) = P(learned's draw mean < Y's)",
+        "kind": stats.POI_KIND,
+        "rows": _clean(rows),
+        "reading": across.improvement_reading(rows),
+    }
+    return section, improvement
+
+
 def build_report(
     results: str | os.PathLike,
     tables: dict[str, pd.DataFrame],
@@ -236,6 +260,7 @@ def build_report(
     content["claims"] = [c.to_dict() for c in claims_mod.judge_claims(per_draw)]
     if len(per_draw) > 1:
         content["claims_per_draw"] = [[c.status for c in claims_mod.check_claims(d)] for d in per_draw]
+        content["across_draws"], content["improvement"] = _across_section(per_draw)
     content["units"] = _clean(units_section(tables, decisions, seed))
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
@@ -247,7 +272,9 @@ def build_report(
         },
         "tree": {"depth_rule": DEPTH_RULE},
     }
-    return _clean(content)
+    content = _clean(content)
+    content["tables"] = tables_mod.files(tables_mod.paper_tables(content))  # what write_report writes
+    return content
 
 
 # ---------------------------------------------------------------- markdown
@@ -333,6 +360,57 @@ def managers_table(managers: list[dict]) -> str:
     )
 
 
+def improvement_section(content: dict) -> list[str]:
+    """Several draws: P(learned better) against each baseline, with its CI and a reading, and the
+    performance profiles."""
+    improvement = content.get("improvement") or {}
+    out = ["### Probability of improvement across draws", ""]
+    rows = improvement.get("rows") or []
+    if not rows:
+        return [*out, "*games.csv of every draw is needed to compare the managers across draws.*", ""]
+    out += [
+        f"{improvement['better']}: rliable's probability of improvement over each draw's mean score on the "
+        f"held-out games (every pair of draws compared, ties counting half); CI: {improvement['kind']}. "
+        "Figs 3 and 4 are drawn across draws; their tables below describe draw 0, and "
+        f"`{tables_mod.FOLDER}/fig3.csv` holds the across-draw numbers.",
+        "",
+        md_table(
+            [
+                {
+                    **r,
+                    "p": f"{fmt(r['p_learned_better'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]",
+                    "learned": ", ".join(fmt(v) for v in r["learned_draw_means"]),
+                    "other": ", ".join(fmt(v) for v in r["baseline_draw_means"]),
+                }
+                for r in rows
+            ],
+            ["baseline", "p", "learned", "other"],
+            ["baseline Y", "P(learned better than Y) [95% CI]", "learned score per draw", "Y's score per draw"],
+        ),
+        "",
+        f"Reading: {improvement['reading']}.",
+        "",
+    ]
+    return out + _figure(content, "fig_profiles") if "fig_profiles" in content["figures"] else out
+
+
+def tables_section(content: dict) -> list[str]:
+    """The paper-ready tables written beside this report."""
+    paths = content.get("tables") or []
+    if not paths:
+        return []
+    draws = content.get("draws", 1)
+    what = "the across-draw numbers (mean over draws and its band)" if draws > 1 else "this study's numbers"
+    return [
+        "## Paper-ready tables",
+        "",
+        f"The claims and Figs 3, 5-8 as CSV and LaTeX (booktabs), with {what}:",
+        "",
+        *(f"- [`{p}`]({p})" for p in paths),
+        "",
+    ]
+
+
 def render_markdown(content: dict) -> str:
     out = [
         f"# rayso heuristics report: `{content['results']}`",
@@ -363,6 +441,7 @@ def render_markdown(content: dict) -> str:
     out += [claims_table(content["claims"]), ""]
     if draws > 1:
         out += [per_draw_table(content["claims"], content["claims_per_draw"]), ""]
+        out += improvement_section(content)
 
     out += ["### Claim 7: what each resource is worth against its price", ""]
     values = content.get("resource_values")
@@ -537,6 +616,7 @@ def render_markdown(content: dict) -> str:
             out += ["games.csv has no `tree` manager yet: evaluate the pickled tree to compare its score.", ""]
 
     out += render_units(content.get("units"), fmt, content["figures"].get("fig4_option_by_step_units"))
+    out += tables_section(content)
     out += [
         "## Thresholds",
         "",
@@ -561,7 +641,8 @@ def write_report(
     seed: int = 0,
 ) -> tuple[Path, Path]:
     """Build the report from whatever ``results_dir`` holds and write report.md and
-    heuristics.json (and tree_manager.pkl when decisions are there); returns the two paths."""
+    heuristics.json (and tree_manager.pkl when decisions are there), with the paper-ready tables
+    (``analysis.tables``) beside them; returns the two paths."""
     results = Path(results_dir)
     tables = figs.load_results(results)
     decisions_path = results / DECISIONS_FILE if decisions_path is None else Path(decisions_path)
@@ -576,9 +657,10 @@ def write_report(
     if draw_figures:
         figure_paths = figs.draw_figures(results, tables)
     else:
-        names = (*figs.FIGURES, *figs.TEAM_FIGURES)
+        names = (*figs.FIGURES, *figs.TEAM_FIGURES, *figs.DRAW_FIGURES)
         figure_paths = [p for name in names if (p := results / "figures" / f"{name}.png").is_file()]
     content = build_report(results, tables, decisions, figure_paths, seed, decisions_path)
+    tables_mod.write_tables(results, tables_mod.paper_tables(content))
     report = write_text(results / REPORT_FILE, render_markdown(content))
     data = write_json(results / JSON_FILE, content)
     return report, data

@@ -7,10 +7,11 @@ import json
 import pickle
 
 import pytest
-from support.synthetic import T, make_games, make_observations, write_results
+from support.synthetic import T, make_draws, make_games, make_observations, make_steps, write_results
 
 from analysis.claims import check_claims
 from analysis.report import fmt, main
+from rayso.common import stats as rstats
 from rayso.common.grids import paper_cost_pairs
 from rayso.common.io import write_csv
 
@@ -132,3 +133,36 @@ def test_report_refuses_an_empty_folder_and_a_bad_csv(tmp_path):
     with pytest.raises(ValueError, match=r"games\.csv.*`cost`"):
         main(argparse.Namespace(profile="quick", results=str(tmp_path)))
     assert not (tmp_path / "report.md").exists()
+
+
+def test_several_draws_report_the_probability_of_improvement(tmp_path):
+    # learned scores ~75.1 + 0.5 d at draw d: worse than always_none (70) at every draw, better
+    # than always_vision, always_both and random (80, 88, 80); always_comm (~75.9) in between
+    games = make_games(learned=(45.0, 30.0), always_comm=(60.0, 16.0))
+    tables = make_draws(4, {"games": games, "steps": make_steps(games=30)}, shift=0.5)
+    for name, frame in tables.items():
+        write_csv(tmp_path / f"{name}.csv", frame)
+    report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    md, content = report.read_text(), json.loads(data.read_text())
+    improvement = content["improvement"]
+    rows = {r["baseline"]: r for r in improvement["rows"]}
+    assert list(rows) == ["always_none", "always_vision", "always_comm", "always_both", "random"]
+    assert rows["always_none"]["p_learned_better"] == 0.0 and rows["always_none"]["ci_high"] < 0.5
+    for b in ("always_vision", "always_both", "random"):
+        assert rows[b]["p_learned_better"] == 1.0 and rows[b]["ci_low"] > 0.5
+    assert rows["always_comm"]["p_learned_better"] == 0.5  # two draws below it, two above
+    assert rows["always_comm"]["ci_low"] < 0.5 < rows["always_comm"]["ci_high"]
+    assert improvement["kind"] == rstats.POI_KIND and "lower score" in improvement["better"]
+    reading = improvement["reading"]
+    assert "3 of 5 baselines" in reading and "below 0.5 against always_none" in reading and "1 with a CI" in reading
+    assert f"Reading: {reading}." in md
+    cells = _md_row(md, "always_both")
+    assert cells[1] == f"{fmt(1.0)} [{fmt(1.0)}, {fmt(1.0)}]" and len(cells[2].split(", ")) == 4
+    assert "](figures/fig_profiles.png)" in md and (tmp_path / "figures" / "fig_profiles.png").is_file()
+
+
+def test_one_draw_reports_no_probability_of_improvement(tmp_path):
+    write_csv(tmp_path / "games.csv", make_games())
+    report, data = main(argparse.Namespace(profile="quick", results=str(tmp_path)))
+    assert "improvement" not in json.loads(data.read_text())
+    assert "Probability of improvement" not in report.read_text()
