@@ -413,9 +413,10 @@ def profile_band(
     for start in range(0, n_resamples, 250):
         r = min(250, n_resamples - start)
         picks = rng.integers(0, runs, size=(r, runs, tasks))  # (r, D slots, G)
-        counts = np.zeros((r, runs, tasks))
-        np.add.at(counts, (np.arange(r)[:, None, None], picks, np.arange(tasks)), 1.0)
-        out[start : start + r] = counts.reshape(r, runs * tasks) @ flat / (runs * tasks)
+        # counts[i, d, g]: how often resample i drew run d for task g, as one bincount over cells
+        cells = (np.arange(r)[:, None, None] * runs + picks) * tasks + np.arange(tasks)
+        counts = np.bincount(cells.ravel(), minlength=r * runs * tasks).reshape(r, runs * tasks)
+        out[start : start + r] = counts @ flat / (runs * tasks)
     alpha = (1 - confidence) / 2
     low, high = np.quantile(out, [alpha, 1 - alpha], axis=0)
     return low, high
