@@ -208,7 +208,7 @@ def profiles(per_draw: Sequence[Tables], points: int = PROFILE_POINTS) -> dict:
 def settings_table(per_draw: Sequence[Tables], grid: str) -> pd.DataFrame:
     """Figs 5-8 across draws, one row per (setting, manager) of ``grid``: each draw's
     ``aggregate_settings`` score (its mean over Tier II seeds) averaged over draws with its band,
-    and the option shares averaged over draws."""
+    and the option shares averaged over draws; the columns Figs 5-8 read, ``draws`` for ``seeds``."""
     per = []
     for d, tables in enumerate(per_draw):
         summary = tables.get("summary")
@@ -227,7 +227,7 @@ def settings_table(per_draw: Sequence[Tables], grid: str) -> pd.DataFrame:
                 "score": ci.mean,
                 "score_ci_low": ci.low,
                 "score_ci_high": ci.high,
-                "ci": ci.kind,
+                "err_kind": ci.kind,  # aggregate_settings' name: Figs 5-8 draw these rows as they draw its
                 **{c: float(g[c].mean()) for c in share_cols},
                 "label": g["label"].iloc[0],
             }

@@ -47,9 +47,10 @@ def error_bars(rows: pd.DataFrame) -> np.ndarray:
 
 
 def _err_note(rows: pd.DataFrame) -> str:
-    seeds = sorted(set(rows["seeds"]))
+    unit = "draws" if "draws" in rows else "seeds"  # rows across training draws (analysis.across)
+    seeds = sorted(set(rows[unit]))
     kinds = " / ".join(sorted(set(rows["err_kind"])))
-    return f"mean, bars: {kinds}; seeds per setting: {', '.join(map(str, seeds))}"
+    return f"mean, bars: {kinds}; {unit} per setting: {', '.join(map(str, seeds))}"
 
 
 def _loss_axis(ax, scores) -> None:

@@ -97,9 +97,10 @@ def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:
 
 def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
     """The figures the tables allow, keyed by the names of ``FIGURES`` and ``TEAM_FIGURES``; with
-    several training draws, Figs 3-4 across draws and ``DRAW_FIGURES`` (``_across_draws``)."""
+    several training draws, Figs 3-8 across draws and ``DRAW_FIGURES`` (``_across_draws``)."""
     figs: dict[str, plt.Figure] = {}
-    if len(draws_mod.draw_ids(tables)) > 1:
+    several = len(draws_mod.draw_ids(tables)) > 1
+    if several:
         figs.update(_across_draws(draws_mod.split(tables)))
     games = tables.get("games")
     if games is not None and len(games) and "fig3_scores" not in figs:
@@ -116,7 +117,7 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
         if "unit" in steps.columns:
             figs["fig4_option_by_step_units"] = fig_managers.plot_option_by_step_units(steps)
     summary = tables.get("summary")
-    if summary is not None:
+    if summary is not None and not several:
         weights = settings.aggregate_settings(summary, schema.WEIGHT_GRID)
         if len(weights):
             figs["fig5_score_vs_w"] = fig_sweeps.plot_score_vs_w(weights)
@@ -131,9 +132,8 @@ def build_figures(tables: dict[str, pd.DataFrame]) -> dict[str, plt.Figure]:
 
 
 def _across_draws(per_draw: list[dict[str, pd.DataFrame]]) -> dict[str, plt.Figure]:
-    """Figs 3 and 4 across the study's draws (mean over draws, band across them) and the
-    performance profiles, as far as every draw's tables allow. Figs 5-8 read summary.csv as one
-    draw does, every draw's trials at a setting pooled as its seeds."""
+    """Figs 3-8 across the study's draws (mean over draws, band across them) and the performance
+    profiles, as far as every draw's tables allow."""
     figs: dict[str, plt.Figure] = {}
     if all(t.get("games") is not None and len(t["games"]) for t in per_draw):
         games = pd.concat([t["games"] for t in per_draw])
@@ -144,6 +144,23 @@ def _across_draws(per_draw: list[dict[str, pd.DataFrame]]) -> dict[str, plt.Figu
     shares = across.shares_by_step(per_draw)
     if shares is not None:
         figs["fig4_option_by_step"] = fig_managers.plot_option_by_step_across(shares)
+    # Figs 5-8 draw the across-draw rows as they draw aggregate_settings' rows of one draw
+    sweeps = {
+        schema.WEIGHT_GRID: (
+            ("fig5_score_vs_w", fig_sweeps.plot_score_vs_w),
+            ("fig6_shares_vs_w", fig_sweeps.plot_shares_vs_w),
+        ),
+        schema.COSTS_GRID: (
+            ("fig7_score_vs_costs", fig_sweeps.plot_score_vs_costs),
+            ("fig8_shares_vs_costs", fig_sweeps.plot_shares_vs_costs),
+        ),
+    }
+    for grid, ((score, plot_score), (share, plot_shares)) in sweeps.items():
+        rows = across.settings_table(per_draw, grid)
+        if len(rows):
+            figs[score] = plot_score(rows)
+            if (rows["manager"] == "learned").any():
+                figs[share] = plot_shares(rows)
     return figs
 
 

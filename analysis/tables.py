@@ -143,7 +143,7 @@ def scores_frame(content: dict, grid: str) -> pd.DataFrame | None:
                 row.update(
                     {f"{m}_score": r["score"], f"{m}_ci_low": r["score_ci_low"], f"{m}_ci_high": r["score_ci_high"]}
                 )
-            row["ci"] = " / ".join(sorted(set(g["ci"])))
+            row["ci"] = " / ".join(sorted(set(g["err_kind"])))
             wide.append(row)
         return pd.DataFrame(wide)
     scores = (content.get("sweep_scores") or {}).get(grid)

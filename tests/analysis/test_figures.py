@@ -337,6 +337,22 @@ def test_several_draws_draw_figs_3_4_across_draws_and_the_profiles(three_draws):
     np.testing.assert_allclose(lines["learned (DQN)"].get_ydata(), profiles["managers"]["learned"]["profile"])
     assert "lower is better" in ax.get_xlabel() and "≤ τ" in ax.get_ylabel()
 
+    # Figs 5-8: each draw's setting means, then the mean over draws with its band
+    rows = across.settings_table(per_draw, "costs")
+    learned = rows[rows["manager"] == "learned"]
+    one = [settings.aggregate_settings(d["summary"], "costs") for d in per_draw]
+    own = np.mean([a[a["manager"] == "learned"]["score"].to_numpy() for a in one], axis=0)
+    np.testing.assert_allclose(learned["score"], own)
+    drawn = _errorbars(built["fig7_score_vs_costs"].axes[0])
+    ((label, (_, y, low, _high)),) = [(k, v) for k, v in drawn.items() if k.startswith("learned")]
+    np.testing.assert_allclose(y, learned["score"])
+    np.testing.assert_allclose(low, learned["score_ci_low"])
+    assert "training draws" in label and "draws per setting: 3" in label
+    bars = _bars(built["fig6_shares_vs_w"].axes[0])
+    weights = across.settings_table(per_draw, "weight_ratio")
+    none = weights[weights["manager"] == "learned"]["share_none"]
+    np.testing.assert_allclose([p.get_height() for p in bars[0]], none)
+
 
 def test_several_draws_are_written_with_the_profiles(tmp_path, three_draws):
     written = figures.draw_figures(tmp_path, three_draws)
