@@ -149,12 +149,15 @@ def build_parser() -> argparse.ArgumentParser:
         "fastest on a cluster with a CPU per setting)",
     )
     p.add_argument(
+        "--draws",
         "--seeds",
+        dest="draws",
         type=int,
         default=None,
-        metavar="N",
-        help="run the study at N Tier I training seeds (the profile's seed and the next N-1), over tier1.seeds, "
-        "and write their table to <results>/<profile>_seeds/",
+        metavar="K",
+        help="run the study at K training draws (a Tier I seed with its own Tier II seeds; draw 0 is the "
+        "profile's own study), over tier1.draws, and judge the claims across them in "
+        "<results>/<profile>_draws<K>/ (--seeds is an alias)",
     )
     p.set_defaults(func=_sweep)
 

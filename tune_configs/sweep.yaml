@@ -21,11 +21,13 @@ defaults:
     # Deep-merged over that profile (same keys as tier1.yaml), e.g. a smaller budget for a test.
     # Part of what a checkpoint in the default folder is checked against.
     overrides: {}
-    # Tier I training seeds the study runs at (`--seeds` overrides): 1 = the Tier I profile's own
-    # seed; N > 1 also runs it at the next N-1 seeds, each as `<profile>_seed<k>` with its own
-    # workers, experiments and results, and writes one table of all of them (resource values,
-    # the seven verdicts, how many seeds pass each claim) to <results>/<profile>_seeds/.
-    seeds: 1
+    # Training draws of the study (`--draws` overrides; design.md §8.2). A draw is one Tier I
+    # training seed with its own Tier II seeds; every draw plays the same held-out games. 1 = the
+    # study itself (draw 0: the Tier I profile's seed). K > 1 also runs draws 1..K-1, each as
+    # `<profile>_draw<k>` (workers at the profile's seed + k, Tier II seeds derived from k), trains
+    # their missing workers at once, and writes the study of all draws, judged across them, to
+    # <results>/<profile>_draws<K>/.
+    draws: 1
 
   tier2:                 # the manager each trial trains
     # Profile of tune_configs/tier2.yaml that every trial trains with; the trial's w, costs and

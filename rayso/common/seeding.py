@@ -25,3 +25,16 @@ def spawn_generators(entropy: int | Sequence[int], n: int) -> list[np.random.Gen
 TIER1_EVAL_SEED_BASE = 500_000_000
 EVAL_SEED_BASE = 10**9
 TRAIN_SEED_LIMIT = EVAL_SEED_BASE
+
+
+def draw_seed(seed: int, draw: int) -> int:
+    """Training seed ``seed`` of a study at training draw ``draw``: draw 0 keeps it (a one-draw
+    study is the study itself); draw k > 0 takes the first word of ``SeedSequence([seed, k])``
+    below ``TRAIN_SEED_LIMIT``, so every draw's seed is its own (and its world streams, which
+    ``spawn_generators`` draws from it, never meet another draw's). Training worlds draw their
+    seeds below the held-out bases whatever the seed, so no draw trains on a held-out game."""
+    if draw < 0:
+        raise ValueError(f"draw {draw} must be >= 0")
+    if draw == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(draw)]).generate_state(1, np.uint64)[0] % TRAIN_SEED_LIMIT)

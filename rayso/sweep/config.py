@@ -25,7 +25,7 @@ from typing import Any
 from rayso.common.config import build, config_path, deep_merge, load_profile, require, require_held_out
 from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS, WORKERS_MANIFEST
-from rayso.common.seeding import EVAL_SEED_BASE
+from rayso.common.seeding import EVAL_SEED_BASE, draw_seed
 from rayso.tier1.config import Tier1Config
 
 SWEEP_FILE = "sweep.yaml"
@@ -77,12 +77,12 @@ class SweepTier1Settings:
     profile: str = "quick"
     workers: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
-    seeds: int = 1
+    draws: int = 1
 
     def __post_init__(self) -> None:
         require(bool(self.profile), "tier1.profile", "must not be empty")
         require(
-            isinstance(self.seeds, int) and self.seeds >= 1, "tier1.seeds", f"= {self.seeds!r} must be an integer >= 1"
+            isinstance(self.draws, int) and self.draws >= 1, "tier1.draws", f"= {self.draws!r} must be an integer >= 1"
         )
 
     def config(self, seed: int | None = None) -> Tier1Config:
@@ -186,8 +186,11 @@ class SweepPlan:
     # Whether the user named the Tier I checkpoint (``tier1.workers`` or ``--workers``): a named
     # one is used as it is; the default folder must match the configured Tier I profile.
     workers_named: bool = False
-    # Tier I training seed over the Tier I profile's ``tier1.seed`` (a study of ``--seeds``).
+    # Tier I training seed over the Tier I profile's ``tier1.seed`` (draw k > 0 of ``--draws``).
     tier1_seed: int | None = None
+    # The training draw this plan is (``--draws``): its Tier I seed is the profile's + draw, its
+    # Tier II seeds ``draw_seed(seed, draw)``; draw 0 is the profile's own study.
+    draw: int = 0
 
     def tier1_config(self) -> Tier1Config:
         """The Tier I config the sweep trains when its checkpoint is missing (and checks a
@@ -252,15 +255,16 @@ def plan(
     grids: str | None = None,
     storage_path: str | None = None,
     workers: str | os.PathLike | None = None,
-    tier1_seed: int | None = None,
+    draw: int = 0,
 ) -> SweepPlan:
     """Load ``sweep.yaml`` (or ``config``) at ``profile`` and every grid it names at the same
     profile (grid files live beside the sweep file); ``grids`` is a comma-separated subset;
     ``workers`` (``--workers``) names the Tier I checkpoint over ``tier1.workers``.
 
-    ``tier1_seed`` trains the workers at another seed than the Tier I profile's: that study is
-    ``<profile>_seed<k>``, with its own checkpoints, Tune storage and results beside the
-    profile's (the profile's own seed is the profile's study itself)."""
+    ``draw`` k > 0 is training draw k of the study (``--draws``): workers trained at the Tier I
+    profile's seed + k, every trial's Tier II seed ``draw_seed(seed, k)``; that study is
+    ``<profile>_draw<k>``, with its own checkpoints, Tune storage and results beside the
+    profile's (draw 0 is the profile's study itself)."""
     path = Path(config) if config else config_path(SWEEP_FILE)
     cfg = build(SweepConfig, load_profile(path, profile))
     names = list(cfg.grids)
@@ -271,19 +275,19 @@ def plan(
             raise ValueError(f"unknown grid `{unknown[0]}` in --grids (this profile has: {', '.join(names)})")
         names = wanted
     config_dir = path.parent
-    label = profile
-    if tier1_seed is not None:
+    label, tier1_seed = profile, None
+    if draw:
         require(
             workers is None and cfg.tier1.workers is None,
-            "--seeds",
-            "trains each seed's own workers: drop --workers / tier1.workers",
+            "--draws",
+            "trains each draw's own workers: drop --workers / tier1.workers",
         )
-        if tier1_seed == cfg.tier1.config().tier1.seed:
-            tier1_seed = None
-        else:
-            label = f"{profile}_seed{tier1_seed}"
+        label, tier1_seed = f"{profile}_draw{draw}", cfg.tier1.config().tier1.seed + draw
     loaded = {name: load_grid(name, profile, config_dir) for name in names}
-    points = {name: expand(name, g) for name, g in loaded.items()}
+    points = {
+        name: [dataclasses.replace(p, seed=draw_seed(p.seed, draw)) for p in expand(name, g)]
+        for name, g in loaded.items()
+    }
     storage = storage_path or cfg.tune.storage_path or str(Path(cfg.checkpoints) / label / "sweep")
     if not _is_uri(storage):
         storage = str(Path(storage).resolve())  # Tune wants an absolute local path
@@ -301,6 +305,7 @@ def plan(
         folder,
         workers_named=bool(named),
         tier1_seed=tier1_seed,
+        draw=draw,
     )
 
 

@@ -8,8 +8,9 @@ inference only (``workers/``: each actor checksummed, ``rayso.tier1.actors``), b
 manifest.json's ``workers_checkpoint``, and ``timings.json`` (the wall seconds of each stage; ``tier1_train_s``
 is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
-(``rayso.common.io.portable_path``). A seeds table's folder (``rayso sweep --seeds``) publishes
-its table and README. Everything is read and checked before anything is written; a missing or
+(``rayso.common.io.portable_path``). The study of several draws (``rayso sweep --draws``,
+``<profile>_draws<K>``) is published as any study, with draw 0's workers; each draw's own study is
+published on its own. Everything is read and checked before anything is written; a missing or
 incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
 
@@ -24,8 +25,6 @@ from pathlib import Path
 from typing import Any
 
 from analysis.report import JSON_FILE, REPORT_FILE
-from analysis.seeds import REPORT_FILE as SEEDS_README
-from analysis.seeds import TABLE_FILE as SEEDS_TABLE
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
 from rayso.common.schema import MANIFEST_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
@@ -43,7 +42,6 @@ COPIED = (
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
 OPTIONAL = ("trial_games.csv", "units.csv")
-SEEDS_FILES = (SEEDS_TABLE, SEEDS_README)  # a folder of `rayso sweep --seeds`
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
@@ -104,23 +102,12 @@ def _rewrite_images(report: str, figures: set[str], results: Path) -> str:
     return IMAGE.sub(fix, report)
 
 
-def collect_seeds(results: Path) -> dict[str, bytes]:
-    """A seeds table's folder (``rayso sweep --seeds``): its table and its README; each seed's
-    study is published on its own (``rayso results --profile <profile>_seed<k>``)."""
-    missing = [name for name in SEEDS_FILES if not (results / name).is_file()]
-    if missing:
-        raise ValueError(f"`{results}` is incomplete: no {', '.join(missing)}")
-    return {name: (results / name).read_bytes() for name in SEEDS_FILES}
-
-
 def collect(results: str | os.PathLike) -> dict[str, bytes]:
     """The published folder's files (relative path -> content) from ``results``; ValueError
     naming what is missing or unreadable."""
     results = Path(results)
     if not results.is_dir():
         raise ValueError(f"results folder `{results}` does not exist")
-    if (results / SEEDS_TABLE).is_file():
-        return collect_seeds(results)
     missing = [name for name in COPIED if not (results / name).is_file()]
     pngs = sorted((results / "figures").glob("*.png")) if (results / "figures").is_dir() else []
     if not pngs:

@@ -55,8 +55,8 @@ from rayso.common.schema import (
 from rayso.heuristics import tree as tree_mod
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
+from rayso.sweep.draws import combine, draw_plans, finished, train_missing_workers
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
-from rayso.sweep.seeds import seed_plans, write_table
 from rayso.sweep.trial import (
     MANAGER_DIR,
     OPTION_BY_STEP_COLUMNS,
@@ -613,16 +613,18 @@ def with_bundle_size(p: SweepPlan, bundle_size: int | None) -> SweepPlan:
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
-    """``rayso sweep``: the study at each Tier I training seed it names (``--seeds`` or
-    ``tier1.seeds``; 1: the profile's own), every plan validated before anything runs; with more
-    than one seed, their table (``rayso.sweep.seeds``). The record of the last study."""
+    """``rayso sweep``: the study at each training draw (``--draws`` or ``tier1.draws``; 1: the
+    profile's own study), every plan validated before anything runs; with more than one draw,
+    their missing workers trained at once, each draw's unfinished study run, and the study of
+    all draws written and judged across them (``rayso.sweep.draws``). The record of the last
+    study run."""
     # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     if not getattr(args, "verbose", False):
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
-    plans = seed_plans(args, lambda seed: make_plan(args, seed))
+    plans = draw_plans(args, lambda draw: make_plan(args, draw))
     for p in plans:
         print(describe(p), flush=True)
     address, source = address_source(args)
@@ -632,13 +634,23 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         validate(p)
     errors: list[str] = []
     record: dict[str, Any] = {}
-    for p in plans:
+    verbose = bool(getattr(args, "verbose", False))
+    if len(plans) > 1:
+        start_ray(plans[0], address, source)
         try:
-            record = run(p, address, source, verbose=bool(getattr(args, "verbose", False)))
+            train_missing_workers(plans, verbose)
+        finally:
+            ray.shutdown()
+    for p in plans:
+        if len(plans) > 1 and finished(p):
+            print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
+            continue
+        try:
+            record = run(p, address, source, verbose=verbose)
         except SweepError as err:
             errors += err.lines()
-    if len(plans) > 1:
-        write_table(plans)
+    if len(plans) > 1 and not errors:
+        write_combined(plans)
     if errors:
         sys.stdout.flush()
         for line in errors:
@@ -647,8 +659,19 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     return record
 
 
-def make_plan(args: argparse.Namespace, tier1_seed: int | None = None) -> SweepPlan:
-    """The plan of ``args`` (at ``tier1_seed``, one study of ``--seeds``)."""
+def write_combined(plans: list[SweepPlan]) -> None:
+    """The study of all draws (``rayso.sweep.draws.combine``), its figures and its report across draws."""
+    out = combine(plans)
+    draw_figures(out)
+    report, _ = write_report(out, draw_figures=False)
+    claims = json.loads((out / "heuristics.json").read_text())["claims"]
+    print(f"{len(plans)} draws -> {out}; report: {report}", flush=True)
+    for c in claims:
+        print(f"  claim {c['id']}: {c['status']} across {len(plans)} draws", flush=True)
+
+
+def make_plan(args: argparse.Namespace, draw: int = 0) -> SweepPlan:
+    """The plan of ``args`` at training ``draw`` (0: the profile's own study)."""
     return with_bundle_size(
         with_concurrency(
             plan(
@@ -657,7 +680,7 @@ def make_plan(args: argparse.Namespace, tier1_seed: int | None = None) -> SweepP
                 getattr(args, "grids", None),
                 getattr(args, "storage_path", None),
                 getattr(args, "workers", None),
-                tier1_seed=tier1_seed,
+                draw=draw,
             ),
             getattr(args, "max_concurrent_trials", None),
         ),

@@ -192,18 +192,3 @@ def test_an_output_over_the_size_limit_is_refused(repo, capsys, monkeypatch):
     assert _run() == 2
     assert "over the limit of 10000 bytes" in capsys.readouterr().err
     assert not (repo / "docs").exists()
-
-
-def test_a_seeds_table_is_published_as_its_table_and_readme(tmp_path, capsys):
-    """`rayso results` on a `rayso sweep --seeds` folder copies seeds.csv and README.md; without
-    its README it is refused, nothing written."""
-    results, out = tmp_path / "quick_seeds", tmp_path / "docs" / "quick_seeds"
-    results.mkdir()
-    (results / "seeds.csv").write_text("seed,claims_passed\n0,7\n")
-    assert main(["results", "--results", str(results), "--out", str(out)]) != 0
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "README.md" in err[0] and not out.exists()
-    (results / "README.md").write_text("# quick over 1 Tier I training seeds\n")
-    assert main(["results", "--results", str(results), "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["README.md", "seeds.csv"]
-    assert (out / "seeds.csv").read_bytes() == (results / "seeds.csv").read_bytes()

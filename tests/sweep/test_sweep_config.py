@@ -16,6 +16,7 @@ from rayso import cli
 from rayso.common.config import CONFIG_DIR
 from rayso.common.grids import load_grid, paper_cost_pairs
 from rayso.common.schema import OPTIONS, SUMMARY_COLUMNS
+from rayso.common.seeding import EVAL_SEED_BASE, draw_seed
 from rayso.sweep.config import bundle_points, expand, plan
 from rayso.sweep.run import TrialOutput, aggregate
 from rayso.sweep.trial import (
@@ -253,25 +254,37 @@ def test_unknown_grid_subset_is_refused(tiny, capsys):
 
 @pytest.mark.parametrize(
     ("extra", "needle"),
-    [(["--seeds", "0"], "`--seeds` = 0"), (["--seeds", "2"], "`--seeds` trains each seed's own workers")],
+    [
+        (["--draws", "0"], "`--draws` = 0"),
+        (["--seeds", "0"], "`--draws` = 0"),  # the alias
+        (["--draws", "2"], "`--draws` trains each draw's own workers"),
+    ],
 )
-def test_bad_seeds_are_refused(tiny, capsys, extra, needle):
-    """`--seeds` below 1, or with a named Tier I checkpoint (one set of workers cannot be three
-    seeds' workers): one line before Ray starts, nothing written."""
+def test_bad_draws_are_refused(tiny, capsys, extra, needle):
+    """`--draws` below 1, or with a named Tier I checkpoint (one set of workers cannot be three
+    draws' workers): one line before Ray starts, nothing written."""
     tmp_path, config = tiny
     _refused(capsys, ["sweep", "--profile", "tiny", "--config", str(config), *extra], tmp_path, needle)
 
 
-def test_a_seed_study_has_folders_of_its_own_and_the_profiles_seed_is_the_profile(tmp_path):
+def test_a_draw_has_folders_of_its_own_and_draw_0_is_the_profile(tmp_path):
+    """Draw k trains at the Tier I profile's seed + k, its trials at ``draw_seed(seed, k)``, into
+    folders of its own; draw 0 is the profile's study itself."""
     config = write_tiny_config(tmp_path, None, tier1_overrides={"tier1": {"seed": 7}})
-    own, other = plan("tiny", config, tier1_seed=7), plan("tiny", config, tier1_seed=9)
+    own, other = plan("tiny", config, draw=0), plan("tiny", config, draw=2)
     assert own == plan("tiny", config) and own.tier1_config().tier1.seed == 7
-    assert other.profile == "tiny_seed9" and other.tier1_config().tier1.seed == 9
-    assert other.results == tmp_path / "results" / "tiny_seed9"
-    assert other.workers == tmp_path / "checkpoints" / "tiny_seed9" / "tier1"
-    assert other.storage_path == str(tmp_path / "checkpoints" / "tiny_seed9" / "sweep")
-    assert other.experiment_name("costs").startswith("tiny_seed9_costs_")
-    # Seed aside, both studies train the same recipe: the overrides reach the Tier I config.
+    assert other.profile == "tiny_draw2" and other.tier1_config().tier1.seed == 9 and other.draw == 2
+    assert other.results == tmp_path / "results" / "tiny_draw2"
+    assert other.workers == tmp_path / "checkpoints" / "tiny_draw2" / "tier1"
+    assert other.storage_path == str(tmp_path / "checkpoints" / "tiny_draw2" / "sweep")
+    assert other.experiment_name("costs").startswith("tiny_draw2_costs_")
+    # Tier II seeds: the profile's at draw 0, derived (and distinct) at draw 2, below the held-out base
+    for grid in own.points:
+        seeds0 = [p.seed for p in own.points[grid]]
+        seeds2 = [p.seed for p in other.points[grid]]
+        assert seeds2 == [draw_seed(s, 2) for s in seeds0] and not set(seeds0) & set(seeds2)
+        assert all(0 <= s < EVAL_SEED_BASE for s in seeds2)
+    # Seed aside, both draws train the same recipe: the overrides reach the Tier I config.
     assert own.tier1_config().training_record() == {
         **other.tier1_config().training_record(),
         "tier1": {**other.tier1_config().training_record()["tier1"], "seed": 7},
@@ -610,7 +623,7 @@ def test_timings_of_a_study_split_over_runs_keep_every_stage():
 
 def test_timings_of_a_resumed_grid_add_up():
     """A grid resumed in its same Tune experiment (a cut-off run, or a finished study run again,
-    as `--seeds` does for the profile's own seed) adds its time; a new experiment replaces it."""
+    as `--draws` does for draw 0) adds its time; a new experiment replaces it."""
     from rayso.sweep.run import merge_timings
 
     first = {"grids_s": {"costs": 76.4}, "experiments": {"costs": "quick_costs_f8a8e980"}, "total_s": 773.8}

@@ -1,0 +1,126 @@
+"""``rayso sweep --draws K``: the study at K training draws, judged across them.
+
+Draw k of a profile is the plan ``plan(..., draw=k)``: its workers trained at the Tier I
+profile's seed + k, its trials' Tier II seeds ``draw_seed(seed, k)``; draw 0 is the profile's
+own study, so ``--draws 1`` is the study itself and a finished ``make sweep`` is draw 0 of any
+``--draws``. Every draw plays the same held-out games.
+
+The run: every draw's missing workers are trained at once (``tier1.train.train_draws``: the
+concurrent trials of one Tune experiment), then each draw's study runs as a one-draw study does
+(its grids, its Figs 3-4 evaluation, its report), skipping a draw whose study has finished
+(``finished``). Last, ``combine`` writes the study of all draws, ``<results>/<profile>_draws<K>/``:
+every table of the draws with its ``draw`` column (``analysis.draws``), and the report and
+figures across draws. A rerun after a SIGKILL anywhere resumes: the Tier I experiment from its
+saved state, each draw's study as a study resumes, and the combined study is rebuilt from the
+draws' tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from analysis.draws import DRAW, tag
+from analysis.figures import TABLES
+from rayso.common.console import GamesProgress
+from rayso.common.io import atomic_write, read_json, write_csv, write_json
+from rayso.common.schema import (
+    DECISIONS_FILE,
+    MANIFEST_FILE,
+    TREE_FILE,
+    TREE_FIT_FILE,
+    TRIALS_FILE,
+    WORKERS_MANIFEST,
+)
+from rayso.sweep.config import SweepPlan, workers_fingerprint
+from rayso.tier1.resource_value import TIER1_EVAL
+from rayso.tier1.train import train_draws
+
+RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written last
+TRIAL_GAMES_FILE = "trial_games.csv"
+# Copied from draw 0 into the combined study: the report's sections before the claims describe it.
+DRAW0_FILES = (TIER1_EVAL, DECISIONS_FILE, TREE_FILE, TREE_FIT_FILE)
+
+
+def draw_plans(args: argparse.Namespace, make: Callable[[int], SweepPlan]) -> list[SweepPlan]:
+    """One plan per training draw: ``--draws`` (alias ``--seeds``) over the config's ``tier1.draws``."""
+    base = make(0)
+    n = getattr(args, "draws", None)
+    if n is not None and n < 1:
+        raise ValueError(f"`--draws` = {n} must be >= 1")
+    n = n or base.config.tier1.draws
+    return [base, *(make(k) for k in range(1, n))]
+
+
+def train_missing_workers(plans: list[SweepPlan], verbose: bool = False) -> None:
+    """Train, as one Tune experiment, the workers of every draw that has none yet (Ray is up)."""
+    missing = [p for p in plans if not (p.workers / WORKERS_MANIFEST).is_file()]
+    if len(missing) < 2:
+        return  # one draw trains its own in its study, as a one-draw study does
+    cfgs = [p.tier1_config() for p in missing]
+    print(
+        f"Tier I: training {len(missing)} draws at once (seeds {', '.join(str(c.tier1.seed) for c in cfgs)})",
+        flush=True,
+    )
+    storage = plans[0].workers.parent.parent / f"{plans[0].profile}_draws" / "tune"
+    progress = GamesProgress(cfgs[0].tier1.games, cfgs[0].env.max_steps, runs=len(cfgs))
+    train_draws(cfgs, [p.workers for p in missing], storage, 1 if verbose else 0, [progress])
+
+
+def finished(p: SweepPlan) -> bool:
+    """Whether draw ``p``'s study has run to its end over these workers and grids with no error:
+    its record names the same experiments (the same points, config and workers fingerprint)."""
+    path = p.results / RECORD_FILE
+    if not path.is_file() or not (p.workers / WORKERS_MANIFEST).is_file():
+        return False
+    record = json.loads(path.read_text())
+    return (
+        not record.get("errored")
+        and record.get("experiments") == {g: p.experiment_name(g) for g in p.points}
+        and record.get("workers_fingerprint") == workers_fingerprint(p.workers)
+    )
+
+
+def combined_folder(plans: list[SweepPlan]) -> Path:
+    return plans[0].results.parent / f"{plans[0].profile}_draws{len(plans)}"
+
+
+def combine(plans: list[SweepPlan]) -> Path:
+    """The study of all draws under ``combined_folder``: each table of the draws' results with
+    its ``draw`` column, trials.json with each trial's draw, manifest.json (draw 0's, with every
+    draw's study, seed and workers), and draw 0's Tier I table and rule tree. Written from the
+    draws' own results, so a rerun rebuilds it exactly."""
+    out = combined_folder(plans)
+    out.mkdir(parents=True, exist_ok=True)
+    files = [file for file, _ in TABLES.values()] + [TRIAL_GAMES_FILE]
+    for file in files:
+        frames = [tag(pd.read_csv(p.results / file), p.draw) for p in plans if (p.results / file).is_file()]
+        if len(frames) == len(plans):
+            write_csv(out / file, pd.concat(frames, ignore_index=True))
+    trials = [{**t, DRAW: p.draw} for p in plans for t in read_json(p.results / TRIALS_FILE)["trials"]]
+    write_json(out / TRIALS_FILE, {"trials": trials})
+    manifest: dict[str, Any] = read_json(plans[0].results / MANIFEST_FILE)
+    manifest["draws"] = [
+        {
+            DRAW: p.draw,
+            "study": p.profile,
+            "tier1_seed": p.tier1_config().tier1.seed,
+            "workers_checkpoint": str(p.workers),
+            "workers_fingerprint": workers_fingerprint(p.workers),
+        }
+        for p in plans
+    ]
+    write_json(out / MANIFEST_FILE, manifest)
+    for name in DRAW0_FILES:
+        source = plans[0].results / name
+        if not source.is_file() and name == TIER1_EVAL:
+            source = plans[0].workers / name
+        if source.is_file():
+            atomic_write(out / name, lambda tmp, source=source: shutil.copyfile(source, tmp))
+    return out

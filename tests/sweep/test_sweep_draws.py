@@ -1,0 +1,119 @@
+"""``rayso sweep --draws 3`` on a tiny config, end to end: killed, resumed, rerun, and against an
+uninterrupted run.
+
+Run 1 SIGKILLs itself once Tune's saved state of the Tier I draws experiment marks one draw
+finished (a deterministic point: ``rayso.common.faults``). Run 2 resumes it: the finished draw is
+not trained again, the other two are, and each draw's study and the study of all three are
+written. Run 3 finds every draw finished and runs none again. An uninterrupted run elsewhere
+gives the same tables, byte for byte.
+
+Budget: about 8 minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+
+import pandas as pd
+import pytest
+from support.sweep import REPO, sweep_command, sweep_env, write_tiny_config
+
+from rayso.common.faults import ENV_VAR as KILL_ENV
+from rayso.tier1.workers import training_record
+
+TINY_TIER1 = {
+    "tier1": {"games": 4, "num_envs": 2, "checkpoint_games": 4, "torch_threads": 1},
+    "ddpg": {
+        "actor_hiddens": [16],
+        "critic_hiddens": [16],
+        "batch_size": 32,
+        "learning_starts": 100,
+        "initial_random_steps": 50,
+        "updates_per_step": 0.05,
+    },
+    "eval": {"games": 20},
+}
+DRAWS, TIMEOUT_S = 3, 900
+TABLES = ("summary.csv", "games.csv", "option_by_step.csv", "trial_games.csv")
+
+pytestmark = pytest.mark.slow
+
+
+def _run(config, env=None):
+    return subprocess.run(
+        sweep_command(config, "tiny", "--draws", str(DRAWS)),
+        cwd=REPO,
+        env={**sweep_env(), **(env or {})},
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        start_new_session=True,
+    )
+
+
+def _finished_tier1(root) -> dict[str, int]:
+    """The Tier I draws experiment's finished trials: trial folder -> its newest file's mtime."""
+    out = {}
+    for state in (root / "checkpoints" / "tiny_draws" / "tune").glob("*/experiment_state-*.json"):
+        for trial in json.loads(state.read_text())["trial_data"]:
+            meta = json.loads(trial[0])
+            if meta.get("status") == "TERMINATED":
+                folder = state.parent / meta["relative_logdir"]
+                out[folder.name] = max(f.stat().st_mtime_ns for f in folder.rglob("*") if f.is_file())
+    return out
+
+
+@pytest.fixture(scope="module")
+def draws(tmp_path_factory):
+    root = tmp_path_factory.mktemp("draws")
+    config = write_tiny_config(root, None, tier1_overrides=TINY_TIER1)
+    killed = _run(config, {KILL_ENV: "finished>=1"})
+    finished_before = _finished_tier1(root)
+    resumed = _run(config)
+    finished_after = _finished_tier1(root)
+    again = _run(config)
+    clean_root = tmp_path_factory.mktemp("draws_clean")
+    clean = _run(write_tiny_config(clean_root, None, tier1_overrides=TINY_TIER1))
+    return root, clean_root, killed, resumed, again, clean, finished_before, finished_after
+
+
+def test_the_kill_is_a_sigkill_after_one_draw_finished(draws):
+    _, _, killed, *_, finished_before, _ = draws
+    assert killed.returncode == -signal.SIGKILL, killed.stdout[-3000:] + killed.stderr[-3000:]
+    assert "training 3 draws at once" in killed.stdout and len(finished_before) >= 1
+
+
+def test_resume_trains_only_the_unfinished_draws_and_writes_every_study(draws):
+    root, _, _, resumed, _, _, finished_before, finished_after = draws
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert "resuming the Tune experiment" in resumed.stdout
+    # a draw finished before the kill was not trained again: its trial folder is untouched
+    assert {k: finished_after[k] for k in finished_before} == finished_before and len(finished_after) == DRAWS
+    for k, study in enumerate(["tiny", "tiny_draw1", "tiny_draw2"]):
+        assert training_record(root / "checkpoints" / study / "tier1")["config"]["tier1"]["seed"] == k
+        assert (root / "results" / study / "report.md").is_file()
+    combined = root / "results" / f"tiny_draws{DRAWS}"
+    summary = pd.read_csv(combined / "summary.csv")
+    assert sorted(summary["draw"].unique()) == [0, 1, 2]
+    report = (combined / "report.md").read_text()
+    assert f"**{DRAWS} training draws.**" in report and "| claim | across draws | draw 0 | draw 1 | draw 2 |" in report
+    assert all(f"claim {i}:" in resumed.stdout for i in range(1, 8))
+
+
+def test_a_rerun_runs_no_finished_draw_again(draws):
+    root, _, _, resumed, again, *_ = draws
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("has finished; kept") == DRAWS
+    assert "Tier I: training" not in again.stdout and "Tier I: no checkpoint" not in again.stdout
+
+
+def test_the_resumed_study_equals_an_uninterrupted_one(draws):
+    root, clean_root, *_ = draws
+    clean = draws[5]
+    assert clean.returncode == 0, clean.stderr[-3000:]
+    for name in TABLES:
+        a = root / "results" / f"tiny_draws{DRAWS}" / name
+        b = clean_root / "results" / f"tiny_draws{DRAWS}" / name
+        assert a.read_bytes() == b.read_bytes(), name
