@@ -371,8 +371,8 @@ def improvement_section(content: dict) -> list[str]:
     out += [
         f"{improvement['better']}: rliable's probability of improvement over each draw's mean score on the "
         f"held-out games (every pair of draws compared, ties counting half); CI: {improvement['kind']}. "
-        "Figs 3 and 4 are drawn across draws; their tables below describe draw 0, and "
-        f"`{tables_mod.FOLDER}/fig3.csv` holds the across-draw numbers.",
+        "Figs 3-8 are drawn across draws; the tables of the sections below describe draw 0, and "
+        f"`{tables_mod.FOLDER}/` holds the across-draw numbers.",
         "",
         md_table(
             [

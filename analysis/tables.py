@@ -100,9 +100,9 @@ def fig3_frame(content: dict) -> pd.DataFrame | None:
     """Manager x mean score [CI]."""
     across = content.get("across_draws")
     if across:
-        return pd.DataFrame(across["managers"])[
-            ["manager", "draws", "games", "regret", "weighted_cost", "score", "score_ci_low", "score_ci_high", "ci"]
-        ]
+        rows = across.get("managers")  # none when a draw has no games.csv
+        columns = ["manager", "draws", "games", "regret", "weighted_cost", "score", "score_ci_low", "score_ci_high"]
+        return pd.DataFrame(rows)[[*columns, "ci"]] if rows else None
     managers = content.get("managers")
     if not managers:
         return None
