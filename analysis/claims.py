@@ -687,9 +687,26 @@ def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables]
         r = learned.iloc[0]
         ci = stats.Interval(float(r["diff_random"]), float(r["diff_random_ci_low"]), float(r["diff_random_ci_high"]),
                             int(r["seeds"]), str(r["err_kind"]))  # fmt: skip
-        return Estimate(ci.mean, interval=ci)
+        return Estimate(ci.mean, games=_paired_games(tables, grid, w, pair), interval=ci)
 
     return statistic
+
+
+def _paired_games(tables: Tables, grid: str, w: float | None, pair) -> np.ndarray | None:
+    """Claim 5 at one setting, per held-out game: learned - random (mean over the setting's Tier II
+    seeds), from trial_games.csv when it keeps random's games; None when it does not. Over one draw
+    the summary row's CI decides; across draws these games are resampled within each draw."""
+    games = tables.get("trial_games")
+    summary = tables.get("summary")
+    if games is None or "manager" not in games or summary is None:
+        return None
+    trials = _setting_rows(summary[summary["manager"] == "learned"], grid, w, pair)["trial"].unique()
+    rows = games[games["trial"].isin(trials)]
+    wide = rows.pivot_table(index=["trial", "seed"], columns="manager", values="score")
+    if not {"learned", "random"} <= set(wide.columns) or wide.empty:
+        return None
+    diff = (wide["learned"] - wide["random"]).groupby(level="seed").mean()  # (games,) over the seeds
+    return diff.to_numpy()
 
 
 def _same_setting(a: tuple, b: tuple) -> bool:

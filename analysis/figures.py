@@ -35,6 +35,8 @@ TABLES = {
     "summary": ("summary.csv", SUMMARY_COLUMNS),
     "option_by_step": ("option_by_step.csv", OPTION_BY_STEP_COLUMNS),
     "units": ("units.csv", UNIT_COLUMNS),  # several managers only
+    # every trial's per-game rows (learned, and random where the sweep keeps it: claim 5 per game)
+    "trial_games": ("trial_games.csv", ("grid", "trial", "game", "seed", "regret", "cost", "score")),
 }
 FIGURES = (
     "fig3_scores",

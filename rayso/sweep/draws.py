@@ -43,7 +43,6 @@ from rayso.tier1.resource_value import TIER1_EVAL
 from rayso.tier1.train import train_draws
 
 RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written last
-TRIAL_GAMES_FILE = "trial_games.csv"
 # Copied from draw 0 into the combined study: the report's sections before the claims describe it.
 DRAW0_FILES = (TIER1_EVAL, DECISIONS_FILE, TREE_FILE, TREE_FIT_FILE)
 
@@ -98,7 +97,7 @@ def combine(plans: list[SweepPlan]) -> Path:
     draws' own results, so a rerun rebuilds it exactly."""
     out = combined_folder(plans)
     out.mkdir(parents=True, exist_ok=True)
-    files = [file for file, _ in TABLES.values()] + [TRIAL_GAMES_FILE]
+    files = [file for file, _ in TABLES.values()]
     for file in files:
         frames = [tag(pd.read_csv(p.results / file), p.draw) for p in plans if (p.results / file).is_file()]
         if len(frames) == len(plans):

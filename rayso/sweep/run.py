@@ -283,7 +283,7 @@ def aggregate(
     outputs: list[TrialOutput], previous: Path | None = None, grids: set[str] | None = None
 ) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """summary, option_by_step, trial_games and units over all trials: one row per (grid, trial,
-    manager), (…, step, option), (grid, trial, game) and (grid, trial, unit, manager) (empty but
+    manager), (…, step, option), (grid, trial, manager, game) and (grid, trial, unit, manager) (empty but
     for several managers). Rows of other grids than ``grids``
     (those run this time; default: those in ``outputs``) are kept from ``previous`` (an earlier
     results folder), so ``--grids costs`` keeps the w sweep."""
@@ -297,7 +297,7 @@ def aggregate(
         "trial_games": (
             [o.games for o in outputs if o.games is not None],
             TRIAL_GAMES_COLUMNS,
-            ["grid", "trial", "game"],
+            ["grid", "trial", "manager", "game"],
         ),
         "units": (
             [o.units for o in outputs if o.units is not None],

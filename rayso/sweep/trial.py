@@ -165,13 +165,16 @@ UNITS_FILE = "units.csv"  # a trial's, and results/<profile>/'s, rows of UNIT_CO
 
 # results/<profile>/trial_games.csv: every trial's learned manager on each held-out game, so two
 # studies evaluated on the same games can be compared game by game at every setting.
-TRIAL_GAMES_COLUMNS = ("grid", "trial", "game", "seed", "regret", "cost", "score")
+TRIAL_GAMES_COLUMNS = ("grid", "trial", "manager", "game", "seed", "regret", "cost", "score")
+# The managers a claim reads at every setting (claim 5: learned against random), kept per game.
+TRIAL_GAMES_MANAGERS = ("learned", "random")
 
 
 def trial_games_rows(point: TrialPoint, games: pd.DataFrame) -> pd.DataFrame:
-    """The learned manager's rows of a trial's games.csv, keyed by the trial."""
-    learned = games[games["manager"] == "learned"]
-    out = learned.assign(grid=point.grid, trial=point.trial)
+    """The per-game rows of a trial's games.csv of the managers the claims read at every setting
+    (``TRIAL_GAMES_MANAGERS``), keyed by the trial."""
+    kept = games[games["manager"].isin(TRIAL_GAMES_MANAGERS)]
+    out = kept.assign(grid=point.grid, trial=point.trial)
     return out[list(TRIAL_GAMES_COLUMNS)].reset_index(drop=True)
 
 

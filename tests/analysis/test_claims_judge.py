@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import stats as sps
 from support.synthetic import make_games, make_steps, make_summary
@@ -111,3 +112,31 @@ def test_fewer_draws_than_the_minimum_decide_nothing_across_draws():
     judged = claims.judge(_point_condition(), [_draw(1.0), _draw(2.0)])
     assert stats.MIN_DRAWS == 3 and judged.draw_verdicts == ("pass", "pass")
     assert judged.verdict == "not decidable" and not judged.ci.defined and judged.ci.mean == pytest.approx(1.5)
+
+
+def _trial_games(summary, shift: float, games: int = 40, seed: int = 0):
+    """Per-game rows of learned and random at every trial of ``summary``: learned's per-game
+    scores are random's minus the summary's margin, moved by ``shift``, with noise."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    wide = summary.pivot_table(index=["grid", "trial"], columns="manager", values="score").reset_index()
+    for r in wide.itertuples(index=False):
+        base = rng.normal(r.random, 5.0, games)
+        learned = base - (r.random - r.learned) + shift + rng.normal(0, 1.0, games)
+        for m, score in (("learned", learned), ("random", base)):
+            cols = {"grid": r.grid, "trial": r.trial, "manager": m, "game": np.arange(games)}
+            cols.update(seed=10**9 + np.arange(games), regret=score, cost=0.0, score=score)
+            rows.append(pd.DataFrame(cols))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_claim5_across_draws_resamples_the_games_of_learned_and_random():
+    """With random's per-game rows kept (trial_games.csv), claim 5's settings are judged across
+    draws by the bootstrap over draws and their games; without them, over draws alone."""
+    summary = make_summary(seeds=1)
+    draws = [{"summary": summary, "trial_games": _trial_games(summary, 0.0, seed=k)} for k in range(3)]
+    judged = claims.judge_claims(draws, ids=(5,))[0]
+    setting = judged.details["conditions"]["claim5.weight_ratio.w=0.01"]
+    assert setting["ci"] == stats.DRAWS_GAMES_KIND and setting["verdict"] == "pass", setting
+    bare = claims.judge_claims([{"summary": summary}] * 3, ids=(5,))[0]
+    assert bare.details["conditions"]["claim5.weight_ratio.w=0.01"]["ci"] == stats.DRAWS_KIND

@@ -437,13 +437,14 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
     other_games.to_csv(tmp_path / "trial_games.csv", index=False)
 
     summary, obs, trial_games, _ = aggregate([first, second], previous=tmp_path)
-    # The learned manager's games of each trial: the later output's for costs_03, the kept grid's
-    # as they were.
-    learned = games[games["manager"] == "learned"]
+    # The learned and random managers' games of each trial: the later output's for costs_03, the
+    # kept grid's as they were.
     assert list(trial_games.columns) == list(TRIAL_GAMES_COLUMNS)
     assert sorted(set(trial_games["trial"])) == ["costs_03", "weight_ratio_00"]
-    again = trial_games[trial_games["trial"] == "costs_03"]
-    assert len(again) == len(learned) and np.allclose(again["score"], learned["score"] + 10.0)
+    for m in ("learned", "random"):
+        own = games[games["manager"] == m]
+        again = trial_games[(trial_games["trial"] == "costs_03") & (trial_games["manager"] == m)]
+        assert len(again) == len(own) and np.allclose(again["score"], own["score"] + 10.0)
     assert len(summary) == 4 and not summary.duplicated(["grid", "trial", "manager"]).any()
     rows = summary.set_index(["trial", "manager"])
     assert rows.loc[("costs_03", "learned"), "iterations"] == 5 and rows.loc[("costs_03", "random"), "iterations"] == 5

@@ -405,6 +405,11 @@ def test_summary_ci_columns_follow_from_the_trial_games_and_the_errored_trial_fa
         )
         score = stats.bootstrap_ci(games[games["manager"] == "learned"]["score"])
         np.testing.assert_allclose([row["score_ci_low"], row["score_ci_high"]], [score.low, score.high], **tol)
+        # trial_games.csv keeps every game of the managers claim 5 reads at each setting
+        kept = pd.read_csv(sweep.results / "trial_games.csv")
+        kept = kept[kept["trial"] == trial]
+        assert sorted(kept["manager"].unique()) == ["learned", "random"]
+        np.testing.assert_allclose(stats.paired_diff(kept, "learned", "random").mean, diff.mean, **tol)
     trials = json.loads((sweep.results / "trials.json").read_text())["trials"]
     assert {t["trial"]: t["status"] for t in trials} == {
         "weight_ratio_00": "finished",
