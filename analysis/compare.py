@@ -34,6 +34,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
@@ -179,6 +180,11 @@ def setting_rows(a: Study, b: Study, shared: list[tuple]) -> pd.DataFrame:
             if m == "score":
                 row["verdict"] = verdict(ci)
                 row["draws_b_better"] = sum(p["score_b"].mean() < p["score_a"].mean() for p in pairs)
+                if len(pairs) > 1:  # rliable's P(B better than A) over the draws, with its CI
+                    poi = stats.improvement_across_draws(
+                        [p["score_b"].mean() for p in pairs], [p["score_a"].mean() for p in pairs], better=stats.LOWER
+                    )
+                    row.update(p_b_better=poi.mean, p_b_better_ci_low=poi.low, p_b_better_ci_high=poi.high)  # fmt: skip
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -226,6 +232,17 @@ def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
     return rows.drop_duplicates(subset=[k for k in SETTING if k != "grid"], keep="first")
 
 
+def overall_improvement(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval | None:
+    """P(B better than A) over the draws, the distinct settings as rliable's tasks; None for one draw."""
+    if len(draws_of(a)) == 1:
+        return None
+    keys = [tuple(r[k] for k in SETTING) for _, r in distinct_settings(rows).iterrows()]
+    per = [[(p["score_b"].mean(), p["score_a"].mean()) for p in _pairs(a, b, key)] for key in keys]  # (S, D, 2)
+    x = np.array([[d[0] for d in s] for s in per]).T  # (D, S): B's mean score per draw and setting
+    y = np.array([[d[1] for d in s] for s in per]).T
+    return stats.improvement_across_draws(x, y, better=stats.LOWER)
+
+
 def overall(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval:
     """The mean B − A score over the distinct settings: with one draw its t CI over the settings;
     with several, each draw's mean over the settings, and the across-draw CI of those."""
@@ -237,7 +254,7 @@ def overall(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval:
     return stats.across_draws(pd.DataFrame(per_key).mean(axis=0).to_numpy())
 
 
-def headline(rows: pd.DataFrame, ci: stats.Interval) -> str:
+def headline(rows: pd.DataFrame, ci: stats.Interval, poi: stats.Interval | None = None) -> str:
     """Verdict counts over the distinct settings and the mean B − A over them with its CI."""
     once = distinct_settings(rows)
     n = {v: int((once["verdict"] == v).sum()) for v in ("A better", "B better", "not decidable")}
@@ -246,11 +263,20 @@ def headline(rows: pd.DataFrame, ci: stats.Interval) -> str:
     twice = f" (a setting in both grids counted once; {len(rows)} rows below)" if len(once) < len(rows) else ""
     return (
         f"**Score: B better at {n['B better']}, A better at {n['A better']}, not decidable at "
-        f"{n['not decidable']} of {len(once)} distinct settings{twice}; {mean}.**"
+        f"{n['not decidable']} of {len(once)} distinct settings{twice}; {mean}"
+        + (
+            f"; P(B better than A) = {_f(poi.mean)} [{_f(poi.low)}, {_f(poi.high)}] over the draws, the settings "
+            f"as tasks ({poi.kind})"
+            if poi is not None
+            else ""
+        )
+        + ".**"
     )
 
 
-def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: stats.Interval) -> str:
+def render(
+    a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: stats.Interval, poi: stats.Interval | None
+) -> str:
     draws = len(draws_of(a))
     kind = stats.BOOTSTRAP_KIND if draws == 1 else f"{stats.DRAWS_GAMES_KIND}, draw k of A against draw k of B"
     out = [
@@ -262,7 +288,7 @@ def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: s
         + ". Scores are losses (score = regret + w × cost, lower is better); B − A is the paired per-game "
         f"difference, mean [{kind}]; a verdict is given only where that CI excludes 0.",
         "",
-        headline(rows, total),
+        headline(rows, total, poi),
         "",
         "## Learned manager per setting",
         "",
@@ -270,14 +296,19 @@ def render(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: s
     by_draw = draws > 1
     out += [
         "| setting | score A | score B | score B − A [95% CI] | verdict | "
-        + ("B better at draws | " if by_draw else "")
+        + ("B better at draws | P(B better) [95% CI] | " if by_draw else "")
         + "regret B − A | cost B − A |",
-        "|---|---|---|---|---|---|---|" + ("---|" if by_draw else ""),
+        "|---|---|---|---|---|---|---|" + ("---|---|" if by_draw else ""),
     ]
     for _, r in rows.iterrows():
         key = tuple(r[k] for k in SETTING)
         diff = {m: f"{_f(r[f'{m}_diff'])} [{_f(r[f'{m}_diff_ci_low'])}, {_f(r[f'{m}_diff_ci_high'])}]" for m in METRICS}
-        at_draws = f"{int(r['draws_b_better'])}/{int(r['draws'])} | " if by_draw else ""
+        at_draws = (
+            f"{int(r['draws_b_better'])}/{int(r['draws'])} | {_f(r['p_b_better'])} "
+            f"[{_f(r['p_b_better_ci_low'])}, {_f(r['p_b_better_ci_high'])}] | "
+            if by_draw
+            else ""
+        )
         out.append(
             f"| {_setting_label(key)} | {_f(r['score_a'])} | {_f(r['score_b'])} | {diff['score']} | {r['verdict']} "
             f"| {at_draws}{diff['regret']} | {diff['cost']} |"
@@ -355,7 +386,8 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
     out = Path(out)
     figure = draw_fig4(a, b, out)
     table = write_csv(out / TABLE_FILE, rows)
-    report = write_text(out / REPORT_FILE, render(a, b, rows, figure, overall(a, b, rows)) + "\n")
+    total, poi = overall(a, b, rows), overall_improvement(a, b, rows)
+    report = write_text(out / REPORT_FILE, render(a, b, rows, figure, total, poi) + "\n")
     return [Path(p) for p in (report, table, figure) if p is not None]
 
 

@@ -202,10 +202,13 @@ def test_across_draws_b_better_at_every_draw(tmp_path):
     better = rows.loc[0.1]
     assert better["draws"] == 5 and better["draws_b_better"] == 5 and better["verdict"] == "B better"
     assert better["score_diff_ci_high"] < 0 and better["score_diff"] == pytest.approx(-3.0, abs=0.3)
+    # rliable's P(B better than A) pairs every draw of B with every draw of A (not draw k with
+    # draw k): the draws' own shifts (up to 3 apart) leave 1 of 25 pairs to A; its CI lies above 0.5
+    assert better["p_b_better"] == pytest.approx(24 / 25) and better["p_b_better_ci_low"] > 0.5
     assert (rows.drop(index=0.1)["verdict"] == "not decidable").all()  # the draws' shifts cancel in B − A
     text = (out / REPORT_FILE).read_text()
     assert "over 5 training draws" in text and "stratified bootstrap CI over training draws" in text
-    assert "| 5/5 |" in text
+    assert "| 5/5 | 0.96 [" in text and "P(B better than A) = " in text
 
 
 def test_studies_of_other_draws_are_refused(tmp_path, capsys):
