@@ -435,7 +435,8 @@ def render_markdown(content: dict) -> str:
         out += [
             f"**{draws} training draws.** Each verdict below reads the across-draw CI (the mean over draws, "
             "a stratified bootstrap over draws and their games); the IQM and each draw's own value are shown "
-            "beside it, and each draw's own verdict in the table after it. The other sections describe draw 0.",
+            "beside it, and each draw's own verdict in the table after it. Figs 3–8 and `tables/` are across "
+            "draws; the tables of option shares, phases, the rule tree and the resources' value describe draw 0.",
             "",
         ]
     out += [claims_table(content["claims"]), ""]
