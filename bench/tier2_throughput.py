@@ -309,13 +309,15 @@ def trial_schedule(cfg: Tier2Config) -> tuple[int, int]:
 
 def trial_child(games: int, workers: str, out: str) -> None:
     """One short trial (train + evaluate learned and random on 1,000 games); JSON on stdout."""
-    from rayso.sweep.config import TrialPoint
+    from rayso.sweep.config import TrialInputs, TrialPoint, setting_overrides
     from rayso.sweep.trial import train_and_evaluate
+    from rayso.tier2.config import Tier2Config
     from rayso.tier2.train import RUN_INFO
 
     t0 = time.time()
     point = TrialPoint("bench", "bench_0", 1.0, 0.2, 0.1, 0)
-    info = train_and_evaluate(point, "paper", {"tier2": {"games": games}}, workers, 1000, None, Path(out))
+    cfg = Tier2Config.load("paper", overrides=setting_overrides(point, {"tier2": {"games": games}}))
+    info = train_and_evaluate(point, TrialInputs({point.trial: cfg}, workers, None, 1000, None), Path(out))
     timers = json.loads((Path(out) / "manager" / RUN_INFO).read_text())["timers"]
     import resource
 

@@ -18,7 +18,9 @@ import dataclasses
 import hashlib
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +29,7 @@ from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS, WORKERS_MANIFEST
 from rayso.common.seeding import EVAL_SEED_BASE, draw_seed
 from rayso.tier1.config import Tier1Config
+from rayso.tier2.config import Tier2Config
 
 SWEEP_FILE = "sweep.yaml"
 
@@ -48,6 +51,47 @@ class TrialPoint:
     @property
     def dirname(self) -> str:
         return f"{self.trial}_w={self.w:g}_cv={self.vision_cost:g}_cc={self.comm_cost:g}_seed={self.seed}"
+
+
+def setting_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A trial's setting (w, costs, Tier II seed) on top of the sweep's Tier II overrides."""
+    setting = {
+        "env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
+        "tier2": {"seed": point.seed},
+    }
+    return deep_merge(dict(overrides), setting)
+
+
+@dataclass(frozen=True)
+class TrialInputs:
+    """What a grid's trials train and are evaluated with, decided once by the plan: each trial's
+    Tier II config (its setting and seed applied), the Tier I checkpoint and its fingerprint, the
+    held-out games. It travels to every Tune trial as one value (``to_config`` / ``from_config``)."""
+
+    configs: Mapping[str, Tier2Config]  # trial id -> its Tier II config
+    workers: str
+    workers_fingerprint: str | None
+    eval_games: int
+    eval_seed: int | None
+
+    def to_config(self) -> dict[str, Any]:
+        """Plain data for Tune's param space (it pickles and shows it)."""
+        return {
+            "configs": {t: c.to_dict() for t, c in self.configs.items()},
+            "workers": self.workers,
+            "workers_fingerprint": self.workers_fingerprint,
+            "eval_games": self.eval_games,
+            "eval_seed": self.eval_seed,
+        }
+
+    @classmethod
+    def from_config(cls, data: Mapping[str, Any]) -> TrialInputs:
+        configs = {t: build(Tier2Config, c) for t, c in data["configs"].items()}
+        return cls(configs, data["workers"], data["workers_fingerprint"], int(data["eval_games"]), data["eval_seed"])
+
+    def only(self, trials) -> TrialInputs:
+        """The same inputs for the trials named (a Tune trial's members)."""
+        return dataclasses.replace(self, configs={t: self.configs[t] for t in trials})
 
 
 def expand(name: str, grid: GridConfig) -> list[TrialPoint]:
@@ -207,6 +251,35 @@ class SweepPlan:
 
     def tier2_overrides(self, grid: str) -> dict[str, Any]:
         return deep_merge(self.config.tier2.overrides, self.grids[grid].tier2)
+
+    @cached_property
+    def base_tier2(self) -> Tier2Config:
+        """The sweep's Tier II config at its own setting (the Figs 3-4 default), loaded once."""
+        return Tier2Config.load(self.config.tier2.profile, overrides=self.config.tier2.overrides)
+
+    @cached_property
+    def tier2_configs(self) -> dict[str, dict[str, Tier2Config]]:
+        """grid -> trial id -> the trial's Tier II config, loaded from the YAML once per plan (each
+        failure names its key)."""
+        return {
+            grid: {
+                pt.trial: Tier2Config.load(
+                    self.config.tier2.profile, overrides=setting_overrides(pt, self.tier2_overrides(grid))
+                )
+                for pt in points
+            }
+            for grid, points in self.points.items()
+        }
+
+    def trial_inputs(self, grid: str, configs: Mapping[str, Tier2Config] | None = None) -> TrialInputs:
+        """The inputs of ``grid``'s trials (or of ``configs``' trials: a dedicated default run)."""
+        return TrialInputs(
+            dict(configs if configs is not None else self.tier2_configs[grid]),
+            str(self.workers),
+            workers_fingerprint(self.workers),
+            self.config.eval.games,
+            self.config.eval.seed,
+        )
 
     def experiment_name(self, grid: str) -> str:
         """``<name or profile>_<grid>_<hash>``: resuming is keyed on what the trials compute."""

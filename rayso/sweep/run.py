@@ -67,7 +67,6 @@ from rayso.sweep.trial import (
     TrialOutput,
     check_workers,
     run_trial,
-    tier2_overrides,
     train_and_evaluate,
 )
 from rayso.tier1 import train as tier1
@@ -102,14 +101,8 @@ class SweepError(RuntimeError):
 def validate(p: SweepPlan) -> None:
     """Every Tier II config a trial will build (and that a bundle's members differ only in their
     setting and seed), and the Tier I config if it must be trained."""
-    cfgs_by_grid: dict[str, dict[str, Tier2Config]] = {}
-    for grid, points in p.points.items():
-        cfgs = cfgs_by_grid[grid] = {
-            point.trial: Tier2Config.load(
-                p.config.tier2.profile, overrides=tier2_overrides(point, p.tier2_overrides(grid))
-            )
-            for point in points
-        }
+    cfgs_by_grid = p.tier2_configs  # every trial's config, loaded (and each key checked) once
+    for grid, cfgs in cfgs_by_grid.items():
         if p.config.tune.bundle_size > 1:
             for members in p.bundles(grid).values():
                 check_members([cfgs[m.trial] for m in members])
@@ -206,12 +199,7 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
         **space,
         "trial": tune.grid_search(ids),
         "points": {pt.trial: dataclasses.asdict(pt) for pt in p.points[grid]},
-        "tier2_profile": p.config.tier2.profile,
-        "tier2_overrides": p.tier2_overrides(grid),
-        "workers": str(p.workers),
-        "workers_fingerprint": workers_fingerprint(p.workers),
-        "eval_games": p.config.eval.games,
-        "eval_seed": p.config.eval.seed,
+        "inputs": p.trial_inputs(grid).to_config(),  # each trial's Tier II config, the workers, the games
         "fail_attempts": dict(p.config.tune.fail_attempts),
         "kill_attempts": dict(p.config.tune.kill_attempts),
         "cpus": p.config.tune.cpus_per_trial,
@@ -376,7 +364,7 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
     """(manager folder, env of the default setting, where it came from, its grid): the default-setting
     trial of ``eval.default_grid`` (then any grid), else a dedicated run trained once."""
     grid = p.config.eval.default_grid
-    base = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
+    base = p.base_tier2
     env = base.env
     seed0 = base.tier2.seed
 
@@ -396,16 +384,7 @@ def default_manager(p: SweepPlan, outputs: list[TrialOutput]) -> tuple[Path, Any
     if not (out / TRIAL_FILE).is_file():
         point = TrialPoint("default", "default_00", env.weight, env.vision_cost, env.comm_cost, seed0)
         print(f"Figs 3-4: no trial at the default setting; training a manager for it -> {out}", flush=True)
-        train_and_evaluate(
-            point,
-            p.config.tier2.profile,
-            p.config.tier2.overrides,
-            str(p.workers),
-            p.config.eval.games,
-            p.config.eval.seed,
-            out,
-            workers_fingerprint=workers_fingerprint(p.workers),
-        )
+        train_and_evaluate(point, p.trial_inputs(grid, {point.trial: base}), out)
     return out / MANAGER_DIR, env, f"dedicated run {out}", None
 
 
@@ -437,7 +416,7 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
     """All managers of ``eval.managers`` at the default setting -> games/steps/decisions."""
     manager_path, env, source, manager_grid = default_manager(p, outputs)
     check_workers(str(p.workers), fingerprint)
-    cfg = Tier2Config.load(p.config.tier2.profile, overrides=p.config.tier2.overrides)
+    cfg = p.base_tier2
     seed = p.config.eval.seed if p.config.eval.seed is not None else cfg.eval.seed
     workers = resolve_workers(str(p.workers), env)
     names = list(p.config.eval.managers)

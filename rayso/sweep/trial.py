@@ -47,7 +47,6 @@ import torch
 from ray import tune
 
 from rayso.common import stats
-from rayso.common.config import deep_merge
 from rayso.common.io import write_csv, write_json
 from rayso.common.schema import (
     EVAL_COST,
@@ -59,9 +58,8 @@ from rayso.common.schema import (
     SUMMARY_COLUMNS,
     UNIT_COLUMNS,
 )
-from rayso.sweep.config import TrialPoint, workers_fingerprint
+from rayso.sweep.config import TrialInputs, TrialPoint, workers_fingerprint
 from rayso.tier2 import train as tier2
-from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate_bundle
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import RUN_INFO, load_learned, make_manager
@@ -233,15 +231,6 @@ class TrialFailure:
 # ---------------------------------------------------------------- Tier II glue
 
 
-def tier2_overrides(point: TrialPoint, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The trial's setting on top of the sweep's Tier II overrides."""
-    setting = {
-        "env": {"weight": point.w, "vision_cost": point.vision_cost, "comm_cost": point.comm_cost},
-        "tier2": {"seed": point.seed},
-    }
-    return deep_merge(dict(overrides), setting)
-
-
 def check_workers(workers_path: str, fingerprint: str | None) -> None:
     """``ValueError`` if the Tier I checkpoint is no longer the one the sweep started with (it
     was retrained under a running sweep: its trials would mix two sets of workers)."""
@@ -316,11 +305,7 @@ def trial_record(
 
 def train_and_evaluate_members(
     points: Sequence[TrialPoint],
-    tier2_profile: str,
-    overrides: Mapping[str, Any],
-    workers_path: str,
-    games: int,
-    eval_seed: int | None,
+    inputs: TrialInputs,
     folders: Mapping[str, Path],
     on_result=None,
     on_trained=None,
@@ -348,7 +333,8 @@ def train_and_evaluate_members(
             write_json(record, {"members": bundle, "attempts": attempts, **extra})
 
     state = {pt.trial: member_state(folders[pt.trial]) for pt in points}
-    cfgs = {pt.trial: Tier2Config.load(tier2_profile, overrides=tier2_overrides(pt, overrides)) for pt in points}
+    cfgs, workers_path, workers_fingerprint = inputs.configs, inputs.workers, inputs.workers_fingerprint
+    games, eval_seed = inputs.eval_games, inputs.eval_seed
     check_workers(workers_path, workers_fingerprint)
     to_train = [pt for pt in points if state[pt.trial] in ("missing", "failed")]
     if to_train:
@@ -398,23 +384,11 @@ def train_and_evaluate_members(
 
 
 def train_and_evaluate(
-    point: TrialPoint,
-    tier2_profile: str,
-    overrides: Mapping[str, Any],
-    workers_path: str,
-    games: int,
-    eval_seed: int | None,
-    out: Path,
-    on_result=None,
-    workers_fingerprint: str | None = None,
-    node: dict[str, Any] | None = None,
+    point: TrialPoint, inputs: TrialInputs, out: Path, on_result=None, node: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """``train_and_evaluate_members`` of one setting into ``out`` (``out/manager``, the tables,
     ``trial.json``); the contents of ``trial.json``, or ``MembersFailed`` if it was stopped."""
-    state = train_and_evaluate_members(
-        [point], tier2_profile, overrides, workers_path, games, eval_seed, {point.trial: out},
-        on_result=on_result, workers_fingerprint=workers_fingerprint, node=node,
-    )  # fmt: skip
+    state = train_and_evaluate_members([point], inputs, {point.trial: out}, on_result=on_result, node=node)
     if state[point.trial] == "failed":
         raise MembersFailed(f"trial `{point.trial}` {failure_reason(out)}")
     return json.loads((out / TRIAL_FILE).read_text())
@@ -479,19 +453,6 @@ def maybe_fail(trial: str, fail_attempts: Mapping[str, int]) -> None:
     attempt = count_attempt()
     if attempt <= n:
         raise InjectedFailure(f"injected failure of trial `{trial}` (attempt {attempt} of {n} that fail)")
-
-
-def trial_inputs(config: Mapping[str, Any]) -> tuple[str, dict, str, int, int | None, str | None]:
-    """What a trainable's config says every trial trains and evaluates with: the Tier II profile
-    and overrides, the Tier I checkpoint, the held-out games and seed, the workers' fingerprint."""
-    return (
-        config["tier2_profile"],
-        dict(config.get("tier2_overrides") or {}),
-        config["workers"],
-        int(config["eval_games"]),
-        config.get("eval_seed"),
-        config.get("workers_fingerprint"),
-    )
 
 
 def trial_members(config: Mapping[str, Any]) -> tuple[list[TrialPoint], bool]:
@@ -561,11 +522,10 @@ def run_trial(config: dict[str, Any]) -> None:
             if count_attempt(KILL_MARKER) <= int((config.get("kill_attempts") or {}).get(trial, 0)):
                 os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash right after saving
 
-        profile, overrides, workers, games, eval_seed, fingerprint = trial_inputs(config)
+        inputs = TrialInputs.from_config(config["inputs"]).only(members)
         # Where it runs (node): the sweep's trial records (sweep.json) and a multi-node test read it.
         train_and_evaluate_members(
-            points, profile, overrides, workers, games, eval_seed, folders,
-            on_result=on_result, on_trained=on_trained, workers_fingerprint=fingerprint, node=node_info(),
+            points, inputs, folders, on_result=on_result, on_trained=on_trained, node=node_info(),
             record=out / BUNDLE_FILE if bundled else None,
         )  # fmt: skip
         tune.report(
