@@ -65,6 +65,16 @@ def score_table(games: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _label_bars(ax, x, table: pd.DataFrame, top: float, ylabel: str) -> None:
+    """Fig 3's bar labels (each mean score above its bar), its axes and its height."""
+    for xi, score in zip(x, table["score"]):
+        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points", ha="center", fontsize=8)
+    ax.set_ylim(0, top * 1.12 if top > 0 else 1)
+    ax.set_xticks(x, [MANAGER_LABELS.get(m, m) for m in table["manager"]], rotation=20, ha="right")
+    ax.set_xlabel("manager")
+    ax.set_ylabel(ylabel)
+
+
 def plot_scores(table: pd.DataFrame, w: float | None = None) -> plt.Figure:
     """Fig 3: per manager, mean regret with mean ``w * cost`` stacked on top."""
     x = np.arange(len(table))
@@ -84,12 +94,7 @@ def plot_scores(table: pd.DataFrame, w: float | None = None) -> plt.Figure:
         label="95% CI of the mean over games",
     )
     top = float((table["score"] + table["score_ci95"]).max())
-    for xi, score in zip(x, table["score"]):
-        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points", ha="center", fontsize=8)
-    ax.set_ylim(0, top * 1.12 if top > 0 else 1)
-    ax.set_xticks(x, [MANAGER_LABELS.get(m, m) for m in table["manager"]], rotation=20, ha="right")
-    ax.set_xlabel("manager")
-    ax.set_ylabel("mean loss per game (lower is better)")
+    _label_bars(ax, x, table, top, "mean loss per game (lower is better)")
     w_text = f"w = {w:.3g}" if w is not None else "w unknown (no cost paid)"
     games = int(table["games"].min()) if len(table) else 0
     ax.set_title(
@@ -171,13 +176,8 @@ def plot_scores_across(table: pd.DataFrame, w: float | None = None) -> plt.Figur
     high = np.nan_to_num(np.clip(table["score_ci_high"] - table["score"], 0, None))
     kind = " / ".join(sorted(set(table["ci"])))
     ax.errorbar(x, table["score"], yerr=[low, high], fmt="none", ecolor="black", capsize=3, lw=1, label=kind)
-    for xi, score in zip(x, table["score"]):
-        ax.annotate(f"{score:.3g}", (xi, score), xytext=(0, 6), textcoords="offset points", ha="center", fontsize=8)
     top = float(np.nanmax(np.maximum(table["score_ci_high"].fillna(table["score"]), table["score"])))
-    ax.set_ylim(0, top * 1.12 if top > 0 else 1)
-    ax.set_xticks(x, [MANAGER_LABELS.get(m, m) for m in table["manager"]], rotation=20, ha="right")
-    ax.set_xlabel("manager")
-    ax.set_ylabel("mean loss per game, mean over draws (lower is better)")
+    _label_bars(ax, x, table, top, "mean loss per game, mean over draws (lower is better)")
     w_text = f"w = {w:.3g}" if w is not None else "w unknown (no cost paid)"
     draws = int(table["draws"].max()) if len(table) else 0
     ax.set_title(
