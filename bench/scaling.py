@@ -13,8 +13,9 @@ Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds ste
   (actor 256x128, critic 512x512x256, batch 256 per module, Adam, target actor and critic,
   Polyak); ``shared`` = one module for all agents (``tier1.shared``) on the same path;
 - Tier II trial: sampling through ``ManagerEnvRunner`` (untrained workers of the Tier I
-  architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (``DQNStep``,
-  Q 256x128 on the N * D manager observation).
+  architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (the Tier II
+  Learner at one member, ``StackedDQNTorchLearner.stacked_update``, Q 256x128 on the N * D
+  manager observation).
 
 The ratio columns divide by N = 3 measured in the same run; ``exp`` is the growth exponent
 log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread. Times are this
@@ -131,12 +132,8 @@ def ddpg_update(env):
 
 def tier2_parts(env, steps: int, updates: int):
     """(sample, update, games per sample, updates per game): callables of a Tier II trial."""
-    from ray.rllib.core import DEFAULT_MODULE_ID
-
-    from rayso.algorithms.dqn.torch.dqn_step import DQNStep
     from rayso.common.config import to_dict
     from rayso.tier2.config import Tier2Config
-    from rayso.tier2.manager_env import manager_spaces
     from rayso.tier2.runner import ManagerEnvRunner
     from rayso.tier2.train import build_dqn_config
 
@@ -145,8 +142,7 @@ def tier2_parts(env, steps: int, updates: int):
     runner = ManagerEnvRunner(config=config)
     runner.sample(num_timesteps=runner.num_envs * env.max_steps, explore=True)
     n = -(-steps // (runner.num_envs * env.max_steps)) * runner.num_envs * env.max_steps
-    group = config.build_learner_group(spaces={DEFAULT_MODULE_ID: manager_spaces(env)})
-    step = DQNStep(group._learner, DEFAULT_MODULE_ID)
+    learner = config.build_learner()
     rng = np.random.default_rng(0)
     K, B = env.manager_obs_dim, cfg.dqn.batch_size
     batch = {
@@ -158,11 +154,12 @@ def tier2_parts(env, steps: int, updates: int):
         "n_step": np.ones(B, np.float32),
         "weights": np.ones(B, np.float32),
     }
+    batch = {key: v[None] for key, v in batch.items()}  # (1, B, ...): the run's one member
     ts = {"num_env_steps_sampled_lifetime": 0}
     per_game = cfg.dqn.training_intensity * env.max_steps / cfg.dqn.batch_size
     return (
         lambda: runner.sample(num_timesteps=n, explore=True),
-        lambda: [step.step(batch, ts) for _ in range(updates)],
+        lambda: [learner.stacked_update(batch, ts) for _ in range(updates)],
         n / env.max_steps,
         per_game,
     )

@@ -8,13 +8,14 @@ Each row is measured in this run, on this machine, next to the floor it is judge
     Tier I game            a real RLlib iteration of the paper profile, per game, at 1 and 2 torch
                            threads (wall), split into sampling (env runner), replay add, replay
                            sample, update and checkpoint; vs the floor's updates per game
-    Tier II update K       today's update (``DQNStep``, K = 1) and the stacked update per setting at
-                           each bundle size; as a share of sgemm and against today's
-    Tier II sampling K     per setting-game: today's trial (RLlib runner) and a K-bundle (shared
-                           worker forward, stacked Q)
+    Tier II update K       RLlib's own one-module update (``Learner.update``) and the Tier II
+                           Learner's update per setting at K = 1 and each bundle size; as a share
+                           of sgemm and against RLlib's
+    Tier II sampling K     per setting-game: a one-setting run (K = 1) and a K-bundle (shared
+                           worker forward, stacked Q), both the one engine
     Tier II evaluation K   1,000 held-out games (learned + random) per setting: alone and batched
     Tier II trial K        a paper trial per setting, from the parts above and the paper schedule
-                           (games, updates): today's against a K-bundle's
+                           (games, updates): K = 1 against a K-bundle's
 
 Single-threaded rows use this process's CPU time, so other jobs on the machine cost them little;
 the env rows use wall time. Writes ``bench/results.json`` (or ``--json``) and prints the table.
@@ -36,18 +37,17 @@ import numpy as np
 import torch
 from env_throughput import rayso_core, rayso_vector
 from tier1_update import FloorStacked, build_algo, fill, floor_batch, real_iteration
-from tier2_stacked import dqnstep_ms, stacked_ms
+from tier2_stacked import rllib_update_ms, stacked_ms
 from tier2_throughput import sgemm_gflops, trial_schedule, update_flops
 
 from rayso.common.io import write_json
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
-from rayso.tier2.bundle import train_bundle
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate, evaluate_bundle
 from rayso.tier2.manager_env import RANDOM_INIT, resolve_workers
 from rayso.tier2.managers import LearnedManager, RandomManager
-from rayso.tier2.train import manager_module_spec, read_run_info
+from rayso.tier2.train import manager_module_spec, read_run_info, train_members
 
 cpu = time.process_time
 
@@ -103,27 +103,23 @@ def tier1_game(fill_steps: int, threads: int) -> dict[str, float]:
 
 
 def tier2_sampling(cfg: Tier2Config, sizes: list[int], games: int) -> dict[int, float]:
-    """ms of sampling per setting-game: K = 1 is today's trial (RLlib's DQN over the lean
-    runner), K > 1 a bundle; both with learning held off (their own sampling timers)."""
+    """ms of sampling per setting-game of a K-setting run (K = 1: one setting), learning held off
+    (the run's own sampling timer)."""
     import ray
-
-    from rayso.tier2 import train as tier2
 
     quiet = dataclasses.replace(cfg, dqn=dataclasses.replace(cfg.dqn, learning_starts=10**9),
                                 tier2=dataclasses.replace(cfg.tier2, games=games))  # fmt: skip
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
-        tier2.train(quiet, RANDOM_INIT, Path(tmp) / "trial", progress=False)
-        ray.shutdown()
-        out[1] = 1e3 * read_run_info(Path(tmp) / "trial")["timers"]["sample_s"] / games
-        for k in sizes:
+        for k in [1, *sizes]:
             cfgs = [dataclasses.replace(quiet, env=dataclasses.replace(quiet.env, weight=float(i + 1)),
                                         tier2=dataclasses.replace(quiet.tier2, seed=i)) for i in range(k)]  # fmt: skip
             dirs = [Path(tmp) / f"b{k}_{i}" for i in range(k)]
-            train_bundle(cfgs, RANDOM_INIT, dirs)
+            train_members(cfgs, RANDOM_INIT, dirs)
             timers = read_run_info(dirs[0])["timers"]
             out[k] = 1e3 * timers["sample_s"] / (games * k)
+        ray.shutdown()
     return out
 
 
@@ -187,21 +183,21 @@ def main() -> None:
         "met" if minutes <= 30 else "not met")  # fmt: skip
 
     flops = update_flops(cfg)
-    today = dqnstep_ms(cfg, args.updates)
-    row("Tier II update K=1 (DQNStep, today)", today, "ms/setting", 1e3 * flops / (peak * 1e9), "sgemm rate",
+    today = rllib_update_ms(cfg, args.updates)
+    row("Tier II update (RLlib's Learner.update)", today, "ms/setting", 1e3 * flops / (peak * 1e9), "sgemm rate",
         today / (1e3 * flops / (peak * 1e9)))  # fmt: skip
-    update = {1: today}
-    for k in args.sizes:
+    update = {}
+    for k in [1, *args.sizes]:
         update[k] = stacked_ms(cfg, k, max(20, args.updates // k)) / k
         share = flops / (update[k] / 1e3) / 1e9 / peak
         speed = today / update[k]
         row(f"Tier II update K={k} (stacked)", update[k], "ms/setting", 1e3 * flops / (peak * 1e9), "sgemm rate",
-            update[k] / (1e3 * flops / (peak * 1e9)), ">= 60% sgemm, >= 2x today",
+            update[k] / (1e3 * flops / (peak * 1e9)), ">= 60% sgemm, >= 2x RLlib's",
             f"{share:.0%} sgemm, {speed:.2f}x: " + ("met" if share >= 0.6 and speed >= 2 else "not met"))  # fmt: skip
 
     sample = tier2_sampling(cfg, args.sizes, args.sample_games)
     for k, ms in sample.items():
-        row(f"Tier II sampling K={k}", ms, "ms/setting-game", sample[1], "today's trial", ms / sample[1])
+        row(f"Tier II sampling K={k}", ms, "ms/setting-game", sample[1], "K = 1", ms / sample[1])
     evals = tier2_evaluation(cfg, args.sizes, 1000)
     for k, ms in evals.items():
         row(f"Tier II evaluation K={k} (1,000 games)", ms, "ms/setting", evals[1], "alone", ms / evals[1])
@@ -211,7 +207,7 @@ def main() -> None:
     trial = {k: (games * sample[k] + updates * update[k] + evals[k]) / 1e3 for k in [1, *args.sizes]}
     for k, s in trial.items():
         r = s / trial[1]
-        row(f"Tier II paper trial K={k} (from parts)", s, "s/setting", trial[1], "today's trial", r,
+        row(f"Tier II paper trial K={k} (from parts)", s, "s/setting", trial[1], "K = 1", r,
             "<= 0.5" if k > 1 else "", ("met" if r <= 0.5 else "not met") if k > 1 else "")  # fmt: skip
     best = min(args.sizes, key=lambda k: trial[k])
 
@@ -242,7 +238,7 @@ def main() -> None:
         ratio = f"{r['ratio']:6.2f}" if r["ratio"] is not None else " " * 6
         print(f"{r['stage']:<42} {r['value']:9.3g} {r['unit']:<16} {floor}  {ratio}  {r['target']:<26} {r['verdict']}")
     print(f"floors: {', '.join(sorted({r['floor_name'] for r in rows if r['floor_name']}))}")
-    print(f"best bundle size for a paper trial: K = {best} ({trial[best] / trial[1]:.2f} of today's trial per setting)")
+    print(f"best bundle size for a paper trial: K = {best} ({trial[best] / trial[1]:.2f} of a K = 1 run per setting)")
     print(f"wrote {args.json}")
 
 

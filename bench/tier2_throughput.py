@@ -3,12 +3,12 @@ baseline measured in the same run, and 1 vs 2 trials at once.
 
 1. Sampling (64 worlds, exploring DQN module, one torch thread): RLlib's multi-agent runner
    (one-agent MultiAgentEnv, gymnasium sync vectorisation), RLlib's single-agent runner over
-   ``ManagerVectorEnv`` (Tier II's path before ``ManagerEnvRunner``), ``ManagerEnvRunner`` (the
-   lean loop Tier II samples with), and the null-env ceiling of RLlib's runner.
+   ``ManagerVectorEnv`` (plain RLlib DQN, ``rllib_dqn_config``), ``ManagerEnvRunner`` (the lean
+   loop Tier II samples with, one member), and the null-env ceiling of RLlib's runner.
 2. DQN updates (batch 256, Q 256x128, Adam, target net, double Q, Huber, clip): ms per update of
-   ``LearnerGroup.update`` (the path before ``DQNStep``), ``DQNStep`` (what Tier II runs, fused
-   Adam), ``DQNStep`` with torch's per-parameter Adam loop (before the fused Adam), and a
-   pure-torch floor (plain ``nn.Sequential``, same math, fused Adam) at 1 and 2 torch threads.
+   RLlib's ``LearnerGroup.update`` (plain RLlib DQN, torch's Adam), the Tier II Learner at one
+   member (``StackedDQNTorchLearner.stacked_update``, fused Adam), and a pure-torch floor (plain
+   ``nn.Sequential``, same math, fused Adam) at 1 and 2 torch threads.
 3. Evaluation: learned + random on 1,000 held-out games (what a trial evaluates), all six managers.
 4. A paper trial from the parts (1.5 M env steps, 46,875 updates, one evaluation), now and before,
    and the arithmetic that bounds it: FLOPs per update (from the layer shapes), the floor's
@@ -27,6 +27,7 @@ what it costs with trained workers. Every number is a ratio against a baseline o
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -38,9 +39,10 @@ from pathlib import Path
 import numpy as np
 
 from rayso.algorithms.adam import adam
+from rayso.algorithms.dqn.members import Rollout
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import RANDOM_INIT, ManagerEnv, single_thread_torch
-from rayso.tier2.train import build_dqn_config
+from rayso.tier2.train import build_dqn_config, dqn_training, env_config, q_model_config
 
 # Sections 1-3 time with this clock (--clock): CPU time of this process by default, since on a
 # shared machine a single-threaded job's wall time mostly measures the other jobs. Section 5
@@ -130,15 +132,36 @@ def rate(runner, steps: int, repeats: int = 3) -> float:
     for _ in range(repeats):
         t0 = clock()
         episodes = runner.sample(num_timesteps=steps, explore=True)
-        n = sum(len(e) for e in episodes)
+        n = sum(e.env_steps if isinstance(e, Rollout) else len(e) for e in episodes)  # Tier II's Rollouts or episodes
         best = max(best, n / (clock() - t0))
     return best
+
+
+def rllib_dqn_config(cfg: Tier2Config, workers: str):
+    """Plain RLlib DQN over the manager's vector env: RLlib's own runner, learner and replay."""
+    from ray.rllib.algorithms.dqn import DQNConfig
+
+    from rayso.tier2.manager_env import ENV_NAME, register_manager_env
+
+    register_manager_env()
+    return (
+        DQNConfig()
+        .environment(ENV_NAME, env_config=env_config(cfg, workers))
+        .framework("torch")
+        .env_runners(num_env_runners=0, num_envs_per_env_runner=cfg.tier2.num_envs,
+                     gym_env_vectorize_mode="vector_entry_point", rollout_fragment_length=cfg.env.max_steps)
+        .learners(num_learners=0)
+        .rl_module(model_config=q_model_config(cfg))
+        .training(replay_buffer_config={"type": "EpisodeReplayBuffer", "capacity": cfg.dqn.buffer_size},
+                  **dqn_training(cfg))
+        .debugging(seed=cfg.tier2.seed, log_level="ERROR")
+    )  # fmt: skip
 
 
 def single_agent_runner(cfg: Tier2Config, workers: str, num_envs: int):
     from ray.rllib.env.single_agent_env_runner import SingleAgentEnvRunner
 
-    config = build_dqn_config(cfg, workers).env_runners(num_envs_per_env_runner=num_envs)
+    config = rllib_dqn_config(cfg, workers).env_runners(num_envs_per_env_runner=num_envs)
     return SingleAgentEnvRunner(config=config)
 
 
@@ -149,7 +172,7 @@ def multi_agent_runner(cfg: Tier2Config, workers: str, num_envs: int):
     cls = _ma_env_class()
     register_env(MA_ENV, lambda c: cls(c))
     config = (
-        build_dqn_config(cfg, workers)
+        rllib_dqn_config(cfg, workers)
         .environment(MA_ENV)
         .env_runners(num_envs_per_env_runner=num_envs, gym_env_vectorize_mode="sync")
         .multi_agent(policies={"manager"}, policy_mapping_fn=lambda aid, *a, **k: "manager")
@@ -162,14 +185,15 @@ def null_runner(cfg: Tier2Config, num_envs: int):
     from ray.tune.registry import register_env
 
     register_env(NULL_ENV, lambda c: NullVectorEnv(c))
-    config = build_dqn_config(cfg, RANDOM_INIT).environment(NULL_ENV).env_runners(num_envs_per_env_runner=num_envs)
+    config = rllib_dqn_config(cfg, RANDOM_INIT).environment(NULL_ENV).env_runners(num_envs_per_env_runner=num_envs)
     return SingleAgentEnvRunner(config=config)
 
 
 def lean_runner(cfg: Tier2Config, workers: str, num_envs: int):
     from rayso.tier2.runner import ManagerEnvRunner
 
-    return ManagerEnvRunner(config=build_dqn_config(cfg, workers).env_runners(num_envs_per_env_runner=num_envs))
+    one = dataclasses.replace(cfg, tier2=dataclasses.replace(cfg.tier2, num_envs=num_envs))
+    return ManagerEnvRunner(config=build_dqn_config(one, workers))
 
 
 def _batch(rng, n: int, obs_dim: int) -> dict:
@@ -234,16 +258,13 @@ def torch_floor(cfg: Tier2Config, threads: int, n: int) -> float:
 
 
 def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
-    """ms per update: LearnerGroup.update (before), DQNStep (now), pure-torch floor at 1/2 threads."""
+    """ms per update: RLlib's LearnerGroup.update, the Tier II Learner (one member), pure-torch floor."""
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
-    from rayso.algorithms.dqn.torch.dqn_step import DQNStep
     from rayso.tier2.manager_env import manager_spaces
 
-    config = build_dqn_config(cfg, RANDOM_INIT)
-    spaces = {DEFAULT_MODULE_ID: manager_spaces(cfg.env)}
-    group = config.build_learner_group(spaces=spaces)
+    group = rllib_dqn_config(cfg, RANDOM_INIT).build_learner_group(spaces={DEFAULT_MODULE_ID: manager_spaces(cfg.env)})
     rng = np.random.default_rng(0)
     batches = [_batch(rng, cfg.dqn.batch_size, cfg.env.manager_obs_dim) for _ in range(8)]
     ts = {"num_env_steps_sampled_lifetime": 10**6, "num_agent_steps_sampled_lifetime": 10**6}
@@ -256,14 +277,9 @@ def update_costs(cfg: Tier2Config, n: int) -> dict[str, float]:
         )
 
     out = {"LearnerGroup.update": _ms_per_call(rllib, n)}
-    step = DQNStep(group._learner, DEFAULT_MODULE_ID)
-    out["DQNStep"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
-    # The same step with torch's per-parameter Adam loop (Tier II before rayso.algorithms.adam).
-    for opt in step.optimizers:
-        for g in opt.param_groups:
-            g["fused"], g["foreach"] = False, False
-    out["DQNStep, Adam loop (before)"] = _ms_per_call(lambda: step.step(batches[next(k) % 8], ts), n)
-    step.results()
+    learner = build_dqn_config(cfg, RANDOM_INIT).build_learner()
+    stacked = [{key: v[None] for key, v in b.items()} for b in batches]  # (1, B, ...): one member
+    out["Tier II Learner"] = _ms_per_call(lambda: learner.stacked_update(stacked[next(k) % 8], ts), n)
     out["torch floor, 1 thread"] = torch_floor(cfg, 1, n)
     out["torch floor, 2 threads (wall)"] = torch_floor(cfg, 2, n)
     return out
@@ -404,14 +420,14 @@ def main() -> None:
     rates = {}
     for name, make in (
         ("multi-agent runner", lambda: multi_agent_runner(cfg, workers, num_envs)),
-        ("RLlib single-agent runner (before)", lambda: single_agent_runner(cfg, workers, num_envs)),
-        ("ManagerEnvRunner (now)", lambda: lean_runner(cfg, workers, num_envs)),
+        ("RLlib single-agent runner", lambda: single_agent_runner(cfg, workers, num_envs)),
+        ("ManagerEnvRunner (Tier II)", lambda: lean_runner(cfg, workers, num_envs)),
         ("RLlib ceiling (null env)", lambda: null_runner(cfg, num_envs)),
     ):
         runner = make()
         rates[name] = rate(runner, args.steps)
         runner.stop()
-    before = rates["RLlib single-agent runner (before)"]
+    before = rates["RLlib single-agent runner"]
     print(f"\n1. sampling, {num_envs} worlds (env steps/s; ratio to RLlib's single-agent runner)")
     for name, r in rates.items():
         print(f"   {name:<36} {r:>10,.0f}  {r / before:5.2f}x")
@@ -455,7 +471,7 @@ def main() -> None:
 
     # 4. a paper trial from its parts
     steps, updates = trial_schedule(cfg)
-    now = (steps / rates["ManagerEnvRunner (now)"], updates * costs["DQNStep"] / 1e3, trial_eval)
+    now = (steps / rates["ManagerEnvRunner (Tier II)"], updates * costs["Tier II Learner"] / 1e3, trial_eval)
     old = (steps / before, updates * costs["LearnerGroup.update"] / 1e3, trial_eval)
     floor_s = (now[0], updates * floor / 1e3, trial_eval)
     print(
@@ -463,9 +479,9 @@ def main() -> None:
         "evaluation), from the parts (s)"
     )
     print(f"   {'':<26} {'sampling':>9} {'updates':>9} {'eval':>7} {'total':>8}")
-    for name, parts in (("before", old), ("now", now), ("now, torch-floor updates", floor_s)):
+    for name, parts in (("plain RLlib", old), ("Tier II", now), ("Tier II, torch-floor updates", floor_s)):
         print(f"   {name:<26} {parts[0]:>9.1f} {parts[1]:>9.1f} {parts[2]:>7.1f} {sum(parts):>8.1f}")
-    print(f"   now / before: {sum(now) / sum(old):.2f}; updates share of now: {now[1] / sum(now):.0%}")
+    print(f"   Tier II / plain RLlib: {sum(now) / sum(old):.2f}; updates share of Tier II: {now[1] / sum(now):.0%}")
     flops, peak = update_flops(cfg), sgemm_gflops()
     achieved = flops / (floor / 1e3) / 1e9
     budget = 180.0 - now[0] - now[2]  # what a 3-minute trial leaves its updates
@@ -510,7 +526,8 @@ def main() -> None:
     pred = r["sample_s"] / (g * cfg.env.max_steps) * steps + r["update_s"] / max(r["updates"], 1) * updates
     print(
         f"   a trial's own (wall) timers: {r['update_s'] / max(r['updates'], 1) * 1e3:.2f} ms/update "
-        f"(section 2's DQNStep / this: {costs['DQNStep'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f}), "
+        f"(section 2's Tier II Learner / this: "
+        f"{costs['Tier II Learner'] / (r['update_s'] / max(r['updates'], 1) * 1e3):.2f}), "
         f"{g * cfg.env.max_steps / r['sample_s']:,.0f} env steps/s incl. replay inserts; paper-scale "
         f"training from them: {pred:.0f} s"
     )

@@ -82,14 +82,14 @@ defaults:
     verbose: 0
     # Grid settings trained together in one Tune trial, as one stacked population (design.md
     # §3.1): their Q-networks update in one batched step and their worlds share one worker
-    # forward. 1 = one setting per trial (RLlib's DQN). A grid is cut into the fewest bundles of
+    # forward. 1 = one setting per trial (the same engine at K = 1). A grid is cut into the fewest bundles of
     # at most this many settings, as even as they come. 6: `make bench` puts a paper trial's
     # cost per setting at 0.59-0.61 of a one-setting trial for any K from 4 to 11, and 6 cuts
     # the grids of 11 and 33 settings into 2 and 6 bundles, which 2 at a time finish together.
     bundle_size: 6
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
-    # Fault injection for tests: {bundle id: n} makes the first n attempts of that bundle SIGKILL
+    # Fault injection for tests: {trial or bundle id: n} makes the first n attempts of it SIGKILL
     # their own process right after saving the trained managers.
     kill_attempts: {}
 

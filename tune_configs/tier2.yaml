@@ -17,7 +17,7 @@ defaults:
   tier2:
     games: 30000           # training budget in 50-step games (the paper's 30,000 epochs)
     num_envs: 64           # worlds stepped together by the vector env (one batched worker forward)
-    seed: 0                # RLlib / env seed; training worlds draw seeds below 10**9
+    seed: 0                # the manager's seed: initial weights, exploration, replay, worlds (below 10**9)
     workers_seed: 0        # only for workers = random_init (tests, smoke runs)
     groups: null           # several managers (design.md §3.2): a partition of the workers, one
                            # manager per group, e.g. [[0, 1], [2]]; null = one of all workers (paper)

@@ -92,7 +92,6 @@ def run_info(
         "config": cfg.to_dict(),
         "workers_checkpoint": workers_spec(workers_path),
         "module": MODULE_DIR,
-        "rllib_module_id": "per member of the run (rayso.algorithms.dqn.members)",
         "games_trained": games_trained,
         "wall_s": round(wall_s, 1),
         "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
@@ -222,7 +221,11 @@ def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: st
             min_sample_timesteps_per_iteration=GAMES_PER_ITERATION * env.max_steps * K,
             metrics_num_episodes_for_smoothing=GAMES_PER_ITERATION,
         )
-        .debugging(seed=run.seed, log_level="ERROR")
+        # No RLlib seed: each member seeds all it draws itself (initial weights, worlds, exploration,
+        # replay: its `tier2.seed`; tests/tier2/test_train.py and tests/common/test_seeding.py hold
+        # runs reproducible), and RLlib's global seeding costs seconds per run (the first call of
+        # `torch.use_deterministic_algorithms`), as long as a short run's updates.
+        .debugging(log_level="ERROR")
     )
 
 
@@ -329,7 +332,8 @@ def train_members(
             member_curve = [{**row, "episode_return_mean": row["episode_return_mean"][k]} for row in curve]
             games = curve[-1]["games"] if curve else 0
             info = run_info(c, workers_path, games, time.time() - t0, timers, member_curve,
-                            members={"members": K, "member": k})  # fmt: skip
+                            members={"members": K, "member": k},
+                            rllib_module_ids=list(plan.member_modules(k)))  # fmt: skip
             write_json(out / RUN_INFO, info)
             trained[k] = out
     finally:
