@@ -18,6 +18,7 @@ finished (or ASHA-stopped) one is kept.
 from __future__ import annotations
 
 import copy
+import tempfile
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -34,7 +35,7 @@ from rayso.tier1.workers import FrozenWorkers
 from rayso.tier2.evaluate import play
 from rayso.tier2.manager_env import resolve_workers, single_thread_torch
 from rayso.tier2.managers import LearnedManager, RandomManager
-from rayso.tier2.train import build_dqn_config, workers_spec
+from rayso.tier2.train import train_members, workers_spec
 
 
 def sampled(search: SearchConfig, config: Mapping[str, Any]) -> dict[str, Any]:
@@ -83,13 +84,13 @@ def run_tier1(search: SearchConfig, values: Mapping[str, Any]) -> None:
 
 
 def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
-
+    """A Tier II trial of the search: the Tier II run (``rayso.tier2.train.train_members``, one
+    member), its learned manager scored on held-out games every ``report_every`` games."""
     s = search.settings
     cfg = search.trial_config(values)
     spec = workers_spec(s.workers)
     workers = resolve_workers(spec, cfg.env, cfg.tier2.workers_seed)
     single_thread_torch()
-    algo = build_dqn_config(cfg, spec).build_algo()
     w = cfg.env.weight
 
     def score(manager) -> tuple[float, float, float]:
@@ -98,30 +99,18 @@ def run_tier2(search: SearchConfig, values: Mapping[str, Any]) -> None:
         return float((r + w * c).mean()), float(r.mean()), float(c.mean())
 
     random_score = score(RandomManager(cfg.eval.seed))[0]
-    t0, budget, next_report = time.time(), cfg.tier2.games, s.report_every
-    try:
-        while True:
-            result = algo.train()
-            steps = int(result.get("env_runners", {}).get("num_env_steps_sampled_lifetime", 0))
-            games = steps // cfg.env.max_steps
-            if games >= next_report or games >= budget:
-                sc, r, c = score(LearnedManager(copy.deepcopy(algo.get_module())))
-                tune.report(
-                    {
-                        "games": games,
-                        "env_steps": steps,
-                        "wall_s": round(time.time() - t0, 1),
-                        "score": sc,
-                        "regret": r,
-                        "cost": c,
-                        "random_score": random_score,
-                    }
-                )
-                next_report = (games // s.report_every + 1) * s.report_every
-            if games >= budget:
-                break
-    finally:
-        algo.stop()
+    t0, budget, next_report = time.time(), cfg.tier2.games, [s.report_every]
+
+    def on_result(row: Mapping[str, Any]) -> None:
+        games = row["games"]
+        if games >= next_report[0] or games >= budget:
+            sc, r, c = score(LearnedManager(row["manager"](0)))
+            tune.report({"games": games, "env_steps": row["env_steps"], "wall_s": round(time.time() - t0, 1),
+                         "score": sc, "regret": r, "cost": c, "random_score": random_score})  # fmt: skip
+            next_report[0] = (games // s.report_every + 1) * s.report_every
+
+    with tempfile.TemporaryDirectory(prefix="rayso_search_") as tmp:  # the search keeps no manager
+        train_members([cfg], spec, [tmp], on_result=on_result)
 
 
 def trial(config: dict[str, Any], search_data: Mapping[str, Any]) -> None:

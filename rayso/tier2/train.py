@@ -277,7 +277,8 @@ def train_members(
 ) -> TrainOutcome:
     """Train one manager per member of ``cfgs`` (same world, workers and DQN settings; own w,
     costs and seed) as one RLlib run; write member k to ``out_dirs[k]``. ``on_result`` gets one
-    row per iteration: games and env steps per member, each member's mean return (a list).
+    row per iteration: games and env steps per member, each member's mean return (a list), and
+    ``manager(k)``, member k's manager as it stands.
     Validates the members and the workers before anything starts."""
     cfgs = list(cfgs)
     check_members(cfgs)
@@ -307,7 +308,12 @@ def train_members(
             }
             curve.append(row)
             if on_result is not None:
-                on_result({**row, "training_iteration": row["iteration"]})
+                # `manager(k)`: member k's manager as it stands (a fresh RLlib module, or a team's
+                # MultiRLModule), for a caller that scores it mid-run (rayso.search).
+                def manager(k: int):
+                    return member_module(cfgs[k], [algo.learner.module[mid] for mid in plan.member_modules(k)])
+
+                on_result({**row, "training_iteration": row["iteration"], "manager": manager})
             if progress:
                 print(
                     f"  iter {row['iteration']:4d}  games {row['games']:7d}/{cfg.tier2.games}  "
