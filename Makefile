@@ -48,6 +48,7 @@ search: install
 
 bench: install
 	$(BIN)/python bench/stages.py
+	$(BIN)/python bench/precision.py  # fp32 against bf16: the two stacked updates and both matmul rates
 
 bench-all: install
 	for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -47,6 +47,12 @@ defaults:
     centralised_critic: false          # true: MADDPG's critic (all workers' observations and
                                        # actions) while training; the actors, and so execution,
                                        # stay decentralised. false: the paper's DTDE
+    precision: fp32                    # the stacked update's hidden matmuls: fp32, bf16 (targets,
+                                       # losses, output layers, target updates and Adam stay fp32),
+                                       # or auto (bf16 only with native bf16 matmul and
+                                       # bf16_validated); fp32 until bf16 meets design.md §2.6
+    bf16_validated: false              # true once >= 5 draws at each precision meet design.md
+                                       # §2.6's margins for this recipe (read by `auto` only)
   eval:
     games: 1000             # held-out greedy games for the Tier I report and its resource-value table
     seed: 500000000         # first held-out seed (>= 500,000,000: never a training seed)

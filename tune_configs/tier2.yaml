@@ -42,6 +42,10 @@ defaults:
     dueling: false         # dueling heads
     n_step: 1              # n-step returns
     grad_clip: 10.0        # gradient-norm clip
+    precision: fp32        # the stacked update's hidden matmuls: fp32, bf16 (Q outputs, targets,
+                           # losses, target copies and Adam stay fp32) or auto (bf16 only with
+                           # native bf16 matmul and bf16_validated); fp32 until design.md §2.6 holds
+    bf16_validated: false  # true once >= 5 draws at each precision meet design.md §2.6's margins
   eval:
     games: 1000            # held-out games per manager (design.md §4)
     seed: 1000000000       # first evaluation world seed; games use seed .. seed + games - 1

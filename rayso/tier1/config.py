@@ -10,17 +10,20 @@ from pathlib import Path
 from typing import Literal
 
 from rayso.common.config import build, config_path, load_profile, require, require_held_out, to_dict
+from rayso.common.precision import resolve
 from rayso.common.seeding import TIER1_EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 
 # What a Tier I checkpoint's training record covers: the sections that decide what the workers
 # learn, less the keys that only say how the run was carried out.
 TRAINING_SECTIONS = ("env", "tier1", "ddpg")
-RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games")}
+# `ddpg.bf16_validated` only steers `auto`: the record holds the precision it resolved to, so
+# workers trained at another precision are told apart as any other change of recipe is.
+RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games"), ("ddpg", "bf16_validated")}
 # Keys added after workers were first trained, with the value every record without them had: such
 # a record still matches a config at that value (workers trained before `env.arena` existed
 # started in MPE's arena).
-ADDED_KEYS = {("env", "arena"): 1.0}
+ADDED_KEYS = {("env", "arena"): 1.0, ("ddpg", "precision"): "fp32"}
 
 
 @dataclass(frozen=True)
@@ -66,8 +69,15 @@ class DDPGSettings:
     exploration_noise_steps: int
     fast_path: bool
     centralised_critic: bool
+    precision: Literal["fp32", "bf16", "auto"]
+    bf16_validated: bool
 
     def __post_init__(self) -> None:
+        require(
+            self.resolved_precision()[0] == "fp32" or self.fast_path,
+            "ddpg.precision",
+            "bf16 needs ddpg.fast_path: true (the stacked update runs it)",
+        )
         require(
             not self.centralised_critic or self.fast_path,
             "ddpg.centralised_critic",
@@ -77,6 +87,10 @@ class DDPGSettings:
         require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")
         require(self.updates_per_step > 0, "ddpg.updates_per_step", f"must be > 0, got {self.updates_per_step}")
         require(self.learning_starts >= 0, "ddpg.learning_starts", f"must be >= 0, got {self.learning_starts}")
+
+    def resolved_precision(self) -> tuple[str, str]:
+        """``(fp32 | bf16, why)``: what ``precision`` runs at on this machine (``auto`` resolved)."""
+        return resolve(self.precision, self.bf16_validated)
 
 
 @dataclass(frozen=True)
@@ -113,6 +127,7 @@ class Tier1Config:
         for section in TRAINING_SECTIONS:
             values = to_dict(getattr(self, section))
             out[section] = {k: v for k, v in values.items() if (section, k) not in RUN_ONLY_KEYS}
+        out["ddpg"]["precision"] = self.ddpg.resolved_precision()[0]  # what the workers trained at
         return out
 
     @property

@@ -138,6 +138,9 @@ def build_ddpg_config(cfg: Tier1Config):
             stacked_update=d.fast_path,
             centralised_critic=d.centralised_critic,  # MADDPG's critic in training; actors stay local
             torch_threads=threads,
+            # Resolved here, so the learner runs what the training record says (`auto` -> one).
+            precision=d.resolved_precision()[0],
+            bf16_validated=d.bf16_validated,
         )
         # The learner (and, with num_env_runners 0, the sampling) runs torch_threads threads.
         .resources(num_cpus_for_main_process=threads)
@@ -260,6 +263,7 @@ def train_draws(
     if not cfg.tier1.torch_threads:
         n = config.torch_threads
         print(f"Tier I: {n} torch thread{'s' if n > 1 else ''} (tier1.torch_threads 0: the cores idle now)", flush=True)
+    print(f"Tier I: precision {cfg.ddpg.resolved_precision()[1]} (ddpg.precision {cfg.ddpg.precision})", flush=True)
     t0 = time.time()
     name = experiment_name(outs[0]) if not many else draws_experiment_name(outs)
     path = storage / name
@@ -314,6 +318,8 @@ def _export(result, cfg: Tier1Config, out: Path, threads: int, wall: float) -> P
         # Threads of this invocation (auto picks them from the idle cores): a seed fixes a run
         # at one thread count only (design.md §8.1).
         "torch_threads": threads,
+        # The update's arithmetic, `auto` resolved (also in the manifest's training record).
+        "precision": cfg.ddpg.resolved_precision()[0],
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from rayso.common.config import build, config_path, deep_merge, load_profile, require, require_held_out, to_dict
+from rayso.common.precision import resolve
 from rayso.common.seeding import EVAL_SEED_BASE
 from rayso.env.config import EnvConfig
 from rayso.tier2.teams import Team, check_groups
@@ -61,6 +62,8 @@ class DQNSettings:
     dueling: bool = False
     n_step: int = 1
     grad_clip: float = 10.0
+    precision: Literal["fp32", "bf16", "auto"] = "fp32"
+    bf16_validated: bool = False
 
     def __post_init__(self) -> None:
         require(
@@ -85,6 +88,10 @@ class DQNSettings:
         require(self.training_intensity > 0, "dqn.training_intensity", f"must be > 0, got {self.training_intensity}")
         require(self.n_step >= 1, "dqn.n_step", f"must be >= 1, got {self.n_step}")
         require(self.grad_clip > 0, "dqn.grad_clip", f"must be > 0, got {self.grad_clip}")
+
+    def resolved_precision(self) -> tuple[str, str]:
+        """``(fp32 | bf16, why)``: what ``precision`` runs at on this machine (``auto`` resolved)."""
+        return resolve(self.precision, self.bf16_validated)
 
 
 @dataclass(frozen=True)

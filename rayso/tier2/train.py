@@ -37,7 +37,12 @@ from ray.rllib.policy.policy import PolicySpec
 
 from rayso.algorithms.dqn.dqn import ManagerDQN
 from rayso.algorithms.dqn.members import PLAN_KEY, StackPlan
-from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import INIT_SEEDS, STACK_ORDER, StackedDQNTorchLearner
+from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import (
+    INIT_SEEDS,
+    PRECISION,
+    STACK_ORDER,
+    StackedDQNTorchLearner,
+)
 from rayso.algorithms.dqn.torch.stacked_q import linears
 from rayso.common.config import to_dict
 from rayso.common.io import write_json
@@ -92,6 +97,7 @@ def run_info(
         "config": cfg.to_dict(),
         "workers_checkpoint": workers_spec(workers_path),
         "module": MODULE_DIR,
+        "precision": cfg.dqn.resolved_precision()[0],  # the update's arithmetic, `auto` resolved
         "games_trained": games_trained,
         "wall_s": round(wall_s, 1),
         "timers": timers,  # seconds sampling (incl. replay inserts) and updating, number of updates
@@ -199,6 +205,7 @@ def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: st
             learner_config_dict={
                 STACK_ORDER: mids,
                 INIT_SEEDS: [[c.tier2.seed, list(plan.member_modules(k))] for k, c in enumerate(cfgs)],
+                PRECISION: d.resolved_precision()[0],
             },
         )
         # RLlib's multi-agent setup in its module sense: one module per member (and unit), each
@@ -417,6 +424,7 @@ def main(args: argparse.Namespace) -> Path:
         f"{cfg.tier2.games} games x {cfg.env.max_steps} steps in {cfg.tier2.num_envs} worlds, "
         f"w = {cfg.env.weight}, c_v = {cfg.env.vision_cost}, c_c = {cfg.env.comm_cost}"
     )
+    print(f"Tier II: precision {cfg.dqn.resolved_precision()[1]} (dqn.precision {cfg.dqn.precision})")
     train(cfg, workers, out, progress=True)
     print(f"manager checkpoint: {out.resolve()}")
     return out

@@ -685,6 +685,29 @@ def test_a_checkpoint_trained_by_another_profile_is_refused(tmp_path, capsys):
     assert f"delete `{folder}` to retrain it, or pass it with `--workers {folder}`" in line
 
 
+def test_a_checkpoint_trained_at_another_precision_is_refused(tmp_path, capsys):
+    # bf16 workers (design.md §2.6) before an fp32 sweep: refused as any other change of recipe.
+    def bf16(record):
+        assert record["ddpg"]["precision"] == "fp32"
+        record["ddpg"]["precision"] = "bf16"
+        return record
+
+    config, folder = _default_folder_config(tmp_path, bf16)
+    line = _stale(tmp_path, capsys, config, "was trained with another config than tier1.yaml's profile `quick`")
+    assert "(it differs in `ddpg.precision`)" in line
+
+
+def test_a_checkpoint_from_before_the_precision_key_is_fp32(tmp_path):
+    from rayso.sweep.run import validate
+
+    def older(record):
+        del record["ddpg"]["precision"]
+        return record
+
+    config, _ = _default_folder_config(tmp_path, older)
+    validate(plan("tiny", config))  # trained at fp32, the only precision there was: accepted
+
+
 def test_a_checkpoint_without_a_training_record_is_refused(tmp_path, capsys):
     config, folder = _default_folder_config(tmp_path)
     line = _stale(tmp_path, capsys, config, "records no training config")

@@ -18,7 +18,7 @@ import sys
 from support.sweep import REPO
 
 RUN = """
-import hashlib, sys
+import dataclasses, hashlib, sys
 from pathlib import Path
 import ray
 from support.tier1 import tiny_tier1
@@ -26,7 +26,9 @@ from rayso.tier1 import train as tier1
 from rayso.tier1.workers import load_workers
 out = Path(sys.argv[1])
 ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
-tier1.train(tiny_tier1(games=8, torch_threads=1), out, verbose=0)
+cfg = tiny_tier1(games=8, torch_threads=1, eval_games=10)  # the weights, not their scores
+cfg = dataclasses.replace(cfg, ddpg=dataclasses.replace(cfg.ddpg, precision=sys.argv[2]))
+tier1.train(cfg, out, verbose=0)
 ray.shutdown()
 h = hashlib.sha256()
 for mid, module in sorted(load_workers(out).modules.items()):
@@ -36,11 +38,11 @@ print("WEIGHTS", h.hexdigest())
 """
 
 
-def _weights(tmp_path, hash_seed: int) -> str:
+def _weights(tmp_path, hash_seed: int, precision: str = "fp32") -> str:
     env = {**os.environ, "PYTHONHASHSEED": str(hash_seed), "PYTHONPATH": str(REPO / "tests")}
     env.pop("RAY_ADDRESS", None)
     out = subprocess.run(
-        [sys.executable, "-c", RUN, str(tmp_path / f"run_{hash_seed}")],
+        [sys.executable, "-c", RUN, str(tmp_path / f"run_{precision}_{hash_seed}"), precision],
         cwd=REPO,
         env=env,
         capture_output=True,
@@ -54,3 +56,9 @@ def _weights(tmp_path, hash_seed: int) -> str:
 
 def test_two_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
     assert _weights(tmp_path, 0) == _weights(tmp_path, 2)
+
+
+def test_two_bf16_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
+    # bf16's hidden matmuls (design.md §2.6) are as deterministic as fp32's on one machine and
+    # thread count (that Tier I hands bf16 to the learner: tests/tier1/test_tier1.py).
+    assert _weights(tmp_path, 0, "bf16") == _weights(tmp_path, 2, "bf16")

@@ -116,6 +116,23 @@ def test_centralised_critic_refuses_a_shared_module_or_the_slow_path():
         dataclasses.replace(quick.ddpg, centralised_critic=True, fast_path=False)
 
 
+def test_tier1_hands_its_resolved_precision_to_the_learner(monkeypatch):
+    """``ddpg.precision`` reaches ``DDPGConfig.training(precision=...)`` resolved (``auto`` at fp32
+    until ``ddpg.bf16_validated``), and is refused by key where the stacked update cannot run it."""
+    from rayso.common import precision
+
+    monkeypatch.setattr(precision, "native_bf16", lambda: True)
+    quick = Tier1Config.load("quick")
+    for asked, validated, runs in (("fp32", False, "fp32"), ("bf16", False, "bf16"), ("auto", False, "fp32"),
+                                   ("auto", True, "bf16")):  # fmt: skip
+        cfg = dataclasses.replace(
+            quick, ddpg=dataclasses.replace(quick.ddpg, precision=asked, bf16_validated=validated)
+        )
+        assert build_ddpg_config(cfg).precision == runs == cfg.training_record()["ddpg"]["precision"], asked
+    with pytest.raises(ValueError, match="`ddpg.precision` bf16 needs ddpg.fast_path: true"):
+        dataclasses.replace(quick.ddpg, precision="bf16", fast_path=False)
+
+
 def test_checkpoint_carries_the_replay_and_the_world_streams(ray_local, tmp_path):
     """A Tier I checkpoint restores the flat replay (same batches) and the runner's seed
     streams (the same next games), not an empty buffer and fresh streams."""
@@ -225,6 +242,9 @@ def test_config_rejects_unknown_and_bad_keys(tmp_path):
         Tier1Config.load("quick", p)
     p.write_text("defaults:\n  tier1: {games: 0}\nprofiles: {quick: {}}\n")
     with pytest.raises(ValueError, match="tier1.games"):
+        Tier1Config.load("quick", p)
+    p.write_text("defaults:\n  ddpg: {precision: fp16}\nprofiles: {quick: {}}\n")
+    with pytest.raises(ValueError, match="ddpg.precision"):
         Tier1Config.load("quick", p)
     p.write_text("defaults:\n  eval: {seed: 499999999}\nprofiles: {quick: {}}\n")  # a training seed
     with pytest.raises(ValueError, match="`eval.seed` must be >= 500000000"):

@@ -63,6 +63,7 @@ from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
     DefaultDDPGTorchRLModule,
 )
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
+from rayso.common.precision import PRECISIONS
 
 NOISE_TYPES = ("gaussian", "ou")
 
@@ -120,6 +121,12 @@ class DDPGConfig(SACConfig):
         # observation and action during training; the actors still read their own observation,
         # so execution stays decentralised. Needs the fast path (one group, joint replay rows).
         self.centralised_critic = False
+        # The stacked update's arithmetic (rayso.common.precision): "bf16" runs the hidden
+        # layers' matmuls in bfloat16, all else fp32; "auto" picks bf16 only on a CPU with
+        # native bf16 matmul and with `bf16_validated` set (the recipe met design.md §2.6's
+        # margins at bf16).
+        self.precision = "fp32"
+        self.bf16_validated = False
 
     @override(SACConfig)
     def training(
@@ -139,6 +146,8 @@ class DDPGConfig(SACConfig):
         stacked_update: bool | None = NotProvided,
         torch_threads: int | None = NotProvided,
         centralised_critic: bool | None = NotProvided,
+        precision: str | None = NotProvided,
+        bf16_validated: bool | None = NotProvided,
         **kwargs,
     ) -> DDPGConfig:
         """Sets the training-related configuration.
@@ -162,6 +171,9 @@ class DDPGConfig(SACConfig):
                 local EnvRunner), or None.
             centralised_critic: Critics read all modules' observations and actions
                 (MADDPG, training only); needs `flat_replay` and `stacked_update`.
+            precision: "fp32", "bf16" (the hidden layers' matmuls in bfloat16) or "auto";
+                bf16 needs `stacked_update`.
+            bf16_validated: Whether bf16 has been validated for this recipe (read by "auto").
             **kwargs: Passed on to `SACConfig.training()` (gamma, tau, actor_lr, ...).
         """
         super().training(**kwargs)
@@ -180,6 +192,8 @@ class DDPGConfig(SACConfig):
             ("stacked_update", stacked_update),
             ("torch_threads", torch_threads),
             ("centralised_critic", centralised_critic),
+            ("precision", precision),
+            ("bf16_validated", bf16_validated),
         ):
             if value is not NotProvided:
                 setattr(self, name, list(value) if name.endswith("hiddens") else value)
@@ -236,6 +250,10 @@ class DDPGConfig(SACConfig):
                 "`centralised_critic` needs `flat_replay` and `stacked_update` (the fast path): "
                 "the critic trains on joint rows of all modules"
             )
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"`precision` must be one of {', '.join(PRECISIONS)}, got {self.precision!r}")
+        if self.precision == "bf16" and not self.stacked_update:
+            raise ValueError("`precision` bf16 needs `stacked_update=True` (the stacked learner runs it)")
         if self.stacked_update and self.grad_clip is not None:
             raise ValueError("`grad_clip` is not supported with `stacked_update=True`")
         if self.train_batch_size_per_learner < 1:

@@ -35,6 +35,7 @@ from rayso.algorithms.adam import adam
 from rayso.algorithms.ddpg.ddpg_learner import QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS
+from rayso.algorithms.precision import precision_dtype
 
 NETS = ("pi", "qf", "target_pi", "target_qf")
 
@@ -70,15 +71,23 @@ def _stack_net(nets: list[nn.Module], trainable: bool) -> list[tuple[torch.Tenso
     return layers
 
 
-def stacked_mlp(layers, x: torch.Tensor, act, frozen: bool = False) -> torch.Tensor:
-    """The N MLPs at once: x (N, B, in) -> (N, B, out); `frozen` detaches the weights."""
+def stacked_mlp(
+    layers, x: torch.Tensor, act, frozen: bool = False, hidden: torch.dtype = torch.float32
+) -> torch.Tensor:
+    """The N MLPs at once: x (N, B, in) -> (N, B, out) in fp32; `frozen` detaches the weights;
+    `hidden`: the dtype of the hidden layers' matmuls (``precision_dtype``)."""
     last = len(layers) - 1
     for j, (w, b) in enumerate(layers):
         if frozen:
             w, b = w.detach(), b.detach()
-        x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
         if j < last:
-            x = act(x)
+            # A hidden layer: its matmul in `hidden` (a cast of the fp32 master weights, so the
+            # gradients reach them in fp32). No-op casts at fp32.
+            x = act(torch.baddbmm(b.to(hidden).unsqueeze(1), x.to(hidden), w.to(hidden).transpose(1, 2)))
+        else:
+            # fp32 island: the output layer. A Q near -40 in bf16 (8-bit mantissa) is resolved
+            # only to 0.25, coarser than the TD errors it learns from (design.md §2.6).
+            x = torch.baddbmm(b.unsqueeze(1), x.float(), w.transpose(1, 2))
     return x
 
 
@@ -142,6 +151,10 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
                 )
         self._stacked_optimizers = list(self._named_optimizers.values())
         first = self.config.get_config_for_module(next(iter(self.module.keys())))
+        # The one precision decision of the update: the hidden layers' matmuls. Everything the
+        # optimiser and the targets touch stays fp32 (the stacked tensors above, fp32 master
+        # weights with fp32 Adam moments; design.md §2.6).
+        self._hidden = precision_dtype(first.precision, first.bf16_validated)
         if first.centralised_critic and len(self._groups) != 1:
             raise ValueError(
                 "`centralised_critic` needs every module in one stacked group (one architecture); "
@@ -197,21 +210,28 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         n_step = col("n_step", ones).float()
         weights = col("weights", ones).float()
         cfg = self.config.get_config_for_module(g.mids[0])
-        L, act = g.layers, g.act
+        L, act, h = g.layers, g.act, self._hidden
         central = cfg.centralised_critic
         # The critic's input: (o_i, a_i) (DDPG), or (o_1..o_N, a_1..a_N) of the same joint
         # replay row for every module (MADDPG), in the group's module order.
         critic_in = _joint_input if central else _own_input
+        # fp32 islands: the networks' outputs (stacked_mlp's last layer), the TD target y and
+        # the losses. The target's bootstrap and the squared TD error are differences of Q
+        # values near each other, which bf16's 8-bit mantissa would blur (design.md §2.6).
         with torch.no_grad():
-            mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act))
-            q_next = stacked_mlp(L["target_qf"], critic_in(next_obs, mu_next), act).squeeze(-1)
+            mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act, hidden=h))
+            q_next = stacked_mlp(L["target_qf"], critic_in(next_obs, mu_next), act, hidden=h).squeeze(-1)
             y = rewards + (cfg.gamma**n_step) * (1.0 - done) * q_next
-        q = stacked_mlp(L["qf"], critic_in(obs, actions), act).squeeze(-1)
-        mu = torch.tanh(stacked_mlp(L["pi"], obs, act))
+        q = stacked_mlp(L["qf"], critic_in(obs, actions), act, hidden=h).squeeze(-1)
+        mu = torch.tanh(stacked_mlp(L["pi"], obs, act, hidden=h))
         # The actor's objective through a frozen critic: gradients reach the actor only. With a
         # centralised critic, module i's own action is mu_i(o_i), the others' the replayed ones.
         q_mu = stacked_mlp(
-            L["qf"], _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu), act, frozen=True
+            L["qf"],
+            _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu),
+            act,
+            frozen=True,
+            hidden=h,
         ).squeeze(-1)
         critic_loss = torch.mean(weights * (q - y) ** 2, dim=1)
         actor_loss = -torch.mean(q_mu, dim=1)
@@ -233,6 +253,8 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
             tau = cfg.tau
             with torch.no_grad():
                 for main, target in (("pi", "target_pi"), ("qf", "target_qf")):
+                    # fp32 island: a bf16 weight moves in steps of ~1/256 of itself, coarser
+                    # than tau = 0.01's pull on it: the targets average fp32 weights.
                     mains, targets = g.params(main), g.params(target)
                     # tau * main + (1 - tau) * target, RLlib's update_target_network.
                     torch._foreach_mul_(targets, 1.0 - tau)

@@ -43,12 +43,16 @@ from ray.rllib.utils.metrics import LAST_TARGET_UPDATE_TS, NUM_ENV_STEPS_SAMPLED
 from rayso.algorithms.adam import adam
 from rayso.algorithms.dqn.torch.dqn_loss import dqn_losses
 from rayso.algorithms.dqn.torch.stacked_q import stack_modules, stacked_q
+from rayso.algorithms.precision import precision_dtype
 
 # learner_config_dict keys: the stack's module order, and [seed, [module ids]] pairs: each
 # member's modules are initialised, in order, from its own seed (so a member starts where it
 # would start alone, whoever it trains with).
 STACK_ORDER = "stack_order"
 INIT_SEEDS = "init_seeds"
+# learner_config_dict key: the update's precision, "fp32" or "bf16" (``rayso.common.precision``;
+# Tier II resolves `auto` before it gets here).
+PRECISION = "precision"
 # Mirrors RLlib's compute_global_norm: norms are kept finite before they are combined.
 _NORM_CAP = 10e8
 _COLUMNS = ("obs", "new_obs", "actions", "rewards", "terminateds", "n_step", "weights")
@@ -94,6 +98,9 @@ class StackedDQNTorchLearner(DQNTorchLearner):
             optimizer_name="stacked", optimizer=adam(self.params), params=self.params, lr_or_lr_schedule=self.cfg.lr
         )
         self.optimizer = self.get_optimizer(module_id=ALL_MODULES, optimizer_name="stacked")
+        # The one precision decision of the update: the hidden layers' matmuls. The stacked
+        # tensors (master weights), their Adam moments and the targets stay fp32 (design.md §2.6).
+        self.hidden = precision_dtype(self.config.learner_config_dict.get(PRECISION, "fp32"))
         K = len(self.mids)
         self.active = torch.ones(K, dtype=torch.bool)
         self.failed: dict[str, str] = {}  # module id -> why it was stopped
@@ -116,10 +123,13 @@ class StackedDQNTorchLearner(DQNTorchLearner):
         # RLlib's forward_train runs Q on cat(s, s') with gradients; Q(s') only picks a* (an
         # argmax), so it gets no gradient: running it without autograd gives the same loss and
         # gradients and saves a third of the step's arithmetic.
-        q = stacked_q(self.online, tb["obs"])  # (K, B, A)
+        h = self.hidden
+        q = stacked_q(self.online, tb["obs"], h)  # (K, B, A)
         with torch.no_grad():
-            q_next = stacked_q(self.online, tb["new_obs"]) if c.double_q else None
-            q_target_next = stacked_q(self.target, tb["new_obs"])
+            q_next = stacked_q(self.online, tb["new_obs"], h) if c.double_q else None
+            q_target_next = stacked_q(self.target, tb["new_obs"], h)
+        # fp32 islands: the Q values above (stacked_q's output layer), the TD targets and the
+        # losses: bootstrapped targets and TD errors are small differences of Q values.
         tb = {**tb, "rewards": tb["rewards"].float()}
         huber = c.td_error_loss_fn == "huber"
         losses = dqn_losses(q, q_next, q_target_next, tb, c.gamma, c.double_q, huber).mean(dim=1)  # (K,)
@@ -176,6 +186,7 @@ class StackedDQNTorchLearner(DQNTorchLearner):
         c = self.cfg
         if timestep - self.last_update_ts_by_mid[self.mids[0]] < c.target_network_update_freq:
             return
+        # fp32 island: the targets copy or average the fp32 master weights.
         with torch.no_grad():
             if c.tau < 1.0:  # tau * main + (1 - tau) * target, RLlib's update_target_network
                 torch._foreach_mul_(self.targets, 1.0 - c.tau)

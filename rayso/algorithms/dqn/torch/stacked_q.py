@@ -61,13 +61,20 @@ def stack_modules(nets: Sequence[nn.Module], trainable: bool) -> Layers:
     return layers
 
 
-def stacked_q(layers: Layers, obs: torch.Tensor) -> torch.Tensor:
-    """obs (K, B, in_max) -> Q (K, B, A): the K MLPs at once, ReLU between layers."""
+def stacked_q(layers: Layers, obs: torch.Tensor, hidden: torch.dtype = torch.float32) -> torch.Tensor:
+    """obs (K, B, in_max) -> Q (K, B, A) in fp32: the K MLPs at once, ReLU between layers;
+    ``hidden``: the dtype of the hidden layers' matmuls (``rayso.algorithms.precision``)."""
     x, last = obs, len(layers) - 1
     for j, (w, b) in enumerate(layers):
         # (K, B, in) @ (K, in, out) + (K, 1, out) -> (K, B, out); (K, out, in) is nn.Linear's
         # layout, and its transposed view multiplies ~10% faster on the CPU than (K, in, out).
-        x = torch.baddbmm(b, x, w.transpose(1, 2))
         if j < last:
-            x = x.relu_()  # in place: baddbmm's backward needs its inputs, not its output
+            # A hidden layer, in `hidden`: a cast of the fp32 master weights, so their
+            # gradients arrive in fp32 (no-op casts at fp32). In place: baddbmm's backward
+            # needs its inputs, not its output.
+            x = torch.baddbmm(b.to(hidden), x.to(hidden), w.to(hidden).transpose(1, 2)).relu_()
+        else:
+            # fp32 island: the Q values. A Q near -40 in bf16 is resolved only to 0.25, coarser
+            # than the TD errors and the gaps between options it ranks (design.md §2.6).
+            x = torch.baddbmm(b, x.float(), w.transpose(1, 2))
     return x
