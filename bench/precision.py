@@ -11,8 +11,10 @@ Each row is measured in this run, at 1 and at 2 torch threads:
 An update row gives ms per update at fp32 and bf16 (``precision``, design.md §2.6), bf16's
 speed-up over fp32, and its matmul GFLOP/s (torch's flop counter, forward and backward) as a
 share of fp32 sgemm and of the bf16 rate at the same thread count. Times are the best of
-``--repeats`` blocks of wall time: the machines are shared, and the best block is the one the
-least disturbed by other jobs. Writes ``--json`` (default ``bench/precision.json``).
+``--repeats`` blocks of wall time, fp32's and bf16's blocks alternating: the machines are shared,
+the best block is the one the least disturbed by other jobs, and alternation gives both
+precisions the same load. The load average is printed beside the table. Writes ``--json``
+(default ``bench/precision.json``).
 
     python bench/precision.py [--updates 20] [--repeats 5] [--members 1 8]
 """
@@ -20,6 +22,7 @@ least disturbed by other jobs. Writes ``--json`` (default ``bench/precision.json
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 from pathlib import Path
@@ -44,22 +47,28 @@ PRECISIONS = ("fp32", "bf16")
 THREADS = (1, 2)
 
 
-def best_s(fn, calls: int, repeats: int) -> float:
-    """Seconds per call of ``fn``: the best of ``repeats`` blocks of ``calls`` calls, after one warm-up block."""
-    for _ in range(calls):
-        fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def best_s(fns: dict, calls: int, repeats: int) -> dict[str, float]:
+    """Seconds per call of each of ``fns``: the best of ``repeats`` blocks of ``calls`` calls,
+    after one warm-up block; the functions' blocks alternate, so that each sees the same load."""
+    for fn in fns.values():
         for _ in range(calls):
             fn()
-        best = min(best, (time.perf_counter() - t0) / calls)
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            best[name] = min(best[name], (time.perf_counter() - t0) / calls)
     return best
 
 
-def gemm_gflops(dtype: torch.dtype, repeats: int) -> float:
-    a, b = torch.randn(1024, 1024).to(dtype), torch.randn(1024, 1024).to(dtype)
-    return 2 * 1024**3 / best_s(lambda: torch.mm(a, b), 5, repeats) / 1e9
+def gemm_gflops(repeats: int) -> dict[str, float]:
+    """GFLOP/s of a 1024^3 product at fp32 (sgemm) and bf16."""
+    a, b = torch.randn(1024, 1024), torch.randn(1024, 1024)
+    a16, b16 = a.bfloat16(), b.bfloat16()
+    s = best_s({"fp32": lambda: torch.mm(a, b), "bf16": lambda: torch.mm(a16, b16)}, 5, repeats)
+    return {p: 2 * 1024**3 / t / 1e9 for p, t in s.items()}
 
 
 def matmul_flops(fn) -> int:
@@ -146,12 +155,13 @@ def main() -> None:
         updates[f"Tier II update K={k}"] = {p: tier2_update(p, k) for p in PRECISIONS}
     flops = {name: matmul_flops(fns["fp32"]) for name, fns in updates.items()}
     out = {"machine": platform.processor() or platform.machine(), "torch": torch.__version__, "threads": {}}
+    out["load_average_before"] = os.getloadavg()[0]  # other jobs on the cores: read the ratios with it
     for t in THREADS:
         torch.set_num_threads(t)
-        rates = {"fp32": gemm_gflops(torch.float32, args.repeats), "bf16": gemm_gflops(torch.bfloat16, args.repeats)}
+        rates = gemm_gflops(args.repeats)
         rows = {}
         for name, fns in updates.items():
-            ms = {p: 1e3 * best_s(fn, args.updates, args.repeats) for p, fn in fns.items()}
+            ms = {p: 1e3 * t for p, t in best_s(fns, args.updates, args.repeats).items()}
             rows[name] = {
                 "ms": ms,
                 "speedup": ms["fp32"] / ms["bf16"],
@@ -169,6 +179,8 @@ def main() -> None:
                   f"   fp32 {s['fp32']['fp32']:.0%} bf16 {s['bf16']['fp32']:.0%} | fp32 {s['fp32']['bf16']:.0%} "
                   f"bf16 {s['bf16']['bf16']:.0%}")  # fmt: skip
     torch.set_num_threads(1)
+    out["load_average_after"] = os.getloadavg()[0]
+    print(f"\nload average {out['load_average_before']:.1f} before, {out['load_average_after']:.1f} after")
     write_json(args.json, out)
     print(f"\nwrote {args.json}")
 
