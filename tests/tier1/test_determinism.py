@@ -15,6 +15,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 from support.sweep import REPO
 
 RUN = """
@@ -58,6 +59,7 @@ def test_two_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
     assert _weights(tmp_path, 0) == _weights(tmp_path, 2)
 
 
+@pytest.mark.slow  # two more Tier I processes (~70 s on 2 cores); bf16 is no profile's default yet
 def test_two_bf16_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
     # bf16's hidden matmuls (design.md §2.6) are as deterministic as fp32's on one machine and
     # thread count (that Tier I hands bf16 to the learner: tests/tier1/test_tier1.py).
