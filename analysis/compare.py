@@ -38,7 +38,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
-from analysis.draws import DRAW  # noqa: E402
+from analysis.draws import DRAW, with_draw  # noqa: E402
 from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, read_json, write_csv, write_text  # noqa: E402
@@ -69,9 +69,9 @@ def load_study(folder: str | os.PathLike) -> Study:
     if missing:
         why = " (a sweep from before trial_games.csv was written: rerun it)" if "trial_games.csv" in missing else ""
         raise ValueError(f"`{folder}` holds no {', '.join(missing)}{why}")
-    summary = _with_draw(pd.read_csv(folder / "summary.csv"))
+    summary = with_draw(pd.read_csv(folder / "summary.csv"))
     settings = summary[summary["manager"] == "learned"][[DRAW, "trial", *SETTING]].drop_duplicates([DRAW, "trial"])
-    games = _with_draw(pd.read_csv(folder / "trial_games.csv")).drop(columns=["grid"])
+    games = with_draw(pd.read_csv(folder / "trial_games.csv")).drop(columns=["grid"])
     games = games.rename(columns={"seed": "game_seed"}).merge(settings, on=[DRAW, "trial"])
     if "manager" in games:  # trial_games.csv may hold other managers' games too
         games = games[games["manager"] == "learned"].drop(columns="manager")
@@ -85,11 +85,6 @@ def load_study(folder: str | os.PathLike) -> Study:
         pd.read_csv(folder / "option_by_step.csv"),
         tier1_section(folder),
     )
-
-
-def _with_draw(frame: pd.DataFrame) -> pd.DataFrame:
-    """A single-draw study's table as draw 0's."""
-    return frame if DRAW in frame else frame.assign(**{DRAW: 0})
 
 
 def draws_of(study: Study) -> list[int]:
@@ -162,10 +157,12 @@ def difference(pairs: list[pd.DataFrame], metric: str) -> stats.Interval:
     return stats.across_draws([g.mean() for g in per_game], per_game)
 
 
-def setting_rows(a: Study, b: Study, shared: list[tuple]) -> pd.DataFrame:
+Pairs = dict[tuple, list[pd.DataFrame]]  # shared setting -> per draw, its games paired on the game seed
+
+
+def setting_rows(paired: Pairs) -> pd.DataFrame:
     rows = []
-    for key in shared:
-        pairs = _pairs(a, b, key)
+    for key, pairs in paired.items():
         row = dict(zip(SETTING, key))
         row["games"] = len(pairs[0])
         row["draws"] = len(pairs)
@@ -232,26 +229,27 @@ def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
     return rows.drop_duplicates(subset=[k for k in SETTING if k != "grid"], keep="first")
 
 
-def overall_improvement(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval | None:
-    """P(B better than A) over the draws, the distinct settings as rliable's tasks; None for one draw."""
-    if len(draws_of(a)) == 1:
-        return None
+def _draw_means(paired: Pairs, rows: pd.DataFrame, side: str) -> np.ndarray:
+    """(D, S): one side's mean score at each draw and distinct setting."""
     keys = [tuple(r[k] for k in SETTING) for _, r in distinct_settings(rows).iterrows()]
-    per = [[(p["score_b"].mean(), p["score_a"].mean()) for p in _pairs(a, b, key)] for key in keys]  # (S, D, 2)
-    x = np.array([[d[0] for d in s] for s in per]).T  # (D, S): B's mean score per draw and setting
-    y = np.array([[d[1] for d in s] for s in per]).T
+    return np.array([[p[f"score_{side}"].mean() for p in paired[key]] for key in keys]).T
+
+
+def overall_improvement(paired: Pairs, rows: pd.DataFrame) -> stats.Interval | None:
+    """P(B better than A) over the draws, the distinct settings as rliable's tasks; None for one draw."""
+    if len(next(iter(paired.values()))) == 1:
+        return None
+    x, y = _draw_means(paired, rows, "b"), _draw_means(paired, rows, "a")
     return stats.improvement_across_draws(x, y, better=stats.LOWER)
 
 
-def overall(a: Study, b: Study, rows: pd.DataFrame) -> stats.Interval:
+def overall(paired: Pairs, rows: pd.DataFrame) -> stats.Interval:
     """The mean B − A score over the distinct settings: with one draw its t CI over the settings;
     with several, each draw's mean over the settings, and the across-draw CI of those."""
-    once = distinct_settings(rows)
-    if len(draws_of(a)) == 1:
-        return stats.t_ci(once["score_diff"].to_numpy())
-    keys = [tuple(r[k] for k in SETTING) for _, r in once.iterrows()]
-    per_key = [[(p["score_b"] - p["score_a"]).mean() for p in _pairs(a, b, key)] for key in keys]  # (S, D)
-    return stats.across_draws(pd.DataFrame(per_key).mean(axis=0).to_numpy())
+    if len(next(iter(paired.values()))) == 1:
+        return stats.t_ci(distinct_settings(rows)["score_diff"].to_numpy())
+    diff = _draw_means(paired, rows, "b") - _draw_means(paired, rows, "a")  # (D, S)
+    return stats.across_draws(diff.mean(axis=1))
 
 
 def headline(rows: pd.DataFrame, ci: stats.Interval, poi: stats.Interval | None = None) -> str:
@@ -382,11 +380,12 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
     """Check, then write compare.csv, compare.md and the figure under ``out``; their paths."""
     a, b = load_study(a_dir), load_study(b_dir)
     shared = check_comparable(a, b)
-    rows = setting_rows(a, b, shared)
+    paired = {key: _pairs(a, b, key) for key in shared}  # the games of each setting and draw, paired once
+    rows = setting_rows(paired)
     out = Path(out)
     figure = draw_fig4(a, b, out)
     table = write_csv(out / TABLE_FILE, rows)
-    total, poi = overall(a, b, rows), overall_improvement(a, b, rows)
+    total, poi = overall(paired, rows), overall_improvement(paired, rows)
     report = write_text(out / REPORT_FILE, render(a, b, rows, figure, total, poi) + "\n")
     return [Path(p) for p in (report, table, figure) if p is not None]
 

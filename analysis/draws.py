@@ -50,6 +50,11 @@ def split(tables: Mapping[str, pd.DataFrame]) -> list[dict[str, pd.DataFrame]]:
 
 def tag(frame: pd.DataFrame, draw: int) -> pd.DataFrame:
     """``frame`` with its ``draw`` column set to ``draw`` (first column: tidy tables read left to right)."""
-    return frame.drop(columns=DRAW, errors="ignore").assign(**{DRAW: int(draw)})[
-        [DRAW, *frame.columns.drop(DRAW, errors="ignore")]
-    ]
+    out = frame.drop(columns=DRAW, errors="ignore")  # a copy
+    out.insert(0, DRAW, int(draw))
+    return out
+
+
+def with_draw(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` as it is when it names its draws, else as draw 0's (the module docstring's rule)."""
+    return frame if DRAW in frame else tag(frame, 0)

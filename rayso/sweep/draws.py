@@ -57,11 +57,14 @@ def draw_plans(args: argparse.Namespace, make: Callable[[int], SweepPlan]) -> li
     return [base, *(make(k) for k in range(1, n))]
 
 
-def train_missing_workers(plans: list[SweepPlan], verbose: bool = False) -> None:
-    """Train, as one Tune experiment, the workers of every draw that has none yet (Ray is up)."""
-    missing = [p for p in plans if not (p.workers / WORKERS_MANIFEST).is_file()]
-    if len(missing) < 2:
-        return  # one draw trains its own in its study, as a one-draw study does
+def missing_workers(plans: list[SweepPlan]) -> list[SweepPlan]:
+    """The draws whose workers are not trained yet."""
+    return [p for p in plans if not (p.workers / WORKERS_MANIFEST).is_file()]
+
+
+def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool = False) -> None:
+    """Train the workers of ``missing`` (``missing_workers`` of ``plans``) as one Tune experiment
+    (Ray is up), stored beside draw 0's checkpoints."""
     cfgs = [p.tier1_config() for p in missing]
     print(
         f"Tier I: training {len(missing)} draws at once (seeds {', '.join(str(c.tier1.seed) for c in cfgs)})",

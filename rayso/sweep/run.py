@@ -55,7 +55,7 @@ from rayso.common.schema import (
 from rayso.heuristics import tree as tree_mod
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
-from rayso.sweep.draws import combine, draw_plans, finished, train_missing_workers
+from rayso.sweep.draws import combine, draw_plans, finished, missing_workers, train_missing_workers
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
     MANAGER_DIR,
@@ -614,10 +614,11 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     errors: list[str] = []
     record: dict[str, Any] = {}
     verbose = bool(getattr(args, "verbose", False))
-    if len(plans) > 1:
+    missing = missing_workers(plans) if len(plans) > 1 else []
+    if len(missing) > 1:  # one missing draw trains its own in its study, as a one-draw study does
         start_ray(plans[0], address, source)
         try:
-            train_missing_workers(plans, verbose)
+            train_missing_workers(plans, missing, verbose)
         finally:
             ray.shutdown()
     for p in plans:
