@@ -36,6 +36,7 @@ profiles:
     seeds: [0]             # one training run per pair (the paper: 3)
     note: "quick: 1 seed per pair instead of the paper's 3"   # printed with the trial count
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
+  quick_bf16: {extends: quick}     # the same grid, both tiers in bf16 (sweep.yaml)
   # The studies of several managers (sweep.yaml's managers_m1/m2/m3): the quick grid.
   managers_m1: {extends: quick}   # one manager
   managers_m2: {extends: quick}   # two managers

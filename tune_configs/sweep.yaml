@@ -108,6 +108,12 @@ profiles:
     tier1: {profile: paper}          # paper-scale workers (30,000 games)
     tier2: {profile: paper}          # paper-scale managers (30,000 games per trial)
     ray: {num_cpus: null}            # every CPU of the machine
+  # The quick study with both tiers' stacked updates in bf16 (design.md §2.6): with `quick` at the
+  # same draws, the precision validation (`--draws 5` each; docs/performance.md).
+  quick_bf16:
+    extends: quick
+    tier1: {profile: quick_bf16}
+    tier2: {profile: quick_bf16}
   # Several managers (design.md §3.2) over the published quick workers: the quick study with
   # one manager (M = 1), two (workers 0 and 1, and worker 2) and three (one per worker), each
   # seeing its own group and paid the team's reward, all on the same held-out games, so that

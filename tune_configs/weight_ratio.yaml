@@ -25,6 +25,7 @@ profiles:
   # The quick study: the same 11 trials, with the quick Tier II budget set in sweep.yaml.
   quick: {}
   quick_maddpg: {extends: quick}   # the same grid over the quick_maddpg workers (sweep.yaml)
+  quick_bf16: {extends: quick}     # the same grid, both tiers in bf16 (sweep.yaml)
   # The studies of several managers (sweep.yaml's managers_m1/m2/m3): the quick grid.
   managers_m1: {extends: quick}   # one manager
   managers_m2: {extends: quick}   # two managers
