@@ -68,6 +68,12 @@ def _compare(args: argparse.Namespace) -> None:
     compare(args)
 
 
+def _equivalence(args: argparse.Namespace) -> None:
+    from analysis.equivalence import main as equivalence
+
+    equivalence(args)
+
+
 def _search(args: argparse.Namespace) -> None:
     from rayso.search.run import main as search
 
@@ -188,6 +194,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("b", help="results folder of study B")
     p.add_argument("--out", default=None, help="output folder (default results/compare_<A>_<B>)")
     p.set_defaults(func=_compare)
+
+    p = sub.add_parser(
+        "equivalence", help="two studies of the same draws: B - A per draw, judged against design.md's margins"
+    )
+    p.add_argument("a", help="study of several draws (results/<profile>_draws<K>), e.g. trained in fp32")
+    p.add_argument("b", help="the same draws under the change, e.g. trained in bf16")
+    p.add_argument("--out", default=None, help="output folder (default results/equivalence_<A>_<B>)")
+    p.set_defaults(func=_equivalence)
     return parser
 
 

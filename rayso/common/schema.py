@@ -80,3 +80,4 @@ MANIFEST_FILE = "manifest.json"  # beside games.csv: the evaluation's record (co
 DECISIONS_FILE = "decisions.npz"  # beside games.csv: the learned manager's observed states and options
 TREE_FILE = "tree_manager.pkl"  # beside decisions.npz: the rule tree distilled from them, as a manager
 TREE_FIT_FILE = "tree.json"  # beside it: how the tree was fitted (depths, fidelity, rules)
+TIER1_DRAWS_FILE = "tier1_draws.csv"  # results/<profile>_draws<K>/: each draw's Tier I regret and value per option

@@ -33,13 +33,14 @@ from rayso.common.io import atomic_write, read_json, write_csv, write_json
 from rayso.common.schema import (
     DECISIONS_FILE,
     MANIFEST_FILE,
+    TIER1_DRAWS_FILE,
     TREE_FILE,
     TREE_FIT_FILE,
     TRIALS_FILE,
     WORKERS_MANIFEST,
 )
 from rayso.sweep.config import SweepPlan, workers_fingerprint
-from rayso.tier1.resource_value import TIER1_EVAL
+from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file
 from rayso.tier1.train import train_draws
 
 RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written last
@@ -93,11 +94,29 @@ def combined_folder(plans: list[SweepPlan]) -> Path:
     return plans[0].results.parent / f"{plans[0].profile}_draws{len(plans)}"
 
 
+def tier1_draws(plans: list[SweepPlan]) -> pd.DataFrame | None:
+    """Each draw's Tier I table (its workers' ``tier1_eval.json``, on the held-out Tier I games):
+    one row per draw and option, the learned workers' mean regret and the option's value (the
+    regret it saves against none). None when a draw's evaluation is missing."""
+    rows = []
+    for p in plans:
+        path = evaluation_file(p.workers)
+        if path is None:
+            return None
+        report = read_json(path)
+        learned = report["resource_value"]["rows"]["learned"]
+        precision = report.get("precision", "fp32")  # a record from before the key was fp32
+        for option, regret in learned["regret"].items():
+            value = learned["value"].get(option, 0.0)
+            rows.append({DRAW: p.draw, "option": option, "regret": regret, "value": value, "precision": precision})
+    return pd.DataFrame(rows)
+
+
 def combine(plans: list[SweepPlan]) -> Path:
     """The study of all draws under ``combined_folder``: each table of the draws' results with
     its ``draw`` column, trials.json with each trial's draw, manifest.json (draw 0's, with every
-    draw's study, seed and workers), and draw 0's Tier I table and rule tree. Written from the
-    draws' own results, so a rerun rebuilds it exactly."""
+    draw's study, seed and workers), each draw's Tier I table (``tier1_draws``) and draw 0's Tier I
+    report and rule tree. Written from the draws' own results, so a rerun rebuilds it exactly."""
     out = combined_folder(plans)
     out.mkdir(parents=True, exist_ok=True)
     files = [file for file, _ in TABLES.values()]
@@ -105,6 +124,9 @@ def combine(plans: list[SweepPlan]) -> Path:
         frames = [tag(pd.read_csv(p.results / file), p.draw) for p in plans if (p.results / file).is_file()]
         if len(frames) == len(plans):
             write_csv(out / file, pd.concat(frames, ignore_index=True))
+    tier1 = tier1_draws(plans)
+    if tier1 is not None:
+        write_csv(out / TIER1_DRAWS_FILE, tier1)
     trials = [{**t, DRAW: p.draw} for p in plans for t in read_json(p.results / TRIALS_FILE)["trials"]]
     write_json(out / TRIALS_FILE, {"trials": trials})
     manifest: dict[str, Any] = read_json(plans[0].results / MANIFEST_FILE)

@@ -21,6 +21,7 @@ import pytest
 from support.sweep import REPO, sweep_command, sweep_env, write_tiny_config
 
 from rayso.common.faults import ENV_VAR as KILL_ENV
+from rayso.common.schema import OPTIONS, TIER1_DRAWS_FILE
 from rayso.tier1.workers import training_record
 
 TINY_TIER1 = {
@@ -97,6 +98,8 @@ def test_resume_trains_only_the_unfinished_draws_and_writes_every_study(draws):
     combined = root / "results" / f"tiny_draws{DRAWS}"
     summary = pd.read_csv(combined / "summary.csv")
     assert sorted(summary["draw"].unique()) == [0, 1, 2]
+    tier1 = pd.read_csv(combined / TIER1_DRAWS_FILE)  # each draw's own workers' Tier I table
+    assert len(tier1) == DRAWS * len(OPTIONS) and tier1.groupby("draw")["regret"].mean().nunique() == DRAWS
     report = (combined / "report.md").read_text()
     assert f"**{DRAWS} training draws.**" in report and "| claim | across draws | draw 0 | draw 1 | draw 2 |" in report
     assert all(f"claim {i}:" in resumed.stdout for i in range(1, 8))
