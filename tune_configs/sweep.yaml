@@ -94,10 +94,12 @@ defaults:
     kill_attempts: {}
 
 profiles:
-  # ~45 minutes on 2 cores: the `quick` profiles of tier1.yaml and tier2.yaml (Tier II: 3,000
-  # training games per trial instead of the paper's 30,000) and one seed per cost pair
-  # (costs.yaml); 22 trials, 1,000 held-out games each, as in the paper.
-  quick: {}
+  # `make sweep`: the `quick` profiles of tier1.yaml and tier2.yaml (Tier II: 3,000 training games
+  # per trial instead of the paper's 30,000) and one seed per cost pair (costs.yaml); 22 trials,
+  # 1,000 held-out games each, as in the paper; at 5 training draws, judged across them
+  # (results/quick_draws5/; `--draws 1` is one draw, results/quick/).
+  quick:
+    tier1: {draws: 5}
   # The quick study over workers trained with MADDPG's centralised critic (tier1.yaml's
   # quick_maddpg): the same 22 trials; results/quick_maddpg/, checkpoints/quick_maddpg/.
   quick_maddpg:
@@ -120,7 +122,7 @@ profiles:
   # `rayso compare` pairs them game by game (docs/studies.md).
   managers_m1:                       # one manager: the paper's
     extends: quick                   # the quick study ...
-    tier1: {workers: docs/results/quick/workers}   # ... over the published quick workers
+    tier1: {workers: docs/results/quick/workers, draws: 1}   # ... over the published quick workers
   managers_m2:                       # two managers
     extends: managers_m1             # the same, with ...
     tier2: {profile: quick_m2}       # ... tier2.yaml's two managers
@@ -134,14 +136,14 @@ profiles:
   # world at the paper's density (arena sqrt(N / 3)) and each price at N / 3 times the paper's.
   quick_n6:                          # six independent DDPG workers
     extends: quick                   # the quick study ...
-    tier1: {profile: quick_n6}       # ... over tier1.yaml's quick_n6 workers
+    tier1: {profile: quick_n6, draws: 1}       # ... over tier1.yaml's quick_n6 workers
     tier2: {profile: quick_n6}       # ... and tier2.yaml's manager of their world
   quick_n6_shared:                   # six workers sharing one DDPG module
     extends: quick_n6                # the same, but ...
     tier1: {profile: quick_n6_shared}   # ... over tier1.yaml's shared workers
   quick_n12:                         # twelve workers sharing one DDPG module
     extends: quick                   # the quick study ...
-    tier1: {profile: quick_n12}      # ... over tier1.yaml's quick_n12 workers
+    tier1: {profile: quick_n12, draws: 1}      # ... over tier1.yaml's quick_n12 workers
     tier2: {profile: quick_n12}      # ... and tier2.yaml's manager of their world
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8). Published:
