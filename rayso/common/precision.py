@@ -37,6 +37,13 @@ def resolve(precision: str, validated: bool) -> tuple[str, str]:
     """``(fp32 | bf16, why)``: the precision a learner runs at, and one line saying why."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}")
+    if precision == "bf16" and not native_bf16():
+        # Run as asked (a bf16 recipe is reproducible on any CPU), but say what it costs: measured
+        # here, a Tier I update ~20x slower than fp32 (docs/performance.md).
+        return "bf16", (
+            f"bf16 as configured, but this CPU has no native bf16 matmul ({' or '.join(NATIVE_BF16_FLAGS)}): "
+            "emulated, many times slower than fp32"
+        )
     if precision != "auto":
         return precision, f"{precision} as configured"
     if not native_bf16():

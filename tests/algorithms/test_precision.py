@@ -168,6 +168,8 @@ def test_auto_is_fp32_until_bf16_is_validated(monkeypatch):
     monkeypatch.setattr(precision, "native_bf16", lambda: False)
     resolved, why = precision.resolve("auto", validated=True)
     assert resolved == "fp32" and "no native bf16 matmul" in why
+    resolved, why = precision.resolve("bf16", validated=False)  # asked for by name: run, and warned
+    assert resolved == "bf16" and "emulated" in why
 
 
 def test_every_profile_defaults_to_fp32():
