@@ -32,11 +32,11 @@ from rayso.common.console import GamesProgress, rerun_config
 from rayso.common.faults import kill_switch
 from rayso.common.io import write_json
 from rayso.env import parallel_env
-from rayso.tier1.config import DDPGSettings, Tier1Config, record_fingerprint
+from rayso.tier1.config import DDPGSettings, Tier1Config, record_differences, record_fingerprint
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_table, progress_fraction, resource_table
-from rayso.tier1.workers import load_workers, write_manifest
+from rayso.tier1.workers import load_workers, training_record, write_manifest
 
 ENV_NAME = "rayso_sos"
 ROUNDS_PER_ITERATION = 10  # sampling rounds (one game per env each) per training iteration
@@ -228,18 +228,54 @@ def check_draws(cfgs: list[Tier1Config]) -> None:
                     )
 
 
+class _ExportDraws(tune.Callback):
+    """Exports each draw (``_export``) as soon as its trial completes, so that a study's finished
+    draws can go on (their Tier II) while the others still train; and, after the experiment,
+    any draw not exported yet (a trial finished before a resume) whose workers are missing or
+    were trained with another config."""
+
+    def __init__(self, cfgs: list[Tier1Config], outs: list[Path], threads: int) -> None:
+        self.cfgs, self.outs, self.threads = cfgs, outs, threads
+        self.seeds = [c.tier1.seed for c in cfgs]
+        self.t0 = time.time()
+        self.done: set[int] = set()
+
+    def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+        if trial.checkpoint is not None:
+            self.export(int(trial.config.get("seed", self.seeds[0])), trial.checkpoint.path, trial.last_result)
+
+    def export(self, seed: int, checkpoint: str, metrics: dict) -> None:
+        k = self.seeds.index(seed)
+        if k not in self.done:
+            _export(checkpoint, metrics, self.cfgs[k], self.outs[k], self.threads, time.time() - self.t0)
+            self.done.add(k)
+
+    def finish(self, results: dict[int, Any]) -> None:
+        for k, (cfg, out) in enumerate(zip(self.cfgs, self.outs)):
+            if k in self.done:
+                continue
+            trained = (training_record(out) or {}).get("config")
+            stale = trained is None or record_differences(trained, cfg.training_record())
+            if stale or not (out / TIER1_EVAL).is_file():
+                r = results[cfg.tier1.seed]
+                self.export(cfg.tier1.seed, r.checkpoint.path, r.metrics)
+
+
 def train_draws(
     cfgs: list[Tier1Config],
     outs: list[str | Path],
     storage_path: str | Path | None = None,
     verbose: int = 1,
     callbacks: list | None = None,
+    name: str | None = None,
 ) -> list[Path]:
     """Train one set of workers per config (the draws of a study: the same recipe at several
     ``tier1.seed``) as the trials of one Tune experiment, as many at once as the cluster's CPUs
     hold (one torch thread each when several run and ``tier1.torch_threads`` is auto), on any node
-    of the cluster; export draw k to ``outs[k]``. A cut-off experiment resumes: finished trials
-    are kept, the others continue from their latest checkpoint."""
+    of the cluster; export draw k to ``outs[k]`` as soon as its trial completes. A cut-off
+    experiment resumes: finished trials are kept, the others continue from their latest
+    checkpoint. ``name``: the experiment's (default: one per set of output folders); a study
+    names it by all its draws, so that a rerun after some draws were exported resumes it."""
     if len(cfgs) != len(outs) or not cfgs:
         raise ValueError(f"{len(cfgs)} Tier I configs for {len(outs)} output folders")
     check_draws(cfgs)
@@ -264,10 +300,10 @@ def train_draws(
         n = config.torch_threads
         print(f"Tier I: {n} torch thread{'s' if n > 1 else ''} (tier1.torch_threads 0: the cores idle now)", flush=True)
     print(f"Tier I: precision {cfg.ddpg.resolved_precision()[1]} (ddpg.precision {cfg.ddpg.precision})", flush=True)
-    t0 = time.time()
-    name = experiment_name(outs[0]) if not many else draws_experiment_name(outs)
+    name = name or (experiment_name(outs[0]) if not many else draws_experiment_name(outs))
     path = storage / name
-    callbacks = [*(callbacks or []), *kill_switch(path)]
+    exports = _ExportDraws(cfgs, outs, config.torch_threads)
+    callbacks = [*(callbacks or []), exports, *kill_switch(path)]
     if tune.Tuner.can_restore(path):
         # A cut-off run: continue each trial from its latest checkpoint (a finished one is kept).
         # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
@@ -295,26 +331,27 @@ def train_draws(
     failed = [f"seed {s}: {r.error}" for s, r in results.items() if r.error]
     if failed:
         raise RuntimeError(f"Tier I training failed: {'; '.join(failed)}")
-    wall = time.time() - t0
-    return [_export(results[c.tier1.seed], c, out, config.torch_threads, wall) for c, out in zip(cfgs, outs)]
+    exports.finish(results)
+    return outs
 
 
-def _export(result, cfg: Tier1Config, out: Path, threads: int, wall: float) -> Path:
-    """Rebuild one draw's algorithm from Tune's final checkpoint, export its worker modules to
-    ``out`` and evaluate them on the held-out games (``tier1_eval.json``)."""
-    algo = DDPG.from_checkpoint(result.checkpoint.path)
+def _export(checkpoint: str, metrics: dict, cfg: Tier1Config, out: Path, threads: int, wall: float) -> Path:
+    """Rebuild one draw's algorithm from Tune's final ``checkpoint``, export its worker modules
+    to ``out`` and evaluate them on the held-out games (``tier1_eval.json``, written last: the
+    mark of a finished export)."""
+    algo = DDPG.from_checkpoint(checkpoint)
     export_workers(algo, cfg, out)
     algo.stop()
     workers = load_workers(out)
     scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
-    games_trained, env_steps = run_counters(result.metrics)
+    games_trained, env_steps = run_counters(metrics)
     report = {
         "config": to_dict(cfg),
         "games_trained": games_trained,
         "env_steps": env_steps,
         "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), no export or evaluation
         # Tune's time_total_s: the trial's training time summed over every run that resumed it
-        "train_s": round(float(result.metrics.get("time_total_s", float("nan"))), 1),
+        "train_s": round(float(metrics.get("time_total_s", float("nan"))), 1),
         # Threads of this invocation (auto picks them from the idle cores): a seed fixes a run
         # at one thread count only (design.md §8.1).
         "torch_threads": threads,
@@ -325,7 +362,7 @@ def _export(result, cfg: Tier1Config, out: Path, threads: int, wall: float) -> P
         "mean_episode_regret": scores,
         "progress_random_to_reference": progress_fraction(scores),
         "resource_value": resource_table(workers, cfg.env, cfg.eval.games, cfg.eval.seed),
-        "tune_checkpoint": result.checkpoint.path,
+        "tune_checkpoint": checkpoint,
     }
     write_json(out / TIER1_EVAL, report)
     return out

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from ray import tune
 from support.tier1 import tiny_tier1
 
 from rayso.tier1.resource_value import TIER1_EVAL
@@ -31,6 +32,27 @@ def test_draws_train_together_and_each_equals_its_seed_trained_alone(ray_local, 
     assert not np.allclose(a0, a1)
     alone = train(cfgs[1], tmp_path / "alone", storage_path=tmp_path / "tune_alone", verbose=0)
     np.testing.assert_array_equal(_actions(alone, cfgs[1]), a1)
+
+
+class _ExportedAtStart(tune.Callback):
+    """Which draws' Tier I tables exist when each trial starts."""
+
+    def __init__(self, outs) -> None:
+        self.outs, self.seen = outs, []
+
+    def on_trial_start(self, iteration, trials, trial, **info) -> None:
+        self.seen.append(sorted(o.name for o in self.outs if (o / TIER1_EVAL).is_file()))
+
+
+def test_a_draw_is_exported_as_its_trial_completes_before_the_experiment_ends(ray_local, tmp_path):
+    """Three tiny draws on two CPUs: the third trial starts only when one of the first two has
+    completed, and by then that draw's workers are exported and evaluated."""
+    cfgs = [tiny_tier1(seed=s, torch_threads=1, eval_games=10) for s in (5, 6, 7)]
+    outs = [tmp_path / f"d{k}" for k in range(3)]
+    probe = _ExportedAtStart(outs)
+    train_draws(cfgs, outs, storage_path=tmp_path / "tune", verbose=0, callbacks=[probe])
+    assert probe.seen[:2] == [[], []] and len(probe.seen) == 3 and probe.seen[2]
+    assert all((o / TIER1_EVAL).is_file() for o in outs)
 
 
 def test_draws_differ_only_in_their_seed():
