@@ -25,8 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from analysis.report import JSON_FILE, REPORT_FILE
+from analysis.tables import FOLDER as TABLES_DIR  # the report's paper-ready tables, CSV and LaTeX
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
-from rayso.common.schema import MANIFEST_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
+from rayso.common.schema import MANIFEST_FILE, TIER1_DRAWS_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
 
@@ -40,8 +41,9 @@ COPIED = (
     MANIFEST_FILE,
     TRIALS_FILE,
 )
-# Copied when present: a sweep from before it was written has none (``rayso compare`` needs it).
-OPTIONAL = ("trial_games.csv", "units.csv")
+# Copied when present: a sweep from before it was written has none (``rayso compare`` needs
+# trial_games.csv; a study of several draws has tier1_draws.csv, each draw's Tier I table).
+OPTIONAL = ("trial_games.csv", "units.csv", TIER1_DRAWS_FILE)
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
@@ -125,6 +127,8 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)
     files[REPORT_FILE] = _rewrite_images(files[REPORT_FILE].decode(), {p.name for p in pngs}, results).encode()
     files.update({f"figures/{p.name}": p.read_bytes() for p in pngs})
+    tables = sorted((results / TABLES_DIR).glob("*.*")) if (results / TABLES_DIR).is_dir() else []
+    files.update({f"{TABLES_DIR}/{p.name}": p.read_bytes() for p in tables if p.suffix in (".csv", ".tex")})
     files[TIER1_EVAL] = _portable_json(read_json(evaluation))
     files[TIMINGS_FILE] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
     if evaluation.parent != workers:  # a published study's workers: named by the manifest, not copied
@@ -153,7 +157,7 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     written = []
     for rel, data in files.items():
         written.append(atomic_write(out / rel, lambda tmp, data=data: Path(tmp).write_bytes(data)))
-    for folder in ("figures", f"{WORKERS_DIR}/actors"):
+    for folder in ("figures", TABLES_DIR, f"{WORKERS_DIR}/actors"):
         for old in (out / folder).glob("*"):
             if f"{folder}/{old.name}" not in files:
                 old.unlink()

@@ -100,8 +100,11 @@ def test_publishes_the_folder_with_resolving_links_and_checkable_tables(repo, ca
     assert "-> docs/results/planted" in capsys.readouterr().out
     files = {str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()}
     pngs = {f for f in files if f.startswith("figures/")}
+    tables = {f for f in files if f.startswith("tables/")}  # the report's CSV and LaTeX tables
+    assert tables == {f"tables/{p.name}" for p in (repo / "results/planted/tables").glob("*.*")} and tables
+    assert {Path(f).suffix for f in tables} == {".csv", ".tex"}
     actors = {f"workers/actors/worker_{i}.npz" for i in range(3)}
-    assert files - pngs == PUBLISHED | {"workers/workers.json"} | actors  # steps.csv and the PDFs stay out
+    assert files - pngs - tables == PUBLISHED | {"workers/workers.json"} | actors  # steps.csv and the PDFs stay out
     published = load_workers(out / "workers")  # the study's workers, inference only, readable as such
     assert published.policy_mapping == load_workers(repo / "checkpoints/planted/tier1").policy_mapping
     assert pngs == {f"figures/{p.name}" for p in (repo / "results/planted/figures").glob("*.png")} and pngs
