@@ -20,20 +20,6 @@ def _actions(folder, cfg) -> np.ndarray:
     return load_workers(folder)(obs)
 
 
-def test_draws_train_together_and_each_equals_its_seed_trained_alone(ray_local, tmp_path):
-    """Two tiny draws (seeds 3 and 4) in one experiment: each is exported with its own record,
-    the two differ, and draw 1 acts exactly as seed 4 trained alone at one torch thread."""
-    cfgs = [tiny_tier1(seed=s, torch_threads=1, eval_games=20) for s in (3, 4)]
-    outs = train_draws(cfgs, [tmp_path / "d0", tmp_path / "d1"], storage_path=tmp_path / "tune", verbose=0)
-    assert [o.name for o in outs] == ["d0", "d1"]
-    records = [json.loads((o / TIER1_EVAL).read_text()) for o in outs]
-    assert [r["config"]["tier1"]["seed"] for r in records] == [3, 4] and all(r["games_trained"] >= 4 for r in records)
-    a0, a1 = _actions(outs[0], cfgs[0]), _actions(outs[1], cfgs[1])
-    assert not np.allclose(a0, a1)
-    alone = train(cfgs[1], tmp_path / "alone", storage_path=tmp_path / "tune_alone", verbose=0)
-    np.testing.assert_array_equal(_actions(alone, cfgs[1]), a1)
-
-
 class _ExportedAtStart(tune.Callback):
     """Which draws' Tier I tables exist when each trial starts."""
 
@@ -44,15 +30,25 @@ class _ExportedAtStart(tune.Callback):
         self.seen.append(sorted(o.name for o in self.outs if (o / TIER1_EVAL).is_file()))
 
 
-def test_a_draw_is_exported_as_its_trial_completes_before_the_experiment_ends(ray_local, tmp_path):
-    """Three tiny draws on two CPUs: the third trial starts only when one of the first two has
-    completed, and by then that draw's workers are exported and evaluated."""
-    cfgs = [tiny_tier1(seed=s, torch_threads=1, eval_games=10) for s in (5, 6, 7)]
-    outs = [tmp_path / f"d{k}" for k in range(3)]
-    probe = _ExportedAtStart(outs)
-    train_draws(cfgs, outs, storage_path=tmp_path / "tune", verbose=0, callbacks=[probe])
+def test_draws_train_together_each_exported_as_it_completes_and_equal_to_its_seed_alone(ray_local, tmp_path):
+    """Three tiny draws (seeds 3, 4, 5) in one experiment on two CPUs: each is exported with its
+    own record, and the third trial starts only when one of the first two has completed, by
+    which time that draw's workers are exported and evaluated; the draws differ, and draw 1
+    acts exactly as seed 4 trained alone at one torch thread."""
+    cfgs = [tiny_tier1(seed=s, torch_threads=1, eval_games=20) for s in (3, 4, 5)]
+    folders = [tmp_path / f"d{k}" for k in range(3)]
+    probe = _ExportedAtStart(folders)
+    outs = train_draws(cfgs, folders, storage_path=tmp_path / "tune", verbose=0, callbacks=[probe])
+    assert [o.name for o in outs] == ["d0", "d1", "d2"]
     assert probe.seen[:2] == [[], []] and len(probe.seen) == 3 and probe.seen[2]
-    assert all((o / TIER1_EVAL).is_file() for o in outs)
+    records = [json.loads((o / TIER1_EVAL).read_text()) for o in outs]
+    assert [r["config"]["tier1"]["seed"] for r in records] == [3, 4, 5] and all(
+        r["games_trained"] >= 4 for r in records
+    )
+    a0, a1 = _actions(outs[0], cfgs[0]), _actions(outs[1], cfgs[1])
+    assert not np.allclose(a0, a1)
+    alone = train(cfgs[1], tmp_path / "alone", storage_path=tmp_path / "tune_alone", verbose=0)
+    np.testing.assert_array_equal(_actions(alone, cfgs[1]), a1)
 
 
 def test_draws_differ_only_in_their_seed():
