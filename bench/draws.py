@@ -6,8 +6,9 @@ quick grids and held-out games), so that the line runs in minutes:
 
     baseline   K one-draw studies, each ``rayso sweep`` with the Tier I seed of draw k and the Tier
                II seeds of draw k (the same work as draw k of the draws study), one after another
-    draws      ``rayso sweep --draws K``: the draws' workers trained at once, then each draw's
-               grids and evaluation, then the study of all draws and its report
+    draws      ``rayso sweep --draws K``: the draws' workers trained at once, each draw's grids
+               and evaluation as soon as its workers are out, then the study of all draws and
+               its report
 
 Prints the wall seconds of each side and their ratio (the target: at most 0.6), and writes
 ``bench/draws.json`` (or ``--json``).
@@ -84,7 +85,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="rayso_bench_draws_") as tmp:
         tmp = Path(tmp)
         alone = [
-            timed_sweep(write_config(tmp / f"alone_{k}", args.tier1_games, args.tier2_games, k))
+            timed_sweep(write_config(tmp / f"alone_{k}", args.tier1_games, args.tier2_games, k), "--draws", "1")
             for k in range(args.draws)
         ]
         together = timed_sweep(write_config(tmp / "draws", args.tier1_games, args.tier2_games, None), "--draws",

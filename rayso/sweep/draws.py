@@ -6,9 +6,10 @@ own study, so ``--draws 1`` is the study itself and a finished ``make sweep`` is
 ``--draws``. Every draw plays the same held-out games.
 
 The run: every draw's missing workers are trained at once (``tier1.train.train_draws``: the
-concurrent trials of one Tune experiment), then each draw's study runs as a one-draw study does
-(its grids, its Figs 3-4 evaluation, its report), skipping a draw whose study has finished
-(``finished``). Last, ``combine`` writes the study of all draws, ``<results>/<profile>_draws<K>/``:
+concurrent trials of one Tune experiment, on a thread of the driver, ``BackgroundWorkers``), and
+each draw's study runs as a one-draw study does (its grids, its Figs 3-4 evaluation, its report)
+as soon as its workers are exported, while later draws still train, skipping a draw whose study
+has finished (``finished``). Last, ``combine`` writes the study of all draws, ``<results>/<profile>_draws<K>/``:
 every table of the draws with its ``draw`` column (``analysis.draws``), and the report and
 figures across draws. A rerun after a SIGKILL anywhere resumes: the Tier I experiment from its
 saved state, each draw's study as a study resumes, and the combined study is rebuilt from the
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -41,7 +43,7 @@ from rayso.common.schema import (
 )
 from rayso.sweep.config import SweepPlan, workers_fingerprint
 from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file
-from rayso.tier1.train import train_draws
+from rayso.tier1.train import draws_experiment_name, train_draws
 
 RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written last
 # Copied from draw 0 into the combined study: the report's sections before the claims describe it.
@@ -65,7 +67,9 @@ def missing_workers(plans: list[SweepPlan]) -> list[SweepPlan]:
 
 def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool = False) -> None:
     """Train the workers of ``missing`` (``missing_workers`` of ``plans``) as one Tune experiment
-    (Ray is up), stored beside draw 0's checkpoints."""
+    (Ray is up), stored beside draw 0's checkpoints, each draw exported as its trial completes.
+    The experiment is named by all the study's draws, so a rerun after some were exported
+    resumes it rather than starting the rest afresh."""
     cfgs = [p.tier1_config() for p in missing]
     print(
         f"Tier I: training {len(missing)} draws at once (seeds {', '.join(str(c.tier1.seed) for c in cfgs)})",
@@ -73,7 +77,41 @@ def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verb
     )
     storage = plans[0].workers.parent.parent / f"{plans[0].profile}_draws" / "tune"
     progress = GamesProgress(cfgs[0].tier1.games, cfgs[0].env.max_steps, runs=len(cfgs))
-    train_draws(cfgs, [p.workers for p in missing], storage, 1 if verbose else 0, [progress])
+    name = draws_experiment_name([p.workers for p in plans])
+    train_draws(cfgs, [p.workers for p in missing], storage, 1 if verbose else 0, [progress], name=name)
+
+
+class BackgroundWorkers:
+    """``train_missing_workers`` on a thread of the driver, so that each draw's study starts as
+    soon as its workers are exported (``wait``) while the other draws still train: their Tier II
+    trials take the cores the last Tier I trials leave idle. Ray is up and shared by both."""
+
+    def __init__(self, plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool = False) -> None:
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, args=(plans, missing, verbose), daemon=True)
+        self.thread.start()
+
+    def _run(self, plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool) -> None:
+        try:
+            train_missing_workers(plans, missing, verbose)
+        except BaseException as err:  # re-raised in the driver's thread by ``wait``
+            self.error = err
+
+    def wait(self, p: SweepPlan, poll_s: float = 1.0) -> None:
+        """Return once draw ``p``'s workers are exported (its Tier I table, written last, exists);
+        re-raise the Tier I error if training ended without them."""
+        while not (p.workers / TIER1_EVAL).is_file():
+            if not self.thread.is_alive():
+                if self.error is not None:
+                    raise self.error
+                if not (p.workers / TIER1_EVAL).is_file():
+                    raise RuntimeError(f"Tier I ended without the workers of draw {p.draw} ({p.workers})")
+            self.thread.join(poll_s)
+
+    def join(self) -> None:
+        self.thread.join()
+        if self.error is not None:
+            raise self.error
 
 
 def finished(p: SweepPlan) -> bool:

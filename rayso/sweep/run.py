@@ -55,7 +55,7 @@ from rayso.common.schema import (
 from rayso.heuristics import tree as tree_mod
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
-from rayso.sweep.draws import combine, draw_plans, finished, missing_workers, train_missing_workers
+from rayso.sweep.draws import BackgroundWorkers, combine, draw_plans, finished, missing_workers
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
     MANAGER_DIR,
@@ -460,15 +460,24 @@ def evaluate_default(p: SweepPlan, outputs: list[TrialOutput], fingerprint: str 
 # ---------------------------------------------------------------- the command
 
 
-def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: bool = False) -> dict[str, Any]:
+def run(
+    p: SweepPlan,
+    address: str | None = None,
+    source: str = "",
+    verbose: bool = False,
+    ray_up: bool = False,
+    dashboard: str | None = None,
+) -> dict[str, Any]:
     """Everything after planning; the run's record (also written to results/<profile>/sweep.json).
+    ``ray_up``: Ray is up already (a study of several draws; ``dashboard`` its URL), and the run
+    uses it and leaves it up; otherwise the run starts its own and shuts it down.
 
     The console: the dashboard URL, then one line per stage (Tier I, each grid, Figs 3-4, the
     figures, the report) with progress lines and an ETA for Tier I (games) and the grids
     (trials), the TensorBoard command, and last the trials that failed for good."""
     t0 = time.time()
     timings: dict[str, Any] = {}  # wall seconds of each stage -> results/<profile>/timings.json
-    url = start_ray(p, address, source)
+    url = dashboard if ray_up else start_ray(p, address, source)
     try:
         ts = time.time()
         ensure_tier1(p, verbose)
@@ -517,7 +526,8 @@ def run(p: SweepPlan, address: str | None = None, source: str = "", verbose: boo
             fig3 = evaluate_default(p, outputs, fingerprint)
         timings["eval_fig3_4_s"] = round(time.time() - ts, 1)
     finally:
-        ray.shutdown()
+        if not ray_up:
+            ray.shutdown()
 
     # Every table is written: the figures once, then the report once.
     tf = time.time()
@@ -603,6 +613,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+    t0 = time.time()
     plans = draw_plans(args, lambda draw: make_plan(args, draw))
     for p in plans:
         print(describe(p), flush=True)
@@ -615,22 +626,30 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     record: dict[str, Any] = {}
     verbose = bool(getattr(args, "verbose", False))
     missing = missing_workers(plans) if len(plans) > 1 else []
-    if len(missing) > 1:  # one missing draw trains its own in its study, as a one-draw study does
-        start_ray(plans[0], address, source)
-        try:
-            train_missing_workers(plans, missing, verbose)
-        finally:
+    # Several missing draws train at once on one Ray, and each draw's study runs on it as soon as
+    # its workers are out; one missing draw trains its own in its study, as a one-draw study does.
+    background, url = None, None
+    if len(missing) > 1:
+        url = start_ray(plans[0], address, source)
+        background = BackgroundWorkers(plans, missing, verbose)
+    try:
+        for p in plans:
+            if background is not None and p in missing:
+                background.wait(p)
+            if len(plans) > 1 and finished(p):
+                print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
+                continue
+            try:
+                record = run(p, address, source, verbose=verbose, ray_up=background is not None, dashboard=url)
+            except SweepError as err:
+                errors += err.lines()
+        if background is not None:
+            background.join()
+    finally:
+        if background is not None:
             ray.shutdown()
-    for p in plans:
-        if len(plans) > 1 and finished(p):
-            print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
-            continue
-        try:
-            record = run(p, address, source, verbose=verbose)
-        except SweepError as err:
-            errors += err.lines()
     if len(plans) > 1 and not errors:
-        write_combined(plans)
+        write_combined(plans, {"total_s": round(time.time() - t0, 1), "draws_trained": [p.draw for p in missing]})
     if errors:
         sys.stdout.flush()
         for line in errors:
@@ -639,15 +658,25 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     return record
 
 
-def write_combined(plans: list[SweepPlan]) -> None:
-    """The study of all draws (``rayso.sweep.draws.combine``), its figures and its report across draws."""
+def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
+    """The study of all draws (``rayso.sweep.draws.combine``), its figures, its report across
+    draws and its timings.json: ``run`` (this invocation's wall seconds and the draws it
+    trained) appended to the earlier runs that built it, with their total."""
     out = combine(plans)
     draw_figures(out)
     report, _ = write_report(out, draw_figures=False)
+    path = out / TIMINGS_FILE
+    runs = [*(json.loads(path.read_text())["runs"] if path.is_file() else []), run]
+    write_json(path, {"runs": runs, "total_s": round(sum(r["total_s"] for r in runs), 1), "draws": len(plans)})
     claims = json.loads((out / "heuristics.json").read_text())["claims"]
     print(f"{len(plans)} draws -> {out}; report: {report}", flush=True)
     for c in claims:
-        print(f"  claim {c['id']}: {c['status']} across {len(plans)} draws", flush=True)
+        judged = [k for k in (c.get("details") or {}).get("conditions", {}).values() if k.get("role") == "judged"]
+        g = lambda x: f"{x:.3g}" if isinstance(x, (int, float)) else "nan"  # noqa: E731 (JSON null: no CI)
+        numbers = "; ".join(
+            f"{k['label']} {g(k['mean'])} [{g(k['ci_low'])}, {g(k['ci_high'])}] {k['op']} {k['limit']}" for k in judged
+        )
+        print(f"  claim {c['id']}: {c['status']} across {len(plans)} draws: {numbers}", flush=True)
 
 
 def make_plan(args: argparse.Namespace, draw: int = 0) -> SweepPlan:
