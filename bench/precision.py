@@ -37,6 +37,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from rayso.algorithms.ddpg import DDPGConfig
 from rayso.common.io import write_json
+from rayso.common.precision import native_bf16
 from rayso.tier1.config import Tier1Config
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import RANDOM_INIT
@@ -142,13 +143,24 @@ def tier2_update(precision: str, members: int):
     return lambda: learner.stacked_update(batch, timesteps)
 
 
+DEFAULT_JSON = Path(__file__).with_name("precision.json")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=20, help="updates per timed block")
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks; the best is kept")
     parser.add_argument("--members", type=int, nargs="+", default=[1, 8], help="Tier II stack sizes K")
-    parser.add_argument("--json", type=Path, default=Path(__file__).with_name("precision.json"))
+    parser.add_argument("--json", type=Path, default=DEFAULT_JSON)
     args = parser.parse_args()
+    if not native_bf16():
+        # Emulated bf16 runs an update 20x slower or worse: time a little of it, and keep the
+        # table of a native-bf16 machine (bench/precision.json) as it is.
+        args.updates, args.repeats = min(args.updates, 2), min(args.repeats, 2)
+        if args.json == DEFAULT_JSON:
+            args.json = DEFAULT_JSON.with_name("precision_no_native_bf16.json")
+        print(f"this CPU has no native bf16 matmul: bf16 is emulated; {args.updates} updates x {args.repeats} "
+              f"blocks per row, written to {args.json}")  # fmt: skip
 
     updates = {"Tier I update": {p: tier1_update(p) for p in PRECISIONS}}
     for k in args.members:
