@@ -178,8 +178,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("results", help="publish a finished sweep's results under docs/results/<profile>/")
     p.add_argument("--profile", default="quick")
-    p.add_argument("--results", default=None, help="the sweep's results folder (default results/<profile>)")
-    p.add_argument("--out", default=None, help="published folder (default docs/results/<profile>)")
+    p.add_argument("--draws", type=int, default=None, help="the study at K draws (default: the profile's tier1.draws)")
+    p.add_argument("--config", default=None, help="the sweep YAML of the profile (default tune_configs/sweep.yaml)")
+    p.add_argument("--results", default=None, help="the sweep's results folder (default results/<profile>[_draws<K>])")
+    p.add_argument("--out", default=None, help="published folder (default docs/results/<profile>[_draws<K>])")
     p.set_defaults(func=_results)
 
     p = sub.add_parser("search", help="a hyperparameter search on Ray Tune (ASHA, Optuna/random/grid)")

@@ -128,8 +128,14 @@ def finished(p: SweepPlan) -> bool:
     )
 
 
+def study_name(profile: str, draws: int) -> str:
+    """The name of a profile's study at ``draws`` training draws: its results folder and its
+    published one (the profile itself at one draw)."""
+    return profile if draws == 1 else f"{profile}_draws{draws}"
+
+
 def combined_folder(plans: list[SweepPlan]) -> Path:
-    return plans[0].results.parent / f"{plans[0].profile}_draws{len(plans)}"
+    return plans[0].results.parent / study_name(plans[0].profile, len(plans))
 
 
 def tier1_draws(plans: list[SweepPlan]) -> pd.DataFrame | None:

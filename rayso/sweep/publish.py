@@ -26,8 +26,11 @@ from typing import Any
 
 from analysis.report import JSON_FILE, REPORT_FILE
 from analysis.tables import FOLDER as TABLES_DIR  # the report's paper-ready tables, CSV and LaTeX
+from rayso.common.config import config_path
 from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
 from rayso.common.schema import MANIFEST_FILE, TIER1_DRAWS_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
+from rayso.sweep.config import load_profile
+from rayso.sweep.draws import study_name
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
 
@@ -164,9 +167,20 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     return written
 
 
+def profile_draws(profile: str, config: str | None = None) -> int:
+    """The draws ``rayso sweep --profile`` runs (``tier1.draws``), so that ``rayso results``
+    publishes the study it wrote, ``results/<profile>_draws<K>/`` when K > 1; 1 for a results
+    folder named after no profile of the sweep YAML."""
+    try:
+        return int(load_profile(config or config_path("sweep.yaml"), profile)["tier1"].get("draws", 1))
+    except ValueError:
+        return 1
+
+
 def main(args: argparse.Namespace) -> list[Path]:
-    results = Path(args.results or Path("results") / args.profile)
-    out = Path(args.out or Path("docs") / "results" / args.profile)
+    name = study_name(args.profile, args.draws or profile_draws(args.profile, args.config))
+    results = Path(args.results or Path("results") / name)
+    out = Path(args.out or Path("docs") / "results" / name)
     written = publish(results, out)
     size = sum(p.stat().st_size for p in written)
     print(f"results: {len(written)} files ({size / 1024:.0f} kB) from {results} -> {out}")

@@ -195,3 +195,15 @@ def test_an_output_over_the_size_limit_is_refused(repo, capsys, monkeypatch):
     assert _run() == 2
     assert "over the limit of 10000 bytes" in capsys.readouterr().err
     assert not (repo / "docs").exists()
+
+
+def test_results_names_the_study_at_the_profiles_draws(tmp_path):
+    """`rayso results --profile P` publishes what `rayso sweep --profile P` wrote: the study of
+    P's `tier1.draws` draws (results/P_draws<K>/ when K > 1)."""
+    from rayso.sweep.draws import study_name
+    from rayso.sweep.publish import profile_draws
+
+    config = tmp_path / "sweep.yaml"
+    config.write_text("defaults:\n  tier1: {draws: 1}\nprofiles:\n  one: {}\n  three:\n    tier1: {draws: 3}\n")
+    assert [profile_draws(p, str(config)) for p in ("one", "three", "absent")] == [1, 3, 1]
+    assert [study_name("three", k) for k in (1, 3)] == ["three", "three_draws3"]
