@@ -9,7 +9,8 @@ manifest.json's ``workers_checkpoint``, and ``timings.json`` (the wall seconds o
 is the Tier I checkpoint's training time, also when the sweep reused it). steps.csv, the
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
 (``rayso.common.io.portable_path``). The study of several draws (``rayso sweep --draws``,
-``<profile>_draws<K>``) is published as any study, with draw 0's workers; each draw's own study is
+``<profile>_draws<K>``) is published as any study, with draw 0's workers, its
+``tier1_draws.csv`` and without ``trial_games.csv`` (``PER_DRAW_GAMES``); each draw's own study is
 published on its own. Everything is read and checked before anything is written; a missing or
 incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
@@ -47,6 +48,10 @@ COPIED = (
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs
 # trial_games.csv; a study of several draws has tier1_draws.csv, each draw's Tier I table).
 OPTIONAL = ("trial_games.csv", "units.csv", TIER1_DRAWS_FILE)
+# Left out of a study of several draws: every trial's learned manager on every held-out game of
+# every draw (~2.7 MB a draw at the quick grids); summary.csv keeps each trial's means and CIs,
+# and `rayso compare` reads it from the results folder.
+PER_DRAW_GAMES = "trial_games.csv"
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
@@ -124,7 +129,9 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     if lacking:
         raise ValueError(f"`{results / MANIFEST_FILE}` lacks {', '.join(lacking)}")
     workers, evaluation = _workers_dir(manifest, results)
-    files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
+    several = len(manifest.get("draws") or []) > 1
+    names = [n for n in (*COPIED, *OPTIONAL) if not (several and n == PER_DRAW_GAMES)]
+    files = {name: (results / name).read_bytes() for name in names if (results / name).is_file()}
     # A published record names no machine's absolute paths.
     files[MANIFEST_FILE] = _portable_json(manifest)
     read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)

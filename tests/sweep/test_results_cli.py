@@ -207,3 +207,15 @@ def test_results_names_the_study_at_the_profiles_draws(tmp_path):
     config.write_text("defaults:\n  tier1: {draws: 1}\nprofiles:\n  one: {}\n  three:\n    tier1: {draws: 3}\n")
     assert [profile_draws(p, str(config)) for p in ("one", "three", "absent")] == [1, 3, 1]
     assert [study_name("three", k) for k in (1, 3)] == ["three", "three_draws3"]
+
+
+def test_a_study_of_several_draws_is_published_with_its_tier1_table_and_without_per_game_trials(repo):
+    res = repo / "results" / "planted"
+    manifest = json.loads((res / "manifest.json").read_text())
+    write_json(res / "manifest.json", {**manifest, "draws": [{"draw": 0}, {"draw": 1}]})
+    (res / "trial_games.csv").write_text("trial,seed,score\nweight_ratio_00,1000000000,60.0\n")
+    (res / "tier1_draws.csv").write_text("draw,option,regret,value,precision\n0,both,55.0,25.0,fp32\n")
+    assert _run() == 0
+    out = repo / "docs" / "results" / "planted"
+    assert (out / "tier1_draws.csv").read_bytes() == (res / "tier1_draws.csv").read_bytes()
+    assert not (out / "trial_games.csv").exists()
