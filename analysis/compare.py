@@ -41,7 +41,7 @@ from analysis.claims import CLAIM_TEXT  # noqa: E402
 from analysis.draws import DRAW, with_draw  # noqa: E402
 from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
-from rayso.common.io import atomic_write, read_json, write_csv, write_text  # noqa: E402
+from rayso.common.io import atomic_write, csv_file, read_json, write_csv, write_text  # noqa: E402
 from rayso.common.schema import MANIFEST_FILE, OPTIONS  # noqa: E402
 
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
@@ -65,13 +65,14 @@ def load_study(folder: str | os.PathLike) -> Study:
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"results folder `{folder}` does not exist")
-    missing = [n for n in NEEDED if not (folder / n).is_file()]
+    found = {n: csv_file(folder, n) if n.endswith(".csv") else folder / n for n in NEEDED}
+    missing = [n for n, path in found.items() if path is None or not path.is_file()]
     if missing:
         why = " (a sweep from before trial_games.csv was written: rerun it)" if "trial_games.csv" in missing else ""
         raise ValueError(f"`{folder}` holds no {', '.join(missing)}{why}")
     summary = with_draw(pd.read_csv(folder / "summary.csv"))
     settings = summary[summary["manager"] == "learned"][[DRAW, "trial", *SETTING]].drop_duplicates([DRAW, "trial"])
-    games = with_draw(pd.read_csv(folder / "trial_games.csv")).drop(columns=["grid"])
+    games = with_draw(pd.read_csv(found["trial_games.csv"])).drop(columns=["grid"])
     games = games.rename(columns={"seed": "game_seed"}).merge(settings, on=[DRAW, "trial"])
     if "manager" in games:  # trial_games.csv may hold other managers' games too
         games = games[games["manager"] == "learned"].drop(columns="manager")
@@ -82,7 +83,7 @@ def load_study(folder: str | os.PathLike) -> Study:
         manifest,
         games,
         read_json(folder / "heuristics.json"),
-        pd.read_csv(folder / "option_by_step.csv"),
+        pd.read_csv(found["option_by_step.csv"]),
         tier1_section(folder),
     )
 

@@ -31,7 +31,7 @@ import pandas as pd
 
 from analysis.draws import DRAW, with_draw
 from rayso.common import stats
-from rayso.common.io import read_json, write_csv, write_text
+from rayso.common.io import csv_file, read_json, write_csv, write_text
 from rayso.common.schema import MANIFEST_FILE, OPTIONS, TIER1_DRAWS_FILE
 
 # design.md §2.6: |B - A| allowed, and its across-draw CI must lie inside +-it.
@@ -51,10 +51,11 @@ class Study:
 
 def load(folder: str | os.PathLike) -> Study:
     folder = Path(folder)
-    for name in (MANIFEST_FILE, TIER1_DRAWS_FILE, "games.csv"):
-        if not (folder / name).is_file():
+    found = {name: csv_file(folder, name) for name in (MANIFEST_FILE, TIER1_DRAWS_FILE, "games.csv")}
+    for name, path in found.items():
+        if path is None:
             raise ValueError(f"{folder} has no {name}: not the study of several draws (`rayso sweep --draws K`)")
-    games = with_draw(pd.read_csv(folder / "games.csv"))
+    games = with_draw(pd.read_csv(found["games.csv"]))
     return Study(
         folder.name,
         read_json(folder / MANIFEST_FILE),

@@ -22,7 +22,7 @@ import pandas as pd  # noqa: E402
 from analysis import across, fig_managers, fig_sweeps  # noqa: E402
 from analysis import draws as draws_mod  # noqa: E402
 from rayso.common import schema  # noqa: E402
-from rayso.common.io import atomic_write  # noqa: E402
+from rayso.common.io import atomic_write, csv_file  # noqa: E402
 from rayso.common.schema import GAME_COLUMNS, OPTIONS, STEP_COLUMNS, SUMMARY_COLUMNS, UNIT_COLUMNS  # noqa: E402
 from rayso.heuristics import settings  # noqa: E402
 
@@ -74,15 +74,12 @@ def read_table(path: str | os.PathLike, columns) -> pd.DataFrame:
 
 
 def load_results(results: str | os.PathLike) -> dict[str, pd.DataFrame]:
-    """Every table of ``TABLES`` whose CSV exists in ``results``, keyed by table name."""
+    """Every table of ``TABLES`` whose CSV (or its ``.xz``) exists in ``results``, keyed by table name."""
     results = Path(results)
     if not results.is_dir():
         raise FileNotFoundError(f"results folder `{results}` does not exist")
-    return {
-        name: read_table(results / file, columns)
-        for name, (file, columns) in TABLES.items()
-        if (results / file).is_file()
-    }
+    paths = {name: (csv_file(results, file), columns) for name, (file, columns) in TABLES.items()}
+    return {name: read_table(path, columns) for name, (path, columns) in paths.items() if path is not None}
 
 
 def save_figure(fig: plt.Figure, stem: str | os.PathLike) -> list[Path]:

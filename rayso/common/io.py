@@ -83,6 +83,18 @@ def recorded_folder(raw: str | os.PathLike, results: str | os.PathLike, holding:
     return None
 
 
+COMPRESSED = ".xz"  # a published study of several draws keeps its per-game CSVs as <name>.csv.xz
+
+
+def csv_file(folder: str | os.PathLike, name: str) -> Path | None:
+    """``folder/name``, or its compressed copy ``folder/name.xz`` (pandas reads either); None
+    when neither exists."""
+    for path in (Path(folder) / name, Path(folder) / f"{name}{COMPRESSED}"):
+        if path.is_file():
+            return path
+    return None
+
+
 def write_csv(path: str | os.PathLike, frame) -> Path:
     """Write a pandas DataFrame atomically, without the index, with fixed float format."""
     return atomic_write(path, lambda tmp: frame.to_csv(tmp, index=False, float_format="%.6g"))

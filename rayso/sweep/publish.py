@@ -10,7 +10,7 @@ is the Tier I checkpoint's training time, also when the sweep reused it). steps.
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
 (``rayso.common.io.portable_path``). The study of several draws (``rayso sweep --draws``,
 ``<profile>_draws<K>``) is published as any study, with draw 0's workers, its
-``tier1_draws.csv`` and without ``trial_games.csv`` (``PER_DRAW_GAMES``); each draw's own study is
+``tier1_draws.csv`` and its per-game CSVs compressed (``PER_GAME``, as ``.csv.xz``); each draw's own study is
 published on its own. Everything is read and checked before anything is written; a missing or
 incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import lzma
 import os
 import re
 import tempfile
@@ -28,7 +29,7 @@ from typing import Any
 from analysis.report import JSON_FILE, REPORT_FILE
 from analysis.tables import FOLDER as TABLES_DIR  # the report's paper-ready tables, CSV and LaTeX
 from rayso.common.config import config_path
-from rayso.common.io import atomic_write, json_text, portable_paths, read_json, recorded_folder
+from rayso.common.io import COMPRESSED, atomic_write, json_text, portable_paths, read_json, recorded_folder
 from rayso.common.schema import MANIFEST_FILE, TIER1_DRAWS_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
 from rayso.sweep.config import load_profile
 from rayso.sweep.draws import study_name
@@ -48,10 +49,10 @@ COPIED = (
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs
 # trial_games.csv; a study of several draws has tier1_draws.csv, each draw's Tier I table).
 OPTIONAL = ("trial_games.csv", "units.csv", TIER1_DRAWS_FILE)
-# Left out of a study of several draws: every trial's learned manager on every held-out game of
-# every draw (~2.7 MB a draw at the quick grids); summary.csv keeps each trial's means and CIs,
-# and `rayso compare` reads it from the results folder.
-PER_DRAW_GAMES = "trial_games.csv"
+# A study of several draws publishes its per-game CSVs compressed, as <name>.csv.xz (pandas,
+# `rayso compare` and the figures read them as they are): at the quick grids they hold ~3.4 MB a
+# draw, ~0.35 MB compressed.
+PER_GAME = ("games.csv", "option_by_step.csv", "trial_games.csv")
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
 
@@ -129,9 +130,11 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     if lacking:
         raise ValueError(f"`{results / MANIFEST_FILE}` lacks {', '.join(lacking)}")
     workers, evaluation = _workers_dir(manifest, results)
-    several = len(manifest.get("draws") or []) > 1
-    names = [n for n in (*COPIED, *OPTIONAL) if not (several and n == PER_DRAW_GAMES)]
-    files = {name: (results / name).read_bytes() for name in names if (results / name).is_file()}
+    files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
+    if len(manifest.get("draws") or []) > 1:
+        for name in PER_GAME:
+            if name in files:
+                files[f"{name}{COMPRESSED}"] = lzma.compress(files.pop(name))
     # A published record names no machine's absolute paths.
     files[MANIFEST_FILE] = _portable_json(manifest)
     read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)
@@ -167,6 +170,10 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     written = []
     for rel, data in files.items():
         written.append(atomic_write(out / rel, lambda tmp, data=data: Path(tmp).write_bytes(data)))
+    for name in PER_GAME:  # a table published plain before and compressed now (or back): one copy
+        for variant in (name, f"{name}{COMPRESSED}"):
+            if variant not in files and (out / variant).is_file():
+                (out / variant).unlink()
     for folder in ("figures", TABLES_DIR, f"{WORKERS_DIR}/actors"):
         for old in (out / folder).glob("*"):
             if f"{folder}/{old.name}" not in files:

@@ -4,6 +4,7 @@ is refused with one line, exit 2 and nothing written."""
 from __future__ import annotations
 
 import json
+import lzma
 import os
 import re
 import shutil
@@ -14,6 +15,7 @@ from support.published import check_report
 from support.sweep import make_tiny_workers
 from support.synthetic import write_results
 
+from analysis.figures import load_results
 from analysis.report import write_report
 from rayso.cli import main
 from rayso.common.io import write_json
@@ -209,13 +211,20 @@ def test_results_names_the_study_at_the_profiles_draws(tmp_path):
     assert [study_name("three", k) for k in (1, 3)] == ["three", "three_draws3"]
 
 
-def test_a_study_of_several_draws_is_published_with_its_tier1_table_and_without_per_game_trials(repo):
+def test_a_study_of_several_draws_is_published_with_its_tier1_table_and_its_per_game_csvs_compressed(repo):
     res = repo / "results" / "planted"
+    assert _run() == 0  # first as one draw: plain CSVs
+    out = repo / "docs" / "results" / "planted"
+    assert (out / "games.csv").is_file()
     manifest = json.loads((res / "manifest.json").read_text())
     write_json(res / "manifest.json", {**manifest, "draws": [{"draw": 0}, {"draw": 1}]})
-    (res / "trial_games.csv").write_text("trial,seed,score\nweight_ratio_00,1000000000,60.0\n")
+    (res / "trial_games.csv").write_text(
+        "grid,trial,game,seed,regret,cost,score\nweight_ratio,weight_ratio_00,0,1000000000,55.0,5.0,60.0\n"
+    )
     (res / "tier1_draws.csv").write_text("draw,option,regret,value,precision\n0,both,55.0,25.0,fp32\n")
     assert _run() == 0
-    out = repo / "docs" / "results" / "planted"
     assert (out / "tier1_draws.csv").read_bytes() == (res / "tier1_draws.csv").read_bytes()
-    assert not (out / "trial_games.csv").exists()
+    for name in ("games.csv", "option_by_step.csv", "trial_games.csv"):
+        assert not (out / name).exists()  # the plain copy of the first publication is gone
+        assert lzma.decompress((out / f"{name}.xz").read_bytes()) == (res / name).read_bytes()
+    assert load_results(out)["games"].equals(load_results(res)["games"])  # read as they are
