@@ -9,7 +9,8 @@ import re
 from pathlib import Path
 
 from analysis import figures as figs
-from analysis.claims import check_claims
+from analysis.claims import judge_claims
+from analysis.draws import split
 from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
 from rayso.tier1.resource_value import format_table, repriced
 
@@ -55,8 +56,11 @@ def _recompute(folder: Path) -> dict[str, list[str]]:
     tables = figs.load_results(folder)
     tables["trials"] = load_trials(folder / "trials.json")
     # steps.csv is not published: claim 3 reads the default setting's option_by_step.csv rows
-    claims = [c.to_dict() for c in check_claims(tables)]
-    out = [claims_table(_clean(claims)), managers_table(_clean(_managers_table(tables["games"])))]
+    # As the report reads a study of several draws: its claims judged across them, the Fig 3
+    # table of draw 0 (one draw: the study's own tables).
+    per_draw = split(tables)
+    claims = [c.to_dict() for c in judge_claims(per_draw)]
+    out = [claims_table(_clean(claims)), managers_table(_clean(_managers_table(per_draw[0]["games"])))]
     tier1 = json.loads((folder / "tier1_eval.json").read_text()).get("resource_value")
     if tier1 and "rows" in tier1:
         env = json.loads((folder / "manifest.json").read_text()).get("env")
