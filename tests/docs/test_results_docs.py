@@ -177,12 +177,18 @@ def test_a_readme_table_with_an_edited_header_fails(published, tmp_path):
 
 
 def test_readme_timings_are_the_published_ones():
-    """Every "<number> s" the README quotes is a stage time of docs/results/quick/ (timings.json,
-    or the Tier I training time of its tier1_eval.json)."""
-    quick = DOCS / "quick"
+    """Every "<number> s" the README quotes is a stage time of the published study `make sweep`
+    runs (docs/results/quick_draws<K>/ at the quick profile's draws: timings.json, its runs, or
+    the Tier I training time of its tier1_eval.json)."""
+    from rayso.sweep.draws import study_name
+    from rayso.sweep.publish import profile_draws
+
+    quick = DOCS / study_name("quick", profile_draws("quick"))
     timings = json.loads((quick / "timings.json").read_text())
     tier1 = json.loads((quick / "tier1_eval.json").read_text())
-    published = {timings["total_s"], *timings["grids_s"].values(), tier1.get("train_s", tier1.get("wall_s"))}
+    runs = [r["total_s"] for r in timings.get("runs", [])]
+    grids = (timings.get("grids_s") or {}).values()
+    published = {timings["total_s"], *runs, *grids, tier1.get("train_s", tier1.get("wall_s"))}
     quoted = [
         float(x.replace(",", "")) for x in re.findall(r"\b(\d[\d,]*(?:\.\d+)?) s\b", (ROOT / "README.md").read_text())
     ]
