@@ -658,6 +658,19 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     return record
 
 
+def claim_line(claim: dict, draws: int) -> str:
+    """One console line of a claim judged across ``draws`` (heuristics.json's entry): its verdict
+    and each judged condition's mean [CI] against its limit ("nan" where a condition has none)."""
+    g = lambda x: f"{x:.3g}" if isinstance(x, (int, float)) else "nan"  # noqa: E731 (JSON null: no CI)
+    judged = [k for k in (claim.get("details") or {}).get("conditions", {}).values() if k.get("role") == "judged"]
+    numbers = "; ".join(
+        f"{k.get('label', k.get('name'))} {g(k.get('mean'))} [{g(k.get('ci_low'))}, {g(k.get('ci_high'))}] "
+        f"{k.get('op', '')} {k.get('limit', '')}".rstrip()
+        for k in judged
+    )
+    return f"claim {claim['id']}: {claim['status']} across {draws} draws" + (f": {numbers}" if numbers else "")
+
+
 def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     """The study of all draws (``rayso.sweep.draws.combine``), its figures, its report across
     draws and its timings.json: ``run`` (this invocation's wall seconds and the draws it
@@ -671,12 +684,7 @@ def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     claims = json.loads((out / "heuristics.json").read_text())["claims"]
     print(f"{len(plans)} draws -> {out}; report: {report}", flush=True)
     for c in claims:
-        judged = [k for k in (c.get("details") or {}).get("conditions", {}).values() if k.get("role") == "judged"]
-        g = lambda x: f"{x:.3g}" if isinstance(x, (int, float)) else "nan"  # noqa: E731 (JSON null: no CI)
-        numbers = "; ".join(
-            f"{k['label']} {g(k['mean'])} [{g(k['ci_low'])}, {g(k['ci_high'])}] {k['op']} {k['limit']}" for k in judged
-        )
-        print(f"  claim {c['id']}: {c['status']} across {len(plans)} draws: {numbers}", flush=True)
+        print(f"  {claim_line(c, len(plans))}", flush=True)
 
 
 def make_plan(args: argparse.Namespace, draw: int = 0) -> SweepPlan:
