@@ -130,7 +130,7 @@ def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsy
     monkeypatch.setattr(sweep, "validate", lambda p: None)
     monkeypatch.setattr(sweep, "run", fake_run)
     with pytest.raises(SystemExit) as exit_:
-        cli(["sweep", "--profile", "quick"])
+        cli(["sweep", "--profile", "quick", "--draws", "1"])
     assert exit_.value.code == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-2:] == [
