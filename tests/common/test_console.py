@@ -120,7 +120,7 @@ def test_failed_trials_end_the_output_with_name_error_and_log(monkeypatch, capsy
     assert failed[0].error == "RuntimeError: ValueError: the replay buffer is empty"
     assert failed[0].log == f"{tmp_path}/costs_03_w=1/error.txt"
 
-    def fake_run(p, address, source, verbose=False):
+    def fake_run(p, address, source, verbose=False, ray_up=False, dashboard=None):
         print("sweep done in 1 s")
         raise sweep.SweepError(failed + [sweep.TrialFailure("weight_ratio_01", "InjectedFailure: boom", None)])
 
