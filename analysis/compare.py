@@ -43,6 +43,7 @@ from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, csv_file, read_json, write_csv, write_text  # noqa: E402
 from rayso.common.schema import MANIFEST_FILE, OPTIONS  # noqa: E402
+from rayso.common.seeding import draw_seed  # noqa: E402
 
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
 NEEDED = (MANIFEST_FILE, "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
@@ -61,6 +62,18 @@ class Study:
     tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
 
 
+def base_seeds(summary: pd.DataFrame) -> pd.DataFrame:
+    """``summary`` with each trial's Tier II seed as its draw-0 seed: draw k trains a setting at
+    ``draw_seed(seed, k)`` (design.md §8.1), and a setting is the same setting at every draw. A
+    seed that is no draw's seed of a draw-0 seed is kept (the setting then lacks that draw)."""
+    draws = sorted(int(d) for d in summary[DRAW].unique())
+    if len(draws) == 1:
+        return summary
+    base = {int(x) for x in summary.loc[summary[DRAW] == draws[0], "seed"]}
+    back = {(k, draw_seed(b, k)): b for k in draws for b in base}
+    return summary.assign(seed=[back.get((int(d), int(x)), x) for d, x in zip(summary[DRAW], summary["seed"])])
+
+
 def load_study(folder: str | os.PathLike) -> Study:
     folder = Path(folder)
     if not folder.is_dir():
@@ -70,7 +83,7 @@ def load_study(folder: str | os.PathLike) -> Study:
     if missing:
         why = " (a sweep from before trial_games.csv was written: rerun it)" if "trial_games.csv" in missing else ""
         raise ValueError(f"`{folder}` holds no {', '.join(missing)}{why}")
-    summary = with_draw(pd.read_csv(folder / "summary.csv"))
+    summary = base_seeds(with_draw(pd.read_csv(folder / "summary.csv")))
     settings = summary[summary["manager"] == "learned"][[DRAW, "trial", *SETTING]].drop_duplicates([DRAW, "trial"])
     games = with_draw(pd.read_csv(found["trial_games.csv"])).drop(columns=["grid"])
     games = games.rename(columns={"seed": "game_seed"}).merge(settings, on=[DRAW, "trial"])
@@ -122,6 +135,9 @@ def check_comparable(a: Study, b: Study) -> list[tuple]:
     for key in shared:
         for d in draws_of(a):
             sa, sb = (set(_at(s, key, d)["game_seed"]) for s in (a, b))
+            if not sa or not sb:
+                study = a if not sa else b
+                raise ValueError(f"`{study.folder}` has no games at {_setting_label(key)} at draw {d}")
             if sa != sb:
                 at = f" at draw {d}" if len(draws_of(a)) > 1 else ""
                 raise ValueError(
@@ -383,10 +399,10 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
     shared = check_comparable(a, b)
     paired = {key: _pairs(a, b, key) for key in shared}  # the games of each setting and draw, paired once
     rows = setting_rows(paired)
+    total, poi = overall(paired, rows), overall_improvement(paired, rows)  # all computed before any write
     out = Path(out)
     figure = draw_fig4(a, b, out)
     table = write_csv(out / TABLE_FILE, rows)
-    total, poi = overall(paired, rows), overall_improvement(paired, rows)
     report = write_text(out / REPORT_FILE, render(a, b, rows, figure, total, poi) + "\n")
     return [Path(p) for p in (report, table, figure) if p is not None]
 

@@ -13,6 +13,7 @@ import pytest
 from analysis.compare import REPORT_FILE, TABLE_FILE, compare
 from rayso.cli import main
 from rayso.common.schema import OPTIONS
+from rayso.common.seeding import draw_seed
 
 GAMES, SEED = 300, 10**9
 # (grid, trial, w, c_v, c_c, training seed)
@@ -226,3 +227,31 @@ def test_a_draw_played_on_other_games_is_refused_naming_the_setting_and_draw(tmp
     _refused(
         capsys, ["compare", str(a), str(b), "--out", str(out)], out, "at costs w=1 c_v=0.5 c_c=0.1 seed 0 at draw 2"
     )
+
+
+def _drawn_seeds(study):
+    """``study`` as ``rayso sweep --draws`` writes it: draw k trained each setting at
+    ``draw_seed(seed, k)``, so the seed column differs from draw to draw."""
+    summary = pd.read_csv(study / "summary.csv")
+    summary["seed"] = [draw_seed(int(s), int(d)) for s, d in zip(summary["seed"], summary["draw"])]
+    summary.to_csv(study / "summary.csv", index=False)
+    return study
+
+
+def test_a_setting_is_the_same_setting_at_every_draw_whatever_its_drawn_seed(tmp_path):
+    a = _drawn_seeds(_plant_draws(tmp_path, "a"))
+    b = _drawn_seeds(_plant_draws(tmp_path, "b", shift={"weight_ratio_00": -3.0}))
+    out = tmp_path / "cmp"
+    compare(a, b, out)
+    rows = pd.read_csv(out / TABLE_FILE).set_index("w")
+    assert len(rows) == len(SETTINGS) and (rows["draws"] == 5).all()  # each setting paired at all 5 draws
+    assert rows.loc[0.1, "draws_b_better"] == 5 and rows.loc[0.1, "verdict"] == "B better"
+    assert set(rows["seed"]) == {s[-1] for s in SETTINGS}  # named by its draw-0 seed
+
+
+def test_a_setting_missing_at_a_draw_is_refused_naming_it(tmp_path, capsys):
+    a, b = _plant_draws(tmp_path, "a", draws=3), _plant_draws(tmp_path, "b", draws=3)
+    games = pd.read_csv(b / "trial_games.csv")
+    games[~((games["trial"] == "costs_00") & (games["draw"] == 1))].to_csv(b / "trial_games.csv", index=False)
+    out = tmp_path / "cmp"
+    _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "has no games at costs w=1 c_v=0.5")
