@@ -99,7 +99,7 @@ profiles:
   # 1,000 held-out games each, as in the paper; at 5 training draws, judged across them
   # (results/quick_draws5/; `--draws 1` is one draw, results/quick/).
   quick:
-    tier1: {draws: 5}
+    tier1: {draws: 5}                # five training draws, judged across them
   # The quick study over workers trained with MADDPG's centralised critic (tier1.yaml's
   # quick_maddpg): the same 22 trials; results/quick_maddpg/, checkpoints/quick_maddpg/.
   quick_maddpg:
@@ -113,9 +113,9 @@ profiles:
   # The quick study with both tiers' stacked updates in bf16 (design.md §2.6): with `quick` at the
   # same draws, the precision validation (`--draws 5` each; docs/performance.md).
   quick_bf16:
-    extends: quick
-    tier1: {profile: quick_bf16}
-    tier2: {profile: quick_bf16}
+    extends: quick                   # the quick study (five draws) ...
+    tier1: {profile: quick_bf16}     # ... over tier1.yaml's bf16 workers
+    tier2: {profile: quick_bf16}     # ... with tier2.yaml's bf16 manager
   # Several managers (design.md §3.2) over the published quick workers: the quick study with
   # one manager (M = 1), two (workers 0 and 1, and worker 2) and three (one per worker), each
   # seeing its own group and paid the team's reward, all on the same held-out games, so that

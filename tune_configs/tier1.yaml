@@ -69,7 +69,7 @@ profiles:
       exploration_noise_steps: 600000  # noise 0.3 -> 0.05 over the 12,000 games (paper: 1e6 steps)
   quick_bf16:               # the quick recipe with the stacked update's hidden matmuls in bf16
     extends: quick          # (ddpg.precision; design.md §2.6): the precision validation's other arm
-    ddpg: {precision: bf16}
+    ddpg: {precision: bf16}  # the stacked update's hidden matmuls in bf16
   quick_n6:                 # N = L = 6: the quick recipe in a world of six workers and six
     extends: quick          # landmarks (the paper's three, doubled), for the scaling studies
     env:                    # (design.md §1.9). At MPE's square (arena 1) these workers valued

@@ -60,7 +60,7 @@ profiles:
       buffer_size: 50000   # ~1000 games of replay
   quick_bf16:              # the quick manager with the stacked update's hidden matmuls in bf16
     extends: quick         # (dqn.precision; design.md §2.6): the precision validation's other arm
-    dqn: {precision: bf16}
+    dqn: {precision: bf16} # the stacked update's hidden matmuls in bf16
   quick_n6:                # the quick manager over tier1.yaml's quick_n6 workers (N = L = 6), at
     extends: quick         # twice the paper's prices: a grant reaches twice the workers
     env:                   # (design.md §1.9)
