@@ -49,7 +49,11 @@ PROFILES = sorted(p.name for p in DOCS.iterdir() if (p / "report.md").is_file())
     reason="docs/results/ holds no published profile yet "
     "(run `rayso results --profile quick` after a finished sweep, then commit it)",
 )
-@pytest.mark.parametrize("profile", PROFILES or ["none"])
+# A study of several draws takes ~20 s to recompute (its claims judged across draws, each with a
+# stratified bootstrap over draws and games): checked by `make test-all`.
+@pytest.mark.parametrize(
+    "profile", [pytest.param(p, marks=pytest.mark.slow) if "_draws" in p else p for p in PROFILES] or ["none"]
+)
 def test_committed_report_follows_from_its_csvs(profile):
     assert check_report(DOCS / profile) == []
 
