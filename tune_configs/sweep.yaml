@@ -28,6 +28,11 @@ defaults:
     # their missing workers at once, and writes the study of all draws, judged across them, to
     # <results>/<profile>_draws<K>/.
     draws: 1
+    # Another profile of this file whose workers the study plays over, draw by draw (its
+    # <checkpoints>/<profile>[_draw<k>]/tier1, trained there when missing); null = its own.
+    # That profile must train the same workers (tier1.profile and overrides). For a study of
+    # other managers over the same training draws, paired with that profile's by `rayso compare`.
+    workers_of: null
 
   tier2:                 # the manager each trial trains
     # Profile of tune_configs/tier2.yaml that every trial trains with; the trial's w, costs and
@@ -132,6 +137,12 @@ profiles:
   managers_m3_all:                   # three managers that also see where the others are
     extends: managers_m1             # the same, with ...
     tier2: {profile: quick_m3_all}   # ... tier2.yaml's three managers seeing every position
+  # Three managers over the quick study's own draws: paired with `quick` draw by draw, at the
+  # same five draws (`rayso compare results/quick_draws5 results/quick_m3_draws5`).
+  quick_m3:
+    extends: quick                   # the quick study (five draws) ...
+    tier1: {workers_of: quick}       # ... over the quick study's workers, draw by draw
+    tier2: {profile: quick_m3}       # ... with tier2.yaml's three managers
   # Tens of agents (design.md §1.9, docs/scaling.md): the quick study at N = L = 6 and 12, each
   # world at the paper's density (arena sqrt(N / 3)) and each price at N / 3 times the paper's.
   quick_n6:                          # six independent DDPG workers

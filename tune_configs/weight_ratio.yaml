@@ -30,6 +30,7 @@ profiles:
   managers_m1: {extends: quick}   # one manager
   managers_m2: {extends: quick}   # two managers
   managers_m3: {extends: quick}   # three managers
+  quick_m3: {extends: quick}      # three managers over the quick study's draws
   managers_m3_all: {extends: quick}   # three managers that see the others' positions
   # The scaling studies (sweep.yaml's quick_n6, quick_n6_shared, quick_n12): the quick grid
   # with every pair at N / 3 times its price (design.md §1.9).

@@ -120,6 +120,9 @@ def bundle_points(grid: str, points: list[TrialPoint], size: int) -> dict[str, l
 class SweepTier1Settings:
     profile: str = "quick"
     workers: str | None = None
+    # Another sweep profile whose workers this study plays over, draw by draw (its checkpoints,
+    # trained there when missing): studies of other managers over the same training draws.
+    workers_of: str | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
     draws: int = 1
 
@@ -348,14 +351,14 @@ def plan(
             raise ValueError(f"unknown grid `{unknown[0]}` in --grids (this profile has: {', '.join(names)})")
         names = wanted
     config_dir = path.parent
-    label, tier1_seed = profile, None
+    label, tier1_seed = draw_label(profile, draw), None
     if draw:
         require(
             workers is None and cfg.tier1.workers is None,
             "--draws",
             "trains each draw's own workers: drop --workers / tier1.workers",
         )
-        label, tier1_seed = f"{profile}_draw{draw}", cfg.tier1.config().tier1.seed + draw
+        tier1_seed = cfg.tier1.config().tier1.seed + draw
     loaded = {name: load_grid(name, profile, config_dir) for name in names}
     points = {
         name: [dataclasses.replace(p, seed=draw_seed(p.seed, draw)) for p in expand(name, g)]
@@ -366,6 +369,8 @@ def plan(
         storage = str(Path(storage).resolve())  # Tune wants an absolute local path
     named = workers or cfg.tier1.workers
     folder = Path(named or Path(cfg.checkpoints) / label / "tier1").resolve()
+    if cfg.tier1.workers_of:
+        folder = _workers_of(cfg, path, named, draw)
     results = Path(cfg.results).resolve() / label
     return SweepPlan(
         label,
@@ -380,6 +385,35 @@ def plan(
         tier1_seed=tier1_seed,
         draw=draw,
     )
+
+
+def draw_label(profile: str, draw: int) -> str:
+    """The study of training draw ``draw`` of ``profile``: ``<profile>_draw<k>``, or the profile's
+    own for draw 0."""
+    return f"{profile}_draw{draw}" if draw else profile
+
+
+def _workers_of(cfg: SweepConfig, path: Path, named: str | os.PathLike | None, draw: int) -> Path:
+    """The Tier I folder of draw ``draw`` of the profile ``tier1.workers_of`` names, which must
+    train the workers this profile would (its Tier I profile and overrides)."""
+    source = cfg.tier1.workers_of
+    drop = "drop --workers / tier1.workers"
+    require(named is None, "tier1.workers_of", f"= {source} takes that profile's workers: {drop}")
+    try:
+        other = build(SweepConfig, load_profile(path, source))
+    except ValueError as err:
+        raise ValueError(f"tier1.workers_of = {source}: {err}") from None
+    require(
+        other.tier1.workers is None and other.tier1.workers_of is None,
+        "tier1.workers_of",
+        f"= {source} must train its own workers (it sets tier1.workers or tier1.workers_of)",
+    )
+    require(
+        (other.tier1.profile, other.tier1.overrides) == (cfg.tier1.profile, cfg.tier1.overrides),
+        "tier1.workers_of",
+        f"= {source} trains other workers (its tier1.profile or tier1.overrides differ from this profile's)",
+    )
+    return (Path(other.checkpoints) / draw_label(source, draw) / "tier1").resolve()
 
 
 def describe(p: SweepPlan) -> str:
@@ -403,4 +437,13 @@ def describe(p: SweepPlan) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["SweepConfig", "SweepPlan", "TrialPoint", "describe", "expand", "plan", "workers_fingerprint"]
+__all__ = [
+    "SweepConfig",
+    "SweepPlan",
+    "TrialPoint",
+    "describe",
+    "draw_label",
+    "expand",
+    "plan",
+    "workers_fingerprint",
+]

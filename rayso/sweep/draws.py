@@ -65,6 +65,13 @@ def missing_workers(plans: list[SweepPlan]) -> list[SweepPlan]:
     return [p for p in plans if not (p.workers / WORKERS_MANIFEST).is_file()]
 
 
+def tier1_storage(plans: list[SweepPlan]) -> Path:
+    """Where the Tier I experiment of the draws is stored: beside draw 0's checkpoint folder, so a
+    profile over another's workers (``tier1.workers_of``) resumes that profile's experiment."""
+    first = plans[0].workers.parent
+    return first.parent / f"{first.name}_draws" / "tune"
+
+
 def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool = False) -> None:
     """Train the workers of ``missing`` (``missing_workers`` of ``plans``) as one Tune experiment
     (Ray is up), stored beside draw 0's checkpoints, each draw exported as its trial completes.
@@ -75,7 +82,7 @@ def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verb
         f"Tier I: training {len(missing)} draws at once (seeds {', '.join(str(c.tier1.seed) for c in cfgs)})",
         flush=True,
     )
-    storage = plans[0].workers.parent.parent / f"{plans[0].profile}_draws" / "tune"
+    storage = tier1_storage(plans)
     progress = GamesProgress(cfgs[0].tier1.games, cfgs[0].env.max_steps, runs=len(cfgs))
     name = draws_experiment_name([p.workers for p in plans])
     train_draws(cfgs, [p.workers for p in missing], storage, 1 if verbose else 0, [progress], name=name)

@@ -291,6 +291,60 @@ def test_a_draw_has_folders_of_its_own_and_draw_0_is_the_profile(tmp_path):
     }
 
 
+def test_a_study_over_another_profiles_workers_takes_them_draw_by_draw():
+    """quick_m3 (``tier1.workers_of: quick``) plays over the quick study's workers at every draw,
+    trains them there when missing, and keeps its own trials, storage and results."""
+    for k in (0, 3):
+        quick, m3 = plan("quick", draw=k), plan("quick_m3", draw=k)
+        assert m3.workers == quick.workers and m3.tier1_config() == quick.tier1_config()
+        assert m3.profile == ("quick_m3" if k == 0 else "quick_m3_draw3")
+        assert m3.results.name == m3.profile and m3.storage_path != quick.storage_path
+        assert [p.seed for p in m3.points["costs"]] == [p.seed for p in quick.points["costs"]]
+        assert m3.base_tier2.tier2.groups != quick.base_tier2.tier2.groups
+    assert m3.config.tier1.draws == quick.config.tier1.draws == 5
+
+
+def _workers_of_config(tmp_path, other: dict, own: dict | None = None):
+    config = write_tiny_config(tmp_path, None)
+    body = yaml.safe_load(config.read_text())
+    body["profiles"] = {"tiny": other, "over": {"tier1": {"workers_of": "tiny", **(own or {})}}}
+    config.write_text(yaml.safe_dump(body))
+    for grid in ("weight_ratio", "costs"):
+        path = config.parent / f"{grid}.yaml"
+        path.write_text(path.read_text().replace("tiny: {}", "tiny: {}\n  over: {}"))
+    return config
+
+
+@pytest.mark.parametrize(
+    ("other", "own", "needle"),
+    [
+        ({"tier1": {"overrides": {"tier1": {"seed": 3}}}}, None, "= tiny trains other workers"),
+        ({"tier1": {"profile": "quick_maddpg"}}, None, "= tiny trains other workers"),
+        ({"tier1": {"workers": "w"}}, None, "= tiny must train its own workers"),
+        ({}, {"workers": "w"}, "= tiny takes that profile's workers: drop --workers"),
+        ({}, {"workers_of": "nope"}, "tier1.workers_of = nope: unknown profile `nope`"),
+    ],
+)
+def test_workers_of_a_profile_that_trains_other_workers_is_refused(tmp_path, other, own, needle):
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        plan("over", _workers_of_config(tmp_path, other, own))
+
+
+def test_workers_of_a_profile_share_its_tier1_experiment(tmp_path):
+    """The Tier I draws experiment of a study over another profile's workers is that profile's
+    (same storage, same name), so neither trains a draw the other has trained or is training."""
+    from rayso.sweep.draws import tier1_storage
+    from rayso.tier1.train import draws_experiment_name
+
+    config = _workers_of_config(tmp_path, {})
+    own = [plan("tiny", config, draw=k) for k in range(3)]
+    over = [plan("over", config, draw=k) for k in range(3)]
+    assert [p.workers for p in over] == [p.workers for p in own]
+    assert over[1].workers == tmp_path / "checkpoints" / "tiny_draw1" / "tier1"
+    assert draws_experiment_name([p.workers for p in over]) == draws_experiment_name([p.workers for p in own])
+    assert tier1_storage(over) == tier1_storage(own) == tmp_path / "checkpoints" / "tiny_draws" / "tune"
+
+
 @pytest.mark.parametrize(
     ("key", "value"), [("num_agents", 4), ("num_landmarks", 2), ("arena", 2.0), ("boosted_vision", 1.5)]
 )
