@@ -26,6 +26,12 @@ defaults:
     manager_sharing: independent  # one Q-network per manager, or one `shared` (index in its input)
   dqn:
     hiddens: [256, 128]    # Q network (paper), ReLU, linear output per option
+    encoder: mlp           # the Q network's input: `mlp`, one MLP over the workers' concatenated
+                           # views (paper), or `set`, the hiddens over each worker's view averaged
+                           # over the workers (the same Q for every order of the workers)
+    head_hiddens: []       # hidden layers between the encoder (the average, with `set`) and the output
+    reward_scale: team     # what the learner is paid: the team's reward (paper), or `per_worker`,
+                           # divided by N (its scale does not grow with N); scores are unchanged
     lr: 1.0e-4             # Adam learning rate (paper)
     gamma: 0.95            # discount; a 50-step game, ~20-step horizon
     epsilon_start: 1.0     # epsilon-greedy start (paper)

@@ -47,6 +47,9 @@ class Tier2RunSettings:
 @dataclass(frozen=True)
 class DQNSettings:
     hiddens: tuple[int, ...] = (256, 128)
+    encoder: Literal["mlp", "set"] = "mlp"
+    head_hiddens: tuple[int, ...] = ()
+    reward_scale: Literal["team", "per_worker"] = "team"
     lr: float = 1e-4
     gamma: float = 0.95
     epsilon_start: float = 1.0
@@ -70,6 +73,11 @@ class DQNSettings:
             len(self.hiddens) >= 1 and all(h >= 1 for h in self.hiddens),
             "dqn.hiddens",
             f"must be a non-empty list of positive sizes, got {list(self.hiddens)}",
+        )
+        require(
+            all(h >= 1 for h in self.head_hiddens),
+            "dqn.head_hiddens",
+            f"must be a list of positive sizes, got {list(self.head_hiddens)}",
         )
         require(self.lr > 0, "dqn.lr", f"must be > 0, got {self.lr}")
         require(0 < self.gamma <= 1, "dqn.gamma", f"must lie in (0, 1], got {self.gamma}")
@@ -117,6 +125,13 @@ class Tier2Config:
             "dqn.dueling",
             "is not supported with several managers (`tier2.groups`): their Q-networks are plain MLPs",
         )
+        require(
+            self.team.single or self.dqn.encoder == "mlp",
+            "dqn.encoder",
+            "= set reads all the workers as one set: it takes one manager (drop `tier2.groups`)",
+        )
+        set_encoder = self.dqn.encoder == "set"
+        require(not (self.dqn.dueling and set_encoder), "dqn.dueling", "is not supported with a set encoder")
 
     @property
     def team(self) -> Team:

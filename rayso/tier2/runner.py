@@ -49,7 +49,7 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
     def make_module(self) -> None:
         self.plan = StackPlan.from_dict(self.config.env_config[PLAN_KEY])
         self.module = self.config.get_multi_rl_module_spec(inference_only=True).build()
-        self._layers = stack_modules([self.module[mid] for mid in self.plan.module_ids], trainable=False)
+        self._stack = stack_modules([self.module[mid] for mid in self.plan.module_ids], trainable=False)
         p = self.plan
         seeds = [unit_seed(s, m) for s in p.seeds for m in range(p.units)]  # (K * M,)
         self._explore = [torch.Generator().manual_seed(s) for s in seeds]
@@ -77,8 +77,8 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         x = torch.from_numpy(obs).view(K, -1, M, obs.shape[-1])  # (K, E, M, width)
         E = x.shape[1]
         if p.shared:
-            return stacked_q(self._layers, x.reshape(K, E * M, -1)).view(K, E, M, -1)
-        out = stacked_q(self._layers, x.transpose(1, 2).reshape(K * M, E, -1))  # (K*M, E, A)
+            return stacked_q(self._stack, x.reshape(K, E * M, -1)).view(K, E, M, -1)
+        out = stacked_q(self._stack, x.transpose(1, 2).reshape(K * M, E, -1))  # (K*M, E, A)
         return out.view(K, M, E, -1).transpose(1, 2)
 
     def _round(self) -> Rollout:

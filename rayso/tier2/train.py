@@ -37,6 +37,7 @@ from ray.rllib.policy.policy import PolicySpec
 
 from rayso.algorithms.dqn.dqn import ManagerDQN
 from rayso.algorithms.dqn.members import PLAN_KEY, StackPlan
+from rayso.algorithms.dqn.torch.set_q import WORKERS_KEY, SetDQNTorchRLModule
 from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import (
     INIT_SEEDS,
     PRECISION,
@@ -107,8 +108,11 @@ def run_info(
 
 
 def q_model_config(cfg: Tier2Config) -> DefaultModelConfig:
-    """The Q network of ``dqn.hiddens``: ReLU layers, one linear output per option."""
-    return DefaultModelConfig(fcnet_hiddens=list(cfg.dqn.hiddens), fcnet_activation="relu", head_fcnet_hiddens=[])
+    """The Q network of ``dqn.hiddens`` (over each worker with the set encoder), then
+    ``dqn.head_hiddens``: ReLU layers, one linear output per option."""
+    return DefaultModelConfig(
+        fcnet_hiddens=list(cfg.dqn.hiddens), fcnet_activation="relu", head_fcnet_hiddens=list(cfg.dqn.head_hiddens)
+    )
 
 
 def dqn_training(cfg: Tier2Config) -> dict[str, Any]:
@@ -148,7 +152,8 @@ def check_members(cfgs: Sequence[Tier2Config]) -> None:
 
 def stack_plan(cfgs: Sequence[Tier2Config]) -> StackPlan:
     """The run's modules: per member ``m<k>_<manager id>`` (one per unit, or ``m<k>_shared``)."""
-    team = cfgs[0].team
+    cfg = cfgs[0]
+    team = cfg.team
     names = list(dict.fromkeys(module_ids(team)))
     return StackPlan(
         module_ids=tuple(f"m{k}_{name}" for k in range(len(cfgs)) for name in names),
@@ -157,6 +162,7 @@ def stack_plan(cfgs: Sequence[Tier2Config]) -> StackPlan:
         shared=team.sharing == "shared",
         seeds=tuple(int(c.tier2.seed) for c in cfgs),
         team_reward=team.reward == "team",
+        reward_scale=1.0 / cfg.env.num_agents if cfg.dqn.reward_scale == "per_worker" else 1.0,
     )
 
 
@@ -243,9 +249,13 @@ def manager_module_spec(cfg: Tier2Config, inference_only: bool = True, obs_dim: 
     if obs_dim is not None:
         spaces = (gym.spaces.Box(-np.inf, np.inf, (obs_dim,), np.float32), spaces[1])
     config = DQNConfig().framework("torch").rl_module(model_config=q_model_config(cfg)).training(**dqn_training(cfg))
-    return config.get_rl_module_spec(
+    spec = config.get_rl_module_spec(
         spaces={DEFAULT_MODULE_ID: spaces, "__env_single__": spaces}, inference_only=inference_only
     )
+    if cfg.dqn.encoder == "set":  # the workers as a set (rayso.algorithms.dqn.torch.set_q)
+        spec.module_class = SetDQNTorchRLModule
+        spec.model_config = {**spec.model_config, WORKERS_KEY: cfg.env.num_agents}
+    return spec
 
 
 def _save_module(module, out: Path) -> Path:

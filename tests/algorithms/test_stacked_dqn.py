@@ -18,13 +18,15 @@ from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
 from rayso.algorithms.adam import adam
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import RANDOM_INIT, manager_spaces
-from rayso.tier2.train import build_dqn_config, dqn_training, q_model_config
+from rayso.tier2.train import build_dqn_config, dqn_training, manager_module_spec
 
 K, UPDATES, EVERY, TARGET_STEPS = 3, 30, 10, 100  # env steps per update; a target copy every 10 updates
 
 
-def _cfgs(grad_clip: float = 10.0) -> list[Tier2Config]:
-    dqn = {"target_update_steps": TARGET_STEPS, "hiddens": [64, 32], "grad_clip": grad_clip}
+def _cfgs(grad_clip: float = 10.0, encoder: str = "mlp") -> list[Tier2Config]:
+    dqn = {"target_update_steps": TARGET_STEPS, "hiddens": [64, 32], "grad_clip": grad_clip, "encoder": encoder}
+    if encoder == "set":
+        dqn["head_hiddens"] = [16]  # a layer after the pooling
     return [Tier2Config.load("quick", overrides={"dqn": dqn, "w": 1.0 + k, "seed": k}) for k in range(K)]
 
 
@@ -49,7 +51,7 @@ def _rllib(cfg: Tier2Config, state: dict):
         DQNConfig()
         .framework("torch")
         .learners(learner_class=FusedAdamDQNTorchLearner)
-        .rl_module(model_config=q_model_config(cfg))
+        .rl_module(rl_module_spec=manager_module_spec(cfg, inference_only=False))
         .training(replay_buffer_config={"type": "EpisodeReplayBuffer", "capacity": 1000}, **dqn_training(cfg))
     )
     learner = config.build_learner(spaces={DEFAULT_MODULE_ID: manager_spaces(cfg.env)})
@@ -78,9 +80,11 @@ def _params(module) -> dict[str, torch.Tensor]:
 
 
 # 10: Tier II's, not reached here (norms ~0.2-0.4); 0.25: some members clip, in the same steps as others do not
-@pytest.mark.parametrize("grad_clip", [10.0, 0.25])
-def test_member_k_takes_rllibs_dqn_update(grad_clip):
-    cfgs = _cfgs(grad_clip)
+# mlp: the paper's manager; set: the workers as a set (set_q), pooled between the stacked layers (its
+# gradient norms are smaller: 0.05 clips some of its steps)
+@pytest.mark.parametrize(("grad_clip", "encoder"), [(10.0, "mlp"), (0.25, "mlp"), (0.05, "set")])
+def test_member_k_takes_rllibs_dqn_update(grad_clip, encoder):
+    cfgs = _cfgs(grad_clip, encoder)
     stacked = _stacked(cfgs)
     mids = stacked.mids
     rllib = [_rllib(cfg, stacked.module[mid].get_state()) for cfg, mid in zip(cfgs, mids)]
@@ -143,5 +147,5 @@ def test_member_modules_are_views_of_the_stack():
     key = next(k for k in before if "target" not in k)
     assert not np.array_equal(np.asarray(before[key]), np.asarray(after[key]))
     learner.module[mid].set_state(before)
-    weight = learner.online[0][0]  # (K, out, in) of the first layer
+    weight = learner.online.layers[0][0]  # (K, out, in) of the first layer
     np.testing.assert_array_equal(weight[1].detach().numpy(), np.asarray(before["encoder.net.mlp.0.weight"]))

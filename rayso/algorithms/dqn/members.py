@@ -29,7 +29,9 @@ def unit_seed(seed: int, m: int) -> int:
 class StackPlan:
     """How a run's modules map to members and units: ``module_ids`` member-major (K * nets),
     ``units`` M per member, ``shared`` (one network per member fed all M views), ``seeds`` each
-    member's ``tier2.seed``, ``team_reward`` (a unit's return is the team's, not summed)."""
+    member's ``tier2.seed``, ``team_reward`` (a unit's return is the team's, not summed),
+    ``reward_scale`` what the replays store per unit of reward (``dqn.reward_scale``: 1 / N per
+    worker; the returns reported stay in the score's units)."""
 
     module_ids: tuple[str, ...]
     members: int
@@ -37,6 +39,7 @@ class StackPlan:
     shared: bool
     seeds: tuple[int, ...]
     team_reward: bool
+    reward_scale: float = 1.0
 
     @classmethod
     def from_dict(cls, data) -> StackPlan:
@@ -77,6 +80,8 @@ class MemberReplays:
     def add(self, rollout: Rollout) -> None:
         """Each world's games into its units' replays."""
         ob, ac, rw = rollout.obs, rollout.actions, rollout.rewards  # (T+1, K*E, M, width), (T, K*E, M) x2
+        if self.plan.reward_scale != 1.0:
+            rw = rw * self.plan.reward_scale
         M, E = self.plan.units, ac.shape[1] // self.plan.members
         for i in range(ac.shape[1]):
             for m in range(M):

@@ -91,8 +91,8 @@ class StackedDQNTorchLearner(DQNTorchLearner):
         self.online = stack_modules(mods, trainable=True)
         targets = [torch.nn.Sequential(*(t for _, t in m.get_target_network_pairs())) for m in mods]
         self.target = stack_modules(targets, trainable=False)
-        self.params = [t for layer in self.online for t in layer]
-        self.targets = [t for layer in self.target for t in layer]
+        self.params = self.online.tensors()
+        self.targets = self.target.tensors()
         self.cfg = self.config.get_config_for_module(self.mids[0])
         self.register_optimizer(
             optimizer_name="stacked", optimizer=adam(self.params), params=self.params, lr_or_lr_schedule=self.cfg.lr

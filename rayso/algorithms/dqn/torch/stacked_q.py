@@ -13,16 +13,35 @@ differ (managers of groups of different sizes): the stack takes the widest, and 
 module's extra input weights are zeros it never sees. Fed zero-padded inputs they get zero
 gradients, and Adam leaves a weight with zero gradients and moments where it is, so such a
 member computes and learns exactly what its own network would.
+
+A manager that reads its workers as a set (``set_q``) stacks the same way: its encoder's layers
+run on each worker's slice of the observation, ``(K, B * N, D)``, pooled to ``(K, B, h)`` before
+the head's layers (``StackedQ.pool``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 
+from rayso.algorithms.dqn.torch.set_q import pooled, set_pool
+
 Layers = list[tuple[torch.Tensor, torch.Tensor]]  # per layer: weight (K, out, in), bias (K, 1, out)
+
+
+@dataclass
+class StackedQ:
+    """The K networks' layers, stacked; ``pool``: (N workers, encoder layers) when each network
+    pools its workers after that many layers (``set_q``), else None."""
+
+    layers: Layers
+    pool: tuple[int, int] | None = None
+
+    def tensors(self) -> list[torch.Tensor]:
+        return [t for layer in self.layers for t in layer]
 
 
 def linears(net: nn.Module) -> list[nn.Linear]:
@@ -40,13 +59,19 @@ def linears(net: nn.Module) -> list[nn.Linear]:
     return layers
 
 
-def stack_modules(nets: Sequence[nn.Module], trainable: bool) -> Layers:
+def stack_modules(nets: Sequence[nn.Module], trainable: bool) -> StackedQ:
     """One weight (K, out, in_max) and bias (K, 1, out) per layer of the K networks; each
     network's parameters become views of its slice (the padding columns stay zero)."""
     per_net = [linears(n) for n in nets]
     shapes = {tuple(layer.out_features for layer in lins) for lins in per_net}
     if len(shapes) != 1:
         raise ValueError(f"the stacked Q networks must share their layer widths, got {sorted(shapes)}")
+    pools = {set_pool(n) for n in nets}
+    if len(pools) != 1:
+        raise ValueError(f"the stacked Q networks must pool the same workers, got {sorted(map(str, pools))}")
+    pool = pools.pop()
+    if pool is not None and len({lins[0].in_features for lins in per_net}) != 1:
+        raise ValueError("the stacked set Q networks must read workers of one width")
     layers: Layers = []
     for lins in zip(*per_net):
         width = max(lin.in_features for lin in lins)
@@ -58,13 +83,18 @@ def stack_modules(nets: Sequence[nn.Module], trainable: bool) -> Layers:
             lin.weight.data = weight[k, :, : lin.in_features]
             lin.bias.data = bias[k, 0]
         layers.append((weight.requires_grad_(trainable), bias.requires_grad_(trainable)))
-    return layers
+    return StackedQ(layers, pool)
 
 
-def stacked_q(layers: Layers, obs: torch.Tensor, hidden: torch.dtype = torch.float32) -> torch.Tensor:
-    """obs (K, B, in_max) -> Q (K, B, A) in fp32: the K MLPs at once, ReLU between layers;
-    ``hidden``: the dtype of the hidden layers' matmuls (``rayso.algorithms.precision``)."""
-    x, last = obs, len(layers) - 1
+def stacked_q(stack: StackedQ, obs: torch.Tensor, hidden: torch.dtype = torch.float32) -> torch.Tensor:
+    """obs (K, B, in_max) -> Q (K, B, A) in fp32: the K networks at once, ReLU between layers
+    (and a set network's pooling after its encoder); ``hidden``: the dtype of the hidden layers'
+    matmuls (``rayso.algorithms.precision``)."""
+    x, last, layers = obs, len(stack.layers) - 1, stack.layers
+    workers, encoder_layers = stack.pool or (1, -1)
+    if stack.pool:
+        k, batch, width = obs.shape
+        x = obs.reshape(k, batch * workers, width // workers)  # each worker's slice, one row each
     for j, (w, b) in enumerate(layers):
         # (K, B, in) @ (K, in, out) + (K, 1, out) -> (K, B, out); (K, out, in) is nn.Linear's
         # layout, and its transposed view multiplies ~10% faster on the CPU than (K, in, out).
@@ -73,6 +103,8 @@ def stacked_q(layers: Layers, obs: torch.Tensor, hidden: torch.dtype = torch.flo
             # gradients arrive in fp32 (no-op casts at fp32). In place: baddbmm's backward
             # needs its inputs, not its output.
             x = torch.baddbmm(b.to(hidden), x.to(hidden), w.to(hidden).transpose(1, 2)).relu_()
+            if j == encoder_layers - 1:
+                x = pooled(x.float(), workers)  # the mean over the workers, in fp32
         else:
             # fp32 island: the Q values. A Q near -40 in bf16 is resolved only to 0.25, coarser
             # than the TD errors and the gaps between options it ranks (design.md §2.6).
