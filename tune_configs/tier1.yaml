@@ -27,6 +27,11 @@ defaults:
   ddpg:                     # rayso/algorithms/ddpg/ddpg.py documents each
     actor_hiddens: [256, 128]          # paper
     critic_hiddens: [512, 512, 256]    # paper
+    encoder: mlp                       # `mlp`: the networks read the observation as one vector
+                                       # (paper); `set`: the agent's own state beside the landmarks
+                                       # and agents in view as two sets, invariant to their order
+                                       # (design.md §2.7); decentralised critics only
+    entity_hiddens: [64]               # `set`: the layers each entity passes before the means
     actor_lr: 1.0e-4                   # paper
     critic_lr: 1.0e-3                  # paper
     gamma: 0.95                        # MADDPG's MPE value

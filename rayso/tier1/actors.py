@@ -7,6 +7,7 @@ publishes beside its results (``rayso results``)::
     <folder>/workers.json       {"format": "inference", "env": ..., "policy_mapping": ..., "training": ...,
                                  "modules": {"worker_0": {"file": "actors/worker_0.npz",
                                                           "sha256": "...", "actor_hiddens": [...]}, ...}}
+                                (a set encoder's entry also has "encoder": "set", "entity_hiddens")
     <folder>/actors/<id>.npz    the actor's Linear layers in forward order: w0, b0, w1, b1, ...
 
 Reading checks every file against its recorded SHA-256 and shape before building anything, so a
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rayso.algorithms.ddpg.torch.entity_net import EntityNet
 from rayso.common.io import atomic_write
 from rayso.env.config import EnvConfig
 from rayso.tier1.modules import worker_module_spec
@@ -37,7 +39,18 @@ def sha256(path: Path) -> str:
 
 
 def actor_layers(module) -> list[torch.nn.Linear]:
-    return [m for m in module.pi if isinstance(m, torch.nn.Linear)]
+    """The actor's Linear layers in forward order (a set encoder's per-entity layers first)."""
+    return [m for m in module.pi.modules() if isinstance(m, torch.nn.Linear)]
+
+
+def _architecture(module) -> dict:
+    """What rebuilds the actor: its hidden sizes, and a set encoder's per-entity sizes."""
+    pi = module.pi
+    if isinstance(pi, EntityNet):
+        sizes = [m.out_features for m in pi.rho if isinstance(m, torch.nn.Linear)][:-1]
+        return {"actor_hiddens": sizes, "encoder": "set",
+                "entity_hiddens": [m.out_features for m in pi.phi if isinstance(m, torch.nn.Linear)]}  # fmt: skip
+    return {"actor_hiddens": [layer.out_features for layer in actor_layers(module)[:-1]]}
 
 
 def save_actor(module, path: Path) -> dict:
@@ -55,8 +68,7 @@ def save_actor(module, path: Path) -> dict:
             f.write(data)
 
     atomic_write(path, _write)
-    hiddens = [layer.out_features for layer in actor_layers(module)[:-1]]
-    return {"sha256": hashlib.sha256(data).hexdigest(), "actor_hiddens": hiddens}
+    return {"sha256": hashlib.sha256(data).hexdigest(), **_architecture(module)}
 
 
 def load_actors(folder: Path, env: EnvConfig, modules: Mapping[str, Mapping]) -> dict:
@@ -73,7 +85,13 @@ def load_actors(folder: Path, env: EnvConfig, modules: Mapping[str, Mapping]) ->
             raise ValueError(f"Tier I workers `{folder}`: `{entry.get('file')}` of module `{mid}` is missing")
         if sha256(path) != entry.get("sha256"):
             raise ValueError(f"Tier I workers `{folder}`: `{entry['file']}` does not match its checksum (workers.json)")
-        module = worker_module_spec(env, actor_hiddens=entry["actor_hiddens"], inference_only=True).build()
+        module = worker_module_spec(
+            env,
+            actor_hiddens=entry["actor_hiddens"],
+            encoder=entry.get("encoder", "mlp"),
+            entity_hiddens=entry.get("entity_hiddens"),
+            inference_only=True,
+        ).build()
         try:
             with np.load(path, allow_pickle=False) as arrays:
                 layers = actor_layers(module)

@@ -23,7 +23,12 @@ RUN_ONLY_KEYS = {("tier1", "torch_threads"), ("tier1", "checkpoint_games"), ("dd
 # Keys added after workers were first trained, with the value every record without them had: such
 # a record still matches a config at that value (workers trained before `env.arena` existed
 # started in MPE's arena).
-ADDED_KEYS = {("env", "arena"): 1.0, ("ddpg", "precision"): "fp32"}
+ADDED_KEYS = {
+    ("env", "arena"): 1.0,
+    ("ddpg", "precision"): "fp32",
+    ("ddpg", "encoder"): "mlp",
+    ("ddpg", "entity_hiddens"): [64],
+}
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,8 @@ class Tier1RunSettings:
 class DDPGSettings:
     actor_hiddens: tuple[int, ...]
     critic_hiddens: tuple[int, ...]
+    encoder: Literal["mlp", "set"]
+    entity_hiddens: tuple[int, ...]
     actor_lr: float
     critic_lr: float
     gamma: float
@@ -82,6 +89,16 @@ class DDPGSettings:
             not self.centralised_critic or self.fast_path,
             "ddpg.centralised_critic",
             "needs ddpg.fast_path: true (the critic trains on joint replay rows of all workers)",
+        )
+        require(
+            self.encoder == "mlp" or not self.centralised_critic,
+            "ddpg.encoder",
+            "= set is decentralised: drop ddpg.centralised_critic",
+        )
+        require(
+            len(self.entity_hiddens) >= 1 and all(h >= 1 for h in self.entity_hiddens),
+            "ddpg.entity_hiddens",
+            f"must be a non-empty list of positive sizes, got {list(self.entity_hiddens)}",
         )
         require(self.batch_size >= 1, "ddpg.batch_size", f"must be >= 1, got {self.batch_size}")
         require(self.buffer_size >= self.batch_size, "ddpg.buffer_size", "must be >= ddpg.batch_size")

@@ -28,9 +28,17 @@ def _map_all_to_worker(agent_id: str, episode=None, **kwargs) -> str:
     return "worker"
 
 
-def worker_module_spec(env: EnvConfig, actor_hiddens=None, critic_hiddens=None, inference_only: bool = True):
+def worker_module_spec(
+    env: EnvConfig,
+    actor_hiddens=None,
+    critic_hiddens=None,
+    inference_only: bool = True,
+    encoder: str = "mlp",
+    entity_hiddens=None,
+):
     """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,)); layer sizes
-    not given, and the activation, are DDPG's own defaults (``DDPGConfig``, the paper's)."""
+    not given, and the activation, are DDPG's own defaults (``DDPGConfig``, the paper's);
+    ``encoder`` "set": the landmarks and agents in view as sets (``entity_net``)."""
     ddpg = DDPGConfig()
     return RLModuleSpec(
         module_class=DefaultDDPGTorchRLModule,
@@ -41,5 +49,8 @@ def worker_module_spec(env: EnvConfig, actor_hiddens=None, critic_hiddens=None, 
             "actor_hiddens": list(ddpg.actor_hiddens if actor_hiddens is None else actor_hiddens),
             "critic_hiddens": list(ddpg.critic_hiddens if critic_hiddens is None else critic_hiddens),
             "activation": ddpg.activation,
+            "encoder": encoder,
+            "entity_hiddens": list(ddpg.entity_hiddens if entity_hiddens is None else entity_hiddens),
+            "landmarks": env.num_landmarks,
         },
     )

@@ -125,6 +125,9 @@ def build_ddpg_config(cfg: Tier1Config):
         .training(
             actor_hiddens=list(d.actor_hiddens),
             critic_hiddens=list(d.critic_hiddens),
+            encoder=d.encoder,  # the observation as one vector (paper), or as sets of entities
+            entity_hiddens=list(d.entity_hiddens),
+            landmarks=env.num_landmarks,
             **off_policy_training(d),
             updates_per_step=d.updates_per_step,
             initial_random_steps=d.initial_random_steps,

@@ -117,7 +117,8 @@ def test_a_tier2_run_trains_and_saves_a_set_manager(tmp_path):
     from rayso.tier2.train import train_members
 
     dqn = {"encoder": "set", "hiddens": [16, 16], "learning_starts": 500, "batch_size": 32, "buffer_size": 5000,
-           "training_intensity": 1.0, "epsilon_games": 30, "target_update_steps": 500, "reward_scale": "per_worker"}  # fmt: skip
+           "training_intensity": 1.0, "epsilon_games": 30, "target_update_steps": 500}  # fmt: skip
+    dqn["reward_scale"] = "per_worker"
     cfg = Tier2Config.load("quick", overrides={"tier2": {"games": 60, "num_envs": 8}, "dqn": dqn})
     outcome = train_members([cfg], "greedy", [tmp_path / "m0"])
     assert outcome.failed == {}

@@ -86,6 +86,12 @@ class DDPGConfig(SACConfig):
         self.actor_hiddens = [256, 128]
         self.critic_hiddens = [512, 512, 256]
         self.activation = "relu"
+        # "mlp" (paper) over the observation vector, or "set": the agent's own state beside the
+        # landmarks and agents it sees as two sets (``entity_net``), the first `landmarks` pairs
+        # after the own state being landmarks; `entity_hiddens` the per-entity layers.
+        self.encoder = "mlp"
+        self.entity_hiddens = [64]
+        self.landmarks = 0
         self.actor_lr = 1e-4
         self.critic_lr = 1e-3
         self.lr = None  # DDPG uses `actor_lr` / `critic_lr` only (SAC's rule).
@@ -135,6 +141,9 @@ class DDPGConfig(SACConfig):
         actor_hiddens: Sequence[int] | None = NotProvided,
         critic_hiddens: Sequence[int] | None = NotProvided,
         activation: str | None = NotProvided,
+        encoder: str | None = NotProvided,
+        entity_hiddens: Sequence[int] | None = NotProvided,
+        landmarks: int | None = NotProvided,
         updates_per_step: float | None = NotProvided,
         noise_type: str | None = NotProvided,
         exploration_noise: float | None = NotProvided,
@@ -156,6 +165,10 @@ class DDPGConfig(SACConfig):
             actor_hiddens: Hidden layer sizes of the actor mu(o).
             critic_hiddens: Hidden layer sizes of the critic Q(o, a).
             activation: Hidden activation, a name of ``ACTIVATIONS`` (``default_ddpg_torch_rl_module``).
+            encoder: "mlp" (the observation as one vector) or "set" (own state beside the sets of
+                landmarks and agents in view, ``entity_net``); "set" is decentralised only.
+            entity_hiddens: Per-entity layer sizes of the "set" encoder.
+            landmarks: How many entity pairs after the own state are landmarks ("set").
             updates_per_step: Gradient updates per sampled env step (e.g. 1.0: one update
                 per step; 1/50: one update per 50-step game). None: RLlib's native ratio.
             noise_type: "gaussian" (independent per step) or "ou" (Ornstein-Uhlenbeck).
@@ -181,6 +194,9 @@ class DDPGConfig(SACConfig):
             ("actor_hiddens", actor_hiddens),
             ("critic_hiddens", critic_hiddens),
             ("activation", activation),
+            ("encoder", encoder),
+            ("entity_hiddens", entity_hiddens),
+            ("landmarks", landmarks),
             ("updates_per_step", updates_per_step),
             ("noise_type", noise_type),
             ("exploration_noise", exploration_noise),
@@ -220,6 +236,14 @@ class DDPGConfig(SACConfig):
             sizes = getattr(self, name)
             if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
                 raise ValueError(f"`{name}` must be a non-empty list of positive ints, got {sizes}")
+        if self.encoder not in ("mlp", "set"):
+            raise ValueError(f"`encoder` must be mlp or set, got {self.encoder!r}")
+        if self.encoder == "set":
+            sizes = self.entity_hiddens
+            if not sizes or any(not isinstance(s, int) or s < 1 for s in sizes):
+                raise ValueError(f"`entity_hiddens` must be a non-empty list of positive ints, got {sizes}")
+            if self.centralised_critic:
+                raise ValueError("`encoder` = set is decentralised: drop `centralised_critic`")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"`activation` must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("actor_lr", "critic_lr"):
@@ -282,6 +306,9 @@ class DDPGConfig(SACConfig):
             "actor_hiddens": list(self.actor_hiddens),
             "critic_hiddens": list(self.critic_hiddens),
             "activation": self.activation,
+            "encoder": self.encoder,
+            "entity_hiddens": list(self.entity_hiddens),
+            "landmarks": self.landmarks,
             "noise_type": self.noise_type,
             "noise_schedule": self.noise_schedule,
             "ou_theta": self.ou_theta,

@@ -26,6 +26,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from rayso.algorithms.ddpg.ddpg_learner import Q_CURR, QF_PREDS, QF_TARGET_NEXT
+from rayso.algorithms.ddpg.torch.entity_net import EntityLayout, EntityNet
 
 # The hidden activations DDPG offers (``DDPGConfig.activation``), by name, as layers; each name
 # is also its function in ``torch.nn.functional``, the form stacked (batched) nets run.
@@ -50,12 +51,19 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         cfg = self.model_config
         obs_dim = int(np.prod(self.observation_space.shape))
         self.action_dim = int(np.prod(self.action_space.shape))
-        self.pi = mlp(obs_dim, list(cfg["actor_hiddens"]), self.action_dim, cfg["activation"])
-        if not self.inference_only:
-            # DDPG's critic reads (o, a); a centralised (MADDPG) critic the (o, a) of all
-            # `critic_modules` modules, concatenated in the learner's module order.
-            joint = int(cfg.get("critic_modules", 1))
-            self.qf = mlp(joint * (obs_dim + self.action_dim), list(cfg["critic_hiddens"]), 1, cfg["activation"])
+        if cfg.get("encoder", "mlp") == "set":  # what it sees as sets of entities (entity_net)
+            layout = EntityLayout.of(obs_dim, int(cfg["landmarks"]))
+            act, entity = ACTIVATIONS[cfg["activation"]], list(cfg["entity_hiddens"])
+            self.pi = EntityNet(layout, entity, list(cfg["actor_hiddens"]), self.action_dim, act)
+            if not self.inference_only:
+                self.qf = EntityNet(layout, entity, list(cfg["critic_hiddens"]), 1, act, extra=self.action_dim)
+        else:
+            self.pi = mlp(obs_dim, list(cfg["actor_hiddens"]), self.action_dim, cfg["activation"])
+            if not self.inference_only:
+                # DDPG's critic reads (o, a); a centralised (MADDPG) critic the (o, a) of all
+                # `critic_modules` modules, concatenated in the learner's module order.
+                joint = int(cfg.get("critic_modules", 1))
+                self.qf = mlp(joint * (obs_dim + self.action_dim), list(cfg["critic_hiddens"]), 1, cfg["activation"])
 
         self.noise_type = cfg.get("noise_type", "gaussian")
         self.noise_schedule = Scheduler(cfg.get("noise_schedule", 0.1), framework="torch")

@@ -35,6 +35,7 @@ from rayso.algorithms.adam import adam
 from rayso.algorithms.ddpg.ddpg_learner import QF_LOSS_KEY, QF_MAX_KEY, QF_MEAN_KEY, QF_MIN_KEY, TD_ERROR_MEAN_KEY
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import DDPGTorchLearner
 from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS
+from rayso.algorithms.ddpg.torch.entity_net import EntityLayout, EntityNet, stacked_entity_net
 from rayso.algorithms.precision import precision_dtype
 
 NETS = ("pi", "qf", "target_pi", "target_qf")
@@ -42,14 +43,27 @@ NETS = ("pi", "qf", "target_pi", "target_qf")
 
 @dataclass
 class _Group:
-    """Modules of one architecture and their stacked layers: net name -> [(W, b), ...]."""
+    """Modules of one architecture and their stacked layers: net name -> [(W, b), ...];
+    ``entity``: (layout, phi layers) when the nets read sets of entities (``entity_net``)."""
 
     mids: list[str]
     layers: dict[str, list[tuple[torch.Tensor, torch.Tensor]]]
     act: Any
+    entity: tuple[EntityLayout, int] | None = None
 
     def params(self, net: str) -> list[torch.Tensor]:
         return [t for layer in self.layers[net] for t in layer]
+
+    def run(self, net: str, x: torch.Tensor, frozen: bool = False, hidden: torch.dtype = torch.float32):
+        """The group's stacked ``net`` on x (N, B, in) -> (N, B, out), as ``stacked_mlp``."""
+        if self.entity is None:
+            return stacked_mlp(self.layers[net], x, self.act, frozen, hidden)
+        layout, phi = self.entity
+
+        def run_mlp(layers, y, final):
+            return stacked_mlp(layers, y, self.act, frozen, hidden, final)
+
+        return stacked_entity_net(layout, phi, self.layers[net], x, self.act, run_mlp)
 
 
 def _linears(net: nn.Module) -> list[nn.Linear]:
@@ -72,11 +86,12 @@ def _stack_net(nets: list[nn.Module], trainable: bool) -> list[tuple[torch.Tenso
 
 
 def stacked_mlp(
-    layers, x: torch.Tensor, act, frozen: bool = False, hidden: torch.dtype = torch.float32
+    layers, x: torch.Tensor, act, frozen: bool = False, hidden: torch.dtype = torch.float32, final: bool = True
 ) -> torch.Tensor:
     """The N MLPs at once: x (N, B, in) -> (N, B, out) in fp32; `frozen` detaches the weights;
-    `hidden`: the dtype of the hidden layers' matmuls (``precision_dtype``)."""
-    last = len(layers) - 1
+    `hidden`: the dtype of the hidden layers' matmuls (``precision_dtype``); `final`: whether
+    the last layer is an output layer (False: every layer is a hidden one, as an encoder's)."""
+    last = len(layers) - 1 if final else len(layers)
     for j, (w, b) in enumerate(layers):
         if frozen:
             w, b = w.detach(), b.detach()
@@ -141,7 +156,9 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
             layers = {
                 net: _stack_net([getattr(m, net) for m in mods], trainable=not net.startswith("target")) for net in NETS
             }
-            group = _Group(mids, layers, ACTIVATION_FUNCTIONS[arch[0]])
+            pi = mods[0].pi
+            entity = (pi.layout, len(_linears(pi.phi))) if isinstance(pi, EntityNet) else None
+            group = _Group(mids, layers, ACTIVATION_FUNCTIONS[arch[0]], entity)
             self._groups.append(group)
             cfg = self.config.get_config_for_module(mids[0])
             for name, net, lr in (("qf", "qf", cfg.critic_lr), ("policy", "pi", cfg.actor_lr)):
@@ -210,7 +227,7 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         n_step = col("n_step", ones).float()
         weights = col("weights", ones).float()
         cfg = self.config.get_config_for_module(g.mids[0])
-        L, act, h = g.layers, g.act, self._hidden
+        h = self._hidden
         central = cfg.centralised_critic
         # The critic's input: (o_i, a_i) (DDPG), or (o_1..o_N, a_1..a_N) of the same joint
         # replay row for every module (MADDPG), in the group's module order.
@@ -219,17 +236,16 @@ class StackedDDPGTorchLearner(DDPGTorchLearner):
         # the losses. The target's bootstrap and the squared TD error are differences of Q
         # values near each other, which bf16's 8-bit mantissa would blur (design.md §2.6).
         with torch.no_grad():
-            mu_next = torch.tanh(stacked_mlp(L["target_pi"], next_obs, act, hidden=h))
-            q_next = stacked_mlp(L["target_qf"], critic_in(next_obs, mu_next), act, hidden=h).squeeze(-1)
+            mu_next = torch.tanh(g.run("target_pi", next_obs, hidden=h))
+            q_next = g.run("target_qf", critic_in(next_obs, mu_next), hidden=h).squeeze(-1)
             y = rewards + (cfg.gamma**n_step) * (1.0 - done) * q_next
-        q = stacked_mlp(L["qf"], critic_in(obs, actions), act, hidden=h).squeeze(-1)
-        mu = torch.tanh(stacked_mlp(L["pi"], obs, act, hidden=h))
+        q = g.run("qf", critic_in(obs, actions), hidden=h).squeeze(-1)
+        mu = torch.tanh(g.run("pi", obs, hidden=h))
         # The actor's objective through a frozen critic: gradients reach the actor only. With a
         # centralised critic, module i's own action is mu_i(o_i), the others' the replayed ones.
-        q_mu = stacked_mlp(
-            L["qf"],
+        q_mu = g.run(
+            "qf",
             _joint_input(obs, _own_slot(actions, mu)) if central else _own_input(obs, mu),
-            act,
             frozen=True,
             hidden=h,
         ).squeeze(-1)

@@ -1,0 +1,118 @@
+"""A worker's network that reads what it sees as a set of entities (``ddpg.encoder: set``).
+
+A worker's observation (design.md §1.3) is its own velocity and position (4 values), then each
+landmark's and each other agent's position relative to it (2 values each), zeros where it does
+not see that entity. The paper's actor and critic are MLPs over that vector: their input grows
+with N and their output depends on the order the entities are listed in. ``EntityNet`` reads it
+as the agent's own state beside two sets (Deep Sets, Zaheer et al. 2017):
+
+    entity e -> (dx, dy, is_landmark, is_agent) -> phi, one MLP shared by the entities -> (h,)
+    landmarks' mean and agents' mean over the entities in view (absent: zeros, masked out)
+    [own (4), mean_landmarks (h), mean_agents (h), extra] -> rho, an MLP -> out
+
+``extra`` is what follows the observation in the input (the action, in the critic). An entity
+out of view is all zeros (the world writes it so) and is masked out of the means: it changes
+nothing and gets no gradient. A set with no entity in view pools to zeros.
+
+``stacked_entity_net`` runs N networks of one shape at once, as ``stacked_mlp`` does the MLPs:
+the stacked DDPG update and the stacked worker forward of Tier II.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+OWN = 4  # own velocity and position
+FEATURES = 4  # per entity: dx, dy, is_landmark, is_agent
+
+
+@dataclass(frozen=True)
+class EntityLayout:
+    """Where the entities lie in an observation: ``landmarks`` then ``agents`` pairs after OWN."""
+
+    landmarks: int
+    agents: int
+
+    @property
+    def obs_dim(self) -> int:
+        return OWN + 2 * (self.landmarks + self.agents)
+
+    @classmethod
+    def of(cls, obs_dim: int, landmarks: int) -> EntityLayout:
+        agents, rest = divmod(obs_dim - OWN - 2 * landmarks, 2)
+        if agents < 0 or rest:
+            raise ValueError(f"an observation of {obs_dim} values does not hold {landmarks} landmarks' positions")
+        return cls(landmarks, agents)
+
+    def entities(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """obs (..., D + extra) -> own (..., 4), entities (..., E, 4) with their type, mask (..., E)."""
+        e = self.landmarks + self.agents
+        pos = obs[..., OWN : self.obs_dim].reshape(*obs.shape[:-1], e, 2)
+        kind = torch.zeros(e, 2, dtype=obs.dtype)
+        kind[: self.landmarks, 0] = 1.0
+        kind[self.landmarks :, 1] = 1.0
+        features = torch.cat([pos, kind.expand(*pos.shape[:-1], 2)], dim=-1)
+        return obs[..., :OWN], features, (pos != 0).any(dim=-1)
+
+    def pool(self, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """h (..., E, H), mask (..., E) -> (..., 2H): the mean of the landmarks in view, then of the agents."""
+        m = mask.to(h.dtype).unsqueeze(-1)
+        out = []
+        for part in (slice(0, self.landmarks), slice(self.landmarks, None)):
+            hm, mm = h[..., part, :] * m[..., part, :], m[..., part, :]
+            out.append(hm.sum(dim=-2) / mm.sum(dim=-2).clamp(min=1.0))
+        return torch.cat(out, dim=-1)
+
+
+def _mlp(in_dim: int, hiddens: list[int], out_dim: int | None, activation: type[nn.Module]) -> nn.Sequential:
+    """Linear + activation per hidden size, then a Linear to ``out_dim`` (None: no output layer)."""
+    layers: list[nn.Module] = []
+    for size in hiddens:
+        layers += [nn.Linear(in_dim, size), activation()]
+        in_dim = size
+    if out_dim is not None:
+        layers.append(nn.Linear(in_dim, out_dim))
+    return nn.Sequential(*layers)
+
+
+class EntityNet(nn.Module):
+    """(..., D [+ extra]) -> (..., out): ``phi`` per entity, masked means, ``rho`` over [own, means, extra]."""
+
+    def __init__(
+        self,
+        layout: EntityLayout,
+        entity_hiddens: list[int],
+        hiddens: list[int],
+        out: int,
+        activation: type[nn.Module],
+        extra: int = 0,
+    ) -> None:
+        super().__init__()
+        if not entity_hiddens:
+            raise ValueError("a set encoder needs at least one entity layer (`ddpg.entity_hiddens`)")
+        self.layout = layout
+        self.phi = _mlp(FEATURES, list(entity_hiddens), None, activation)
+        self.rho = _mlp(OWN + 2 * entity_hiddens[-1] + extra, list(hiddens), out, activation)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        own, entities, mask = self.layout.entities(x)
+        pooled = self.layout.pool(self.phi(entities), mask)
+        return self.rho(torch.cat([own, pooled, x[..., self.layout.obs_dim :]], dim=-1))
+
+
+def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.Tensor, act, run_mlp) -> torch.Tensor:
+    """N ``EntityNet`` of one shape at once: x (N, B, D + extra) -> (N, B, out). ``layers``: the
+    stacked (weight, bias) of each Linear, phi's first; ``run_mlp(layers, x, final)``: the
+    stacked MLP, ``final`` whether its last layer is an output layer (no activation)."""
+    n, b = x.shape[:2]
+    own, entities, mask = layout.entities(x)
+    e = entities.shape[2]
+    h = run_mlp(layers[:phi_layers], entities.reshape(n, b * e, FEATURES), False).float()
+    pooled = layout.pool(h.reshape(n, b, e, -1), mask)
+    return run_mlp(layers[phi_layers:], torch.cat([own, pooled, x[..., layout.obs_dim :]], dim=-1), True)
+
+
+__all__ = ["EntityLayout", "EntityNet", "stacked_entity_net"]

@@ -1,0 +1,155 @@
+"""The worker that reads what it sees as sets of entities (``ddpg.encoder: set``): its action does
+not depend on the order of the landmarks or of the agents in its view; an entity out of view
+changes nothing and gets no gradient; the stacked update is N separate DDPG updates of it; and it
+round-trips through the inference-only workers' files."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from ray.rllib.core.columns import Columns
+from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
+from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
+
+from rayso.algorithms.ddpg import DDPGConfig
+from rayso.algorithms.ddpg.torch.entity_net import EntityLayout, EntityNet
+from rayso.common.config import build, config_path, deep_merge, load_profile
+from rayso.env.config import EnvConfig
+from rayso.tier1.actors import load_actors, save_actor
+from rayso.tier1.config import Tier1Config
+from rayso.tier1.modules import worker_module_spec
+
+L, A = 3, 2  # landmarks and other agents in a worker's observation
+LAYOUT = EntityLayout(L, A)
+D = LAYOUT.obs_dim  # 4 + 2 (L + A) = 14
+OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
+ACT_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+MIDS = ["m0", "m1", "m2"]
+
+
+def _obs(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Observations with about a third of the entities out of view (their pairs zeros)."""
+    obs = rng.normal(size=(n, D)).astype(np.float32)
+    absent = rng.random((n, L + A)) < 0.35
+    obs[:, 4:].reshape(n, L + A, 2)[absent] = 0.0
+    return obs
+
+
+def _permute(obs: np.ndarray, landmarks, agents) -> np.ndarray:
+    """The same view with the landmarks and the agents each listed in another order."""
+    pairs = obs[:, 4:].reshape(len(obs), L + A, 2)
+    order = list(landmarks) + [L + a for a in agents]
+    return np.concatenate([obs[:, :4], pairs[:, order].reshape(len(obs), -1)], axis=1)
+
+
+def _net(seed: int = 0, **kw) -> EntityNet:
+    torch.manual_seed(seed)
+    return EntityNet(LAYOUT, [16, 8], [12], 2, torch.nn.ReLU, **kw)
+
+
+def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view():
+    net, rng = _net(), np.random.default_rng(0)
+    obs = _obs(rng, 32)
+    with torch.no_grad():
+        out = net(torch.from_numpy(obs))
+        for landmarks, agents in (([2, 0, 1], [1, 0]), ([1, 2, 0], [0, 1])):
+            torch.testing.assert_close(net(torch.from_numpy(_permute(obs, landmarks, agents))), out)
+        # A landmark listed as an agent is another view: the check can fail.
+        swapped = obs.copy()
+        swapped[:, [8, 9, 10, 11]] = obs[:, [10, 11, 8, 9]]  # landmark 2 <-> agent 0
+        assert not torch.allclose(net(torch.from_numpy(swapped)), out)
+
+
+def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient():
+    net, rng = _net(1), np.random.default_rng(1)
+    obs = _obs(rng, 16)
+    obs[:, 4:].reshape(16, L + A, 2)[:, 1] = 0.0  # landmark 1 out of view everywhere
+    x = torch.from_numpy(obs).requires_grad_(True)
+    net(x).sum().backward()
+    assert torch.all(x.grad[:, 6:8] == 0)  # landmark 1's slots
+    assert torch.any(x.grad[:, 4:6] != 0)  # landmark 0's, where it is in view
+    # Nothing in view: the entity layers get no gradient at all; the rest of the network does.
+    net.zero_grad()
+    blind = torch.from_numpy(obs).clone()
+    blind[:, 4:] = 0.0
+    net(blind).sum().backward()
+    assert all(torch.all(p.grad == 0) for p in net.phi.parameters())
+    assert any(torch.any(p.grad != 0) for p in net.rho.parameters())
+
+
+def _learner(stacked: bool):
+    config = (
+        DDPGConfig()
+        .environment(observation_space=OBS_SPACE, action_space=ACT_SPACE)
+        .multi_agent(policies=set(MIDS), policy_mapping_fn=lambda aid, *a, **k: aid)
+        .training(
+            encoder="set",
+            entity_hiddens=[8, 6],
+            landmarks=L,
+            actor_hiddens=[8],
+            critic_hiddens=[9, 7],
+            gamma=0.9,
+            tau=0.2,
+            actor_lr=1e-2,
+            critic_lr=2e-2,
+            stacked_update=stacked,
+        )
+    )
+    return config.build_learner(spaces={m: (OBS_SPACE, ACT_SPACE) for m in MIDS})
+
+
+def _batch(seed: int, n: int = 16) -> MultiAgentBatch:
+    rng = np.random.default_rng(seed)
+    cols = {
+        m: SampleBatch(
+            {
+                Columns.OBS: _obs(rng, n),
+                Columns.ACTIONS: rng.uniform(-1, 1, size=(n, 2)).astype(np.float32),
+                Columns.REWARDS: rng.normal(size=n).astype(np.float32),
+                Columns.NEXT_OBS: _obs(rng, n),
+                Columns.TERMINATEDS: rng.random(n) < 0.3,
+            }
+        )
+        for m in MIDS
+    }
+    return MultiAgentBatch(cols, env_steps=n)
+
+
+def test_the_stacked_update_is_n_separate_updates_of_set_workers():
+    torch.manual_seed(0)
+    separate, stacked = _learner(False), _learner(True)
+    assert isinstance(separate.module["m0"].unwrapped().pi, EntityNet)
+    assert stacked._groups[0].entity == (LAYOUT, 2)
+    stacked.module.set_state(separate.module.get_state())
+    start = {m: {k: v.clone() for k, v in separate.module[m].state_dict().items()} for m in MIDS}
+    for step in range(5):
+        b = _batch(step)
+        separate.update(batch=b, timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**6 + step})
+        stacked.update(batch=b, timesteps={NUM_ENV_STEPS_SAMPLED_LIFETIME: 10**6 + step})
+    for m in MIDS:
+        got, want = stacked.module[m].state_dict(), separate.module[m].state_dict()
+        assert set(got) == set(want) and any(k.startswith("target_") for k in got)
+        for k in want:
+            assert not torch.equal(want[k], start[m][k]), f"{m}.{k} never moved"
+            torch.testing.assert_close(got[k], want[k], rtol=1e-5, atol=1e-5, msg=f"{m}.{k}")
+
+
+def test_set_workers_round_trip_through_the_inference_files(tmp_path):
+    env = EnvConfig(num_agents=A + 1, num_landmarks=L)
+    torch.manual_seed(3)
+    module = worker_module_spec(env, actor_hiddens=[12], encoder="set", entity_hiddens=[16, 8]).build()
+    entry = {**save_actor(module, tmp_path / "actors" / "worker.npz"), "file": "actors/worker.npz"}
+    assert entry["encoder"] == "set" and entry["entity_hiddens"] == [16, 8] and entry["actor_hiddens"] == [12]
+    (loaded,) = load_actors(tmp_path, env, {"worker": entry}).values()
+    obs = torch.from_numpy(_obs(np.random.default_rng(4), 8))
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.actor(obs), module.actor(obs))
+
+
+def test_a_set_encoder_with_a_centralised_critic_is_refused_by_key():
+    profile = load_profile(config_path("tier1.yaml"), "quick")
+    bad = deep_merge(profile, {"ddpg": {"encoder": "set", "centralised_critic": True}})
+    with pytest.raises(ValueError, match="`ddpg.encoder` = set is decentralised"):
+        build(Tier1Config, bad)
