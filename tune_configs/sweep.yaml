@@ -156,6 +156,20 @@ profiles:
     extends: quick                   # the quick study ...
     tier1: {profile: quick_n12, draws: 1}      # ... over tier1.yaml's quick_n12 workers
     tier2: {profile: quick_n12}      # ... and tier2.yaml's manager of their world
+  # The scaling design (design.md §2.7, §3.3): shared workers and a manager that read what they
+  # see as sets, at three training draws, for `rayso compare` with quick_n6_shared and quick_n12.
+  quick_n6_set:
+    extends: quick_n6                # the N = 6 study ...
+    tier1: {profile: quick_n6_set, draws: 3}   # ... over set workers, three draws
+    tier2: {profile: quick_n6_set}   # ... with the set manager
+  quick_n12_set:
+    extends: quick_n12               # the N = 12 study ...
+    tier1: {profile: quick_n12_set, draws: 3}  # ... over set workers, three draws
+    tier2: {profile: quick_n12_set}  # ... with the set manager
+  quick_n24_set:
+    extends: quick_n12_set           # the same design ...
+    tier1: {profile: quick_n24_set}  # ... at N = L = 24
+    tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8). Published:
   # docs/results/paper_maddpg/ (all seven claims pass; regret(both) 35.4 on that run).

@@ -91,6 +91,20 @@ profiles:
       num_landmarks: 12     # ... and twelve landmarks
       arena: 2.0            # sqrt(N / 3) = 2
     tier1: {shared: true}   # one module for all twelve
+  # The scaling design (design.md §2.7): one shared module that reads the landmarks and agents
+  # in view as sets, at the paper's density (arena sqrt(N / 3)).
+  quick_n6_set:             # N = L = 6
+    extends: quick_n6_shared   # six workers sharing one module ...
+    ddpg: {encoder: set}    # ... that reads what it sees as sets
+  quick_n12_set:            # N = L = 12
+    extends: quick_n12      # twelve workers sharing one module ...
+    ddpg: {encoder: set}    # ... that reads what it sees as sets
+  quick_n24_set:            # N = L = 24
+    extends: quick_n12_set  # the same module ...
+    env:                    # ... in a world of
+      num_agents: 24        # twenty-four workers ...
+      num_landmarks: 24     # ... and twenty-four landmarks
+      arena: 2.82842712     # sqrt(24 / 3)
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one

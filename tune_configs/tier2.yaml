@@ -83,6 +83,22 @@ profiles:
       arena: 2.0           # sqrt(12 / 3): the paper's density (must match their checkpoint)
       vision_cost: 0.8     # 4 x the paper's 0.2
       comm_cost: 0.4       # 4 x the paper's 0.1
+  # The scaling design (design.md §3.3): a manager that reads its workers as a set, paid per
+  # worker, over tier1.yaml's quick_n*_set workers, at N / 3 times the paper's prices.
+  quick_n6_set:            # N = 6
+    extends: quick_n6      # the quick_n6 world and prices ...
+    dqn: {encoder: set, head_hiddens: [128], reward_scale: per_worker}   # ... and the set manager
+  quick_n12_set:           # N = 12
+    extends: quick_n12     # the quick_n12 world and prices ...
+    dqn: {encoder: set, head_hiddens: [128], reward_scale: per_worker}   # ... and the set manager
+  quick_n24_set:           # N = 24
+    extends: quick_n12_set # the set manager ...
+    env:                   # ... in the quick_n24_set workers' world
+      num_agents: 24       # (must match their checkpoint)
+      num_landmarks: 24    # (must match their checkpoint)
+      arena: 2.82842712    # sqrt(24 / 3): the paper's density
+      vision_cost: 1.6     # 8 x the paper's 0.2
+      comm_cost: 0.8       # 8 x the paper's 0.1
   quick_m2:                # two managers (design.md §3.2): one for workers 0 and 1, one for
     extends: quick         # worker 2, each seeing its group only and paid the team's reward
     tier2: {groups: [[0, 1], [2]]}   # the partition: a list of worker-index lists

@@ -37,6 +37,9 @@ profiles:
   quick_n6: {extends: quick, cost_scale: 2.0}          # six workers: twice the prices
   quick_n6_shared: {extends: quick, cost_scale: 2.0}   # the same, over shared workers
   quick_n12: {extends: quick, cost_scale: 4.0}         # twelve workers: four times the prices
+  quick_n6_set: {extends: quick_n6}                    # the set design at N = 6 ...
+  quick_n12_set: {extends: quick_n12}                  # ... at N = 12 ...
+  quick_n24_set: {extends: quick, cost_scale: 8.0}     # ... and at N = 24: eight times the prices
   # The paper's study.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

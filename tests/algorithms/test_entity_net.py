@@ -153,3 +153,39 @@ def test_a_set_encoder_with_a_centralised_critic_is_refused_by_key():
     bad = deep_merge(profile, {"ddpg": {"encoder": "set", "centralised_critic": True}})
     with pytest.raises(ValueError, match="`ddpg.encoder` = set is decentralised"):
         build(Tier1Config, bad)
+
+
+def test_set_workers_train_with_rllib_and_export_as_one_shared_module(ray_local, tmp_path):
+    """quick_n6_set at a tiny budget: one RLlib iteration of the shared set module over the
+    batched runner, exported, restored alone with the learner's own actions for all six."""
+    from support.tier1 import tiny_tier1
+
+    from rayso.tier1.train import build_ddpg_config, export_workers
+    from rayso.tier1.workers import load_workers
+
+    cfg = tiny_tier1(Tier1Config.load("quick_n6_set"))
+    algo = build_ddpg_config(cfg).build_algo()
+    try:
+        result = algo.train()
+        assert result["learners"]["worker"]["num_module_steps_trained_lifetime"] > 0
+        export_workers(algo, cfg, tmp_path)
+        workers = load_workers(tmp_path)
+        module = algo.learner_group._learner.module["worker"]
+        assert isinstance(module.unwrapped().pi, EntityNet) and list(workers.modules) == ["worker"]
+        obs = _obs_of(cfg.env, 32)
+        got = workers(obs)
+        with torch.no_grad():
+            for i in range(cfg.env.num_agents):
+                want = module.forward_inference({Columns.OBS: torch.from_numpy(obs[:, i])})[Columns.ACTIONS]
+                np.testing.assert_allclose(got[:, i], want.numpy(), rtol=1e-6, atol=1e-7)
+    finally:
+        algo.stop()
+
+
+def _obs_of(env: EnvConfig, n: int) -> np.ndarray:
+    """(n, N, D) observations of ``env``'s layout, some entities out of view."""
+    rng = np.random.default_rng(5)
+    obs = rng.normal(size=(n, env.num_agents, env.obs_dim)).astype(np.float32)
+    entities = (env.obs_dim - 4) // 2
+    obs[..., 4:].reshape(n, env.num_agents, entities, 2)[rng.random((n, env.num_agents, entities)) < 0.4] = 0.0
+    return obs
