@@ -158,15 +158,15 @@ profiles:
     tier2: {profile: quick_n12}      # ... and tier2.yaml's manager of their world
   # The scaling design (design.md §2.7, §3.3): shared workers and a manager that read what they
   # see as sets, at three training draws, for `rayso compare` with quick_n6_shared and quick_n12.
-  quick_n6_set:
+  quick_n6_set:                      # six workers
     extends: quick_n6                # the N = 6 study ...
     tier1: {profile: quick_n6_set, draws: 3}   # ... over set workers, three draws
     tier2: {profile: quick_n6_set}   # ... with the set manager
-  quick_n12_set:
+  quick_n12_set:                     # twelve workers
     extends: quick_n12               # the N = 12 study ...
     tier1: {profile: quick_n12_set, draws: 3}  # ... over set workers, three draws
     tier2: {profile: quick_n12_set}  # ... with the set manager
-  quick_n24_set:
+  quick_n24_set:                     # twenty-four workers
     extends: quick_n12_set           # the same design ...
     tier1: {profile: quick_n24_set}  # ... at N = L = 24
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
