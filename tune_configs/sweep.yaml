@@ -170,6 +170,13 @@ profiles:
     extends: quick_n12_set           # the same design ...
     tier1: {profile: quick_n24_set}  # ... at N = L = 24
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
+  # The paper's "current form" at N = 6 (the scaling design's control): six independent DDPG
+  # workers and the paper's MLP manager, each at the paper's budget, the paper's grids at twice
+  # the prices.
+  paper_n6:                          # six workers at the paper's budget
+    extends: paper                   # the paper study ...
+    tier1: {profile: paper_n6}       # ... over tier1.yaml's paper_n6 workers
+    tier2: {profile: paper_n6}       # ... and tier2.yaml's manager of their world
   # The paper study over workers trained with MADDPG's centralised critic and 2 updates per game
   # (tier1.yaml's paper_maddpg: regret(both) 31.9 against the DTDE workers' 46.8). Published:
   # docs/results/paper_maddpg/ (all seven claims pass; regret(both) 35.4 on that run).

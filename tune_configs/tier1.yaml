@@ -138,3 +138,9 @@ profiles:
                             # 35.6 [34.5, 36.7] (not decidable against 35); at 2, 62.2 / 45.5 / 52.4 /
                             # 31.9 [30.9, 33.0], vision +16.7 [15.6, 17.9], both +30.3 [28.9, 31.7];
                             # 4,984 s of training at 2 torch threads alone on 2 cores (docs/search/tier1/)
+  paper_n6:                 # the paper's "current form" at N = L = 6: six independent DDPG
+    extends: paper          # workers, the paper's networks and 30,000 games, at the paper's
+    env:                    # density (the control of the scaling design, design.md §1.9)
+      num_agents: 6         # six workers ...
+      num_landmarks: 6      # ... and six landmarks
+      arena: 1.41421356     # sqrt(6 / 3)

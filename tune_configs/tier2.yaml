@@ -111,3 +111,11 @@ profiles:
   paper:                   # the paper's scale
     tier2:
       games: 30000         # the paper's 30,000 one-game epochs
+  paper_n6:                # the paper's MLP manager at 30,000 games over tier1.yaml's paper_n6
+    extends: paper         # workers, at twice the paper's prices (design.md §1.9)
+    env:                   # the workers' world and its prices
+      num_agents: 6        # (must match their checkpoint)
+      num_landmarks: 6     # (must match their checkpoint)
+      arena: 1.41421356    # sqrt(6 / 3) (must match their checkpoint)
+      vision_cost: 0.4     # 2 x the paper's 0.2
+      comm_cost: 0.2       # 2 x the paper's 0.1

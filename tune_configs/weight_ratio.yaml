@@ -43,3 +43,4 @@ profiles:
   # The paper's study.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)
+  paper_n6: {extends: paper, cost_scale: 2.0}   # the paper's grid at N = 6: twice the prices
