@@ -11,11 +11,13 @@ Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds ste
   of all N modules per game), through the shipped path (``ddpg.fast_path``: RLlib's LearnerGroup
   over the stacked learner, a batch drawn from the flat transition replay), on the paper's sizes
   (actor 256x128, critic 512x512x256, batch 256 per module, Adam, target actor and critic,
-  Polyak); ``shared`` = one module for all agents (``tier1.shared``) on the same path;
+  Polyak); ``shared`` = one module for all agents (``tier1.shared``) on the same path; ``shared
+  set`` = that module reading its view as sets of entities (``ddpg.encoder: set``, design.md §2.7);
 - Tier II trial: sampling through ``ManagerEnvRunner`` (untrained workers of the Tier I
   architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (the Tier II
   Learner at one member, ``StackedDQNTorchLearner.stacked_update``, Q 256x128 on the N * D
-  manager observation).
+  manager observation); ``set``: the manager that reads its workers as a set (``dqn.encoder: set``,
+  head 128, design.md §3.3).
 
 The ratio columns divide by N = 3 measured in the same run; ``exp`` is the growth exponent
 log(t(12) / t(3)) / log 4 (1 linear in N, 2 quadratic). One torch thread. Times are this
@@ -97,15 +99,16 @@ def env_parts(env, worlds: int, games: int) -> dict[str, tuple]:
 
 
 def ddpg_update(env):
-    """The Tier I update of one game at the paper's sizes: (independent, shared) callables, each
-    a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso train-workers`` builds."""
+    """The Tier I update of one game at the paper's sizes: (independent, shared, shared set)
+    callables, each a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso
+    train-workers`` builds."""
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
     from rayso.tier1.config import Tier1Config
     from rayso.tier1.train import build_ddpg_config
 
     calls = []
-    for shared in (False, True):
+    for shared, encoder in ((False, "mlp"), (True, "mlp"), (True, "set")):
         cfg = Tier1Config.load("paper")
         cfg = dataclasses.replace(
             cfg,
@@ -113,7 +116,9 @@ def ddpg_update(env):
                 cfg.env, num_agents=env.num_agents, num_landmarks=env.num_landmarks, arena=env.arena
             ),
             tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
-            ddpg=dataclasses.replace(cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0),
+            ddpg=dataclasses.replace(
+                cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0, encoder=encoder
+            ),
         )
         algo = build_ddpg_config(cfg).build_algo()
         size = cfg.ddpg.batch_size
@@ -130,14 +135,15 @@ def ddpg_update(env):
     return tuple(calls)
 
 
-def tier2_parts(env, steps: int, updates: int):
+def tier2_parts(env, steps: int, updates: int, encoder: str = "mlp"):
     """(sample, update, games per sample, updates per game): callables of a Tier II trial."""
     from rayso.common.config import to_dict
     from rayso.tier2.config import Tier2Config
     from rayso.tier2.runner import ManagerEnvRunner
     from rayso.tier2.train import build_dqn_config
 
-    cfg = Tier2Config.load("paper", overrides={"env": to_dict(env)})
+    dqn = {"encoder": encoder, "head_hiddens": [128] if encoder == "set" else []}
+    cfg = Tier2Config.load("paper", overrides={"env": to_dict(env), "dqn": dqn})
     config = build_dqn_config(cfg, "random_init")
     runner = ManagerEnvRunner(config=config)
     runner.sample(num_timesteps=runner.num_envs * env.max_steps, explore=True)
@@ -195,17 +201,22 @@ def main() -> None:
             ddpg_update(env),
             *tier2_parts(env, args.tier2_steps, args.tier2_updates),
             env_parts(env, 64, args.games),
+            tier2_parts(env, args.tier2_steps, args.tier2_updates, encoder="set"),
         )
     # The torch-heavy parts in rounds over N (best of the rounds): load swings hit every N alike.
     best: dict[tuple[int, str], float] = {}
     for _ in range(args.rounds):
         for n in sizes:
-            (ddpg, ddpg_shared), sample, update, games_per_sample, _, pieces = parts[n]
+            (ddpg, ddpg_shared, ddpg_set), sample, update, games_per_sample, _, pieces, set_parts = parts[n]
+            set_sample, set_update, set_games, _ = set_parts
             for key, fn, per in (
                 ("ddpg", ddpg, 1),
                 ("ddpg shared", ddpg_shared, 1),
+                ("ddpg set", ddpg_set, 1),
                 ("sample", sample, games_per_sample),
                 ("update", update, args.tier2_updates),
+                ("set sample", set_sample, set_games),
+                ("set update", set_update, args.tier2_updates),
                 *((name, fn, g) for name, (fn, g) in pieces.items()),
             ):
                 t = best_s(fn, 1) / per
@@ -217,11 +228,13 @@ def main() -> None:
             {
                 "tier1 independent": best[n, "ddpg"],
                 "tier1 shared": best[n, "ddpg shared"],
+                "tier1 shared set": best[n, "ddpg set"],
                 "tier2 sampling": best[n, "sample"],
                 "tier2 updates": best[n, "update"] * per_game,
             }
         )
         rows[n]["tier2 trial"] = rows[n]["tier2 sampling"] + rows[n]["tier2 updates"]
+        rows[n]["tier2 trial set"] = best[n, "set sample"] + best[n, "set update"] * per_game
     cols = [
         "env step",
         "geometry",
@@ -229,9 +242,11 @@ def main() -> None:
         "vision+relay",
         "tier1 independent",
         "tier1 shared",
+        "tier1 shared set",
         "tier2 sampling",
         "tier2 updates",
         "tier2 trial",
+        "tier2 trial set",
     ]
     base = rows[sizes[0]]
     print(
