@@ -6,7 +6,8 @@ Each run is its own process, with its own ``PYTHONHASHSEED`` (0 and 2 order the 
 RLlib its module ids as a set, so the modules were built, and drew their initial weights from
 the seeded torch stream, in an order that changed from process to process.
 
-Budget: two tiny Tier I runs (quick profile cut to 16-unit nets, 8 games on 2 worlds), ~20 s each.
+Budget: two tiny Tier I runs (quick profile cut to 16-unit nets, 8 games on 2 worlds), ~20 s each,
+side by side.
 """
 
 from __future__ import annotations
@@ -39,28 +40,35 @@ print("WEIGHTS", h.hexdigest())
 """
 
 
-def _weights(tmp_path, hash_seed: int, precision: str = "fp32") -> str:
-    env = {**os.environ, "PYTHONHASHSEED": str(hash_seed), "PYTHONPATH": str(REPO / "tests")}
-    env.pop("RAY_ADDRESS", None)
-    out = subprocess.run(
-        [sys.executable, "-c", RUN, str(tmp_path / f"run_{precision}_{hash_seed}"), precision],
-        cwd=REPO,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    lines = [line for line in out.stdout.splitlines() if line.startswith("WEIGHTS ")]
-    assert out.returncode == 0 and lines, out.stderr[-3000:]
-    return lines[0].split()[1]
+def _weights(tmp_path, hash_seeds: tuple[int, ...], precision: str = "fp32") -> list[str]:
+    """The trained weights' hash of one run per hash seed, the runs side by side (one CPU each;
+    their output to files, so that neither waits on a full pipe)."""
+    runs = []
+    for hash_seed in hash_seeds:
+        env = {**os.environ, "PYTHONHASHSEED": str(hash_seed), "PYTHONPATH": str(REPO / "tests")}
+        env.pop("RAY_ADDRESS", None)
+        out = tmp_path / f"run_{precision}_{hash_seed}"
+        log = tmp_path / f"run_{precision}_{hash_seed}.log"
+        with log.open("w") as f:
+            cmd = [sys.executable, "-c", RUN, str(out), precision]
+            runs.append((subprocess.Popen(cmd, cwd=REPO, env=env, stdout=f, stderr=subprocess.STDOUT), log))
+    hashes = []
+    for proc, log in runs:
+        proc.wait(timeout=300)
+        lines = [line for line in log.read_text().splitlines() if line.startswith("WEIGHTS ")]
+        assert proc.returncode == 0 and lines, log.read_text()[-3000:]
+        hashes.append(lines[0].split()[1])
+    return hashes
 
 
 def test_two_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
-    assert _weights(tmp_path, 0) == _weights(tmp_path, 2)
+    first, second = _weights(tmp_path, (0, 2))
+    assert first == second
 
 
 @pytest.mark.slow  # two more Tier I processes (~70 s on 2 cores); bf16 is no profile's default yet
 def test_two_bf16_runs_of_one_config_and_seed_train_the_same_workers(tmp_path):
     # bf16's hidden matmuls (design.md §2.6) are as deterministic as fp32's on one machine and
     # thread count (that Tier I hands bf16 to the learner: tests/tier1/test_tier1.py).
-    assert _weights(tmp_path, 0, "bf16") == _weights(tmp_path, 2, "bf16")
+    first, second = _weights(tmp_path, (0, 2), "bf16")
+    assert first == second
