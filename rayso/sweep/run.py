@@ -632,12 +632,14 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     if len(missing) > 1:
         url = start_ray(plans[0], address, source)
         background = BackgroundWorkers(plans, missing, verbose)
+    kept: list[int] = []  # draws whose finished studies this run took as they were
     try:
         for p in plans:
             if background is not None and p in missing:
                 background.wait(p)
             if len(plans) > 1 and finished(p):
                 print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
+                kept.append(p.draw)
                 continue
             try:
                 record = run(p, address, source, verbose=verbose, ray_up=background is not None, dashboard=url)
@@ -649,7 +651,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         if background is not None:
             ray.shutdown()
     if len(plans) > 1 and not errors:
-        write_combined(plans, {"total_s": round(time.time() - t0, 1), "draws_trained": [p.draw for p in missing]})
+        run_times = {"total_s": round(time.time() - t0, 1), "draws_trained": [p.draw for p in missing]}
+        write_combined(plans, {**run_times, "draws_kept": kept})
     if errors:
         sys.stdout.flush()
         for line in errors:
@@ -673,8 +676,9 @@ def claim_line(claim: dict, draws: int) -> str:
 
 def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     """The study of all draws (``rayso.sweep.draws.combine``), its figures, its report across
-    draws and its timings.json: ``run`` (this invocation's wall seconds and the draws it
-    trained) appended to the earlier runs that built it, with their total."""
+    draws and its timings.json: ``run`` (this invocation's wall seconds, the draws whose workers
+    it trained and those whose finished studies it kept, each timed in its own timings.json)
+    appended to the earlier runs that built it, with their total."""
     out = combine(plans)
     draw_figures(out)
     report, _ = write_report(out, draw_figures=False)

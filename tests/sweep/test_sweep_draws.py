@@ -110,6 +110,9 @@ def test_a_rerun_runs_no_finished_draw_again(draws):
     assert again.returncode == 0, again.stderr[-3000:]
     assert again.stdout.count("has finished; kept") == DRAWS
     assert "Tier I: training" not in again.stdout and "Tier I: no checkpoint" not in again.stdout
+    # its timings say so: it trained no draw and kept all three, timed in their own timings.json
+    last = json.loads((root / "results" / f"tiny_draws{DRAWS}" / "timings.json").read_text())["runs"][-1]
+    assert last["draws_trained"] == [] and last["draws_kept"] == list(range(DRAWS))
 
 
 def test_the_resumed_study_equals_an_uninterrupted_one(draws):
