@@ -189,3 +189,18 @@ def _obs_of(env: EnvConfig, n: int) -> np.ndarray:
     entities = (env.obs_dim - 4) // 2
     obs[..., 4:].reshape(n, env.num_agents, entities, 2)[rng.random((n, env.num_agents, entities)) < 0.4] = 0.0
     return obs
+
+
+def test_the_set_worker_module_round_trips_through_its_rllib_checkpoint(tmp_path):
+    from ray.rllib.core.rl_module.rl_module import RLModule
+
+    env = EnvConfig(num_agents=A + 1, num_landmarks=L)
+    torch.manual_seed(6)
+    module = worker_module_spec(env, encoder="set", entity_hiddens=[16], inference_only=False).build()
+    module.save_to_path(str(tmp_path / "worker"))
+    restored = RLModule.from_checkpoint(str(tmp_path / "worker"))
+    assert isinstance(restored.pi, EntityNet) and isinstance(restored.qf, EntityNet)
+    obs, act = torch.from_numpy(_obs(np.random.default_rng(7), 8)), torch.rand(8, 2) * 2 - 1
+    with torch.no_grad():
+        torch.testing.assert_close(restored.actor(obs), module.actor(obs))
+        torch.testing.assert_close(restored.critic(obs, act), module.critic(obs, act))
