@@ -124,19 +124,21 @@ def test_rayjob_runs_the_paper_sweep_on_s3_and_is_sized_for_it(rayjob):
 
 
 def test_launcher_commands_in_the_recipe_parse(aws):
-    """The `ray exec` lines documented at the top of aws.yaml (the paper study and the N = 12
-    study) run sweeps rayso accepts, each with every trial at once on the cluster's CPUs."""
+    """The `ray exec` lines documented at the top of aws.yaml (the paper study, the N = 12 study
+    and the scaling design at N = 24) run sweeps rayso accepts, each with every trial at once on
+    the cluster's CPUs."""
     text = (CLUSTER / "aws.yaml").read_text()
     lines = [l for l in text.splitlines() if "rayso sweep" in l]
     runs = {a.profile: a for a in (_sweep_args(l.strip("# '").replace("'", "")) for l in lines)}
-    assert set(runs) == {"paper", "quick_n12"}
+    assert set(runs) == {"paper", "quick_n12", "quick_n24_set"}
     workers = [t for name, t in aws["available_node_types"].items() if name != aws["head_node_type"]]
     cpus = sum(t["max_workers"] * t["resources"]["CPU"] for t in workers)
     for args in runs.values():
         assert args.storage_path.startswith("s3://") and _all_at_once(args)
         assert cpus >= _tune_trials(args)
-    assert runs["quick_n12"].bundle_size == 1 and _tune_trials(runs["quick_n12"]) == 11  # one CPU per setting
-    assert plan("quick_n12").tier1_config().env.num_agents == 12
+    for profile, n in (("quick_n12", 12), ("quick_n24_set", 24)):
+        assert runs[profile].bundle_size == 1 and _tune_trials(runs[profile]) == 11  # one CPU per setting
+        assert plan(profile).tier1_config().env.num_agents == n
 
 
 def test_max_concurrent_trials_flag(capsys, monkeypatch):
