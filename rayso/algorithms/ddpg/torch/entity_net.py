@@ -103,7 +103,7 @@ class EntityNet(nn.Module):
         return self.rho(torch.cat([own, pooled, x[..., self.layout.obs_dim :]], dim=-1))
 
 
-def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.Tensor, act, run_mlp) -> torch.Tensor:
+def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.Tensor, run_mlp) -> torch.Tensor:
     """N ``EntityNet`` of one shape at once: x (N, B, D + extra) -> (N, B, out). ``layers``: the
     stacked (weight, bias) of each Linear, phi's first; ``run_mlp(layers, x, final)``: the
     stacked MLP, ``final`` whether its last layer is an output layer (no activation)."""

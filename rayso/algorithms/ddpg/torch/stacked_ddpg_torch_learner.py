@@ -63,7 +63,7 @@ class _Group:
         def run_mlp(layers, y, final):
             return stacked_mlp(layers, y, self.act, frozen, hidden, final)
 
-        return stacked_entity_net(layout, phi, self.layers[net], x, self.act, run_mlp)
+        return stacked_entity_net(layout, phi, self.layers[net], x, run_mlp)
 
 
 def _linears(net: nn.Module) -> list[nn.Linear]:
