@@ -674,7 +674,8 @@ def _setting_rows(frame: pd.DataFrame, grid: str, w: float | None, pair) -> pd.D
 
 def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables], Estimate]:
     """Claim 5 at one setting: learned - random from its summary rows (mean over Tier II seeds,
-    with the CI those rows give)."""
+    with the CI those rows give). A missing or errored trial fails it; a setting that the study's
+    trials (``trials.json``) do not hold leaves it not decidable."""
 
     def statistic(tables: Tables) -> Estimate:
         bad = _setting_rows(_errored(tables.get("trials")), grid, w, pair)
@@ -683,6 +684,11 @@ def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables]
         agg = aggregate_settings(_table(tables, "summary"), grid)
         learned = _setting_rows(agg[agg["manager"] == "learned"], grid, w, pair)
         if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
+            trials = tables.get("trials")
+            if trials is not None and not trials.empty and _setting_rows(trials, grid, w, pair).empty:
+                # Not in the study's grids (one grid, or the joint study's one setting): a study
+                # of fewer settings by design says nothing of this one.
+                raise NoData("not in the study's grids", UNDECIDED)
             raise NoData("missing", FAIL)
         r = learned.iloc[0]
         ci = stats.Interval(float(r["diff_random"]), float(r["diff_random_ci_low"]), float(r["diff_random_ci_high"]),

@@ -197,6 +197,21 @@ def test_claim5_an_errored_trial_fails_the_claim_and_is_named():
     assert "w=10: trial weight_ratio_99 errored" in c.numbers
 
 
+def test_claim5_is_not_decidable_for_a_study_whose_grids_hold_fewer_settings():
+    # The joint study's design (design.md §3.4): one setting, w = 1, learned better than random.
+    summary = make_summary(seeds=1)
+    keys = ["grid", "trial", "w", "vision_cost", "comm_cost", "seed"]
+    one = summary[(summary["grid"] == "weight_ratio") & np.isclose(summary["w"], 1.0)]
+    c = _claim({"summary": one, "trials": one[keys].drop_duplicates().assign(status="finished")}, 5)
+    assert c.status == "not decidable", c.numbers
+    assert _cond(c, f"claim5.weight_ratio.w={W_GRID[0]:.3g}")["reason"] == "not in the study's grids"
+    assert _cond(c, "claim5.weight_ratio.w=1")["verdict"] == "pass"
+    # the same setting missing from a study whose trials hold all 22 fails the claim
+    planned = summary[keys].drop_duplicates().assign(status="finished")
+    c = _claim({"summary": summary[summary["trial"] != one["trial"].iloc[0]], "trials": planned}, 5)
+    assert c.status == "fail" and _cond(c, "claim5.weight_ratio.w=1")["reason"] == "missing", c.numbers
+
+
 def test_claim5_looks_at_all_eleven_pairs_and_paired_cis():
     falls = make_summary(margin="falls in between")
     assert _old_claim5(falls)  # the extremes beat the balanced pair
