@@ -170,6 +170,14 @@ profiles:
     extends: quick_n12_set           # the same design ...
     tier1: {profile: quick_n24_set}  # ... at N = L = 24
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
+  # Joint learning, the paper's counterpart (design.md §3.4): the quick workers and manager
+  # trained together in one run per draw, at the quick study's budget, evaluated as the quick
+  # study is at the one setting its manager learns (w = 1, the paper's costs); paired with
+  # `quick` draw by draw (`rayso compare results/quick_draws5 results/joint_quick_draws5`).
+  joint_quick:
+    extends: quick                   # the quick study (five draws, its Tier II recipe) ...
+    grids: [weight_ratio]            # ... at one grid ...
+    tier1: {profile: joint_quick}    # ... whose workers learn with their manager
   # The paper's "current form" at N = 6 (the scaling design's control): six independent DDPG
   # workers and the paper's MLP manager, each at the paper's budget, the paper's grids at twice
   # the prices.

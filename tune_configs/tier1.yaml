@@ -15,7 +15,10 @@ defaults:
     reward: nearest         # worker regret: `nearest` (paper) or `coverage` (MPE's form)
     resource: both          # overridden by tier1.resources while training
   tier1:
+    mode: two_tier          # `two_tier` (paper): workers alone, then a manager over them frozen;
+                            # `joint`: workers and a learning manager in one run (design.md §3.4)
     resources: both         # resources while training: `both` (paper, free) or `random` per step
+                            # (unused with mode joint: the learning manager grants them)
     shared: false           # true: all agents share one DDPG module (for large N); false: DTDE
     games: 30000            # training games of max_steps steps each (paper: 30,000 epochs)
     num_envs: 8             # envs per env runner, stepped in lockstep
@@ -144,3 +147,6 @@ profiles:
       num_agents: 6         # six workers ...
       num_landmarks: 6      # ... and six landmarks
       arena: 1.41421356     # sqrt(6 / 3)
+  joint_quick:              # the quick recipe learning jointly with its manager (design.md §3.4):
+    extends: quick          # the workers and the quick manager (tier2.yaml) in one run of the quick
+    tier1: {mode: joint}    # study's 12,000 + 3,000 games, each learner at its own update count

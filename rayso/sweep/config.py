@@ -28,6 +28,7 @@ from rayso.common.config import build, config_path, deep_merge, load_profile, re
 from rayso.common.grids import GridConfig, load_grid
 from rayso.common.schema import MANAGERS, WORKERS_MANIFEST
 from rayso.common.seeding import EVAL_SEED_BASE, draw_seed
+from rayso.joint.budget import JointBudget, joint_configs
 from rayso.tier1.config import Tier1Config
 from rayso.tier2.config import Tier2Config
 
@@ -73,6 +74,9 @@ class TrialInputs:
     workers_fingerprint: str | None
     eval_games: int
     eval_seed: int | None
+    # A joint study's (tier1.mode joint): each trial's manager was trained by the joint run, with
+    # the workers, and is taken from the workers' folder instead of trained.
+    joint: bool = False
 
     def to_config(self) -> dict[str, Any]:
         """Plain data for Tune's param space (it pickles and shows it)."""
@@ -82,12 +86,16 @@ class TrialInputs:
             "workers_fingerprint": self.workers_fingerprint,
             "eval_games": self.eval_games,
             "eval_seed": self.eval_seed,
+            "joint": self.joint,
         }
 
     @classmethod
     def from_config(cls, data: Mapping[str, Any]) -> TrialInputs:
         configs = {t: build(Tier2Config, c) for t, c in data["configs"].items()}
-        return cls(configs, data["workers"], data["workers_fingerprint"], int(data["eval_games"]), data["eval_seed"])
+        return cls(
+            configs, data["workers"], data["workers_fingerprint"], int(data["eval_games"]), data["eval_seed"],
+            bool(data.get("joint", False)),
+        )  # fmt: skip
 
     def only(self, trials) -> TrialInputs:
         """The same inputs for the trials named (a Tune trial's members)."""
@@ -241,8 +249,21 @@ class SweepPlan:
 
     def tier1_config(self) -> Tier1Config:
         """The Tier I config the sweep trains when its checkpoint is missing (and checks a
-        checkpoint in the default folder against)."""
-        return self.config.tier1.config(self.tier1_seed)
+        checkpoint in the default folder against); with ``tier1.mode: joint``, the joint run's
+        (the two-tier budget stretched over one run, ``rayso.joint.budget``)."""
+        cfg = self.config.tier1.config(self.tier1_seed)
+        return joint_configs(cfg, self.base_tier2)[0] if self.joint else cfg
+
+    @property
+    def joint(self) -> bool:
+        """Whether the study's workers and manager learn together (``tier1.mode: joint``)."""
+        return self.config.tier1.config(self.tier1_seed).tier1.mode == "joint"
+
+    def joint_manager(self) -> tuple[Tier2Config, JointBudget]:
+        """The joint run's manager config (the Tier II profile at its own setting, the budget
+        applied) and the budget."""
+        _, j2, budget = joint_configs(self.config.tier1.config(self.tier1_seed), self.base_tier2)
+        return j2, budget
 
     @property
     def num_trials(self) -> int:
@@ -282,6 +303,7 @@ class SweepPlan:
             workers_fingerprint(self.workers),
             self.config.eval.games,
             self.config.eval.seed,
+            self.joint,
         )
 
     def experiment_name(self, grid: str) -> str:

@@ -41,6 +41,7 @@ from rayso.common.schema import (
     TRIALS_FILE,
     WORKERS_MANIFEST,
 )
+from rayso.joint import train as joint
 from rayso.sweep.config import SweepPlan, workers_fingerprint
 from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file
 from rayso.tier1.train import draws_experiment_name, train_draws
@@ -85,7 +86,11 @@ def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verb
     storage = tier1_storage(plans)
     progress = GamesProgress(cfgs[0].tier1.games, cfgs[0].env.max_steps, runs=len(cfgs))
     name = draws_experiment_name([p.workers for p in plans])
-    train_draws(cfgs, [p.workers for p in missing], storage, 1 if verbose else 0, [progress], name=name)
+    outs, shown = [p.workers for p in missing], 1 if verbose else 0
+    if plans[0].joint:  # the workers learn with the manager: the joint run, one per draw
+        joint.train_draws(cfgs, *plans[0].joint_manager(), outs, storage, shown, [progress], name=name)
+    else:
+        train_draws(cfgs, outs, storage, shown, [progress], name=name)
 
 
 class BackgroundWorkers:

@@ -53,6 +53,7 @@ from rayso.common.schema import (
     WORKERS_MANIFEST,
 )
 from rayso.heuristics import tree as tree_mod
+from rayso.joint import train as joint
 from rayso.sweep.collect import collect, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.draws import BackgroundWorkers, combine, draw_plans, finished, missing_workers
@@ -106,10 +107,27 @@ def validate(p: SweepPlan) -> None:
         if p.config.tune.bundle_size > 1:
             for members in p.bundles(grid).values():
                 check_members([cfgs[m.trial] for m in members])
+    if p.joint:
+        check_joint_points(p)
     tier1_cfg = p.tier1_config()
     if (p.workers / WORKERS_MANIFEST).is_file() and not p.workers_named:
         check_fresh_workers(p, tier1_cfg)
     check_world(p, tier1_cfg, cfgs_by_grid)
+
+
+def check_joint_points(p: SweepPlan) -> None:
+    """``ValueError`` naming the first trial of a joint study (``tier1.mode: joint``) that is not
+    at the setting its manager learned (the Tier II profile's w and costs): each draw's one joint
+    run trains one manager, which every trial evaluates."""
+    base = p.base_tier2.env
+    for grid, points in p.points.items():
+        for pt in points:
+            if (pt.w, pt.vision_cost, pt.comm_cost) != (base.weight, base.vision_cost, base.comm_cost):
+                raise ValueError(
+                    f"grid `{grid}` (trial {pt.trial}: w = {pt.w:g}, c_v = {pt.vision_cost:g}, c_c = "
+                    f"{pt.comm_cost:g}) is not at the joint manager's setting (w = {base.weight:g}, c_v = "
+                    f"{base.vision_cost:g}, c_c = {base.comm_cost:g}): a joint study's grids hold only that setting"
+                )
 
 
 def check_world(p: SweepPlan, tier1_cfg: Tier1Config, cfgs_by_grid: dict[str, dict[str, Tier2Config]]) -> None:
@@ -168,9 +186,11 @@ def ensure_tier1(p: SweepPlan, verbose: bool = False) -> Path:
     )
 
     t0 = time.time()
-    out = tier1.train(
-        cfg, p.workers, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)]
-    )
+    shown, progress = 1 if verbose else 0, [GamesProgress(cfg.tier1.games, cfg.env.max_steps)]
+    if p.joint:  # the workers learn with the manager: the joint run
+        (out,) = joint.train_draws([cfg], *p.joint_manager(), [p.workers], verbose=shown, callbacks=progress)
+    else:
+        out = tier1.train(cfg, p.workers, verbose=shown, callbacks=progress)
     print(f"Tier I: trained in {time.time() - t0:.0f} s -> {out}", flush=True)
     return Path(out)
 

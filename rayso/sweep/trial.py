@@ -58,6 +58,7 @@ from rayso.common.schema import (
     SUMMARY_COLUMNS,
     UNIT_COLUMNS,
 )
+from rayso.joint.train import JOINT_MANAGER
 from rayso.sweep.config import TrialInputs, TrialPoint, workers_fingerprint
 from rayso.tier2 import train as tier2
 from rayso.tier2.evaluate import evaluate_bundle
@@ -346,14 +347,20 @@ def train_and_evaluate_members(
             if on_result is not None:
                 on_result(row["training_iteration"], row, trained_ids)
 
-        outcome = tier2.train_members(
-            [cfgs[t] for t in trained_ids], workers_path, [folders[t] / MANAGER_DIR for t in trained_ids],
-            on_result=progress,
-        )  # fmt: skip
+        if inputs.joint:  # trained by the joint run, with the workers: taken from their folder
+            for t in trained_ids:
+                shutil.copytree(Path(workers_path) / JOINT_MANAGER, folders[t] / MANAGER_DIR)
+            failed = {}
+        else:
+            outcome = tier2.train_members(
+                [cfgs[t] for t in trained_ids], workers_path, [folders[t] / MANAGER_DIR for t in trained_ids],
+                on_result=progress,
+            )  # fmt: skip
+            failed = outcome.failed
         for k, t in enumerate(trained_ids):
-            state[t] = "failed" if k in outcome.failed else "trained"
+            state[t] = "failed" if k in failed else "trained"
         attempt["trained"] = trained_ids
-        attempt["failed"] = [t for k, t in enumerate(trained_ids) if k in outcome.failed]
+        attempt["failed"] = [t for k, t in enumerate(trained_ids) if k in failed]
         save_record()
         if on_trained is not None:
             on_trained()

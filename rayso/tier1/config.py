@@ -28,11 +28,15 @@ ADDED_KEYS = {
     ("ddpg", "precision"): "fp32",
     ("ddpg", "encoder"): "mlp",
     ("ddpg", "entity_hiddens"): [64],
+    ("tier1", "mode"): "two_tier",
 }
 
 
 @dataclass(frozen=True)
 class Tier1RunSettings:
+    # `two_tier` (paper): the workers train alone, then a manager learns over them frozen;
+    # `joint`: the workers and a learning manager train together in one run (rayso.joint).
+    mode: Literal["two_tier", "joint"] = "two_tier"
     resources: Literal["both", "random"] = "both"
     shared: bool = False
     games: int = 30_000
@@ -49,6 +53,9 @@ class Tier1RunSettings:
         require(self.checkpoint_games >= 1, "tier1.checkpoint_games", f"must be >= 1, got {self.checkpoint_games}")
         require(self.num_envs >= 1, "tier1.num_envs", f"must be >= 1, got {self.num_envs}")
         require(self.num_env_runners >= 0, "tier1.num_env_runners", f"must be >= 0, got {self.num_env_runners}")
+        joint = self.mode == "joint"
+        require(not joint or self.num_env_runners == 0, "tier1.num_env_runners", "must be 0 with tier1.mode joint")
+        require(not joint or self.fast_runner, "tier1.fast_runner", "must be true with tier1.mode joint")
 
 
 # One home for the study's DDPG values: `ddpg:` of tune_configs/tier1.yaml (its `defaults` and
@@ -135,6 +142,11 @@ class Tier1Config:
             not (self.ddpg.centralised_critic and self.tier1.shared),
             "ddpg.centralised_critic",
             "needs tier1.shared: false (one critic per worker, each reading all workers)",
+        )
+        require(
+            self.tier1.mode == "two_tier" or self.ddpg.fast_path,
+            "ddpg.fast_path",
+            "must be true with tier1.mode joint (its manager learns beside the flat replay)",
         )
 
     def training_record(self) -> dict:

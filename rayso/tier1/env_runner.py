@@ -118,6 +118,16 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         self._done_episodes_for_metrics.extend(episodes)
         return episodes
 
+    # Two hooks for a runner in which something else decides each step's option (the joint run's
+    # learning manager, rayso/joint/): by default the world's own `resource` decides, as in Tier I.
+    def _observe(self, obs: np.ndarray, t: int) -> np.ndarray:
+        """The workers' observation (B, N, D) for step ``t`` (``t`` = max_steps: the last step's
+        next observation); ``obs`` was built under the world's own option."""
+        return obs
+
+    def _booked(self, t: int, info: dict) -> None:
+        """Step ``t`` has been played and booked (``info``: the vector env's regret, cost, option)."""
+
     def _play(self, explore: bool, random_actions: bool) -> list[MultiAgentEpisode]:
         """B complete games in lockstep, returned as numpy'd MultiAgentEpisodes."""
         B, T, N = self.num_envs, self._world.max_steps, self._world.num_agents
@@ -125,6 +135,7 @@ class SoSEnvRunner(MultiAgentEnvRunner):
         agents = self._agents
         seeds = np.array([g.integers(0, TIER1_EVAL_SEED_BASE) for g in self._streams])  # (B,) below the held-out range
         obs, _ = self._venv.reset(seeds)
+        obs = self._observe(obs, 0)
         episodes = []
         for b in range(B):
             self._new_episode(b)
@@ -163,7 +174,9 @@ class SoSEnvRunner(MultiAgentEnvRunner):
                             else module._forward_inference(batch)
                         )
                         actions[:, idx] = out[Columns.ACTIONS].reshape(B, len(idx), -1).numpy()
-            obs, rewards, _, _, _ = self._venv.step(actions)
+            obs, rewards, _, _, info = self._venv.step(actions)
+            self._booked(t, info)
+            obs = self._observe(obs, t + 1)
             last = t == T - 1
             truncated = {a: last for a in agents} | {"__all__": last}
             for b, ep in enumerate(episodes):

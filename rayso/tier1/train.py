@@ -96,14 +96,16 @@ def off_policy_training(d: DDPGSettings) -> dict[str, Any]:
     )
 
 
-def build_ddpg_config(cfg: Tier1Config):
-    """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE."""
+def build_ddpg_config(cfg: Tier1Config, base: DDPGConfig | None = None, runner: type | None = None):
+    """The multi-agent DDPGConfig of Tier I: one DDPG module per worker, DTDE; ``base``: the
+    config to set up (a subclass's, default a fresh ``DDPGConfig``), ``runner``: its EnvRunner
+    class (default Tier I's batched one, or RLlib's with ``tier1.fast_runner`` false)."""
     register_env()
     env, run, d = cfg.train_env, cfg.tier1, cfg.ddpg
     threads = torch_threads(run.torch_threads)
     mids = module_ids(env, run.shared)
     return (
-        DDPGConfig()
+        (base or DDPGConfig())
         .environment(ENV_NAME, env_config=to_dict(env))
         .env_runners(
             num_env_runners=run.num_env_runners,
@@ -112,7 +114,7 @@ def build_ddpg_config(cfg: Tier1Config):
             rollout_fragment_length=env.max_steps,
             num_cpus_per_env_runner=1,
             # The batched SoS runner (rayso/tier1/env_runner.py) or RLlib's stock multi-agent one.
-            env_runner_cls=SoSEnvRunner if run.fast_runner else None,
+            env_runner_cls=runner or (SoSEnvRunner if run.fast_runner else None),
         )
         .multi_agent(
             # A list, never a set: RLlib builds the modules in this order, each drawing its initial
@@ -231,14 +233,26 @@ def check_draws(cfgs: list[Tier1Config]) -> None:
                     )
 
 
+@dataclasses.dataclass(frozen=True)
+class RunKind:
+    """What a Tier I Tune run trains: the algorithm, its RLlib config from a ``Tier1Config``, and
+    what its export writes beside the workers (``extra(algo, cfg, out, metrics)``, with the
+    trial's last Tune result, before the Tier I table).
+    The default is Tier I's own; the joint run (``rayso.joint``) is the other kind."""
+
+    algo: type = DDPG
+    build: Any = build_ddpg_config
+    extra: Any = None
+
+
 class _ExportDraws(tune.Callback):
     """Exports each draw (``_export``) as soon as its trial completes, so that a study's finished
     draws can go on (their Tier II) while the others still train; and, after the experiment,
     any draw not exported yet (a trial finished before a resume) whose workers are missing or
     were trained with another config."""
 
-    def __init__(self, cfgs: list[Tier1Config], outs: list[Path], threads: int) -> None:
-        self.cfgs, self.outs, self.threads = cfgs, outs, threads
+    def __init__(self, cfgs: list[Tier1Config], outs: list[Path], threads: int, kind: RunKind) -> None:
+        self.cfgs, self.outs, self.threads, self.kind = cfgs, outs, threads, kind
         self.seeds = [c.tier1.seed for c in cfgs]
         self.t0 = time.time()
         self.done: set[int] = set()
@@ -250,7 +264,7 @@ class _ExportDraws(tune.Callback):
     def export(self, seed: int, checkpoint: str, metrics: dict) -> None:
         k = self.seeds.index(seed)
         if k not in self.done:
-            _export(checkpoint, metrics, self.cfgs[k], self.outs[k], self.threads, time.time() - self.t0)
+            _export(checkpoint, metrics, self.cfgs[k], self.outs[k], self.threads, time.time() - self.t0, self.kind)
             self.done.add(k)
 
     def finish(self, results: dict[int, Any]) -> None:
@@ -271,6 +285,7 @@ def train_draws(
     verbose: int = 1,
     callbacks: list | None = None,
     name: str | None = None,
+    kind: RunKind = RunKind(),
 ) -> list[Path]:
     """Train one set of workers per config (the draws of a study: the same recipe at several
     ``tier1.seed``) as the trials of one Tune experiment, as many at once as the cluster's CPUs
@@ -278,7 +293,8 @@ def train_draws(
     of the cluster; export draw k to ``outs[k]`` as soon as its trial completes. A cut-off
     experiment resumes: finished trials are kept, the others continue from their latest
     checkpoint. ``name``: the experiment's (default: one per set of output folders); a study
-    names it by all its draws, so that a rerun after some draws were exported resumes it."""
+    names it by all its draws, so that a rerun after some draws were exported resumes it.
+    ``kind``: what is trained (Tier I's workers, or the joint run's workers and manager)."""
     if len(cfgs) != len(outs) or not cfgs:
         raise ValueError(f"{len(cfgs)} Tier I configs for {len(outs)} output folders")
     check_draws(cfgs)
@@ -288,7 +304,7 @@ def train_draws(
     if many and not cfg.tier1.torch_threads:
         # Concurrent draws: one thread each (two threads on shared cores spin against each other).
         cfg = dataclasses.replace(cfg, tier1=dataclasses.replace(cfg.tier1, torch_threads=1))
-    config = build_ddpg_config(cfg)
+    config = kind.build(cfg)
     seeds = [c.tier1.seed for c in cfgs]
     if many:
         config.debugging(seed=tune.grid_search(seeds))  # one Tune trial per draw
@@ -305,19 +321,19 @@ def train_draws(
     print(f"Tier I: precision {cfg.ddpg.resolved_precision()[1]} (ddpg.precision {cfg.ddpg.precision})", flush=True)
     name = name or (experiment_name(outs[0]) if not many else draws_experiment_name(outs))
     path = storage / name
-    exports = _ExportDraws(cfgs, outs, config.torch_threads)
+    exports = _ExportDraws(cfgs, outs, config.torch_threads, kind)
     callbacks = [*(callbacks or []), exports, *kill_switch(path)]
     if tune.Tuner.can_restore(path):
         # A cut-off run: continue each trial from its latest checkpoint (a finished one is kept).
         # The replay buffer is not checkpointed: it refills for `ddpg.learning_starts` steps.
         print(f"Tier I: resuming the Tune experiment {path} from its latest checkpoints", flush=True)
         tuner = tune.Tuner.restore(
-            str(path), trainable=DDPG, param_space=config, resume_unfinished=True, resume_errored=True
+            str(path), trainable=kind.algo, param_space=config, resume_unfinished=True, resume_errored=True
         )
         rerun_config(tuner, callbacks, verbose)
     else:
         tuner = tune.Tuner(
-            DDPG,
+            kind.algo,
             param_space=config,
             run_config=tune.RunConfig(
                 name=name,
@@ -338,12 +354,16 @@ def train_draws(
     return outs
 
 
-def _export(checkpoint: str, metrics: dict, cfg: Tier1Config, out: Path, threads: int, wall: float) -> Path:
+def _export(
+    checkpoint: str, metrics: dict, cfg: Tier1Config, out: Path, threads: int, wall: float, kind: RunKind = RunKind()
+) -> Path:
     """Rebuild one draw's algorithm from Tune's final ``checkpoint``, export its worker modules
-    to ``out`` and evaluate them on the held-out games (``tier1_eval.json``, written last: the
-    mark of a finished export)."""
-    algo = DDPG.from_checkpoint(checkpoint)
+    (and what else ``kind`` saves) to ``out`` and evaluate them on the held-out games
+    (``tier1_eval.json``, written last: the mark of a finished export)."""
+    algo = kind.algo.from_checkpoint(checkpoint)
     export_workers(algo, cfg, out)
+    if kind.extra is not None:
+        kind.extra(algo, cfg, out, metrics)
     algo.stop()
     workers = load_workers(out)
     scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
@@ -383,6 +403,11 @@ def banner(profile: str, cfg: Tier1Config) -> str:
 
 def main(args: argparse.Namespace) -> None:
     cfg = Tier1Config.load(args.profile, args.config)
+    if cfg.tier1.mode == "joint":
+        raise ValueError(
+            f"profile `{args.profile}` has tier1.mode joint: its manager learns with the workers, "
+            f"so it runs as a study (`rayso sweep --profile {args.profile}`)"
+        )
     out = Path(args.out or Path("checkpoints") / args.profile / "tier1")
     print(banner(args.profile, cfg))
 

@@ -73,19 +73,22 @@ def write_tiny_config(
     bundle_size=1,
     kill_attempts=None,
     tier1_overrides=None,
+    tier1_profile="quick",
+    grids=("weight_ratio", "costs"),
 ) -> Path:
     """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``.
     ``costs_w``: the w of the costs grid's trials. ``workers`` None: the sweep trains its own
-    Tier I (the quick profile with ``tier1_overrides``) into the default folder."""
+    Tier I (``tier1_profile``, default quick, with ``tier1_overrides``) into the default folder;
+    ``grids``: the grids the sweep runs."""
     cfg_dir = root / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
     sweep = {
         "defaults": {
-            "grids": ["weight_ratio", "costs"],
+            "grids": list(grids),
             "results": str(root / "results"),
             "checkpoints": str(root / "checkpoints"),
             "tier1": {
-                "profile": "quick",
+                "profile": tier1_profile,
                 "workers": None if workers is None else str(workers),
                 "overrides": dict(tier1_overrides or {}),
             },

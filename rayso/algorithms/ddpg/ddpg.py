@@ -331,6 +331,7 @@ class DDPG(SAC):
         if config.torch_threads:
             torch.set_num_threads(config.torch_threads)
         super().setup(config)
+        self.updates_made = 0  # gradient updates of the flat path (each of every module)
         if config.flat_replay:
             self.transitions = FlatTransitionReplay(config.replay_buffer_config["capacity"], seed=config.seed)
 
@@ -358,6 +359,11 @@ class DDPG(SAC):
             return super().training_step()
         return self._training_step_flat()
 
+    def _updates_this_step(self, train_weight: int) -> int:
+        """The gradient updates of a training step that learns: RLlib's ratio (``training_intensity``
+        through ``calculate_rr_weights``). A subclass may count them otherwise."""
+        return train_weight
+
     def _training_step_flat(self) -> None:
         """DQN's new-API training step (same update ratio, timers and metrics) over the flat
         transition replay: the learner gets a ready MultiAgentBatch, no episodes."""
@@ -382,12 +388,14 @@ class DDPG(SAC):
         starts = self.config.num_steps_sampled_before_learning_starts
         if steps < starts or not self.transitions.ready(max(batch_size, starts)):
             return
+        train_weight = self._updates_this_step(train_weight)
         timesteps = {
             NUM_ENV_STEPS_SAMPLED_LIFETIME: steps,
             NUM_AGENT_STEPS_SAMPLED_LIFETIME: self.metrics.peek(
                 (ENV_RUNNER_RESULTS, NUM_AGENT_STEPS_SAMPLED_LIFETIME), default={}
             ),
         }
+        sampled = {}
         for k in range(train_weight):
             with self.metrics.log_time((TIMERS, REPLAY_BUFFER_SAMPLE_TIMER)):
                 sampled = self.transitions.sample(batch_size, joint=self.config.centralised_critic)
@@ -403,6 +411,9 @@ class DDPG(SAC):
                             if isinstance(module_results, dict):
                                 module_results.pop(TD_ERROR_KEY, None)
                     self.metrics.aggregate(results, key=LEARNER_RESULTS)
+        self.updates_made += train_weight
+        if not sampled:
+            return
         with self.metrics.log_time((TIMERS, SYNCH_WORKER_WEIGHTS_TIMER)):
             self.env_runner_group.sync_weights(
                 from_worker_or_learner_group=self.learner_group, policies=list(sampled), inference_only=True
