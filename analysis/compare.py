@@ -14,7 +14,10 @@ A and B are results folders (``results/<profile>/`` of a sweep, or a published
 - ``compare.md``: that table, the seven claims side by side, the Tier I resource-value tables,
   the distilled rule trees with their fidelity, and the figure;
 - ``fig4_compare.png``: Fig 4 of both studies on one figure (the share of games choosing each
-  option at each step, for the learned manager of the Figs 3–4 evaluation).
+  option at each step, for the learned manager of the Figs 3–4 evaluation);
+- ``curves_compare.png`` and compare.md's section on stability across draws (``analysis.stability``):
+  each study's spread over its draws and the draws that fail to learn, at each shared setting,
+  and both studies' learning curves at the default setting, when both keep curves.csv.
 
 Refused, before anything is written, with a ``ValueError`` naming what differs: a folder without
 a file the comparison needs; studies not evaluated on the same held-out games (the Figs 3–4
@@ -39,6 +42,7 @@ import pandas as pd  # noqa: E402
 
 from analysis.claims import CLAIM_TEXT  # noqa: E402
 from analysis.draws import DRAW, with_draw  # noqa: E402
+from analysis.stability import CURVES_FIGURE, draw_curves, spread, training_curves  # noqa: E402
 from analysis.tier1_section import tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, csv_file, read_json, write_csv, write_text  # noqa: E402
@@ -48,6 +52,7 @@ from rayso.common.seeding import draw_seed  # noqa: E402
 SETTING = ("grid", "w", "vision_cost", "comm_cost", "seed")  # a grid setting and its training seed
 NEEDED = (MANIFEST_FILE, "summary.csv", "trial_games.csv", "heuristics.json", "option_by_step.csv")
 TABLE_FILE, REPORT_FILE, FIGURE_FILE = "compare.csv", "compare.md", "fig4_compare.png"
+CURVES_FILE = "curves.csv"  # optional: each trial's training curve (rayso.sweep.trial.CURVES_FILE)
 METRICS = ("score", "regret", "cost")
 
 
@@ -60,6 +65,8 @@ class Study:
     heuristics: dict
     option_by_step: pd.DataFrame
     tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
+    summary: pd.DataFrame  # summary.csv, every draw's rows (draw column), seeds as draw 0's
+    curves: pd.DataFrame | None  # curves.csv (every trial's training curve), if the folder has it
 
 
 def base_seeds(summary: pd.DataFrame) -> pd.DataFrame:
@@ -90,6 +97,7 @@ def load_study(folder: str | os.PathLike) -> Study:
     if "manager" in games:  # trial_games.csv may hold other managers' games too
         games = games[games["manager"] == "learned"].drop(columns="manager")
     manifest = read_json(folder / MANIFEST_FILE)
+    curves = csv_file(folder, CURVES_FILE)
     return Study(
         folder.name,
         folder,
@@ -98,6 +106,8 @@ def load_study(folder: str | os.PathLike) -> Study:
         read_json(folder / "heuristics.json"),
         pd.read_csv(found["option_by_step.csv"]),
         tier1_section(folder),
+        summary,
+        with_draw(pd.read_csv(curves)) if curves is not None and curves.is_file() else None,
     )
 
 
@@ -241,6 +251,51 @@ def _f(x: float) -> str:
     return f"{x:.4g}"
 
 
+def trials_at(study: Study, key: tuple) -> dict[int, str]:
+    """Draw -> the study's trial at setting ``key`` there."""
+    rows = _at(study, key).drop_duplicates(DRAW)
+    return {int(d): str(t) for d, t in zip(rows[DRAW], rows["trial"])}
+
+
+def curves_setting(shared: list[tuple]) -> tuple:
+    """The setting whose learning curves are drawn: the paper's default (w = 1 on the w grid), else
+    the first shared one."""
+    default = [k for k in shared if k[0] == "weight_ratio" and np.isclose(k[1], 1.0)]
+    return (default or shared)[0]
+
+
+def stability_lines(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, drawn: tuple) -> list[str]:
+    """The section on stability across draws (``analysis.stability``)."""
+    out = [
+        "## Stability across draws",
+        "",
+        "The learned manager's held-out mean score over the training draws at each shared setting: its "
+        "spread, and the draws that fail to learn (the learned manager does not beat random there: the "
+        "paired 95% CI over the held-out games of learned − random does not lie below 0; design.md §3.4).",
+        "",
+        "| setting | study | draws | mean | IQM | sd | IQR | draws failing to learn |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for _, r in distinct_settings(rows).iterrows():
+        key = tuple(r[k] for k in SETTING)
+        for s in (a, b):
+            sp = spread(s.summary, trials_at(s, key))
+            failing = f"{sp['failed']}/{sp['draws']}" + (
+                f" (draw {', '.join(map(str, sp['failed_draws']))})" if sp["failed"] else ""
+            )
+            out.append(
+                f"| {_setting_label(key)} | {s.name} | {sp['draws']} | {_f(sp['mean'])} | {_f(sp['iqm'])} | "
+                f"{_f(sp['sd'])} | {_f(sp['iqr'])} | {failing} |"
+            )
+    out += [""]
+    out.append(
+        f"![Learning curves of both studies at {_setting_label(drawn)}]({CURVES_FIGURE})"
+        if figure
+        else "Learning curves not drawn: a study has no curves.csv at that setting."
+    )
+    return out + [""]
+
+
 def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
     """One row per (w, costs, seed): the default setting lies in both grids and is counted once."""
     return rows.drop_duplicates(subset=[k for k in SETTING if k != "grid"], keep="first")
@@ -290,7 +345,13 @@ def headline(rows: pd.DataFrame, ci: stats.Interval, poi: stats.Interval | None 
 
 
 def render(
-    a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, total: stats.Interval, poi: stats.Interval | None
+    a: Study,
+    b: Study,
+    rows: pd.DataFrame,
+    figure: Path | None,
+    total: stats.Interval,
+    poi: stats.Interval | None,
+    stability: list[str],
 ) -> str:
     draws = len(draws_of(a))
     kind = stats.BOOTSTRAP_KIND if draws == 1 else f"{stats.DRAWS_GAMES_KIND}, draw k of A against draw k of B"
@@ -328,7 +389,8 @@ def render(
             f"| {_setting_label(key)} | {_f(r['score_a'])} | {_f(r['score_b'])} | {diff['score']} | {r['verdict']} "
             f"| {at_draws}{diff['regret']} | {diff['cost']} |"
         )
-    out += ["", "## The seven claims", "", "| claim | claim text | A | B |", "|---|---|---|---|"]
+    out += ["", *stability]
+    out += ["## The seven claims", "", "| claim | claim text | A | B |", "|---|---|---|---|"]
     claims = [{c["id"]: c for c in s.heuristics.get("claims", [])} for s in (a, b)]
     for i, text in CLAIM_TEXT.items():
         out.append(f"| {i} | {text} | " + " | ".join(c.get(i, {}).get("status", "missing") for c in claims) + " |")
@@ -400,11 +462,15 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
     paired = {key: _pairs(a, b, key) for key in shared}  # the games of each setting and draw, paired once
     rows = setting_rows(paired)
     total, poi = overall(paired, rows), overall_improvement(paired, rows)  # all computed before any write
+    drawn = curves_setting(shared)
+    curves = [(s.name, training_curves(s.curves, trials_at(s, drawn))) for s in (a, b)]
     out = Path(out)
     figure = draw_fig4(a, b, out)
+    curves_figure = draw_curves(curves, _setting_label(drawn), out)
     table = write_csv(out / TABLE_FILE, rows)
-    report = write_text(out / REPORT_FILE, render(a, b, rows, figure, total, poi) + "\n")
-    return [Path(p) for p in (report, table, figure) if p is not None]
+    stability = stability_lines(a, b, rows, curves_figure, drawn)
+    report = write_text(out / REPORT_FILE, render(a, b, rows, figure, total, poi, stability) + "\n")
+    return [Path(p) for p in (report, table, figure, curves_figure) if p is not None]
 
 
 def main(args: argparse.Namespace) -> list[Path]:

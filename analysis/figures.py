@@ -37,6 +37,8 @@ TABLES = {
     "units": ("units.csv", UNIT_COLUMNS),  # several managers only
     # every trial's per-game rows (learned, and random where the sweep keeps it: claim 5 per game)
     "trial_games": ("trial_games.csv", ("grid", "trial", "game", "seed", "regret", "cost", "score")),
+    # every trial's training curve (its manager's, per iteration; rayso.sweep.trial.CURVE_COLUMNS)
+    "curves": ("curves.csv", ("grid", "trial", "games", "episode_return_mean")),
 }
 FIGURES = (
     "fig3_scores",

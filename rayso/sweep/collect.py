@@ -21,16 +21,20 @@ from ray import tune
 
 from rayso.sweep.config import TrialPoint
 from rayso.sweep.trial import (
+    MANAGER_DIR,
     TRIAL_FILE,
     UNITS_FILE,
     TrialFailure,
     TrialOutput,
+    curve_rows,
     failure_reason,
     is_bundle_checkpoint,
     is_finished,
     member_state,
     trial_games_rows,
 )
+from rayso.tier1.resource_value import TIER1_EVAL
+from rayso.tier2.managers import RUN_INFO
 
 
 def trial_point(config: dict[str, Any]) -> TrialPoint:
@@ -56,18 +60,48 @@ def _trial_checkpoint(result, finished=is_finished):
     return None
 
 
+def workers_games(workers: str | None) -> float:
+    """The games a Tier I checkpoint's workers trained on (its ``tier1_eval.json``), or NaN."""
+    path = Path(workers or "") / TIER1_EVAL
+    try:
+        return float(json.loads(path.read_text())["games_trained"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return float("nan")
+
+
 def _read_output(point: TrialPoint, ckpt, path: str | None) -> TrialOutput:
     with ckpt.as_directory() as d:
+        info = json.loads((Path(d) / TRIAL_FILE).read_text())
+        run_file = Path(d) / MANAGER_DIR / RUN_INFO
+        run = json.loads(run_file.read_text()) if run_file.is_file() else {}
         return TrialOutput(
             point,
             ckpt,
             pd.read_csv(Path(d) / "summary.csv"),
             pd.read_csv(Path(d) / "option_by_step.csv"),
-            json.loads((Path(d) / TRIAL_FILE).read_text()),
+            info,
             path,
             trial_games_rows(point, pd.read_csv(Path(d) / "games.csv")),
             pd.read_csv(Path(d) / UNITS_FILE) if (Path(d) / UNITS_FILE).is_file() else None,
+            curve_rows(point, run, workers_games(info.get("workers"))),
         )
+
+
+def curves_in_storage(experiments: list[Path]) -> pd.DataFrame:
+    """Every finished trial's training curve found in the Tune experiment folders ``experiments``
+    (each checkpoint's ``trial.json`` beside its ``manager/tier2.json``, a bundle's per member),
+    newest checkpoint first: for a study that finished before its results kept curves."""
+    frames, seen = [], set()
+    for folder in experiments:
+        for info_file in sorted(Path(folder).glob("*/checkpoint_*/**/" + TRIAL_FILE), reverse=True):
+            info = json.loads(info_file.read_text())
+            point = TrialPoint(**info["point"])
+            run_file = info_file.parent / MANAGER_DIR / RUN_INFO
+            if point.trial in seen or not run_file.is_file():
+                continue
+            seen.add(point.trial)
+            frames.append(curve_rows(point, json.loads(run_file.read_text()), workers_games(info.get("workers"))))
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
 def collect_bundle(result) -> tuple[list[TrialOutput], list[TrialFailure]]:

@@ -54,11 +54,13 @@ from rayso.common.schema import (
 )
 from rayso.heuristics import tree as tree_mod
 from rayso.joint import train as joint
-from rayso.sweep.collect import collect, trial_point, trial_records
+from rayso.sweep.collect import collect, curves_in_storage, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
 from rayso.sweep.draws import BackgroundWorkers, combine, draw_plans, finished, missing_workers
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
+    CURVE_COLUMNS,
+    CURVES_FILE,
     MANAGER_DIR,
     OPTION_BY_STEP_COLUMNS,
     TRIAL_FILE,
@@ -289,10 +291,10 @@ def tensorboard_command(p: SweepPlan) -> str:
 
 def aggregate(
     outputs: list[TrialOutput], previous: Path | None = None, grids: set[str] | None = None
-) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
-    """summary, option_by_step, trial_games and units over all trials: one row per (grid, trial,
-    manager), (…, step, option), (grid, trial, manager, game) and (grid, trial, unit, manager) (empty but
-    for several managers). Rows of other grids than ``grids``
+) -> tuple[pd.DataFrame, ...]:
+    """summary, option_by_step, trial_games, units and curves over all trials: one row per (grid,
+    trial, manager), (…, step, option), (grid, trial, manager, game), (grid, trial, unit, manager)
+    (empty but for several managers) and (grid, trial, games). Rows of other grids than ``grids``
     (those run this time; default: those in ``outputs``) are kept from ``previous`` (an earlier
     results folder), so ``--grids costs`` keeps the w sweep."""
     tables = {
@@ -312,6 +314,7 @@ def aggregate(
             UNIT_COLUMNS,
             ["grid", "trial", "unit", "manager"],
         ),
+        "curves": ([o.curve for o in outputs if o.curve is not None], CURVE_COLUMNS, ["grid", "trial", "games"]),
     }
     if grids is None:
         grids = {o.point.grid for o in outputs}
@@ -522,10 +525,12 @@ def run(
                 f"{f' on {len(nodes)} nodes' if len(nodes) > 1 else ''}",
                 flush=True,
             )
-        summary, option_by_step, trial_games, units = aggregate(outputs, previous=p.results, grids=set(p.points))
+        tables = aggregate(outputs, previous=p.results, grids=set(p.points))
+        summary, option_by_step, trial_games, units, curves = tables
         write_csv(p.results / "summary.csv", summary)
         write_csv(p.results / "option_by_step.csv", option_by_step)
         write_csv(p.results / "trial_games.csv", trial_games)
+        write_csv(p.results / CURVES_FILE, curves)
         if len(units):
             write_csv(p.results / UNITS_FILE, units)
         write_json(
@@ -621,6 +626,17 @@ def with_bundle_size(p: SweepPlan, bundle_size: int | None) -> SweepPlan:
     return dataclasses.replace(p, config=dataclasses.replace(p.config, tune=tune_settings))
 
 
+def keep_curves(p: SweepPlan) -> None:
+    """A finished study without ``curves.csv`` (it finished before results kept the training
+    curves) gets it from its trials' checkpoints in local Tune storage."""
+    if (p.results / CURVES_FILE).is_file() or "://" in p.storage_path:
+        return
+    curves = curves_in_storage([Path(p.storage_path) / p.experiment_name(g) for g in p.points])
+    if len(curves):
+        keys = ["grid", "trial", "games"]
+        write_csv(p.results / CURVES_FILE, curves.sort_values(keys).reset_index(drop=True)[list(CURVE_COLUMNS)])
+
+
 def main(args: argparse.Namespace) -> dict[str, Any]:
     """``rayso sweep``: the study at each training draw (``--draws`` or ``tier1.draws``; 1: the
     profile's own study), every plan validated before anything runs; with more than one draw,
@@ -660,6 +676,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             if len(plans) > 1 and finished(p):
                 print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
                 kept.append(p.draw)
+                keep_curves(p)
                 continue
             try:
                 record = run(p, address, source, verbose=verbose, ray_up=background is not None, dashboard=url)

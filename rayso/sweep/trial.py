@@ -162,6 +162,30 @@ def trial_metrics(summary: pd.DataFrame) -> dict[str, float]:
 
 UNITS_FILE = "units.csv"  # a trial's, and results/<profile>/'s, rows of UNIT_COLUMNS
 
+# results/<profile>/curves.csv: each trial's training curve (its manager's tier2.json), one row per
+# iteration: the games its manager had trained on, the mean training-game return, and the games
+# its workers trained on before it (Tier I's; 0 for a joint run, whose workers learn alongside).
+CURVES_FILE = "curves.csv"
+CURVE_COLUMNS = ("grid", "trial", "games", "episode_return_mean", "worker_return_mean", "workers_games_before")
+
+
+def curve_rows(point: TrialPoint, run: Mapping[str, Any], workers_games: float) -> pd.DataFrame:
+    """A trial's training curve (``tier2.json``'s ``curve``) as ``CURVE_COLUMNS`` rows;
+    ``workers_games``: the games its workers trained on before its manager started."""
+    rows = [
+        {
+            "grid": point.grid,
+            "trial": point.trial,
+            "games": int(r["games"]),
+            "episode_return_mean": float(r["episode_return_mean"]),
+            "worker_return_mean": float(r.get("worker_return_mean", np.nan)),
+            "workers_games_before": 0.0 if "joint" in run else workers_games,
+        }
+        for r in run.get("curve", [])
+    ]
+    return pd.DataFrame(rows, columns=list(CURVE_COLUMNS))
+
+
 # results/<profile>/trial_games.csv: every trial's learned manager on each held-out game, so two
 # studies evaluated on the same games can be compared game by game at every setting.
 TRIAL_GAMES_COLUMNS = ("grid", "trial", "manager", "game", "seed", "regret", "cost", "score")
@@ -220,6 +244,7 @@ class TrialOutput:
     path: str | None = None  # the Tune trial's folder in Tune's storage
     games: pd.DataFrame | None = None  # its learned manager's held-out games (TRIAL_GAMES_COLUMNS)
     units: pd.DataFrame | None = None  # with several managers, its summary per unit (UNIT_COLUMNS)
+    curve: pd.DataFrame | None = None  # its manager's training curve (CURVE_COLUMNS)
 
 
 @dataclasses.dataclass

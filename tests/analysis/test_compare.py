@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from analysis.compare import REPORT_FILE, TABLE_FILE, compare
+from analysis.stability import CURVES_FIGURE
 from rayso.cli import main
 from rayso.common.schema import OPTIONS
 from rayso.common.seeding import draw_seed
@@ -59,6 +60,8 @@ def _plant(folder, name, shift=None, settings=SETTINGS, seed=SEED, games=GAMES):
                     "comm_cost": cc,
                     "seed": s,
                     "manager": manager,
+                    "score": float(score.mean()) + (5.0 if manager == "random" else 0.0),
+                    "diff_random_ci_high": -4.0 if manager == "learned" else np.nan,  # learned beats random
                 }
             )
         for t in range(50):
@@ -255,3 +258,35 @@ def test_a_setting_missing_at_a_draw_is_refused_naming_it(tmp_path, capsys):
     games[~((games["trial"] == "costs_00") & (games["draw"] == 1))].to_csv(b / "trial_games.csv", index=False)
     out = tmp_path / "cmp"
     _refused(capsys, ["compare", str(a), str(b), "--out", str(out)], out, "has no games at costs w=1 c_v=0.5")
+
+
+def test_stability_across_draws_gives_each_studys_spread_failed_draws_and_curves(tmp_path):
+    """A's draws spread as planted (shifts 0, 1.5, -1, 0.5, 2: sd 1.19, and each draw's noise);
+    B's draw 2 fails to learn (its learned − random CI reaches above 0). Both keep curves.csv:
+    A's manager starts after its workers' 100 games, B's (a joint run's) at 0; the figure is drawn."""
+    a = _plant_draws(tmp_path, "a")
+    b = _plant_draws(tmp_path, "b")
+    summary = pd.read_csv(b / "summary.csv")
+    failing = (summary["draw"] == 2) & (summary["manager"] == "learned")
+    summary.loc[failing, "diff_random_ci_high"] = 0.5
+    summary.to_csv(b / "summary.csv", index=False)
+    for folder, before in ((a, 100.0), (b, 0.0)):
+        rows = [
+            {"draw": d, "grid": g, "trial": t, "games": n, "episode_return_mean": -80.0 + n / 10 + d,
+             "worker_return_mean": np.nan, "workers_games_before": before}
+            for d in range(5) for g, t, *_ in SETTINGS for n in (50, 100, 150)
+        ]  # fmt: skip
+        pd.DataFrame(rows).to_csv(folder / "curves.csv", index=False)
+    out = tmp_path / "cmp"
+    written = compare(a, b, out)
+    text = (out / REPORT_FILE).read_text()
+    section = text[text.index("## Stability across draws") : text.index("## The seven claims")]
+    a_row = next(line for line in section.splitlines() if "weight_ratio w=1 " in line and "| a |" in line)
+    b_row = next(line for line in section.splitlines() if "weight_ratio w=1 " in line and "| b |" in line)
+    planted = pd.read_csv(a / "summary.csv")
+    at = planted[(planted["trial"] == "weight_ratio_01") & (planted["manager"] == "learned")]
+    sd = float(at["score"].std(ddof=1))
+    assert sd == pytest.approx(np.std([0.0, 1.5, -1.0, 0.5, 2.0], ddof=1), abs=0.05)  # the draws' shifts
+    assert f"| {sd:.4g} |" in a_row and a_row.endswith("| 0/5 |")
+    assert b_row.endswith("| 1/5 (draw 2) |")
+    assert out / CURVES_FIGURE in written and f"]({CURVES_FIGURE})" in section

@@ -490,7 +490,7 @@ def test_aggregate_dedupes_and_keeps_other_grids(tmp_path):
     other_games = trial_games_rows(point, games).assign(grid="weight_ratio", trial="weight_ratio_00")
     other_games.to_csv(tmp_path / "trial_games.csv", index=False)
 
-    summary, obs, trial_games, _ = aggregate([first, second], previous=tmp_path)
+    summary, obs, trial_games, _, _ = aggregate([first, second], previous=tmp_path)
     # The learned and random managers' games of each trial: the later output's for costs_03, the
     # kept grid's as they were.
     assert list(trial_games.columns) == list(TRIAL_GAMES_COLUMNS)

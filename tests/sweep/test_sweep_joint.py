@@ -12,6 +12,7 @@ import filecmp
 import json
 import subprocess
 
+import pandas as pd
 import pytest
 from support.sweep import REPO, sweep_command, sweep_env, write_tiny_config
 
@@ -79,5 +80,8 @@ def test_a_tiny_joint_study_runs_evaluates_its_manager_and_resumes(tmp_path):
     assert "not in the study's grids" in report
     claims = {c["id"]: c for c in json.loads((study / "heuristics.json").read_text())["claims"]}
     assert claims[4]["status"] == claims[5]["status"] == "not decidable"
+    curves = pd.read_csv(study / "curves.csv")
+    assert sorted(curves["draw"].unique()) == [0, 1] and (curves["workers_games_before"] == 0).all()
+    assert curves["worker_return_mean"].notna().all()  # a joint run's workers learn alongside
     again = run()
     assert again.returncode == 0 and "Tier I: training" not in again.stdout, again.stdout[-2000:]
