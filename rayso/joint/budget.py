@@ -6,8 +6,9 @@ them frozen (Tier II); each engine counts its own games and updates in rounds of
 engines). The joint run plays G1 + G2 games (rounded up to whole Tier I iterations), in which
 both learn, and gives each learner exactly its two-tier number of updates: spread evenly over
 the joint rounds from its learning start on (``Schedule``). Every schedule counted in steps
-(learning starts, warm-up, the exploration decay) is its two-tier value stretched by the joint
-run's length over its tier's, so each learner explores over the same fraction of its run.
+(learning starts, warm-up, the exploration decay, the manager's target copies) is its two-tier
+value stretched by the joint run's length over its tier's, so each learner explores over the same
+fraction of its run and copies its target after as many updates.
 """
 
 from __future__ import annotations
@@ -138,6 +139,11 @@ def joint_configs(t1: Tier1Config, t2: Tier2Config) -> tuple[Tier1Config, Tier2C
     )
     env = dataclasses.replace(t1.env, weight=t2.env.weight, vision_cost=t2.env.vision_cost, comm_cost=t2.env.comm_cost)
     j1 = dataclasses.replace(t1, env=env, ddpg=ddpg, tier1=dataclasses.replace(t1.tier1, games=games))
-    dqn = dataclasses.replace(q, learning_starts=starts2, epsilon_games=round(q.epsilon_games * s2))
+    dqn = dataclasses.replace(
+        q,
+        learning_starts=starts2,
+        epsilon_games=round(q.epsilon_games * s2),
+        target_update_steps=round(q.target_update_steps * s2),  # the same updates between target copies
+    )
     j2 = dataclasses.replace(t2, dqn=dqn, tier2=dataclasses.replace(t2.tier2, games=games, num_envs=b))
     return j1, j2, JointBudget(games, rounds, workers, manager, c1, c2)
