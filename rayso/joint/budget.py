@@ -6,9 +6,10 @@ them frozen (Tier II); each engine counts its own games and updates in rounds of
 engines). The joint run plays G1 + G2 games (rounded up to whole Tier I iterations), in which
 both learn, and gives each learner exactly its two-tier number of updates: spread evenly over
 the joint rounds from its learning start on (``Schedule``). Every schedule counted in steps
-(learning starts, warm-up, the exploration decay, the manager's target copies) is its two-tier
-value stretched by the joint run's length over its tier's, so each learner explores over the same
-fraction of its run and copies its target after as many updates.
+(learning starts, warm-up, the exploration decay, the replay's capacity, the manager's target
+copies) is its two-tier value stretched by the joint run's length over its tier's, so each
+learner explores over the same fraction of its run, replays from the same fraction of it, and
+copies its target after as many updates.
 """
 
 from __future__ import annotations
@@ -134,6 +135,7 @@ def joint_configs(t1: Tier1Config, t2: Tier2Config) -> tuple[Tier1Config, Tier2C
         d,
         updates_per_step=per_step,
         learning_starts=starts1,
+        buffer_size=round(d.buffer_size * s1),
         initial_random_steps=round(d.initial_random_steps * s1),
         exploration_noise_steps=round(d.exploration_noise_steps * s1),
     )
@@ -142,6 +144,7 @@ def joint_configs(t1: Tier1Config, t2: Tier2Config) -> tuple[Tier1Config, Tier2C
     dqn = dataclasses.replace(
         q,
         learning_starts=starts2,
+        buffer_size=round(q.buffer_size * s2),
         epsilon_games=round(q.epsilon_games * s2),
         target_update_steps=round(q.target_update_steps * s2),  # the same updates between target copies
     )

@@ -82,6 +82,8 @@ def test_budget_of_the_quick_study_spreads_each_learners_two_tier_updates():
     assert j1.ddpg.exploration_noise_steps == round(t1.ddpg.exploration_noise_steps * b.games / 12_000)
     assert j2.dqn.epsilon_games == round(t2.dqn.epsilon_games * b.games / 3_072)
     assert j2.dqn.target_update_steps == round(t2.dqn.target_update_steps * b.games / 3_072)
+    assert j2.dqn.buffer_size == round(t2.dqn.buffer_size * b.games / 3_072)
+    assert j1.ddpg.buffer_size == round(t1.ddpg.buffer_size * b.games / 12_000)
 
 
 def test_schedule_spreads_evenly_and_only_over_its_rounds():
