@@ -1,7 +1,7 @@
 """``rayso results``: publish a finished sweep's results folder under docs/results/<profile>/.
 
 Copies what a reader needs to check the study without rerunning it: report.md, the figures as
-PNG, summary.csv, games.csv, option_by_step.csv, trial_games.csv (when the sweep wrote it),
+PNG, summary.csv, games.csv, option_by_step.csv, trial_games.csv and curves.csv (when the sweep wrote them),
 heuristics.json, trials.json, manifest.json
 (git commit and package versions), the Tier I ``tier1_eval.json`` and the workers themselves,
 inference only (``workers/``: each actor checksummed, ``rayso.tier1.actors``), both found through
@@ -47,8 +47,9 @@ COPIED = (
     TRIALS_FILE,
 )
 # Copied when present: a sweep from before it was written has none (``rayso compare`` needs
-# trial_games.csv; a study of several draws has tier1_draws.csv, each draw's Tier I table).
-OPTIONAL = ("trial_games.csv", "units.csv", TIER1_DRAWS_FILE)
+# trial_games.csv, and draws its learning curves from curves.csv; a study of several draws has
+# tier1_draws.csv, each draw's Tier I table).
+OPTIONAL = ("trial_games.csv", "units.csv", "curves.csv", TIER1_DRAWS_FILE)
 # A study of several draws publishes its per-game CSVs compressed, as <name>.csv.xz (pandas,
 # `rayso compare` and the figures read them as they are): at the quick grids they hold ~3.4 MB a
 # draw, ~0.35 MB compressed.
