@@ -266,6 +266,13 @@ def curves_setting(shared: list[tuple]) -> tuple:
 
 def stability_lines(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None, drawn: tuple) -> list[str]:
     """The section on stability across draws (``analysis.stability``)."""
+    figure_line = (
+        f"![Learning curves of both studies at {_setting_label(drawn)}]({CURVES_FIGURE})"
+        if figure
+        else "Learning curves not drawn: a study has no curves.csv at that setting."
+    )
+    if len(draws_of(a)) == 1:
+        return ["## Stability across draws", "", "One training draw: no spread across draws.", "", figure_line, ""]
     out = [
         "## Stability across draws",
         "",
@@ -287,13 +294,7 @@ def stability_lines(a: Study, b: Study, rows: pd.DataFrame, figure: Path | None,
                 f"| {_setting_label(key)} | {s.name} | {sp['draws']} | {_f(sp['mean'])} | {_f(sp['iqm'])} | "
                 f"{_f(sp['sd'])} | {_f(sp['iqr'])} | {failing} |"
             )
-    out += [""]
-    out.append(
-        f"![Learning curves of both studies at {_setting_label(drawn)}]({CURVES_FIGURE})"
-        if figure
-        else "Learning curves not drawn: a study has no curves.csv at that setting."
-    )
-    return out + [""]
+    return out + ["", figure_line, ""]
 
 
 def distinct_settings(rows: pd.DataFrame) -> pd.DataFrame:
