@@ -32,6 +32,19 @@ TINY_TIER2 = {
     },
 }
 TINY_EVAL_GAMES = 40
+# Tier I at a budget of seconds, for the sweeps that train their own workers (tiny nets, 4 games).
+TINY_TIER1 = {
+    "tier1": {"games": 4, "num_envs": 2, "checkpoint_games": 4, "torch_threads": 1},
+    "ddpg": {
+        "actor_hiddens": [16],
+        "critic_hiddens": [16],
+        "batch_size": 32,
+        "learning_starts": 100,
+        "initial_random_steps": 50,
+        "updates_per_step": 0.05,
+    },
+    "eval": {"games": 20},
+}
 
 
 def make_tiny_workers(out: Path, seed: int = 0) -> Path:

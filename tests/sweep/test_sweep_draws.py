@@ -18,24 +18,12 @@ import subprocess
 
 import pandas as pd
 import pytest
-from support.sweep import REPO, sweep_command, sweep_env, write_tiny_config
+from support.sweep import REPO, TINY_TIER1, sweep_command, sweep_env, write_tiny_config
 
 from rayso.common.faults import ENV_VAR as KILL_ENV
 from rayso.common.schema import OPTIONS, TIER1_DRAWS_FILE
 from rayso.tier1.workers import training_record
 
-TINY_TIER1 = {
-    "tier1": {"games": 4, "num_envs": 2, "checkpoint_games": 4, "torch_threads": 1},
-    "ddpg": {
-        "actor_hiddens": [16],
-        "critic_hiddens": [16],
-        "batch_size": 32,
-        "learning_starts": 100,
-        "initial_random_steps": 50,
-        "updates_per_step": 0.05,
-    },
-    "eval": {"games": 20},
-}
 DRAWS, TIMEOUT_S = 3, 900
 TABLES = ("summary.csv", "games.csv", "option_by_step.csv", "trial_games.csv")
 

@@ -14,25 +14,12 @@ import subprocess
 
 import pandas as pd
 import pytest
-from support.sweep import REPO, sweep_command, sweep_env, write_tiny_config
+from support.sweep import REPO, TINY_TIER1, sweep_command, sweep_env, write_tiny_config
 
 from rayso.joint.train import JOINT_MANAGER
 from rayso.sweep.config import plan
 from rayso.sweep.run import check_joint_points
 from rayso.tier2.managers import RUN_INFO
-
-TINY_TIER1 = {
-    "tier1": {"games": 4, "num_envs": 2, "checkpoint_games": 4, "torch_threads": 1},
-    "ddpg": {
-        "actor_hiddens": [16],
-        "critic_hiddens": [16],
-        "batch_size": 32,
-        "learning_starts": 100,
-        "initial_random_steps": 50,
-        "updates_per_step": 0.05,
-    },
-    "eval": {"games": 20},
-}
 
 
 def test_the_joint_profile_plans_one_setting_and_the_joint_budget():
