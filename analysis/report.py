@@ -255,6 +255,7 @@ def build_report(
     saved_at = Path(decisions_path) if decisions_path is not None else None
     content["tree"] = _clean(_tree_section(results, decisions, seed, saved_at))
     content["resource_value"] = _clean(resource_value.tier1_section(results))
+    content["resource_value_draws"] = _clean(resource_value.across_draws(results, content["resource_value"]))
     # Claims across the study's draws (one draw: today's single study); each draw's own verdicts beside.
     content["draws"] = len(per_draw)
     content["claims"] = [c.to_dict() for c in claims_mod.judge_claims(per_draw)]
@@ -484,6 +485,7 @@ def render_markdown(content: dict) -> str:
         out += [managers_table(content["managers"]), ""]
 
     out += resource_value.render(content.get("resource_value"))
+    out += resource_value.render_across(content.get("resource_value_draws"))
 
     out += ["## Static heuristics: option shares", ""]
     static = content["static"]

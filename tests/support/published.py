@@ -12,6 +12,7 @@ from analysis import figures as figs
 from analysis.claims import judge_claims
 from analysis.draws import split
 from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
+from analysis.tier1_section import across_draws, render_across
 from rayso.tier1.resource_value import format_table, repriced
 
 GUARDED = {"claim": "claims", "manager": "Fig 3", "workers": "resource-value"}  # first header cells
@@ -36,9 +37,10 @@ _RECOMPUTED: dict[tuple, dict[str, list[str]]] = {}
 
 
 def recomputed_tables(folder: Path) -> dict[str, list[str]]:
-    """The claims, Fig 3 and resource-value tables as report.md must show them, from the
-    folder's CSVs and JSONs; keyed by the table's header line. Cached on the folder's inputs
-    (name, size, mtime): a README quotes several tables of one report (each ~5 s to recompute)."""
+    """The claims, Fig 3 and resource-value tables (several draws: also the workers across them) as
+    report.md must show them, from the folder's CSVs and JSONs; keyed by the table's header line.
+    Cached on the folder's inputs (name, size, mtime): a README quotes several tables of one
+    report (each ~5 s to recompute)."""
     inputs = tuple(
         sorted(
             (p.name, p.stat().st_size, p.stat().st_mtime_ns)
@@ -65,6 +67,9 @@ def _recompute(folder: Path) -> dict[str, list[str]]:
     if tier1 and "rows" in tier1:
         env = json.loads((folder / "manifest.json").read_text()).get("env")
         out.append(format_table(repriced(tier1, env), markdown=True))
+        across = [line for line in render_across(across_draws(folder, repriced(tier1, env))) if line.startswith("|")]
+        if across:  # a study of several draws: its workers across the draws
+            out.append("\n".join(across))
     return {t.splitlines()[0]: t.splitlines() for t in out}
 
 

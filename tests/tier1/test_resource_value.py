@@ -170,3 +170,37 @@ def test_a_published_study_reads_the_tier1_eval_beside_its_results(tmp_path):
     assert tier1_section(study)["rows"] == other["rows"]  # resolved from the repository root
     (study / "tier1_eval.json").write_text(json.dumps({"resource_value": played}))
     assert tier1_section(study)["rows"] == played["rows"]
+
+
+def test_a_study_of_several_draws_shows_its_workers_across_the_draws(tmp_path):
+    """tier1_draws.csv beside a study's results gives the Tier I table across its draws: each
+    option's regret and value as the mean over draws with its stratified bootstrap CI, the draws
+    at which the option is worth its price, and the regret over the scripted coordinating
+    worker's (draw 0's table: the same games at every draw); one draw gives none."""
+    import pandas as pd
+
+    from analysis.tier1_section import across_draws, render_across
+    from rayso.common import stats
+
+    regret = {0: [80, 70, 72, 55], 1: [76, 70, 70, 60], 2: [90, 72, 85, 62]}  # none, vision, comm, both
+    rows = [
+        {"draw": d, "option": o, "regret": r, "value": rs[0] - r}
+        for d, rs in regret.items()
+        for o, r in zip(("none", "vision", "comm", "both"), rs)
+    ]
+    section = {
+        "price": {"none": 0.0, "vision": 10.0, "comm": 5.0, "both": 15.0},
+        "rows": {"coordinated": {"regret": {"none": 40.0, "vision": 35.0, "comm": 40.0, "both": 20.0}}},
+    }
+    pd.DataFrame(rows[:4]).to_csv(tmp_path / "tier1_draws.csv", index=False)
+    assert across_draws(tmp_path, section) is None  # one draw: the study's own table says it all
+    pd.DataFrame(rows).to_csv(tmp_path / "tier1_draws.csv", index=False)
+    got = {r["option"]: r for r in across_draws(tmp_path, section)["rows"]}
+    vision = got["vision"]
+    assert vision["value_per_draw"] == [10, 6, 18] and vision["draws_worth_price"] == 2  # 6 < 10
+    assert vision["value"] == stats.across_draws([10, 6, 18]).to_dict()
+    assert vision["value_over_price"] == pytest.approx(34 / 3 / 10)
+    assert got["both"]["over_coordinated"] == stats.across_draws([55 / 20, 60 / 20, 62 / 20]).to_dict()
+    assert "value" not in got["none"] and got["none"]["regret"]["mean"] == pytest.approx(82.0)
+    text = "\n".join(render_across(across_draws(tmp_path, section)))
+    assert "### Across the 3 training draws" in text and "| vision | 70.7 [" in text and " | 2/3 | " in text
