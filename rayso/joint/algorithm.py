@@ -189,7 +189,7 @@ class JointDDPG(DDPG):
     def _save_manager(self, path: str) -> None:
         state = {
             "learner": self.manager.get_state(),
-            "replays": [vars(r).copy() for r in self.manager_replay.replays],
+            "replays": [r.get_state() for r in self.manager_replay.replays],
             "counts": dict(self.counts),
             "curve": list(self.curve),
             "worker_updates": self.updates_made,
@@ -210,7 +210,7 @@ class JointDDPG(DDPG):
                 state = pickle.load(f)
             self.manager.set_state(state["learner"])
             for replay, saved in zip(self.manager_replay.replays, state["replays"]):
-                vars(replay).update(saved)
+                replay.set_state(saved)
             self.counts = state["counts"]
             self.curve = state["curve"]
             self.updates_made = state["worker_updates"]

@@ -167,6 +167,11 @@ def test_a_joint_checkpoint_restores_the_manager(joint_run, tmp_path):
     back = JointDDPG.from_checkpoint(str(tmp_path / "ckpt"))
     try:
         assert back.counts == algo.counts and back.curve == algo.curve
+        for mine, theirs in zip(algo.manager_replay.replays, back.manager_replay.replays):
+            assert theirs.size == mine.size > 0
+            again = theirs.sample(64)
+            for key, rows in mine.sample(64).items():  # the same rows and the same sampler
+                np.testing.assert_array_equal(again[key], rows)
         for a, b in zip(params(algo.manager.module[MANAGER_ID]), params(back.manager.module[MANAGER_ID])):
             assert torch.equal(a, b)
     finally:

@@ -77,6 +77,26 @@ def test_replay_ring_wraps_and_samples_reproducibly():
     assert sa["n_step"].tolist() == [1.0] * 16 and sa["weights"].sum() == 16
 
 
+def test_replay_state_holds_the_filled_rows_and_restores_the_same_samples():
+    """A checkpoint of a replay not yet full holds only its filled rows; restored into an empty
+    replay it samples as the original does, before and after the ring wraps."""
+    a = TransitionReplay(capacity=8, obs_dim=2, n_step=1, gamma=0.9, seed=1)
+    a.add_chunk(np.full((4, 2), 1, np.float32), np.ones(3, np.int64), np.ones(3), terminated=False)
+    state = a.get_state()
+    assert {k: len(v) for k, v in state["arrays"].items()} == dict.fromkeys(TransitionReplay.ARRAYS, 3)
+    for more in (0, 2):  # then 2 more chunks: the ring wraps
+        b = TransitionReplay(capacity=8, obs_dim=2, n_step=1, gamma=0.9, seed=7)
+        b.set_state(a.get_state())
+        for buf in (a, b):
+            for k in range(more):
+                buf.add_chunk(np.full((4, 2), 2 + k, np.float32), np.zeros(3, np.int64), np.ones(3), terminated=False)
+        assert (b.size, b.pos) == (a.size, a.pos)
+        sa, sb = a.sample(16), b.sample(16)
+        for key in sa:
+            np.testing.assert_array_equal(sa[key], sb[key])
+    assert a.size == 8 and a.pos == 9 % 8
+
+
 @pytest.mark.learning
 def test_quick_dqn_beats_random_and_always_both(tmp_path):
     """Budget: 1,200 games of the quick profile (lr 1e-3, epsilon over 600 games; ~1 minute on 2

@@ -63,6 +63,20 @@ class TransitionReplay:
             added += len(actions)
         return added
 
+    ARRAYS = ("obs", "next_obs", "actions", "rewards", "terminateds", "steps")
+
+    def get_state(self) -> dict:
+        """What a checkpoint needs: the filled rows only (until the ring wraps they are rows
+        0 .. size - 1), the ring's position and the sampler's state."""
+        arrays = {k: getattr(self, k)[: self.size].copy() for k in self.ARRAYS}
+        return {"arrays": arrays, "size": self.size, "pos": self.pos, "rng": self.rng.bit_generator.state}
+
+    def set_state(self, state: dict) -> None:
+        for k, rows in state["arrays"].items():
+            getattr(self, k)[: len(rows)] = rows
+        self.size, self.pos = int(state["size"]), int(state["pos"])
+        self.rng.bit_generator.state = state["rng"]
+
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         i = self.rng.integers(0, self.size, batch_size)
         return {
