@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from analysis import across
+from analysis import budget as budget_mod  # whether the Tier II budget is enough (curves.csv)
 from analysis import claims as claims_mod
 from analysis import draws as draws_mod
 from analysis import figures as figs
@@ -262,6 +263,7 @@ def build_report(
     if len(per_draw) > 1:
         content["claims_per_draw"] = [[c.status for c in claims_mod.check_claims(d)] for d in per_draw]
         content["across_draws"], content["improvement"] = _across_section(per_draw)
+    content["budget"] = _clean(budget_mod.budget_section(per_draw))
     content["units"] = _clean(units_section(tables, decisions, seed))
     content["thresholds"] = {
         "claims": claims_mod.THRESHOLDS,
@@ -484,6 +486,7 @@ def render_markdown(content: dict) -> str:
         ]
         out += [managers_table(content["managers"]), ""]
 
+    out += budget_mod.render(content.get("budget"))
     out += resource_value.render(content.get("resource_value"))
     out += resource_value.render_across(content.get("resource_value_draws"))
 

@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 from analysis import figures as figs
+from analysis.budget import budget_section, render
 from analysis.claims import judge_claims
 from analysis.draws import split
 from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
@@ -37,8 +38,8 @@ _RECOMPUTED: dict[tuple, dict[str, list[str]]] = {}
 
 
 def recomputed_tables(folder: Path) -> dict[str, list[str]]:
-    """The claims, Fig 3 and resource-value tables (several draws: also the workers across them) as
-    report.md must show them, from the folder's CSVs and JSONs; keyed by the table's header line.
+    """The claims, Fig 3, resource-value and budget tables (several draws: also the workers across
+    them) as report.md must show them, from the folder's CSVs and JSONs; keyed by the table's header line.
     Cached on the folder's inputs (name, size, mtime): a README quotes several tables of one
     report (each ~5 s to recompute)."""
     inputs = tuple(
@@ -70,6 +71,9 @@ def _recompute(folder: Path) -> dict[str, list[str]]:
         across = [line for line in render_across(across_draws(folder, repriced(tier1, env))) if line.startswith("|")]
         if across:  # a study of several draws: its workers across the draws
             out.append("\n".join(across))
+    budget = [line for line in render(budget_section(per_draw)) if line.startswith("|")]
+    if budget:  # a study with curves.csv: whether its Tier II budget is enough
+        out.append("\n".join(budget))
     return {t.splitlines()[0]: t.splitlines() for t in out}
 
 
