@@ -23,26 +23,18 @@ import pickle
 import numpy as np
 from ray.rllib.algorithms.dqn import DQNConfig
 from ray.rllib.algorithms.dqn.dqn import calculate_rr_weights
-from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
-from ray.rllib.policy.policy import PolicySpec
 from ray.rllib.utils.annotations import override
 from ray.rllib.utils.metrics import NUM_AGENT_STEPS_SAMPLED_LIFETIME, NUM_ENV_STEPS_SAMPLED_LIFETIME
 
 from rayso.algorithms.ddpg import DDPG, DDPGConfig
 from rayso.algorithms.dqn.dqn import update_stamp
 from rayso.algorithms.dqn.members import MemberReplays
-from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import (
-    INIT_SEEDS,
-    PRECISION,
-    STACK_ORDER,
-    StackedDQNTorchLearner,
-)
 from rayso.common.config import build
 from rayso.common.io import atomic_write
 from rayso.joint.budget import JointBudget
 from rayso.joint.env_runner import manager_seed
 from rayso.tier2.config import Tier2Config
-from rayso.tier2.train import dqn_training, manager_module_spec, stack_plan
+from rayso.tier2.train import manager_module_spec, stack_plan, with_stacked_learner
 
 MANAGER_ID = "manager"  # the manager's module id (the workers' are Tier I's: worker_<i> or shared)
 MANAGER_FILE = "joint_manager.pkl"  # in each checkpoint: the manager's learner, replay, counters
@@ -70,25 +62,7 @@ def manager_learner(cfg: Tier2Config, seed: int):
     ``MANAGER_ID`` initialised from ``seed``."""
     spec = manager_module_spec(cfg, inference_only=False)
     obs, act = spec.observation_space, spec.action_space
-    config = (
-        DQNConfig()
-        .framework("torch")
-        .learners(
-            num_learners=0,
-            learner_class=StackedDQNTorchLearner,
-            learner_config_dict={
-                STACK_ORDER: [MANAGER_ID],
-                INIT_SEEDS: [[seed, [MANAGER_ID]]],
-                PRECISION: cfg.dqn.resolved_precision()[0],
-            },
-        )
-        .multi_agent(
-            policies={MANAGER_ID: PolicySpec(observation_space=obs, action_space=act)},
-            policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id,
-        )
-        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={MANAGER_ID: spec}))
-        .training(replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": 1}, **dqn_training(cfg))
-    )
+    config = with_stacked_learner(DQNConfig().framework("torch"), cfg, {MANAGER_ID: spec}, [[seed, [MANAGER_ID]]], 1)
     return config.build_learner(spaces={MANAGER_ID: (obs, act), "__env__": (obs, act)})
 
 

@@ -189,10 +189,8 @@ def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: st
     team_keys = {k: getattr(run, k) for k in ("groups", "observe", "manager_reward", "manager_sharing")}
     env_cfg = {**env_config(cfg, workers_path), "members": members, "team": team_keys}
     env_cfg[PLAN_KEY] = dataclasses.asdict(plan)
-    # Only the capacity is read (by ManagerDQN's replays); the type keeps DQN's validation happy.
-    replay = {"type": "MultiAgentEpisodeReplayBuffer", "capacity": d.buffer_size}
-    mids = list(plan.module_ids)
-    return (
+    init_seeds = [[c.tier2.seed, list(plan.member_modules(k))] for k, c in enumerate(cfgs)]
+    config = (
         DQNConfig(algo_class=ManagerDQN)
         .environment(ENV_NAME, env_config=env_cfg)
         .framework("torch")
@@ -205,29 +203,6 @@ def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: st
             add_default_connectors_to_env_to_module_pipeline=False,
             add_default_connectors_to_module_to_env_pipeline=False,
         )
-        .learners(
-            num_learners=0,
-            learner_class=StackedDQNTorchLearner,
-            learner_config_dict={
-                STACK_ORDER: mids,
-                INIT_SEEDS: [[c.tier2.seed, list(plan.member_modules(k))] for k, c in enumerate(cfgs)],
-                PRECISION: d.resolved_precision()[0],
-            },
-        )
-        # RLlib's multi-agent setup in its module sense: one module per member (and unit), each
-        # with its own spaces; the runner maps worlds to modules itself, so no agent is ever mapped.
-        .multi_agent(
-            policies={
-                mid: PolicySpec(observation_space=sp.observation_space, action_space=sp.action_space)
-                for mid, sp in specs.items()
-            },
-            policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id,
-        )
-        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=specs))
-        .training(
-            replay_buffer_config=replay,
-            **dqn_training(cfg),
-        )
         # One iteration = GAMES_PER_ITERATION games of each member (the runner counts all K x E worlds).
         .reporting(
             min_time_s_per_iteration=0,
@@ -239,6 +214,40 @@ def build_dqn_config(cfgs: Tier2Config | Sequence[Tier2Config], workers_path: st
         # runs reproducible), and RLlib's global seeding costs seconds per run (the first call of
         # `torch.use_deterministic_algorithms`), as long as a short run's updates.
         .debugging(log_level="ERROR")
+    )
+    return with_stacked_learner(config, cfg, specs, init_seeds, d.buffer_size)
+
+
+def with_stacked_learner(
+    config: DQNConfig, cfg: Tier2Config, specs: dict, init_seeds: list, capacity: int
+) -> DQNConfig:
+    """``config`` with Tier II's learner: ``StackedDQNTorchLearner`` over the modules ``specs``
+    (module id -> RLModuleSpec, stacked in that order), each member's modules initialised from its
+    seed (``init_seeds``: ``[[seed, [module ids]], ...]``), and DQN's training keys of ``cfg``.
+    RLlib's multi-agent setup is used in its module sense: one module per member (and unit), each
+    with its own spaces; the caller maps worlds to modules itself, so no agent is ever mapped."""
+    return (
+        config.learners(
+            num_learners=0,
+            learner_class=StackedDQNTorchLearner,
+            learner_config_dict={
+                STACK_ORDER: list(specs),
+                INIT_SEEDS: init_seeds,
+                PRECISION: cfg.dqn.resolved_precision()[0],
+            },
+        )
+        .multi_agent(
+            policies={
+                mid: PolicySpec(observation_space=sp.observation_space, action_space=sp.action_space)
+                for mid, sp in specs.items()
+            },
+            policy_mapping_fn=lambda agent_id, *args, **kwargs: agent_id,
+        )
+        .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs=dict(specs)))
+        # Only the capacity is read (by the flat replays); the type keeps DQN's validation happy.
+        .training(
+            replay_buffer_config={"type": "MultiAgentEpisodeReplayBuffer", "capacity": capacity}, **dqn_training(cfg)
+        )
     )
 
 
