@@ -11,7 +11,8 @@ A and B are results folders (``results/<profile>/`` of a sweep, or a published
   (``analysis.draws``: draw k of A is paired with draw k of B, on the same held-out games) it is
   the across-draw CI (``stats.across_draws``: draws resampled, and the games within them), and
   the row gives how many draws B is better at;
-- ``compare.md``: that table, the seven claims side by side, the Tier I resource-value tables,
+- ``compare.md``: that table, the seven claims side by side, the Tier I resource-value tables
+  (over shared draws also each resource's value B − A, paired by draw),
   the distilled rule trees with their fidelity, and the figure;
 - ``fig4_compare.png``: Fig 4 of both studies on one figure (the share of games choosing each
   option at each step, for the learned manager of the Figs 3–4 evaluation);
@@ -40,10 +41,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from analysis.across import band  # noqa: E402
 from analysis.claims import CLAIM_TEXT  # noqa: E402
 from analysis.draws import DRAW, with_draw  # noqa: E402
 from analysis.stability import CURVES_FIGURE, draw_curves, spread, training_curves  # noqa: E402
-from analysis.tier1_section import tier1_section  # noqa: E402
+from analysis.tier1_section import across_draws, tier1_section  # noqa: E402
 from rayso.common import stats  # noqa: E402
 from rayso.common.io import atomic_write, csv_file, read_json, write_csv, write_text  # noqa: E402
 from rayso.common.schema import MANIFEST_FILE, OPTIONS  # noqa: E402
@@ -65,6 +67,7 @@ class Study:
     heuristics: dict
     option_by_step: pd.DataFrame
     tier1: dict | None  # tier1_eval.json's resource-value table, if the folder (or its checkpoint) has it
+    tier1_draws: dict | None  # the same table across the study's draws (tier1_draws.csv), if it has several
     summary: pd.DataFrame  # summary.csv, every draw's rows (draw column), seeds as draw 0's
     curves: pd.DataFrame | None  # curves.csv (every trial's training curve), if the folder has it
 
@@ -106,6 +109,7 @@ def load_study(folder: str | os.PathLike) -> Study:
         read_json(folder / "heuristics.json"),
         pd.read_csv(found["option_by_step.csv"]),
         tier1_section(folder),
+        across_draws(folder, tier1_section(folder)),
         summary,
         with_draw(pd.read_csv(curves)) if curves is not None and curves.is_file() else None,
     )
@@ -345,6 +349,40 @@ def headline(rows: pd.DataFrame, ci: stats.Interval, poi: stats.Interval | None 
     )
 
 
+def tier1_across_lines(a: Study, b: Study) -> list[str]:
+    """Both studies' workers across their shared draws: each resource's value per study (mean over
+    draws, band) and B − A paired by draw (draw k of both is trained at Tier I seed k)."""
+    if not (a.tier1_draws and b.tier1_draws):
+        return []
+    shared = sorted(set(a.tier1_draws["draw_ids"]) & set(b.tier1_draws["draw_ids"]))
+    if len(shared) < 2:
+        return []
+
+    def per_draw(s: Study, option: str, key: str) -> np.ndarray:
+        row = next(r for r in s.tier1_draws["rows"] if r["option"] == option)
+        at = dict(zip(s.tier1_draws["draw_ids"], row[key]))
+        return np.array([at[d] for d in shared])
+
+    span = lambda i: f"{i.mean:+.1f} [{i.low:+.1f}, {i.high:+.1f}]"  # noqa: E731
+    ra, rb = per_draw(a, "none", "regret_per_draw"), per_draw(b, "none", "regret_per_draw")
+    rows, kind = [f"| none | | | | {span(band(rb - ra))} |"], ""
+    for option in OPTIONS[1:]:
+        va, vb = per_draw(a, option, "value_per_draw"), per_draw(b, option, "value_per_draw")
+        ra, rb = per_draw(a, option, "regret_per_draw"), per_draw(b, option, "regret_per_draw")
+        cells = [band(va), band(vb), band(vb - va), band(rb - ra)]
+        kind = cells[0].kind
+        rows.append(f"| {option} | " + " | ".join(span(c) for c in cells) + " |")
+    return [
+        "",
+        f"Across the {len(shared)} shared draws (each study's `tier1_draws.csv`): mean over draws [{kind}]; "
+        "B − A paired by draw.",
+        "",
+        "| option | value A | value B | value B − A | regret B − A |",
+        "|---|---|---|---|---|",
+        *rows,
+    ]
+
+
 def render(
     a: Study,
     b: Study,
@@ -418,6 +456,7 @@ def render(
             )
         price = a.tier1["price"]
         out.append("| price |" + " |" * len(OPTIONS) + " " + " | ".join(f"{price[o]:.1f}" for o in OPTIONS[1:]) + " |")
+        out += tier1_across_lines(a, b)
     else:
         out.append("Not shown: a study's tier1_eval.json was not found.")
     out += ["", "## Fig 4", ""]

@@ -87,7 +87,14 @@ def across_draws(results: str | os.PathLike, section: dict[str, Any] | None) -> 
             row.update(value=worth.to_dict(), value_per_draw=value.tolist(), price=price)
             row.update(value_over_price=worth.mean / price, draws_worth_price=int((value >= price).sum()))
         rows.append(row)
-    return {"draws": len(draws), "source": display_path(path), "kind": rows[0]["regret"]["ci"], "rows": rows}
+    kind = rows[0]["regret"]["ci"]
+    return {
+        "draws": len(draws),
+        "draw_ids": [int(d) for d in draws],
+        "source": display_path(path),
+        "kind": kind,
+        "rows": rows,
+    }
 
 
 def render(section: dict[str, Any] | None) -> list[str]:

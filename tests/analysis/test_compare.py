@@ -290,3 +290,24 @@ def test_stability_across_draws_gives_each_studys_spread_failed_draws_and_curves
     assert f"| {sd:.4g} |" in a_row and a_row.endswith("| 0/5 |")
     assert b_row.endswith("| 1/5 (draw 2) |")
     assert out / CURVES_FIGURE in written and f"]({CURVES_FIGURE})" in section
+
+
+def test_the_workers_of_both_studies_are_compared_draw_by_draw(tmp_path):
+    """Each study's tier1_draws.csv: compare.md gives each resource's value in both studies and
+    B − A paired by draw (B's workers value vision 2 less at every draw: exactly −2 [−2, −2])."""
+    a, b = _plant_draws(tmp_path, "a"), _plant_draws(tmp_path, "b")
+    for folder, less in ((a, 0.0), (b, 2.0)):
+        rows = [
+            {"draw": d, "option": o, "regret": r, "value": 80.0 - r}
+            for d in range(5)
+            for o, r in (("none", 80.0), ("vision", 70.0 + d + less), ("comm", 75.0), ("both", 60.0 - d))
+        ]
+        pd.DataFrame(rows).to_csv(folder / "tier1_draws.csv", index=False)
+    compare(a, b, tmp_path / "cmp")
+    text = (tmp_path / "cmp" / REPORT_FILE).read_text()
+    assert "Across the 5 shared draws" in text
+    rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in text.splitlines() if line.startswith("| ")}
+    vision, both = rows["vision"], rows["both"]
+    assert vision[0].startswith("+8.0 [") and vision[1].startswith("+6.0 [")  # means over draws 10..6, 8..4
+    assert vision[2:] == ["-2.0 [-2.0, -2.0]", "+2.0 [+2.0, +2.0] |"]  # the draws' own spread cancels
+    assert both[0] == both[1] and both[2:] == ["+0.0 [+0.0, +0.0]", "+0.0 [+0.0, +0.0] |"]
