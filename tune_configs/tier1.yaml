@@ -35,6 +35,8 @@ defaults:
                                        # and agents in view as two sets, invariant to their order
                                        # (design.md §2.7); decentralised critics only
     entity_hiddens: [64]               # `set`: the layers each entity passes before the means
+    entity_pool: mean                  # `set`: each set pooled by its `mean` over the entities in
+                                       # view, or `mean_max`: the mean beside the per-feature max
     actor_lr: 1.0e-4                   # paper
     critic_lr: 1.0e-3                  # paper
     gamma: 0.95                        # MADDPG's MPE value

@@ -48,7 +48,7 @@ def _architecture(module) -> dict:
     pi = module.pi
     if isinstance(pi, EntityNet):
         sizes = [m.out_features for m in pi.rho if isinstance(m, torch.nn.Linear)][:-1]
-        return {"actor_hiddens": sizes, "encoder": "set",
+        return {"actor_hiddens": sizes, "encoder": "set", "entity_pool": pi.layout.pool,
                 "entity_hiddens": [m.out_features for m in pi.phi if isinstance(m, torch.nn.Linear)]}  # fmt: skip
     return {"actor_hiddens": [layer.out_features for layer in actor_layers(module)[:-1]]}
 
@@ -90,6 +90,7 @@ def load_actors(folder: Path, env: EnvConfig, modules: Mapping[str, Mapping]) ->
             actor_hiddens=entry["actor_hiddens"],
             encoder=entry.get("encoder", "mlp"),
             entity_hiddens=entry.get("entity_hiddens"),
+            entity_pool=entry.get("entity_pool", "mean"),  # a record from before the key: the mean
             inference_only=True,
         ).build()
         try:

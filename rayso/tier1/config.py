@@ -28,6 +28,7 @@ ADDED_KEYS = {
     ("ddpg", "precision"): "fp32",
     ("ddpg", "encoder"): "mlp",
     ("ddpg", "entity_hiddens"): [64],
+    ("ddpg", "entity_pool"): "mean",
     ("tier1", "mode"): "two_tier",
 }
 
@@ -68,6 +69,7 @@ class DDPGSettings:
     critic_hiddens: tuple[int, ...]
     encoder: Literal["mlp", "set"]
     entity_hiddens: tuple[int, ...]
+    entity_pool: Literal["mean", "mean_max"]
     actor_lr: float
     critic_lr: float
     gamma: float

@@ -35,10 +35,12 @@ def worker_module_spec(
     inference_only: bool = True,
     encoder: str = "mlp",
     entity_hiddens=None,
+    entity_pool: str = "mean",
 ):
     """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,)); layer sizes
     not given, and the activation, are DDPG's own defaults (``DDPGConfig``, the paper's);
-    ``encoder`` "set": the landmarks and agents in view as sets (``entity_net``)."""
+    ``encoder`` "set": the landmarks and agents in view as sets (``entity_net``), each pooled by
+    ``entity_pool``."""
     ddpg = DDPGConfig()
     return RLModuleSpec(
         module_class=DefaultDDPGTorchRLModule,
@@ -51,6 +53,7 @@ def worker_module_spec(
             "activation": ddpg.activation,
             "encoder": encoder,
             "entity_hiddens": list(ddpg.entity_hiddens if entity_hiddens is None else entity_hiddens),
+            "entity_pool": entity_pool,
             "landmarks": env.num_landmarks,
         },
     )

@@ -1,7 +1,8 @@
 """The worker that reads what it sees as sets of entities (``ddpg.encoder: set``): its action does
 not depend on the order of the landmarks or of the agents in its view; an entity out of view
 changes nothing and gets no gradient; the stacked update is N separate DDPG updates of it; and it
-round-trips through the inference-only workers' files."""
+round-trips through the inference-only workers' files. Each for both poolings of a set: its mean,
+and its mean beside its max (``ddpg.entity_pool``)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
 
 from rayso.algorithms.ddpg import DDPGConfig
-from rayso.algorithms.ddpg.torch.entity_net import EntityLayout, EntityNet
+from rayso.algorithms.ddpg.torch.entity_net import POOLS, EntityLayout, EntityNet
 from rayso.common.config import build, config_path, deep_merge, load_profile
 from rayso.env.config import EnvConfig
 from rayso.tier1.actors import load_actors, save_actor
@@ -44,13 +45,14 @@ def _permute(obs: np.ndarray, landmarks, agents) -> np.ndarray:
     return np.concatenate([obs[:, :4], pairs[:, order].reshape(len(obs), -1)], axis=1)
 
 
-def _net(seed: int = 0, **kw) -> EntityNet:
+def _net(seed: int = 0, pool: str = "mean", **kw) -> EntityNet:
     torch.manual_seed(seed)
-    return EntityNet(LAYOUT, [16, 8], [12], 2, torch.nn.ReLU, **kw)
+    return EntityNet(EntityLayout(L, A, pool), [16, 8], [12], 2, torch.nn.ReLU, **kw)
 
 
-def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view():
-    net, rng = _net(), np.random.default_rng(0)
+@pytest.mark.parametrize("pool", POOLS)
+def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view(pool):
+    net, rng = _net(pool=pool), np.random.default_rng(0)
     obs = _obs(rng, 32)
     with torch.no_grad():
         out = net(torch.from_numpy(obs))
@@ -62,8 +64,9 @@ def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view():
         assert not torch.allclose(net(torch.from_numpy(swapped)), out)
 
 
-def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient():
-    net, rng = _net(1), np.random.default_rng(1)
+@pytest.mark.parametrize("pool", POOLS)
+def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient(pool):
+    net, rng = _net(1, pool), np.random.default_rng(1)
     obs = _obs(rng, 16)
     obs[:, 4:].reshape(16, L + A, 2)[:, 1] = 0.0  # landmark 1 out of view everywhere
     x = torch.from_numpy(obs).requires_grad_(True)
@@ -79,7 +82,7 @@ def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient():
     assert any(torch.any(p.grad != 0) for p in net.rho.parameters())
 
 
-def _learner(stacked: bool):
+def _learner(stacked: bool, pool: str = "mean"):
     config = (
         DDPGConfig()
         .environment(observation_space=OBS_SPACE, action_space=ACT_SPACE)
@@ -87,6 +90,7 @@ def _learner(stacked: bool):
         .training(
             encoder="set",
             entity_hiddens=[8, 6],
+            entity_pool=pool,
             landmarks=L,
             actor_hiddens=[8],
             critic_hiddens=[9, 7],
@@ -117,11 +121,12 @@ def _batch(seed: int, n: int = 16) -> MultiAgentBatch:
     return MultiAgentBatch(cols, env_steps=n)
 
 
-def test_the_stacked_update_is_n_separate_updates_of_set_workers():
+@pytest.mark.parametrize("pool", POOLS)
+def test_the_stacked_update_is_n_separate_updates_of_set_workers(pool):
     torch.manual_seed(0)
-    separate, stacked = _learner(False), _learner(True)
+    separate, stacked = _learner(False, pool), _learner(True, pool)
     assert isinstance(separate.module["m0"].unwrapped().pi, EntityNet)
-    assert stacked._groups[0].entity == (LAYOUT, 2)
+    assert stacked._groups[0].entity == (EntityLayout(L, A, pool), 2)
     stacked.module.set_state(separate.module.get_state())
     start = {m: {k: v.clone() for k, v in separate.module[m].state_dict().items()} for m in MIDS}
     for step in range(5):
@@ -136,16 +141,33 @@ def test_the_stacked_update_is_n_separate_updates_of_set_workers():
             torch.testing.assert_close(got[k], want[k], rtol=1e-5, atol=1e-5, msg=f"{m}.{k}")
 
 
-def test_set_workers_round_trip_through_the_inference_files(tmp_path):
+@pytest.mark.parametrize("pool", POOLS)
+def test_set_workers_round_trip_through_the_inference_files(tmp_path, pool):
     env = EnvConfig(num_agents=A + 1, num_landmarks=L)
     torch.manual_seed(3)
-    module = worker_module_spec(env, actor_hiddens=[12], encoder="set", entity_hiddens=[16, 8]).build()
+    spec = worker_module_spec(env, actor_hiddens=[12], encoder="set", entity_hiddens=[16, 8], entity_pool=pool)
+    module = spec.build()
     entry = {**save_actor(module, tmp_path / "actors" / "worker.npz"), "file": "actors/worker.npz"}
     assert entry["encoder"] == "set" and entry["entity_hiddens"] == [16, 8] and entry["actor_hiddens"] == [12]
+    assert entry["entity_pool"] == pool
     (loaded,) = load_actors(tmp_path, env, {"worker": entry}).values()
     obs = torch.from_numpy(_obs(np.random.default_rng(4), 8))
     with torch.no_grad():
         torch.testing.assert_close(loaded.actor(obs), module.actor(obs))
+
+
+def test_a_set_pooled_by_its_max_keeps_the_entity_its_mean_dilutes():
+    """mean_max: one entity far larger than the rest moves the max fully, the mean by a fraction;
+    an empty set pools to zeros."""
+    layout = EntityLayout(L, A, "mean_max")
+    h = torch.zeros(1, L + A, 2)
+    h[0, 0] = torch.tensor([9.0, -1.0])  # landmark 0
+    mask = torch.tensor([[True, True, True, False, False]])  # three landmarks, no agent in view
+    pooled = layout.pooled(h, mask)[0]
+    assert layout.pooled_width(2) == 8  # [mean, max] of the landmarks, then of the agents (none: zeros)
+    torch.testing.assert_close(pooled, torch.tensor([3.0, -1 / 3, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="`entity_pool` must be one of mean, mean_max"):
+        EntityLayout.of(D, L, "max")
 
 
 def test_a_set_encoder_with_a_centralised_critic_is_refused_by_key():

@@ -62,6 +62,7 @@ from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
     ACTIVATIONS,
     DefaultDDPGTorchRLModule,
 )
+from rayso.algorithms.ddpg.torch.entity_net import POOLS
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
 from rayso.common.precision import PRECISIONS
 
@@ -88,9 +89,11 @@ class DDPGConfig(SACConfig):
         self.activation = "relu"
         # "mlp" (paper) over the observation vector, or "set": the agent's own state beside the
         # landmarks and agents it sees as two sets (``entity_net``), the first `landmarks` pairs
-        # after the own state being landmarks; `entity_hiddens` the per-entity layers.
+        # after the own state being landmarks; `entity_hiddens` the per-entity layers;
+        # `entity_pool` how each set is pooled ("mean", or "mean_max": the mean beside the max).
         self.encoder = "mlp"
         self.entity_hiddens = [64]
+        self.entity_pool = "mean"
         self.landmarks = 0
         self.actor_lr = 1e-4
         self.critic_lr = 1e-3
@@ -143,6 +146,7 @@ class DDPGConfig(SACConfig):
         activation: str | None = NotProvided,
         encoder: str | None = NotProvided,
         entity_hiddens: Sequence[int] | None = NotProvided,
+        entity_pool: str | None = NotProvided,
         landmarks: int | None = NotProvided,
         updates_per_step: float | None = NotProvided,
         noise_type: str | None = NotProvided,
@@ -168,6 +172,7 @@ class DDPGConfig(SACConfig):
             encoder: "mlp" (the observation as one vector) or "set" (own state beside the sets of
                 landmarks and agents in view, ``entity_net``); "set" is decentralised only.
             entity_hiddens: Per-entity layer sizes of the "set" encoder.
+            entity_pool: How the "set" encoder pools each set: "mean" or "mean_max".
             landmarks: How many entity pairs after the own state are landmarks ("set").
             updates_per_step: Gradient updates per sampled env step (e.g. 1.0: one update
                 per step; 1/50: one update per 50-step game). None: RLlib's native ratio.
@@ -196,6 +201,7 @@ class DDPGConfig(SACConfig):
             ("activation", activation),
             ("encoder", encoder),
             ("entity_hiddens", entity_hiddens),
+            ("entity_pool", entity_pool),
             ("landmarks", landmarks),
             ("updates_per_step", updates_per_step),
             ("noise_type", noise_type),
@@ -244,6 +250,8 @@ class DDPGConfig(SACConfig):
                 raise ValueError(f"`entity_hiddens` must be a non-empty list of positive ints, got {sizes}")
             if self.centralised_critic:
                 raise ValueError("`encoder` = set is decentralised: drop `centralised_critic`")
+            if self.entity_pool not in POOLS:
+                raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {self.entity_pool!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"`activation` must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("actor_lr", "critic_lr"):
@@ -308,6 +316,7 @@ class DDPGConfig(SACConfig):
             "activation": self.activation,
             "encoder": self.encoder,
             "entity_hiddens": list(self.entity_hiddens),
+            "entity_pool": self.entity_pool,
             "landmarks": self.landmarks,
             "noise_type": self.noise_type,
             "noise_schedule": self.noise_schedule,

@@ -10,6 +10,10 @@ as the agent's own state beside two sets (Deep Sets, Zaheer et al. 2017):
     landmarks' mean and agents' mean over the entities in view (absent: zeros, masked out)
     [own (4), mean_landmarks (h), mean_agents (h), extra] -> rho, an MLP -> out
 
+With ``pool`` "mean_max" each set also gives its per-feature max over the entities in view
+beside its mean (PointNet's pooling, Qi et al. 2017), [mean, max] per set: a mean dilutes the
+nearest entity among many, a max keeps it. Both are invariant to the order of the entities.
+
 ``extra`` is what follows the observation in the input (the action, in the critic). An entity
 out of view is all zeros (the world writes it so) and is masked out of the means: it changes
 nothing and gets no gradient. A set with no entity in view pools to zeros.
@@ -26,6 +30,7 @@ import torch
 from torch import nn
 
 OWN = 4  # own velocity and position
+POOLS = ("mean", "mean_max")  # how each set of entities is pooled
 FEATURES = 4  # per entity: dx, dy, is_landmark, is_agent
 
 
@@ -35,17 +40,24 @@ class EntityLayout:
 
     landmarks: int
     agents: int
+    pool: str = "mean"  # POOLS
 
     @property
     def obs_dim(self) -> int:
         return OWN + 2 * (self.landmarks + self.agents)
 
+    def pooled_width(self, h: int) -> int:
+        """The width of both sets' pooled features for entity features of width ``h``."""
+        return 2 * h * (2 if self.pool == "mean_max" else 1)
+
     @classmethod
-    def of(cls, obs_dim: int, landmarks: int) -> EntityLayout:
+    def of(cls, obs_dim: int, landmarks: int, pool: str = "mean") -> EntityLayout:
         agents, rest = divmod(obs_dim - OWN - 2 * landmarks, 2)
         if agents < 0 or rest:
             raise ValueError(f"an observation of {obs_dim} values does not hold {landmarks} landmarks' positions")
-        return cls(landmarks, agents)
+        if pool not in POOLS:
+            raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {pool!r}")
+        return cls(landmarks, agents, pool)
 
     def entities(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """obs (..., D + extra) -> own (..., 4), entities (..., E, 4) with their type, mask (..., E)."""
@@ -57,13 +69,19 @@ class EntityLayout:
         features = torch.cat([pos, kind.expand(*pos.shape[:-1], 2)], dim=-1)
         return obs[..., :OWN], features, (pos != 0).any(dim=-1)
 
-    def pool(self, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """h (..., E, H), mask (..., E) -> (..., 2H): the mean of the landmarks in view, then of the agents."""
-        m = mask.to(h.dtype).unsqueeze(-1)
+    def pooled(self, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """h (..., E, H), mask (..., E) -> (..., pooled_width(H)): the landmarks in view pooled,
+        then the agents: each set's mean (and, with "mean_max", its max beside it; an empty set
+        gives zeros, and an entity out of view never wins the max)."""
+        m = mask.unsqueeze(-1)
         out = []
         for part in (slice(0, self.landmarks), slice(self.landmarks, None)):
-            hm, mm = h[..., part, :] * m[..., part, :], m[..., part, :]
-            out.append(hm.sum(dim=-2) / mm.sum(dim=-2).clamp(min=1.0))
+            hp, mp = h[..., part, :], m[..., part, :]
+            weight = mp.to(h.dtype)
+            out.append((hp * weight).sum(dim=-2) / weight.sum(dim=-2).clamp(min=1.0))
+            if self.pool == "mean_max":
+                top = hp.masked_fill(~mp, float("-inf")).amax(dim=-2)
+                out.append(torch.where(mp.any(dim=-2), top, torch.zeros_like(top)))
         return torch.cat(out, dim=-1)
 
 
@@ -95,11 +113,11 @@ class EntityNet(nn.Module):
             raise ValueError("a set encoder needs at least one entity layer (`ddpg.entity_hiddens`)")
         self.layout = layout
         self.phi = _mlp(FEATURES, list(entity_hiddens), None, activation)
-        self.rho = _mlp(OWN + 2 * entity_hiddens[-1] + extra, list(hiddens), out, activation)
+        self.rho = _mlp(OWN + layout.pooled_width(entity_hiddens[-1]) + extra, list(hiddens), out, activation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         own, entities, mask = self.layout.entities(x)
-        pooled = self.layout.pool(self.phi(entities), mask)
+        pooled = self.layout.pooled(self.phi(entities), mask)
         return self.rho(torch.cat([own, pooled, x[..., self.layout.obs_dim :]], dim=-1))
 
 
@@ -111,8 +129,8 @@ def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.T
     own, entities, mask = layout.entities(x)
     e = entities.shape[2]
     h = run_mlp(layers[:phi_layers], entities.reshape(n, b * e, FEATURES), False).float()
-    pooled = layout.pool(h.reshape(n, b, e, -1), mask)
+    pooled = layout.pooled(h.reshape(n, b, e, -1), mask)
     return run_mlp(layers[phi_layers:], torch.cat([own, pooled, x[..., layout.obs_dim :]], dim=-1), True)
 
 
-__all__ = ["EntityLayout", "EntityNet", "stacked_entity_net"]
+__all__ = ["POOLS", "EntityLayout", "EntityNet", "stacked_entity_net"]
