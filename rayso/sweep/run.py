@@ -711,6 +711,21 @@ def claim_line(claim: dict, draws: int) -> str:
     return f"claim {claim['id']}: {claim['status']} across {draws} draws" + (f": {numbers}" if numbers else "")
 
 
+DRAW_STAGES = ("total_s", "tier1_train_s", "grids_s", "eval_fig3_4_s")  # a draw's own timings.json, in the study's
+
+
+def draw_timings(plans: list[SweepPlan]) -> list[dict[str, Any]]:
+    """Each draw's own study, timed by its own timings.json (the runs that built it, its Tier I
+    training and its grids), so the study of all draws says what each draw cost, also a draw that
+    an earlier run finished and this one kept."""
+    out = []
+    for p in plans:
+        path = p.results / TIMINGS_FILE
+        own = json.loads(path.read_text()) if path.is_file() else {}
+        out.append({"draw": p.draw, "study": p.results.name, **{k: own[k] for k in DRAW_STAGES if k in own}})
+    return out
+
+
 def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     """The study of all draws (``rayso.sweep.draws.combine``), its figures, its report across
     draws and its timings.json: ``run`` (this invocation's wall seconds, the draws whose workers
@@ -721,7 +736,8 @@ def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     report, _ = write_report(out, draw_figures=False)
     path = out / TIMINGS_FILE
     runs = [*(json.loads(path.read_text())["runs"] if path.is_file() else []), run]
-    write_json(path, {"runs": runs, "total_s": round(sum(r["total_s"] for r in runs), 1), "draws": len(plans)})
+    total = round(sum(r["total_s"] for r in runs), 1)
+    write_json(path, {"runs": runs, "total_s": total, "draws": len(plans), "draw_studies": draw_timings(plans)})
     claims = json.loads((out / "heuristics.json").read_text())["claims"]
     print(f"{len(plans)} draws -> {out}; report: {report}", flush=True)
     for c in claims:

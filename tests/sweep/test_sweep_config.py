@@ -777,3 +777,24 @@ def test_a_matching_or_named_checkpoint_is_used(tmp_path):
     p = plan("tiny", stale, workers=str(old))
     assert p.workers == old.resolve() and p.workers_named
     validate(p)  # named with --workers: used as it is
+
+
+def test_the_study_of_all_draws_times_each_draw_by_its_own_timings(tmp_path):
+    """Each draw's stage times come from its own timings.json (a draw an earlier run finished
+    included); a draw without one is listed with no times, not skipped."""
+    from types import SimpleNamespace
+
+    from rayso.common.io import write_json
+    from rayso.sweep.run import draw_timings
+
+    own = {"total_s": 4000.0, "tier1_train_s": 1600.0, "grids_s": {"costs": 2300.0}, "report_s": 20.0}
+    (tmp_path / "paper").mkdir()
+    write_json(tmp_path / "paper" / "timings.json", own)
+    plans = [
+        SimpleNamespace(draw=0, results=tmp_path / "paper"),
+        SimpleNamespace(draw=1, results=tmp_path / "paper_draw1"),
+    ]
+    assert draw_timings(plans) == [
+        {"draw": 0, "study": "paper", "total_s": 4000.0, "tier1_train_s": 1600.0, "grids_s": {"costs": 2300.0}},
+        {"draw": 1, "study": "paper_draw1"},
+    ]

@@ -101,6 +101,12 @@ def test_a_rerun_runs_no_finished_draw_again(draws):
     # its timings say so: it trained no draw and kept all three, timed in their own timings.json
     last = json.loads((root / "results" / f"tiny_draws{DRAWS}" / "timings.json").read_text())["runs"][-1]
     assert last["draws_trained"] == [] and last["draws_kept"] == list(range(DRAWS))
+    timings = json.loads((root / "results" / f"tiny_draws{DRAWS}" / "timings.json").read_text())
+    for k, study in enumerate(["tiny", "tiny_draw1", "tiny_draw2"]):
+        own = json.loads((root / "results" / study / "timings.json").read_text())
+        entry = timings["draw_studies"][k]
+        assert (entry["draw"], entry["study"], entry["total_s"]) == (k, study, own["total_s"])
+        assert entry["grids_s"] == own["grids_s"] and entry["total_s"] > 0
 
 
 def test_the_resumed_study_equals_an_uninterrupted_one(draws):
