@@ -171,7 +171,7 @@ def tier1_draws(plans: list[SweepPlan]) -> pd.DataFrame | None:
 def combine(plans: list[SweepPlan]) -> Path:
     """The study of all draws under ``combined_folder``: each table of the draws' results with
     its ``draw`` column, trials.json with each trial's draw, manifest.json (draw 0's, with every
-    draw's study, seed and workers), each draw's Tier I table (``tier1_draws``) and draw 0's Tier I
+    draw's study, seed, workers and commit), each draw's Tier I table (``tier1_draws``) and draw 0's Tier I
     report and rule tree. Written from the draws' own results, so a rerun rebuilds it exactly."""
     out = combined_folder(plans)
     out.mkdir(parents=True, exist_ok=True)
@@ -193,6 +193,8 @@ def combine(plans: list[SweepPlan]) -> Path:
             "tier1_seed": p.tier1_config().tier1.seed,
             "workers_checkpoint": str(p.workers),
             "workers_fingerprint": workers_fingerprint(p.workers),
+            # the commit each draw ran at: a draw kept from an earlier run may predate the others
+            "git_commit": read_json(p.results / MANIFEST_FILE).get("git_commit"),
         }
         for p in plans
     ]

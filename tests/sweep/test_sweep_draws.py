@@ -86,6 +86,10 @@ def test_resume_trains_only_the_unfinished_draws_and_writes_every_study(draws):
     combined = root / "results" / f"tiny_draws{DRAWS}"
     summary = pd.read_csv(combined / "summary.csv")
     assert sorted(summary["draw"].unique()) == [0, 1, 2]
+    manifest = json.loads((combined / "manifest.json").read_text())
+    for k, study in enumerate(["tiny", "tiny_draw1", "tiny_draw2"]):
+        own = json.loads((root / "results" / study / "manifest.json").read_text())
+        assert manifest["draws"][k]["git_commit"] == own["git_commit"]
     tier1 = pd.read_csv(combined / TIER1_DRAWS_FILE)  # each draw's own workers' Tier I table
     assert len(tier1) == DRAWS * len(OPTIONS) and tier1.groupby("draw")["regret"].mean().nunique() == DRAWS
     report = (combined / "report.md").read_text()
