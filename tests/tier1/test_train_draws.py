@@ -40,7 +40,9 @@ def test_draws_train_together_each_exported_as_it_completes_and_equal_to_its_see
     probe = _ExportedAtStart(folders)
     outs = train_draws(cfgs, folders, storage_path=tmp_path / "tune", verbose=0, callbacks=[probe])
     assert [o.name for o in outs] == ["d0", "d1", "d2"]
-    assert probe.seen[:2] == [[], []] and len(probe.seen) == 3 and probe.seen[2]
+    # The first trial starts before any export and the third after one; when the second starts
+    # depends on the machine's load (the first may already have finished), so it is not asserted.
+    assert len(probe.seen) == 3 and probe.seen[0] == [] and probe.seen[2]
     records = [json.loads((o / TIER1_EVAL).read_text()) for o in outs]
     assert [r["config"]["tier1"]["seed"] for r in records] == [3, 4, 5] and all(
         r["games_trained"] >= 4 for r in records
