@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -38,11 +37,12 @@ import pandas as pd
 import ray
 from ray import tune
 
+from analysis.draws import DRAW
 from analysis.figures import draw_figures
 from analysis.report import write_report
 from rayso.common.console import GamesProgress, TrialsProgress, rerun_config
 from rayso.common.faults import kill_switch
-from rayso.common.io import write_csv, write_json
+from rayso.common.io import read_json, write_csv, write_json
 from rayso.common.schema import (
     DECISIONS_FILE,
     MANIFEST_FILE,
@@ -366,7 +366,7 @@ def trial_status(
     rows = []
     if previous is not None and (previous / TRIALS_FILE).is_file():
         try:
-            old = json.loads((previous / TRIALS_FILE).read_text())["trials"]
+            old = read_json(previous / TRIALS_FILE)["trials"]
             rows = [r for r in old if r.get("grid") not in p.points]
         except (ValueError, KeyError, TypeError):
             rows = []
@@ -427,8 +427,8 @@ def kept_default(p: SweepPlan) -> str | None:
     if grid in p.points or not all(f.is_file() for f in files):
         return None
     try:
-        manifest = json.loads(files[0].read_text())
-    except (OSError, json.JSONDecodeError):
+        manifest = read_json(files[0])
+    except ValueError:
         return None
     source = str(manifest.get("manager_source", ""))
     same_workers = Path(str(manifest.get("workers_checkpoint", ""))).resolve() == Path(p.workers).resolve()
@@ -585,7 +585,7 @@ def run(
     write_json(
         timings_path,
         merge_timings(
-            json.loads(timings_path.read_text()) if timings_path.is_file() else None,
+            read_json(timings_path) if timings_path.is_file() else None,
             {**timings, "grids_s": grid_wall, "experiments": record["experiments"], "total_s": record["wall_s"]},
             kept_fig3_4=bool(kept),
         ),
@@ -721,8 +721,8 @@ def draw_timings(plans: list[SweepPlan]) -> list[dict[str, Any]]:
     out = []
     for p in plans:
         path = p.results / TIMINGS_FILE
-        own = json.loads(path.read_text()) if path.is_file() else {}
-        out.append({"draw": p.draw, "study": p.results.name, **{k: own[k] for k in DRAW_STAGES if k in own}})
+        own = read_json(path) if path.is_file() else {}
+        out.append({DRAW: p.draw, "study": p.results.name, **{k: own[k] for k in DRAW_STAGES if k in own}})
     return out
 
 
@@ -735,10 +735,10 @@ def write_combined(plans: list[SweepPlan], run: dict[str, Any]) -> None:
     draw_figures(out)
     report, _ = write_report(out, draw_figures=False)
     path = out / TIMINGS_FILE
-    runs = [*(json.loads(path.read_text())["runs"] if path.is_file() else []), run]
+    runs = [*(read_json(path)["runs"] if path.is_file() else []), run]
     total = round(sum(r["total_s"] for r in runs), 1)
     write_json(path, {"runs": runs, "total_s": total, "draws": len(plans), "draw_studies": draw_timings(plans)})
-    claims = json.loads((out / "heuristics.json").read_text())["claims"]
+    claims = read_json(out / "heuristics.json")["claims"]
     print(f"{len(plans)} draws -> {out}; report: {report}", flush=True)
     for c in claims:
         print(f"  {claim_line(c, len(plans))}", flush=True)
