@@ -1,6 +1,6 @@
 """Tier II's runner and loss do what RLlib's own paths and the worlds do: the runner (ManagerEnvRunner)
 plays each member's worlds as the member's own greedy Q module and seeds would, explores with the
-module's RLlib epsilon, and ``dqn_loss`` is DQN's Learner's loss."""
+module's RLlib epsilon, and ``dqn_losses`` is DQN's Learner's loss."""
 
 from __future__ import annotations
 
@@ -84,8 +84,9 @@ def _batch(seed: int, n: int = 256):
 
 
 def test_dqn_loss_is_rllibs_loss():
-    """dqn_loss == DQNTorchLearner.compute_loss_for_module on one forward (double Q, Huber)."""
-    from rayso.algorithms.dqn.torch.dqn_loss import dqn_loss
+    """The batch mean of dqn_losses == DQNTorchLearner.compute_loss_for_module on one forward
+    (double Q, Huber)."""
+    from rayso.algorithms.dqn.torch.dqn_loss import dqn_losses
 
     cfg = Tier2Config.load("quick")
     config = (
@@ -100,6 +101,6 @@ def test_dqn_loss_is_rllibs_loss():
     fwd = module.forward_train(tb)
     config = learner.config.get_config_for_module(DEFAULT_MODULE_ID)
     theirs = learner.compute_loss_for_module(module_id=DEFAULT_MODULE_ID, config=config, batch=tb, fwd_out=fwd)
-    mine = dqn_loss(fwd["qf_preds"], fwd["qf_next_preds"], fwd["qf_target_next_preds"], tb, config.gamma, True)
+    mine = dqn_losses(fwd["qf_preds"], fwd["qf_next_preds"], fwd["qf_target_next_preds"], tb, config.gamma, True).mean()
     assert float(theirs) > 0
     torch.testing.assert_close(mine, theirs)

@@ -1,4 +1,4 @@
-"""RLlib's (non-distributional) DQN loss as a plain function of Q values, over any leading axes.
+"""RLlib's (non-distributional) DQN loss per sample, as a plain function of Q values, over any leading axes.
 
 ``DQNTorchLearner.compute_loss_for_module`` computes it from one module's ``forward_train``
 output; the stacked learner computes it for K members at once, Q values ``(K, B, A)``.
@@ -31,16 +31,3 @@ def dqn_losses(
     target = (batch["rewards"] + gamma ** batch["n_step"] * (1.0 - batch["terminateds"].float()) * q_best).detach()
     loss = (nn.functional.huber_loss if huber else nn.functional.mse_loss)(q_selected, target, reduction="none")
     return batch["weights"] * loss
-
-
-def dqn_loss(
-    q: torch.Tensor,
-    q_next: torch.Tensor | None,
-    q_target_next: torch.Tensor,
-    batch: Mapping[str, torch.Tensor],
-    gamma: float,
-    double_q: bool,
-    huber: bool = True,
-) -> torch.Tensor:
-    """RLlib's DQN loss: the mean of ``dqn_losses`` over the batch."""
-    return torch.mean(dqn_losses(q, q_next, q_target_next, batch, gamma, double_q, huber))

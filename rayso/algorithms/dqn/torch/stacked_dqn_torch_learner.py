@@ -8,7 +8,7 @@ parameters become views of its slice, so RLlib's state, weight sync and checkpoi
 unchanged) and takes one update of all of them:
 
     Q(s) with autograd, Q(s') and Q_target(s') without   one ``baddbmm`` per layer over K
-    loss_k = dqn_loss(...) of member k                   (== DQNTorchLearner's, dqn_loss.py)
+    loss_k = dqn_losses(...) of member k, batch mean     (== DQNTorchLearner's, dqn_loss.py)
     backward of sum_k loss_k                             (each member's gradient is its own loss's)
     RLlib's global-norm clipping per member              (on the member's slice)
     non-finite gradients -> finite                       (as ``TorchLearner.apply_gradients``)
