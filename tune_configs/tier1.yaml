@@ -37,6 +37,9 @@ defaults:
     entity_hiddens: [64]               # `set`: the layers each entity passes before the means
     entity_pool: mean                  # `set`: each set pooled by its `mean` over the entities in
                                        # view, or `mean_max`: the mean beside the per-feature max
+    entity_features: position          # `set`: each entity's relative `position` (and its kind), or
+                                       # `relational`: also its distance to the agent and to the
+                                       # nearest entity in view of the other kind (design.md §2.7)
     actor_lr: 1.0e-4                   # paper
     critic_lr: 1.0e-3                  # paper
     gamma: 0.95                        # MADDPG's MPE value

@@ -49,6 +49,7 @@ def _architecture(module) -> dict:
     if isinstance(pi, EntityNet):
         sizes = [m.out_features for m in pi.rho if isinstance(m, torch.nn.Linear)][:-1]
         return {"actor_hiddens": sizes, "encoder": "set", "entity_pool": pi.layout.pool,
+                "entity_features": pi.layout.features,
                 "entity_hiddens": [m.out_features for m in pi.phi if isinstance(m, torch.nn.Linear)]}  # fmt: skip
     return {"actor_hiddens": [layer.out_features for layer in actor_layers(module)[:-1]]}
 
@@ -91,6 +92,7 @@ def load_actors(folder: Path, env: EnvConfig, modules: Mapping[str, Mapping]) ->
             encoder=entry.get("encoder", "mlp"),
             entity_hiddens=entry.get("entity_hiddens"),
             entity_pool=entry.get("entity_pool", "mean"),  # a record from before the key: the mean
+            entity_features=entry.get("entity_features", "position"),  # ... and positions only
             inference_only=True,
         ).build()
         try:

@@ -29,6 +29,7 @@ ADDED_KEYS = {
     ("ddpg", "encoder"): "mlp",
     ("ddpg", "entity_hiddens"): [64],
     ("ddpg", "entity_pool"): "mean",
+    ("ddpg", "entity_features"): "position",
     ("tier1", "mode"): "two_tier",
 }
 
@@ -70,6 +71,7 @@ class DDPGSettings:
     encoder: Literal["mlp", "set"]
     entity_hiddens: tuple[int, ...]
     entity_pool: Literal["mean", "mean_max"]
+    entity_features: Literal["position", "relational"]
     actor_lr: float
     critic_lr: float
     gamma: float

@@ -36,11 +36,12 @@ def worker_module_spec(
     encoder: str = "mlp",
     entity_hiddens=None,
     entity_pool: str = "mean",
+    entity_features: str = "position",
 ):
     """The RLModuleSpec of one worker: observation Box(D), action Box(-1, 1, (2,)); layer sizes
     not given, and the activation, are DDPG's own defaults (``DDPGConfig``, the paper's);
     ``encoder`` "set": the landmarks and agents in view as sets (``entity_net``), each pooled by
-    ``entity_pool``."""
+    ``entity_pool``, each entity carrying ``entity_features``."""
     ddpg = DDPGConfig()
     return RLModuleSpec(
         module_class=DefaultDDPGTorchRLModule,
@@ -54,6 +55,7 @@ def worker_module_spec(
             "encoder": encoder,
             "entity_hiddens": list(ddpg.entity_hiddens if entity_hiddens is None else entity_hiddens),
             "entity_pool": entity_pool,
+            "entity_features": entity_features,
             "landmarks": env.num_landmarks,
         },
     )

@@ -130,6 +130,7 @@ def build_ddpg_config(cfg: Tier1Config, base: DDPGConfig | None = None, runner: 
             encoder=d.encoder,  # the observation as one vector (paper), or as sets of entities
             entity_hiddens=list(d.entity_hiddens),
             entity_pool=d.entity_pool,
+            entity_features=d.entity_features,
             landmarks=env.num_landmarks,
             **off_policy_training(d),
             updates_per_step=d.updates_per_step,

@@ -1,8 +1,9 @@
 """The worker that reads what it sees as sets of entities (``ddpg.encoder: set``): its action does
 not depend on the order of the landmarks or of the agents in its view; an entity out of view
 changes nothing and gets no gradient; the stacked update is N separate DDPG updates of it; and it
-round-trips through the inference-only workers' files. Each for both poolings of a set: its mean,
-and its mean beside its max (``ddpg.entity_pool``)."""
+round-trips through the inference-only workers' files. Each for both poolings of a set (its mean,
+and its mean beside its max: ``ddpg.entity_pool``) and both kinds of entity features (positions,
+and positions with their relations: ``ddpg.entity_features``)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
 
 from rayso.algorithms.ddpg import DDPGConfig
-from rayso.algorithms.ddpg.torch.entity_net import POOLS, EntityLayout, EntityNet
+from rayso.algorithms.ddpg.torch.entity_net import FEATURE_SETS, POOLS, EntityLayout, EntityNet
 from rayso.common.config import build, config_path, deep_merge, load_profile
 from rayso.env.config import EnvConfig
 from rayso.tier1.actors import load_actors, save_actor
@@ -28,6 +29,8 @@ D = LAYOUT.obs_dim  # 4 + 2 (L + A) = 14
 OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (D,), np.float32)
 ACT_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
 MIDS = ["m0", "m1", "m2"]
+# (entity_pool, entity_features): each pooling over positions, and relations over the mean
+VARIANTS = [*((pool, "position") for pool in POOLS), *(("mean", f) for f in FEATURE_SETS if f != "position")]
 
 
 def _obs(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -45,14 +48,14 @@ def _permute(obs: np.ndarray, landmarks, agents) -> np.ndarray:
     return np.concatenate([obs[:, :4], pairs[:, order].reshape(len(obs), -1)], axis=1)
 
 
-def _net(seed: int = 0, pool: str = "mean", **kw) -> EntityNet:
+def _net(seed: int = 0, pool: str = "mean", features: str = "position", **kw) -> EntityNet:
     torch.manual_seed(seed)
-    return EntityNet(EntityLayout(L, A, pool), [16, 8], [12], 2, torch.nn.ReLU, **kw)
+    return EntityNet(EntityLayout(L, A, pool, features), [16, 8], [12], 2, torch.nn.ReLU, **kw)
 
 
-@pytest.mark.parametrize("pool", POOLS)
-def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view(pool):
-    net, rng = _net(pool=pool), np.random.default_rng(0)
+@pytest.mark.parametrize(("pool", "features"), VARIANTS)
+def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view(pool, features):
+    net, rng = _net(pool=pool, features=features), np.random.default_rng(0)
     obs = _obs(rng, 32)
     with torch.no_grad():
         out = net(torch.from_numpy(obs))
@@ -64,9 +67,9 @@ def test_the_action_does_not_depend_on_the_order_of_the_entities_in_view(pool):
         assert not torch.allclose(net(torch.from_numpy(swapped)), out)
 
 
-@pytest.mark.parametrize("pool", POOLS)
-def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient(pool):
-    net, rng = _net(1, pool), np.random.default_rng(1)
+@pytest.mark.parametrize(("pool", "features"), VARIANTS)
+def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient(pool, features):
+    net, rng = _net(1, pool, features), np.random.default_rng(1)
     obs = _obs(rng, 16)
     obs[:, 4:].reshape(16, L + A, 2)[:, 1] = 0.0  # landmark 1 out of view everywhere
     x = torch.from_numpy(obs).requires_grad_(True)
@@ -82,7 +85,7 @@ def test_an_entity_out_of_view_changes_nothing_and_gets_no_gradient(pool):
     assert any(torch.any(p.grad != 0) for p in net.rho.parameters())
 
 
-def _learner(stacked: bool, pool: str = "mean"):
+def _learner(stacked: bool, pool: str = "mean", features: str = "position"):
     config = (
         DDPGConfig()
         .environment(observation_space=OBS_SPACE, action_space=ACT_SPACE)
@@ -91,6 +94,7 @@ def _learner(stacked: bool, pool: str = "mean"):
             encoder="set",
             entity_hiddens=[8, 6],
             entity_pool=pool,
+            entity_features=features,
             landmarks=L,
             actor_hiddens=[8],
             critic_hiddens=[9, 7],
@@ -121,12 +125,12 @@ def _batch(seed: int, n: int = 16) -> MultiAgentBatch:
     return MultiAgentBatch(cols, env_steps=n)
 
 
-@pytest.mark.parametrize("pool", POOLS)
-def test_the_stacked_update_is_n_separate_updates_of_set_workers(pool):
+@pytest.mark.parametrize(("pool", "features"), VARIANTS)
+def test_the_stacked_update_is_n_separate_updates_of_set_workers(pool, features):
     torch.manual_seed(0)
-    separate, stacked = _learner(False, pool), _learner(True, pool)
+    separate, stacked = _learner(False, pool, features), _learner(True, pool, features)
     assert isinstance(separate.module["m0"].unwrapped().pi, EntityNet)
-    assert stacked._groups[0].entity == (EntityLayout(L, A, pool), 2)
+    assert stacked._groups[0].entity == (EntityLayout(L, A, pool, features), 2)
     stacked.module.set_state(separate.module.get_state())
     start = {m: {k: v.clone() for k, v in separate.module[m].state_dict().items()} for m in MIDS}
     for step in range(5):
@@ -141,15 +145,15 @@ def test_the_stacked_update_is_n_separate_updates_of_set_workers(pool):
             torch.testing.assert_close(got[k], want[k], rtol=1e-5, atol=1e-5, msg=f"{m}.{k}")
 
 
-@pytest.mark.parametrize("pool", POOLS)
-def test_set_workers_round_trip_through_the_inference_files(tmp_path, pool):
+@pytest.mark.parametrize(("pool", "features"), VARIANTS)
+def test_set_workers_round_trip_through_the_inference_files(tmp_path, pool, features):
     env = EnvConfig(num_agents=A + 1, num_landmarks=L)
     torch.manual_seed(3)
-    spec = worker_module_spec(env, actor_hiddens=[12], encoder="set", entity_hiddens=[16, 8], entity_pool=pool)
-    module = spec.build()
+    kw = {"encoder": "set", "entity_hiddens": [16, 8], "entity_pool": pool, "entity_features": features}
+    module = worker_module_spec(env, actor_hiddens=[12], **kw).build()
     entry = {**save_actor(module, tmp_path / "actors" / "worker.npz"), "file": "actors/worker.npz"}
     assert entry["encoder"] == "set" and entry["entity_hiddens"] == [16, 8] and entry["actor_hiddens"] == [12]
-    assert entry["entity_pool"] == pool
+    assert entry["entity_pool"] == pool and entry["entity_features"] == features
     (loaded,) = load_actors(tmp_path, env, {"worker": entry}).values()
     obs = torch.from_numpy(_obs(np.random.default_rng(4), 8))
     with torch.no_grad():
@@ -168,6 +172,33 @@ def test_a_set_pooled_by_its_max_keeps_the_entity_its_mean_dilutes():
     torch.testing.assert_close(pooled, torch.tensor([3.0, -1 / 3, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="`entity_pool` must be one of mean, mean_max"):
         EntityLayout.of(D, L, "max")
+
+
+def test_relational_features_are_each_entitys_distances_to_the_agent_and_the_nearest_of_the_other_kind():
+    """Landmarks at (1, 0), (0, 2), out of view, (3, 0); agents at (1, 1), out of view: each
+    landmark's nearest agent in view is agent 0, agent 0's nearest landmark is landmark 0; the
+    agent out of view enters no minimum, and an entity out of view carries zeros."""
+    layout = EntityLayout(L, A, "mean", "relational")
+    obs = torch.zeros(1, D)
+    obs[0, 4:].view(L + A, 2)[:] = torch.tensor([[1.0, 0.0], [0.0, 2.0], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0]])
+    _, entities, mask = layout.entities(obs)
+    assert mask.tolist() == [[True, True, False, True, False]]
+    want = torch.tensor(
+        [  # |e|, nearest of the other kind in view, whether there is one
+            [1.0, 1.0, 1.0],
+            [2.0, 2**0.5, 1.0],
+            [0.0, 0.0, 0.0],
+            [2**0.5, 1.0, 1.0],
+            [0.0, 0.0, 0.0],
+        ]
+    )
+    torch.testing.assert_close(entities[0, :, 4:], want)
+    # Without the agent in view, no landmark has a neighbour of the other kind.
+    obs[0, 4 + 2 * L : 6 + 2 * L] = 0.0
+    _, entities, _ = layout.entities(obs)
+    assert torch.all(entities[0, :, 5:] == 0)
+    with pytest.raises(ValueError, match="`entity_features` must be one of position, relational"):
+        EntityLayout.of(D, L, "mean", "pairs")
 
 
 def test_a_set_encoder_with_a_centralised_critic_is_refused_by_key():

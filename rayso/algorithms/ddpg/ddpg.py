@@ -62,7 +62,7 @@ from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
     ACTIVATIONS,
     DefaultDDPGTorchRLModule,
 )
-from rayso.algorithms.ddpg.torch.entity_net import POOLS
+from rayso.algorithms.ddpg.torch.entity_net import FEATURE_SETS, POOLS
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
 from rayso.common.precision import PRECISIONS
 
@@ -90,10 +90,13 @@ class DDPGConfig(SACConfig):
         # "mlp" (paper) over the observation vector, or "set": the agent's own state beside the
         # landmarks and agents it sees as two sets (``entity_net``), the first `landmarks` pairs
         # after the own state being landmarks; `entity_hiddens` the per-entity layers;
-        # `entity_pool` how each set is pooled ("mean", or "mean_max": the mean beside the max).
+        # `entity_pool` how each set is pooled ("mean", or "mean_max": the mean beside the max);
+        # `entity_features` what each entity carries ("position", or "relational": also its
+        # distances to the agent and to the nearest entity in view of the other kind).
         self.encoder = "mlp"
         self.entity_hiddens = [64]
         self.entity_pool = "mean"
+        self.entity_features = "position"
         self.landmarks = 0
         self.actor_lr = 1e-4
         self.critic_lr = 1e-3
@@ -147,6 +150,7 @@ class DDPGConfig(SACConfig):
         encoder: str | None = NotProvided,
         entity_hiddens: Sequence[int] | None = NotProvided,
         entity_pool: str | None = NotProvided,
+        entity_features: str | None = NotProvided,
         landmarks: int | None = NotProvided,
         updates_per_step: float | None = NotProvided,
         noise_type: str | None = NotProvided,
@@ -173,6 +177,8 @@ class DDPGConfig(SACConfig):
                 landmarks and agents in view, ``entity_net``); "set" is decentralised only.
             entity_hiddens: Per-entity layer sizes of the "set" encoder.
             entity_pool: How the "set" encoder pools each set: "mean" or "mean_max".
+            entity_features: What each entity carries in the "set" encoder: "position" or
+                "relational".
             landmarks: How many entity pairs after the own state are landmarks ("set").
             updates_per_step: Gradient updates per sampled env step (e.g. 1.0: one update
                 per step; 1/50: one update per 50-step game). None: RLlib's native ratio.
@@ -202,6 +208,7 @@ class DDPGConfig(SACConfig):
             ("encoder", encoder),
             ("entity_hiddens", entity_hiddens),
             ("entity_pool", entity_pool),
+            ("entity_features", entity_features),
             ("landmarks", landmarks),
             ("updates_per_step", updates_per_step),
             ("noise_type", noise_type),
@@ -252,6 +259,9 @@ class DDPGConfig(SACConfig):
                 raise ValueError("`encoder` = set is decentralised: drop `centralised_critic`")
             if self.entity_pool not in POOLS:
                 raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {self.entity_pool!r}")
+            if self.entity_features not in FEATURE_SETS:
+                choices, got = ", ".join(FEATURE_SETS), self.entity_features
+                raise ValueError(f"`entity_features` must be one of {choices}, got {got!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"`activation` must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("actor_lr", "critic_lr"):
@@ -317,6 +327,7 @@ class DDPGConfig(SACConfig):
             "encoder": self.encoder,
             "entity_hiddens": list(self.entity_hiddens),
             "entity_pool": self.entity_pool,
+            "entity_features": self.entity_features,
             "landmarks": self.landmarks,
             "noise_type": self.noise_type,
             "noise_schedule": self.noise_schedule,

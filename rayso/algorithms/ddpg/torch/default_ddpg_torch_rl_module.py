@@ -52,7 +52,8 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         obs_dim = int(np.prod(self.observation_space.shape))
         self.action_dim = int(np.prod(self.action_space.shape))
         if cfg.get("encoder", "mlp") == "set":  # what it sees as sets of entities (entity_net)
-            layout = EntityLayout.of(obs_dim, int(cfg["landmarks"]), cfg.get("entity_pool", "mean"))
+            pool, features = cfg.get("entity_pool", "mean"), cfg.get("entity_features", "position")
+            layout = EntityLayout.of(obs_dim, int(cfg["landmarks"]), pool, features)
             act, entity = ACTIVATIONS[cfg["activation"]], list(cfg["entity_hiddens"])
             self.pi = EntityNet(layout, entity, list(cfg["actor_hiddens"]), self.action_dim, act)
             if not self.inference_only:

@@ -14,6 +14,17 @@ With ``pool`` "mean_max" each set also gives its per-feature max over the entiti
 beside its mean (PointNet's pooling, Qi et al. 2017), [mean, max] per set: a mean dilutes the
 nearest entity among many, a max keeps it. Both are invariant to the order of the entities.
 
+With ``features`` "relational" each entity in view also carries its distance to the agent and
+its distance to the nearest entity in view of the other kind (for a landmark, the nearest other
+agent; for an agent, the nearest landmark), with a flag saying whether there is one:
+
+    entity e -> (dx, dy, is_landmark, is_agent, |e|, min_f |e - f|, any f in view)
+
+Two separate means cannot tell which landmark another agent already covers; these can (a
+landmark nearer to the agent than to any other agent in view is the agent's to take). They are
+computed from the agent's own observation (execution stays decentralised), are invariant to the
+order of the entities, and an entity out of view enters no other entity's minimum.
+
 ``extra`` is what follows the observation in the input (the action, in the critic). An entity
 out of view is all zeros (the world writes it so) and is masked out of the means: it changes
 nothing and gets no gradient. A set with no entity in view pools to zeros.
@@ -31,7 +42,7 @@ from torch import nn
 
 OWN = 4  # own velocity and position
 POOLS = ("mean", "mean_max")  # how each set of entities is pooled
-FEATURES = 4  # per entity: dx, dy, is_landmark, is_agent
+FEATURE_SETS = {"position": 4, "relational": 7}  # per entity: dx, dy, is_landmark, is_agent [, 3 distances]
 
 
 @dataclass(frozen=True)
@@ -41,6 +52,11 @@ class EntityLayout:
     landmarks: int
     agents: int
     pool: str = "mean"  # POOLS
+    features: str = "position"  # FEATURE_SETS
+
+    @property
+    def feature_width(self) -> int:
+        return FEATURE_SETS[self.features]
 
     @property
     def obs_dim(self) -> int:
@@ -51,23 +67,46 @@ class EntityLayout:
         return 2 * h * (2 if self.pool == "mean_max" else 1)
 
     @classmethod
-    def of(cls, obs_dim: int, landmarks: int, pool: str = "mean") -> EntityLayout:
+    def of(cls, obs_dim: int, landmarks: int, pool: str = "mean", features: str = "position") -> EntityLayout:
         agents, rest = divmod(obs_dim - OWN - 2 * landmarks, 2)
         if agents < 0 or rest:
             raise ValueError(f"an observation of {obs_dim} values does not hold {landmarks} landmarks' positions")
         if pool not in POOLS:
             raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {pool!r}")
-        return cls(landmarks, agents, pool)
+        if features not in FEATURE_SETS:
+            raise ValueError(f"`entity_features` must be one of {', '.join(FEATURE_SETS)}, got {features!r}")
+        return cls(landmarks, agents, pool, features)
 
     def entities(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """obs (..., D + extra) -> own (..., 4), entities (..., E, 4) with their type, mask (..., E)."""
+        """obs (..., D + extra) -> own (..., 4), entities (..., E, feature_width) with their type,
+        mask (..., E)."""
         e = self.landmarks + self.agents
         pos = obs[..., OWN : self.obs_dim].reshape(*obs.shape[:-1], e, 2)
+        mask = (pos != 0).any(dim=-1)
         kind = torch.zeros(e, 2, dtype=obs.dtype)
         kind[: self.landmarks, 0] = 1.0
         kind[self.landmarks :, 1] = 1.0
-        features = torch.cat([pos, kind.expand(*pos.shape[:-1], 2)], dim=-1)
-        return obs[..., :OWN], features, (pos != 0).any(dim=-1)
+        parts = [pos, kind.expand(*pos.shape[:-1], 2)]
+        if self.features == "relational":
+            parts.append(self._relations(pos, mask))
+        return obs[..., :OWN], torch.cat(parts, dim=-1), mask
+
+    def _relations(self, pos: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(..., E, 2), (..., E) -> (..., E, 3): each entity's distance to the agent, to the
+        nearest entity in view of the other kind, and whether there is one (else 0, 0)."""
+        lm, ag = pos[..., : self.landmarks, :], pos[..., self.landmarks :, :]
+        m_l, m_a = mask[..., : self.landmarks], mask[..., self.landmarks :]
+        # Pairwise distances (..., L, A); a pair with an entity out of view is +inf, so it is never
+        # a minimum and passes no gradient. The epsilon keeps the gradient of a zero distance finite.
+        gap = lm.unsqueeze(-2) - ag.unsqueeze(-3)
+        dist = torch.sqrt((gap * gap).sum(dim=-1) + 1e-12)
+        pair = m_l.unsqueeze(-1) & m_a.unsqueeze(-2)
+        dist = dist.masked_fill(~pair, float("inf"))
+        nearest = torch.cat([dist.amin(dim=-1), dist.amin(dim=-2)], dim=-1)  # (..., E)
+        found = torch.isfinite(nearest)
+        nearest = torch.where(found, nearest, torch.zeros_like(nearest))
+        own = torch.sqrt((pos * pos).sum(dim=-1) + 1e-12) * mask.to(pos.dtype)
+        return torch.stack([own, nearest, found.to(pos.dtype)], dim=-1)
 
     def pooled(self, h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """h (..., E, H), mask (..., E) -> (..., pooled_width(H)): the landmarks in view pooled,
@@ -112,7 +151,7 @@ class EntityNet(nn.Module):
         if not entity_hiddens:
             raise ValueError("a set encoder needs at least one entity layer (`ddpg.entity_hiddens`)")
         self.layout = layout
-        self.phi = _mlp(FEATURES, list(entity_hiddens), None, activation)
+        self.phi = _mlp(layout.feature_width, list(entity_hiddens), None, activation)
         self.rho = _mlp(OWN + layout.pooled_width(entity_hiddens[-1]) + extra, list(hiddens), out, activation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -128,9 +167,9 @@ def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.T
     n, b = x.shape[:2]
     own, entities, mask = layout.entities(x)
     e = entities.shape[2]
-    h = run_mlp(layers[:phi_layers], entities.reshape(n, b * e, FEATURES), False).float()
+    h = run_mlp(layers[:phi_layers], entities.reshape(n, b * e, layout.feature_width), False).float()
     pooled = layout.pooled(h.reshape(n, b, e, -1), mask)
     return run_mlp(layers[phi_layers:], torch.cat([own, pooled, x[..., layout.obs_dim :]], dim=-1), True)
 
 
-__all__ = ["POOLS", "EntityLayout", "EntityNet", "stacked_entity_net"]
+__all__ = ["FEATURE_SETS", "POOLS", "EntityLayout", "EntityNet", "stacked_entity_net"]
