@@ -170,6 +170,17 @@ profiles:
     extends: quick_n12_set           # the same design ...
     tier1: {profile: quick_n24_set}  # ... at N = L = 24
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
+  # The same studies over set workers whose entities carry their relations (tier1.yaml's
+  # quick_n6_relational: design.md §2.7), with the same set manager.
+  quick_n6_relational:
+    extends: quick_n6_set
+    tier1: {profile: quick_n6_relational}
+  quick_n12_relational:
+    extends: quick_n12_set
+    tier1: {profile: quick_n12_relational}
+  quick_n24_relational:
+    extends: quick_n24_set
+    tier1: {profile: quick_n24_relational}
   # Joint learning, the paper's counterpart (design.md §3.4): the quick workers and manager
   # trained together in one run per draw, at the quick study's budget, evaluated as the quick
   # study is at the one setting its manager learns (w = 1, the paper's costs); paired with

@@ -113,6 +113,20 @@ profiles:
       num_agents: 24        # twenty-four workers ...
       num_landmarks: 24     # ... and twenty-four landmarks
       arena: 2.82842712     # sqrt(24 / 3)
+  # The same shared set module with each entity's relations to the others in view
+  # (ddpg.entity_features, design.md §2.7). Measured at N = 6 (one run, 1,000 held-out games,
+  # beside three other runs): regret none / vision / comm / both 84.9 / 80.0 / 83.7 / 83.9, against
+  # 109.8 / 112.4 / 103.5 / 109.9 for the positions alone and 114.7 / 81.0 / 112.9 / 68.7 for the
+  # scripted coordinating worker.
+  quick_n6_relational:      # N = L = 6
+    extends: quick_n6_set   # the N = 6 set module ...
+    ddpg: {entity_features: relational}   # ... whose entities carry their relations
+  quick_n12_relational:     # N = L = 12
+    extends: quick_n12_set
+    ddpg: {entity_features: relational}
+  quick_n24_relational:     # N = L = 24
+    extends: quick_n24_set
+    ddpg: {entity_features: relational}
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one
