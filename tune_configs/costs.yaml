@@ -52,8 +52,8 @@ profiles:
   quick_n12_set: {extends: quick_n12}                  # ... at N = 12 ...
   quick_n24_set: {extends: quick, cost_scale: 8.0}     # ... and at N = 24: eight times the prices
   quick_n6_relational: {extends: quick_n6_set}         # the same over relational set workers
-  quick_n12_relational: {extends: quick_n12_set}
-  quick_n24_relational: {extends: quick_n24_set}
+  quick_n12_relational: {extends: quick_n12_set}       # ... at N = 12 ...
+  quick_n24_relational: {extends: quick_n24_set}       # ... and at N = 24
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}
   paper_maddpg: {extends: paper}   # the same grid over the paper_maddpg workers (sweep.yaml)

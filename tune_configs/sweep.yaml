@@ -172,15 +172,15 @@ profiles:
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
   # The same studies over set workers whose entities carry their relations (tier1.yaml's
   # quick_n6_relational: design.md §2.7), with the same set manager.
-  quick_n6_relational:
-    extends: quick_n6_set
-    tier1: {profile: quick_n6_relational}
-  quick_n12_relational:
-    extends: quick_n12_set
-    tier1: {profile: quick_n12_relational}
-  quick_n24_relational:
-    extends: quick_n24_set
-    tier1: {profile: quick_n24_relational}
+  quick_n6_relational:               # six workers
+    extends: quick_n6_set            # the N = 6 set study ...
+    tier1: {profile: quick_n6_relational}    # ... over relational set workers
+  quick_n12_relational:              # twelve workers
+    extends: quick_n12_set           # the N = 12 set study ...
+    tier1: {profile: quick_n12_relational}   # ... over relational set workers
+  quick_n24_relational:              # twenty-four workers
+    extends: quick_n24_set           # the N = 24 set study ...
+    tier1: {profile: quick_n24_relational}   # ... over relational set workers
   # Joint learning, the paper's counterpart (design.md §3.4): the quick workers and manager
   # trained together in one run per draw, at the quick study's budget, evaluated as the quick
   # study is at the one setting its manager learns (w = 1, the paper's costs); paired with

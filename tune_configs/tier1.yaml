@@ -122,11 +122,11 @@ profiles:
     extends: quick_n6_set   # the N = 6 set module ...
     ddpg: {entity_features: relational}   # ... whose entities carry their relations
   quick_n12_relational:     # N = L = 12
-    extends: quick_n12_set
-    ddpg: {entity_features: relational}
+    extends: quick_n12_set  # the N = 12 set module ...
+    ddpg: {entity_features: relational}   # ... whose entities carry their relations
   quick_n24_relational:     # N = L = 24
-    extends: quick_n24_set
-    ddpg: {entity_features: relational}
+    extends: quick_n24_set  # the N = 24 set module ...
+    ddpg: {entity_features: relational}   # ... whose entities carry their relations
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one

@@ -41,8 +41,8 @@ profiles:
   quick_n12_set: {extends: quick_n12}                  # ... at N = 12 ...
   quick_n24_set: {extends: quick, cost_scale: 8.0}     # ... and at N = 24: eight times the prices
   quick_n6_relational: {extends: quick_n6_set}         # the same over relational set workers
-  quick_n12_relational: {extends: quick_n12_set}
-  quick_n24_relational: {extends: quick_n24_set}
+  quick_n12_relational: {extends: quick_n12_set}       # ... at N = 12 ...
+  quick_n24_relational: {extends: quick_n24_set}       # ... and at N = 24
   # Joint learning (sweep.yaml's joint_quick): its manager's one setting, w = 1.
   joint_quick: {extends: quick, w_logspace: null, w: [1.0], note: "w = 1, the joint manager's setting"}
   # The paper's study.
