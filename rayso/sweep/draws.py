@@ -24,6 +24,7 @@ import shutil
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from time import perf_counter
 from typing import Any
 
 import pandas as pd
@@ -96,18 +97,23 @@ def train_missing_workers(plans: list[SweepPlan], missing: list[SweepPlan], verb
 class BackgroundWorkers:
     """``train_missing_workers`` on a thread of the driver, so that each draw's study starts as
     soon as its workers are exported (``wait``) while the other draws still train: their Tier II
-    trials take the cores the last Tier I trials leave idle. Ray is up and shared by both."""
+    trials take the cores the last Tier I trials leave idle. Ray is up and shared by both.
+    ``wall_s``: the wall seconds of that training, once it has ended."""
 
     def __init__(self, plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool = False) -> None:
         self.error: BaseException | None = None
+        self.wall_s: float | None = None
         self.thread = threading.Thread(target=self._run, args=(plans, missing, verbose), daemon=True)
         self.thread.start()
 
     def _run(self, plans: list[SweepPlan], missing: list[SweepPlan], verbose: bool) -> None:
+        start = perf_counter()
         try:
             train_missing_workers(plans, missing, verbose)
         except BaseException as err:  # re-raised in the driver's thread by ``wait``
             self.error = err
+        finally:
+            self.wall_s = round(perf_counter() - start, 1)
 
     def wait(self, p: SweepPlan, poll_s: float = 1.0) -> None:
         """Return once draw ``p``'s workers are exported (its Tier I table, written last, exists);

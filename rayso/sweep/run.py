@@ -689,6 +689,8 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
             ray.shutdown()
     if len(plans) > 1 and not errors:
         run_times = {"total_s": round(time.time() - t0, 1), "draws_trained": [p.draw for p in missing]}
+        if background is not None:  # the draws' Tier I trained together: one time for all of them
+            run_times["tier1_train_s"] = background.wall_s
         write_combined(plans, {**run_times, "draws_kept": kept})
     if errors:
         sys.stdout.flush()

@@ -779,6 +779,28 @@ def test_a_matching_or_named_checkpoint_is_used(tmp_path):
     validate(p)  # named with --workers: used as it is
 
 
+def test_the_draws_trained_together_are_timed_once_for_all(monkeypatch):
+    """BackgroundWorkers times the Tier I training of the missing draws, from its start to its
+    end (a faked clock), also when it fails."""
+    from rayso.sweep import draws
+
+    clock = iter([100.0, 142.5, 200.0, 203.0])
+    monkeypatch.setattr(draws, "perf_counter", lambda: next(clock))
+    monkeypatch.setattr(draws, "train_missing_workers", lambda *a: None)
+    ok = draws.BackgroundWorkers([], [])
+    ok.join()
+    assert ok.wall_s == 42.5
+
+    def fail(*a):
+        raise RuntimeError("no workers")
+
+    monkeypatch.setattr(draws, "train_missing_workers", fail)
+    failed = draws.BackgroundWorkers([], [])
+    with pytest.raises(RuntimeError, match="no workers"):
+        failed.join()
+    assert failed.wall_s == 3.0
+
+
 def test_the_study_of_all_draws_times_each_draw_by_its_own_timings(tmp_path):
     """Each draw's stage times come from its own timings.json (a draw an earlier run finished
     included); a draw without one is listed with no times, not skipped."""
