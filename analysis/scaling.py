@@ -43,7 +43,8 @@ def _workers(config: dict) -> str:
     """How a study's workers are built, in the words of its Tier I config."""
     tier1, ddpg = config.get("tier1", {}), config.get("ddpg", {})
     if ddpg.get("encoder") == "set":
-        return f"shared, sets ({ddpg.get('entity_pool') or 'mean'})"
+        pool, features = ddpg.get("entity_pool") or "mean", ddpg.get("entity_features") or "position"
+        return f"shared, sets ({pool}{', relational' if features == 'relational' else ''})"
     kind = "shared" if tier1.get("shared") else "independent"
     return kind + (", central critic" if ddpg.get("centralised_critic") else "")
 

@@ -93,3 +93,9 @@ def test_a_folder_without_a_manifest_is_named(tmp_path, capsys):
     assert scaling.main([str(tmp_path / "n6"), str(tmp_path / "empty")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and str(tmp_path / "empty") in err and "manifest.json" in err
+
+
+def test_the_workers_column_names_the_set_workers_pooling_and_features():
+    assert scaling._workers({"ddpg": {"encoder": "set"}}) == "shared, sets (mean)"
+    relational = {"ddpg": {"encoder": "set", "entity_pool": "mean", "entity_features": "relational"}}
+    assert scaling._workers(relational) == "shared, sets (mean, relational)"
