@@ -19,7 +19,6 @@ draws' tables.
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import threading
 from collections.abc import Callable
@@ -138,7 +137,7 @@ def finished(p: SweepPlan) -> bool:
     path = p.results / RECORD_FILE
     if not path.is_file() or not (p.workers / WORKERS_MANIFEST).is_file():
         return False
-    record = json.loads(path.read_text())
+    record = read_json(path)
     return (
         not record.get("errored")
         and record.get("experiments") == {g: p.experiment_name(g) for g in p.points}

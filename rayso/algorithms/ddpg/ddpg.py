@@ -62,7 +62,7 @@ from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import (
     ACTIVATIONS,
     DefaultDDPGTorchRLModule,
 )
-from rayso.algorithms.ddpg.torch.entity_net import FEATURE_SETS, POOLS
+from rayso.algorithms.ddpg.torch.entity_net import check_choices
 from rayso.algorithms.ddpg.torch.stacked_ddpg_torch_learner import StackedDDPGTorchLearner
 from rayso.common.precision import PRECISIONS
 
@@ -257,11 +257,7 @@ class DDPGConfig(SACConfig):
                 raise ValueError(f"`entity_hiddens` must be a non-empty list of positive ints, got {sizes}")
             if self.centralised_critic:
                 raise ValueError("`encoder` = set is decentralised: drop `centralised_critic`")
-            if self.entity_pool not in POOLS:
-                raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {self.entity_pool!r}")
-            if self.entity_features not in FEATURE_SETS:
-                choices, got = ", ".join(FEATURE_SETS), self.entity_features
-                raise ValueError(f"`entity_features` must be one of {choices}, got {got!r}")
+            check_choices(self.entity_pool, self.entity_features)
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"`activation` must be one of {', '.join(ACTIVATIONS)}, got {self.activation!r}")
         for name in ("actor_lr", "critic_lr"):

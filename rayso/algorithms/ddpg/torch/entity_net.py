@@ -45,6 +45,13 @@ POOLS = ("mean", "mean_max")  # how each set of entities is pooled
 FEATURE_SETS = {"position": 4, "relational": 7}  # per entity: dx, dy, is_landmark, is_agent [, 3 distances]
 
 
+def check_choices(pool: str, features: str) -> None:
+    """Raise a ValueError naming the key if ``pool`` or ``features`` is not one of its choices."""
+    for key, got, choices in (("entity_pool", pool, POOLS), ("entity_features", features, FEATURE_SETS)):
+        if got not in choices:
+            raise ValueError(f"`{key}` must be one of {', '.join(choices)}, got {got!r}")
+
+
 @dataclass(frozen=True)
 class EntityLayout:
     """Where the entities lie in an observation: ``landmarks`` then ``agents`` pairs after OWN."""
@@ -71,10 +78,7 @@ class EntityLayout:
         agents, rest = divmod(obs_dim - OWN - 2 * landmarks, 2)
         if agents < 0 or rest:
             raise ValueError(f"an observation of {obs_dim} values does not hold {landmarks} landmarks' positions")
-        if pool not in POOLS:
-            raise ValueError(f"`entity_pool` must be one of {', '.join(POOLS)}, got {pool!r}")
-        if features not in FEATURE_SETS:
-            raise ValueError(f"`entity_features` must be one of {', '.join(FEATURE_SETS)}, got {features!r}")
+        check_choices(pool, features)
         return cls(landmarks, agents, pool, features)
 
     def entities(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -172,4 +176,4 @@ def stacked_entity_net(layout: EntityLayout, phi_layers: int, layers, x: torch.T
     return run_mlp(layers[phi_layers:], torch.cat([own, pooled, x[..., layout.obs_dim :]], dim=-1), True)
 
 
-__all__ = ["FEATURE_SETS", "POOLS", "EntityLayout", "EntityNet", "stacked_entity_net"]
+__all__ = ["FEATURE_SETS", "POOLS", "EntityLayout", "EntityNet", "check_choices", "stacked_entity_net"]
