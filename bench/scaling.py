@@ -13,6 +13,8 @@ Columns (all per game, i.e. per 50 steps of one world, measured on 64 worlds ste
   (actor 256x128, critic 512x512x256, batch 256 per module, Adam, target actor and critic,
   Polyak); ``shared`` = one module for all agents (``tier1.shared``) on the same path; ``shared
   set`` = that module reading its view as sets of entities (``ddpg.encoder: set``, design.md §2.7);
+  ``relational``: the same with each entity's relations to the others in view
+  (``ddpg.entity_features: relational``: L x (N - 1) pair distances per observation);
 - Tier II trial: sampling through ``ManagerEnvRunner`` (untrained workers of the Tier I
   architecture, the manager's Q module exploring) + the game's 1.5625 DQN updates (the Tier II
   Learner at one member, ``StackedDQNTorchLearner.stacked_update``, Q 256x128 on the N * D
@@ -99,8 +101,8 @@ def env_parts(env, worlds: int, games: int) -> dict[str, tuple]:
 
 
 def ddpg_update(env):
-    """The Tier I update of one game at the paper's sizes: (independent, shared, shared set)
-    callables, each a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso
+    """The Tier I update of one game at the paper's sizes: (independent, shared, shared set,
+    shared set relational) callables, each a replay draw + ``LearnerGroup.update`` on the algorithm ``rayso
     train-workers`` builds."""
     from ray.rllib.policy.sample_batch import MultiAgentBatch, SampleBatch
 
@@ -108,7 +110,8 @@ def ddpg_update(env):
     from rayso.tier1.train import build_ddpg_config
 
     calls = []
-    for shared, encoder in ((False, "mlp"), (True, "mlp"), (True, "set")):
+    variants = ((False, "mlp", "position"), (True, "mlp", "position"), (True, "set", "position"))
+    for shared, encoder, features in (*variants, (True, "set", "relational")):
         cfg = Tier1Config.load("paper")
         cfg = dataclasses.replace(
             cfg,
@@ -117,7 +120,12 @@ def ddpg_update(env):
             ),
             tier1=dataclasses.replace(cfg.tier1, torch_threads=1, shared=shared),
             ddpg=dataclasses.replace(
-                cfg.ddpg, fast_path=True, learning_starts=0, initial_random_steps=0, encoder=encoder
+                cfg.ddpg,
+                fast_path=True,
+                learning_starts=0,
+                initial_random_steps=0,
+                encoder=encoder,
+                entity_features=features,
             ),
         )
         algo = build_ddpg_config(cfg).build_algo()
@@ -207,12 +215,13 @@ def main() -> None:
     best: dict[tuple[int, str], float] = {}
     for _ in range(args.rounds):
         for n in sizes:
-            (ddpg, ddpg_shared, ddpg_set), sample, update, games_per_sample, _, pieces, set_parts = parts[n]
+            (ddpg, ddpg_shared, ddpg_set, ddpg_rel), sample, update, games_per_sample, _, pieces, set_parts = parts[n]
             set_sample, set_update, set_games, _ = set_parts
             for key, fn, per in (
                 ("ddpg", ddpg, 1),
                 ("ddpg shared", ddpg_shared, 1),
                 ("ddpg set", ddpg_set, 1),
+                ("ddpg relational", ddpg_rel, 1),
                 ("sample", sample, games_per_sample),
                 ("update", update, args.tier2_updates),
                 ("set sample", set_sample, set_games),
@@ -229,6 +238,7 @@ def main() -> None:
                 "tier1 independent": best[n, "ddpg"],
                 "tier1 shared": best[n, "ddpg shared"],
                 "tier1 shared set": best[n, "ddpg set"],
+                "tier1 relational": best[n, "ddpg relational"],
                 "tier2 sampling": best[n, "sample"],
                 "tier2 updates": best[n, "update"] * per_game,
             }
@@ -243,6 +253,7 @@ def main() -> None:
         "tier1 independent",
         "tier1 shared",
         "tier1 shared set",
+        "tier1 relational",
         "tier2 sampling",
         "tier2 updates",
         "tier2 trial",
