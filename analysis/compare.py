@@ -24,6 +24,11 @@ Refused, before anything is written, with a ``ValueError`` naming what differs: 
 a file the comparison needs; studies not evaluated on the same held-out games (the Figs 3–4
 games, or the games of a shared setting at a draw); studies of other draws; studies that share
 no grid setting.
+
+``--draw K`` compares draw K of each study alone (``at_draw``): a study of one draw is its draw 0,
+so ``--draw 0`` pairs a one-draw study with draw 0 of a study of several. A study's rule tree and
+Tier I table describe its draw 0 and are shown only at draw 0; the claims are each study's own
+verdicts at that draw.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import matplotlib
@@ -112,6 +117,31 @@ def load_study(folder: str | os.PathLike) -> Study:
         across_draws(folder, tier1_section(folder)),
         summary,
         with_draw(pd.read_csv(curves)) if curves is not None and curves.is_file() else None,
+    )
+
+
+def at_draw(study: Study, k: int) -> Study:
+    """Draw ``k`` of ``study`` alone: its games, summary, option steps and curves at that draw, and
+    its claims as judged at that draw; the rule tree and the Tier I table (draw 0's) only if k is 0."""
+    if k not in draws_of(study):
+        raise ValueError(f"`{study.folder}` has no draw {k} (its draws: {', '.join(map(str, draws_of(study)))})")
+    one = lambda frame: frame if frame is None or DRAW not in frame else frame[frame[DRAW] == k]  # noqa: E731
+    heuristics = dict(study.heuristics)
+    per_draw = heuristics.get("claims_per_draw")
+    if per_draw:  # a study of several draws: each draw's own verdicts, in claim order
+        heuristics["claims"] = [{"id": i, "status": v} for i, v in enumerate(per_draw[draws_of(study).index(k)], 1)]
+    if k != 0:
+        heuristics = {key: v for key, v in heuristics.items() if key not in ("tree", "units")}
+    return replace(
+        study,
+        name=f"{study.name} (draw {k})" if len(draws_of(study)) > 1 else study.name,
+        games=one(study.games),
+        option_by_step=one(with_draw(study.option_by_step)),
+        tier1=study.tier1 if k == 0 else None,
+        tier1_draws=None,
+        summary=one(study.summary),
+        curves=one(study.curves),
+        heuristics=heuristics,
     )
 
 
@@ -495,9 +525,14 @@ def _tree_lines(name: str, tree: dict) -> list[str]:
     ]
 
 
-def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
-    """Check, then write compare.csv, compare.md and the figure under ``out``; their paths."""
+def compare(
+    a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.PathLike, draw: int | None = None
+) -> list[Path]:
+    """Check, then write compare.csv, compare.md and the figure under ``out``; their paths. With
+    ``draw``, draw ``draw`` of each study alone."""
     a, b = load_study(a_dir), load_study(b_dir)
+    if draw is not None:
+        a, b = at_draw(a, draw), at_draw(b, draw)
     shared = check_comparable(a, b)
     paired = {key: _pairs(a, b, key) for key in shared}  # the games of each setting and draw, paired once
     rows = setting_rows(paired)
@@ -515,7 +550,7 @@ def compare(a_dir: str | os.PathLike, b_dir: str | os.PathLike, out: str | os.Pa
 
 def main(args: argparse.Namespace) -> list[Path]:
     out = args.out or Path("results") / f"compare_{Path(args.a).name}_{Path(args.b).name}"
-    written = compare(args.a, args.b, out)
+    written = compare(args.a, args.b, out, getattr(args, "draw", None))
     for p in written:
         print(p)
     return written

@@ -195,6 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("a", help="results folder of study A (results/<profile> or docs/results/<profile>)")
     p.add_argument("b", help="results folder of study B")
     p.add_argument("--out", default=None, help="output folder (default results/compare_<A>_<B>)")
+    p.add_argument(
+        "--draw", type=int, default=None, help="compare draw K of each study alone (a one-draw study is its draw 0)"
+    )
     p.set_defaults(func=_compare)
 
     p = sub.add_parser(

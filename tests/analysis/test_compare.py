@@ -311,3 +311,31 @@ def test_the_workers_of_both_studies_are_compared_draw_by_draw(tmp_path):
     assert vision[0].startswith("+8.0 [") and vision[1].startswith("+6.0 [")  # means over draws 10..6, 8..4
     assert vision[2:] == ["-2.0 [-2.0, -2.0]", "+2.0 [+2.0, +2.0] |"]  # the draws' own spread cancels
     assert both[0] == both[1] and both[2:] == ["+0.0 [+0.0, +0.0]", "+0.0 [+0.0, +0.0] |"]
+
+
+def test_draw_k_of_each_study_alone(tmp_path, capsys):
+    """`--draw K` compares draw K of each study: a one-draw study (its draw 0) against draw 0 of a
+    study of three, or draw 2 of two studies of three, with each study's own verdicts at that draw
+    and the rule tree (draw 0's) only at draw 0; a draw a study lacks is refused, naming it."""
+    one = _plant(tmp_path, "one")
+    a = _plant_draws(tmp_path, "a", draws=3)
+    b = _plant_draws(tmp_path, "b", draws=3, shift={"weight_ratio_00": -3.0})
+    heuristics = json.loads((b / "heuristics.json").read_text())
+    per_draw = [["pass"] * 7, ["fail"] * 7, ["not decidable"] * 7]
+    (b / "heuristics.json").write_text(json.dumps(heuristics | {"claims_per_draw": per_draw}))
+    for first, k, out in ((one, 0, tmp_path / "cmp0"), (a, 2, tmp_path / "cmp2")):
+        assert main(["compare", str(first), str(b), "--draw", str(k), "--out", str(out)]) == 0
+        rows = pd.read_csv(out / TABLE_FILE)
+        planted = rows.set_index(["grid", "w"]).loc[("weight_ratio", 0.1)]
+        assert planted["draws"] == 1 and planted["verdict"] == "B better"
+        assert planted["score_diff"] == pytest.approx(-3.0, abs=0.3)  # draw 2's own shift cancels in B − A
+        text = (out / REPORT_FILE).read_text()
+        assert f"`b (draw {k})` (B)" in text.splitlines()[0]
+        claims = [line.rsplit(" | ", 2)[-1] for line in text.splitlines() if line.startswith("| 1 | The learned")]
+        assert claims == [f"{per_draw[k][0]} |"]
+        assert ("option: both   (b0)" in text) == (k == 0)
+    capsys.readouterr()
+    out = tmp_path / "cmp1"
+    _refused(
+        capsys, ["compare", str(one), str(b), "--draw", "1", "--out", str(out)], out, "has no draw 1 (its draws: 0)"
+    )
