@@ -9,7 +9,7 @@
 #     'cd /mnt/efs/rayso && rayso sweep --profile quick_n12 --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0 --bundle-size 1'
 #                                            # or the N = 12 study (docs/scaling.md)
 #   ray exec cluster/aws.yaml --tmux \
-#     'cd /mnt/efs/rayso && rayso sweep --profile quick_n24_set --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0 --bundle-size 1'
+#     'cd /mnt/efs/rayso && rayso sweep --profile quick_n24_relational --storage-path s3://YOUR-BUCKET/rayso/sweep --max-concurrent-trials 0 --bundle-size 1'
 #                                            # or the scaling design at N = 24, three draws
 #   ray dashboard cluster/aws.yaml           # the dashboard on http://127.0.0.1:8265 over SSH
 #   ray attach cluster/aws.yaml --tmux       # back to the sweep's console
@@ -28,11 +28,12 @@
 # and hosts the driver, the Figs 3-4 evaluation and the report. The N = 12 study (profile
 # `quick_n12`: twelve workers sharing one module, 12,000 Tier I games, then two grids of 11
 # trials of 3,000 games, one grid after the other) runs each grid's 11 trials one setting each
-# (`--bundle-size 1`) at once on one of them. The scaling design at N = 24 (`quick_n24_set`, three
-# draws; docs/scaling.md's cost per stage): its three Tier I draws train at once, one CPU each
-# (about 25-30 min: 12,000 games at ~0.12 s), then each draw's study runs its grids' 11 settings
-# at once (about 5 min of training and 1 of evaluation per setting, ~1 GB of replay each): about
-# 75 minutes on one worker node, which three draws' Tier I and one grid at a time keep busy.
+# (`--bundle-size 1`) at once on one of them. The scaling design at N = 24 (`quick_n24_relational`:
+# relational set workers and the set manager, three draws; docs/scaling.md's cost per stage): its
+# three Tier I draws train at once, one CPU each (about 40-50 min: 12,000 games at ~0.2 s, from
+# 0.14 s measured at N = 12), then each draw's study runs its grids' 11 settings at once (about
+# 5 min of training and 1 of evaluation per setting, ~1 GB of replay each): about 90 minutes on
+# one worker node, which three draws' Tier I and one grid at a time keep busy.
 cluster_name: rayso-paper
 
 max_workers: 3

@@ -130,13 +130,13 @@ def test_launcher_commands_in_the_recipe_parse(aws):
     text = (CLUSTER / "aws.yaml").read_text()
     lines = [l for l in text.splitlines() if "rayso sweep" in l]
     runs = {a.profile: a for a in (_sweep_args(l.strip("# '").replace("'", "")) for l in lines)}
-    assert set(runs) == {"paper", "quick_n12", "quick_n24_set"}
+    assert set(runs) == {"paper", "quick_n12", "quick_n24_relational"}
     workers = [t for name, t in aws["available_node_types"].items() if name != aws["head_node_type"]]
     cpus = sum(t["max_workers"] * t["resources"]["CPU"] for t in workers)
     for args in runs.values():
         assert args.storage_path.startswith("s3://") and _all_at_once(args)
         assert cpus >= _tune_trials(args)
-    for profile, n in (("quick_n12", 12), ("quick_n24_set", 24)):
+    for profile, n in (("quick_n12", 12), ("quick_n24_relational", 24)):
         assert runs[profile].bundle_size == 1 and _tune_trials(runs[profile]) == 11  # one CPU per setting
         assert plan(profile).tier1_config().env.num_agents == n
 
