@@ -15,7 +15,10 @@ from rayso.tier1.workers import load_workers
 
 DOCS = REPO / "docs" / "results"
 # the studies whose workers are published
-PUBLISHED = ("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12")
+PUBLISHED = (
+    *("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12"),
+    *("quick_n6_set_draws3", "quick_n6_relational_draws3"),  # draw 0's workers of a study of three draws
+)
 
 
 @pytest.mark.parametrize("profile", PUBLISHED)
