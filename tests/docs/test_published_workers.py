@@ -18,6 +18,7 @@ DOCS = REPO / "docs" / "results"
 PUBLISHED = (
     *("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12"),
     *("quick_n6_set_draws3", "quick_n6_relational_draws3"),  # draw 0's workers of a study of three draws
+    "quick_n12_relational",
 )
 
 
