@@ -114,10 +114,10 @@ profiles:
       num_landmarks: 24     # ... and twenty-four landmarks
       arena: 2.82842712     # sqrt(24 / 3)
   # The same shared set module with each entity's relations to the others in view
-  # (ddpg.entity_features, design.md §2.7). Measured at N = 6 (one run, 1,000 held-out games,
-  # beside three other runs): regret none / vision / comm / both 84.9 / 80.0 / 83.7 / 83.9, against
-  # 109.8 / 112.4 / 103.5 / 109.9 for the positions alone and 114.7 / 81.0 / 112.9 / 68.7 for the
-  # scripted coordinating worker.
+  # (ddpg.entity_features, design.md §2.7). Measured at N = 6 (means over three draws, 1,000
+  # held-out games; docs/results/quick_n6_relational_draws3/): regret none / vision / comm / both
+  # 86.4 / 79.2 / 85.3 / 83.3, against 109.9 / 110.9 / 103.6 / 109.6 for the positions alone
+  # (quick_n6_set_draws3) and 114.7 / 81.0 / 112.9 / 68.7 for the scripted coordinating worker.
   quick_n6_relational:      # N = L = 6
     extends: quick_n6_set   # the N = 6 set module ...
     ddpg: {entity_features: relational}   # ... whose entities carry their relations
