@@ -123,18 +123,19 @@ def load_study(folder: str | os.PathLike) -> Study:
 def at_draw(study: Study, k: int) -> Study:
     """Draw ``k`` of ``study`` alone: its games, summary, option steps and curves at that draw, and
     its claims as judged at that draw; the rule tree and the Tier I table (draw 0's) only if k is 0."""
-    if k not in draws_of(study):
-        raise ValueError(f"`{study.folder}` has no draw {k} (its draws: {', '.join(map(str, draws_of(study)))})")
+    draws = draws_of(study)
+    if k not in draws:
+        raise ValueError(f"`{study.folder}` has no draw {k} (its draws: {', '.join(map(str, draws))})")
     one = lambda frame: frame if frame is None or DRAW not in frame else frame[frame[DRAW] == k]  # noqa: E731
     heuristics = dict(study.heuristics)
     per_draw = heuristics.get("claims_per_draw")
     if per_draw:  # a study of several draws: each draw's own verdicts, in claim order
-        heuristics["claims"] = [{"id": i, "status": v} for i, v in enumerate(per_draw[draws_of(study).index(k)], 1)]
+        heuristics["claims"] = [{"id": i, "status": v} for i, v in enumerate(per_draw[draws.index(k)], 1)]
     if k != 0:
         heuristics = {key: v for key, v in heuristics.items() if key not in ("tree", "units")}
     return replace(
         study,
-        name=f"{study.name} (draw {k})" if len(draws_of(study)) > 1 else study.name,
+        name=f"{study.name} (draw {k})" if len(draws) > 1 else study.name,
         games=one(study.games),
         option_by_step=one(with_draw(study.option_by_step)),
         tier1=study.tier1 if k == 0 else None,

@@ -110,8 +110,12 @@ def ddpg_update(env):
     from rayso.tier1.train import build_ddpg_config
 
     calls = []
-    variants = ((False, "mlp", "position"), (True, "mlp", "position"), (True, "set", "position"))
-    for shared, encoder, features in (*variants, (True, "set", "relational")):
+    for shared, encoder, features in (
+        (False, "mlp", "position"),
+        (True, "mlp", "position"),
+        (True, "set", "position"),
+        (True, "set", "relational"),
+    ):
         cfg = Tier1Config.load("paper")
         cfg = dataclasses.replace(
             cfg,
