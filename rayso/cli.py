@@ -165,6 +165,22 @@ def build_parser() -> argparse.ArgumentParser:
         "profile's own study), over tier1.draws, and judge the claims across them in "
         "<results>/<profile>_draws<K>/ (--seeds is an alias)",
     )
+    p.add_argument(
+        "--draw",
+        type=int,
+        default=None,
+        metavar="K",
+        help="run training draw K's study alone (<profile>_draw<K>; 0: the profile's own), without the study "
+        "across draws: one session's or node's share of a study of several draws",
+    )
+    p.add_argument(
+        "--published",
+        default=None,
+        metavar="DIR",
+        help="take each draw that has not finished here from where `rayso results` published it, "
+        "DIR/<draw's study>/ (e.g. docs/results): its study as it is, or its workers alone (--workers-only), "
+        "over which its study then runs",
+    )
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("figures", help="draw the paper's figures from the CSVs")
@@ -182,6 +198,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="the sweep YAML of the profile (default tune_configs/sweep.yaml)")
     p.add_argument("--results", default=None, help="the sweep's results folder (default results/<profile>[_draws<K>])")
     p.add_argument("--out", default=None, help="published folder (default docs/results/<profile>[_draws<K>])")
+    p.add_argument(
+        "--draw", type=int, default=None, metavar="K", help="publish training draw K's study alone (<profile>_draw<K>)"
+    )
+    p.add_argument(
+        "--workers-only",
+        action="store_true",
+        help="publish the profile's (or --draw's) Tier I workers alone, inference only, with their tier1_eval.json, "
+        "before its study has run (`rayso sweep --published` then runs the study over them)",
+    )
     p.set_defaults(func=_results)
 
     p = sub.add_parser("search", help="a hyperparameter search on Ray Tune (ASHA, Optuna/random/grid)")

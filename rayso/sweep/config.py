@@ -306,20 +306,36 @@ class SweepPlan:
             self.joint,
         )
 
-    def experiment_name(self, grid: str) -> str:
-        """``<name or profile>_<grid>_<hash>``: resuming is keyed on what the trials compute."""
+    def _trials_key(self, grid: str) -> dict[str, Any]:
+        """What the grid's trials compute, apart from the workers they play over."""
         key = {
             "points": [dataclasses.asdict(p) for p in self.points[grid]],
             "tier2": {"profile": self.config.tier2.profile, "overrides": self.tier2_overrides(grid)},
             "eval": {"games": self.config.eval.games, "seed": self.config.eval.seed},
+        }
+        if self.config.tune.bundle_size > 1:  # bundles are other Tune trials; size 1 keeps its names
+            key["bundle_size"] = self.config.tune.bundle_size
+        return key
+
+    def experiment_name(self, grid: str) -> str:
+        """``<name or profile>_<grid>_<hash>``: resuming is keyed on what the trials compute."""
+        key = {
+            **self._trials_key(grid),
             "workers": str(self.workers),
             # Resume only over the same Tier I: a retrained checkpoint starts new experiments.
             "workers_fingerprint": workers_fingerprint(self.workers),
         }
-        if self.config.tune.bundle_size > 1:  # bundles are other Tune trials; size 1 keeps its names
-            key["bundle_size"] = self.config.tune.bundle_size
-        digest = hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:8]
-        return f"{self.config.tune.name or self.profile}_{grid}_{digest}"
+        return f"{self.config.tune.name or self.profile}_{grid}_{_digest(key)}"
+
+    def study_key(self, grid: str) -> str:
+        """A hash of the grid's trials without their workers' folder, the same on any machine:
+        a published draw (``rayso.sweep.draws.published_draw``) is matched by it, and its workers
+        by their training record."""
+        return _digest(self._trials_key(grid))
+
+
+def _digest(key: dict[str, Any]) -> str:
+    return hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:8]
 
 
 def workers_fingerprint(path: str | os.PathLike) -> str | None:

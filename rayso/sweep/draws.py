@@ -19,6 +19,7 @@ draws' tables.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shutil
 import threading
 from collections.abc import Callable
@@ -36,6 +37,7 @@ from rayso.common.schema import (
     DECISIONS_FILE,
     MANIFEST_FILE,
     TIER1_DRAWS_FILE,
+    TIMINGS_FILE,
     TREE_FILE,
     TREE_FIT_FILE,
     TRIALS_FILE,
@@ -43,7 +45,7 @@ from rayso.common.schema import (
 )
 from rayso.joint import train as joint
 from rayso.sweep.config import SweepPlan, workers_fingerprint
-from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file
+from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.train import draws_experiment_name, train_draws
 
 RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written last
@@ -52,13 +54,66 @@ DRAW0_FILES = (TIER1_EVAL, DECISIONS_FILE, TREE_FILE, TREE_FIT_FILE)
 
 
 def draw_plans(args: argparse.Namespace, make: Callable[[int], SweepPlan]) -> list[SweepPlan]:
-    """One plan per training draw: ``--draws`` (alias ``--seeds``) over the config's ``tier1.draws``."""
+    """One plan per training draw: ``--draws`` (alias ``--seeds``) over the config's ``tier1.draws``;
+    ``--draw K`` alone: draw K's study by itself (``<profile>_draw<K>``), no study across draws."""
+    n, only = getattr(args, "draws", None), getattr(args, "draw", None)
+    if only is not None:
+        if n is not None:
+            raise ValueError(f"`--draw` {only} runs one draw's study alone: drop `--draws` {n}")
+        if only < 0:
+            raise ValueError(f"`--draw` = {only} must be >= 0")
+        return [make(only)]
     base = make(0)
-    n = getattr(args, "draws", None)
     if n is not None and n < 1:
         raise ValueError(f"`--draws` = {n} must be >= 1")
     n = n or base.config.tier1.draws
     return [base, *(make(k) for k in range(1, n))]
+
+
+def published_draw(p: SweepPlan, folder: str | Path) -> tuple[SweepPlan, bool] | None:
+    """Draw ``p`` as ``rayso results`` published it under ``folder`` (``--published``), so that a
+    study of several draws outlives the machine that ran each: ``folder/<draw's study>/`` with its
+    workers, inference only (checked against the draw's Tier I config as any default checkpoint is,
+    ``run.check_fresh_workers``). Returns the plan over those workers and whether the draw's
+    study is published too (then ``p.results`` is that folder, its tables read as they are;
+    otherwise only its workers were, ``rayso results --workers-only``, and its study runs here).
+    None when nothing of the draw is published there; ``ValueError`` naming the file when the
+    published study is not ``p``'s (``published_mismatch``)."""
+    pub = Path(folder) / p.results.name
+    if not (pub / WORKERS_DIR / WORKERS_MANIFEST).is_file():
+        return None
+    workers = pub / WORKERS_DIR
+    if not (pub / TIMINGS_FILE).is_file():  # the workers alone
+        return dataclasses.replace(p, workers=workers), False
+    mismatch = published_mismatch(p, pub)
+    if mismatch:
+        raise ValueError(f"{mismatch}: not draw {p.draw}'s study; remove it from `{folder}` or drop `--published`")
+    return dataclasses.replace(p, results=pub, workers=workers), True
+
+
+def published_mismatch(p: SweepPlan, pub: Path) -> str | None:
+    """How the published study ``pub`` differs from plan ``p``, or None: its trials (each point
+    and seed, all finished), its held-out games and, where its timings.json records them (studies
+    published since), each grid's ``study_key`` (the Tier II recipe too)."""
+    planned = [dataclasses.asdict(pt) for g in p.points for pt in p.points[g]]
+    trials = read_json(pub / TRIALS_FILE)["trials"]
+    ran = [{k: t.get(k) for k in planned[0]} for t in trials] if planned else []
+    if sorted(map(str, ran)) != sorted(map(str, planned)):
+        return f"`{pub / TRIALS_FILE}` holds other trials (points or seeds) than the plan's"
+    errored = [t["trial"] for t in trials if t.get("status") != "finished"]
+    if errored:
+        return f"`{pub / TRIALS_FILE}`: trial {errored[0]} did not finish"
+    manifest = read_json(pub / MANIFEST_FILE)
+    seed = p.config.eval.seed  # None: the Tier II profile's, which study_key covers
+    if manifest.get("games") != p.config.eval.games or seed not in (None, manifest.get("seed")):
+        return (
+            f"`{pub / MANIFEST_FILE}` played {manifest.get('games')} games from seed {manifest.get('seed')}, not eval's"
+        )
+    recorded = read_json(pub / TIMINGS_FILE).get("study_keys")
+    expected = {g: p.study_key(g) for g in p.points}
+    if recorded is not None and recorded != expected:
+        return f"`{pub / TIMINGS_FILE}` records the study keys {recorded}, not {expected} (another Tier II recipe)"
+    return None
 
 
 def missing_workers(plans: list[SweepPlan]) -> list[SweepPlan]:
@@ -152,7 +207,9 @@ def study_name(profile: str, draws: int) -> str:
 
 
 def combined_folder(plans: list[SweepPlan]) -> Path:
-    return plans[0].results.parent / study_name(plans[0].profile, len(plans))
+    """``<results>/<profile>_draws<K>/``, under the config's results folder also when draw 0's
+    study is a published one (``published_draw``)."""
+    return Path(plans[0].config.results).resolve() / study_name(plans[0].profile, len(plans))
 
 
 def tier1_draws(plans: list[SweepPlan]) -> pd.DataFrame | None:
@@ -191,6 +248,7 @@ def combine(plans: list[SweepPlan]) -> Path:
     trials = [{**t, DRAW: p.draw} for p in plans for t in read_json(p.results / TRIALS_FILE)["trials"]]
     write_json(out / TRIALS_FILE, {"trials": trials})
     manifest: dict[str, Any] = read_json(plans[0].results / MANIFEST_FILE)
+    manifest["workers_checkpoint"] = str(plans[0].workers)  # also where a published draw 0 lies
     manifest["draws"] = [
         {
             DRAW: p.draw,

@@ -31,7 +31,7 @@ from analysis.tables import FOLDER as TABLES_DIR  # the report's paper-ready tab
 from rayso.common.config import config_path
 from rayso.common.io import COMPRESSED, atomic_write, json_text, portable_paths, read_json, recorded_folder
 from rayso.common.schema import MANIFEST_FILE, TIER1_DRAWS_FILE, TIMINGS_FILE, TRIALS_FILE, WORKERS_MANIFEST
-from rayso.sweep.config import load_profile
+from rayso.sweep.config import draw_label, load_profile, plan
 from rayso.sweep.draws import study_name
 from rayso.tier1.resource_value import TIER1_EVAL, WORKERS_DIR, evaluation_file
 from rayso.tier1.workers import export_inference
@@ -145,8 +145,8 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     files.update({f"{TABLES_DIR}/{p.name}": p.read_bytes() for p in tables if p.suffix in (".csv", ".tex")})
     files[TIER1_EVAL] = _portable_json(read_json(evaluation))
     files[TIMINGS_FILE] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
-    if evaluation.parent != workers:  # a published study's workers: named by the manifest, not copied
-        return files
+    if evaluation.parent != workers and len(manifest.get("draws") or []) <= 1:
+        return files  # a published study's workers: named by the manifest, not copied
     # The study's workers, inference only (their actors, checksummed): a reader can evaluate
     # them or build a new study on them without training Tier I again.
     with tempfile.TemporaryDirectory() as tmp:
@@ -161,6 +161,18 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
 def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     """Write ``collect(results)`` under ``out`` (each file atomically; stale figures removed)."""
     files = collect(results)
+    written = write_files(files, out, ("figures", TABLES_DIR))
+    for name in PER_GAME:  # a table published plain before and compressed now (or back): one copy
+        for variant in (name, f"{name}{COMPRESSED}"):
+            if variant not in files and (Path(out) / variant).is_file():
+                (Path(out) / variant).unlink()
+    return written
+
+
+def write_files(files: dict[str, bytes], out: str | os.PathLike, prune: tuple[str, ...] = ()) -> list[Path]:
+    """``files`` (relative path -> content) under ``out``, each atomically, once they are known to
+    fit ``MAX_BYTES``; then the files of ``prune``'s folders (and the workers' actors) that
+    ``files`` no longer holds are removed."""
     size = sum(len(b) for b in files.values())
     if size > MAX_BYTES:
         raise ValueError(
@@ -171,11 +183,7 @@ def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     written = []
     for rel, data in files.items():
         written.append(atomic_write(out / rel, lambda tmp, data=data: Path(tmp).write_bytes(data)))
-    for name in PER_GAME:  # a table published plain before and compressed now (or back): one copy
-        for variant in (name, f"{name}{COMPRESSED}"):
-            if variant not in files and (out / variant).is_file():
-                (out / variant).unlink()
-    for folder in ("figures", TABLES_DIR, f"{WORKERS_DIR}/actors"):
+    for folder in (*prune, f"{WORKERS_DIR}/actors"):
         for old in (out / folder).glob("*"):
             if f"{folder}/{old.name}" not in files:
                 old.unlink()
@@ -192,10 +200,40 @@ def profile_draws(profile: str, config: str | None = None) -> int:
         return 1
 
 
+def workers_files(workers: str | os.PathLike) -> dict[str, bytes]:
+    """The published folder of a Tier I checkpoint alone (``--workers-only``): its workers,
+    inference only, and their tier1_eval.json; ValueError naming what is missing."""
+    workers = Path(workers)
+    evaluation = evaluation_file(workers)
+    if not (workers / WORKERS_MANIFEST).is_file() or evaluation is None:
+        raise ValueError(f"`{workers}` is no evaluated Tier I checkpoint (no {WORKERS_MANIFEST} or {TIER1_EVAL})")
+    files = {TIER1_EVAL: _portable_json(read_json(evaluation))}
+    with tempfile.TemporaryDirectory() as tmp:
+        exported = Path(tmp) / WORKERS_DIR
+        export_inference(workers, exported)
+        for f in sorted(exported.rglob("*")):
+            if f.is_file():
+                files[f"{WORKERS_DIR}/{f.relative_to(exported).as_posix()}"] = f.read_bytes()
+    return files
+
+
 def main(args: argparse.Namespace) -> list[Path]:
-    name = study_name(args.profile, args.draws or profile_draws(args.profile, args.config))
-    results = Path(args.results or Path("results") / name)
+    """``rayso results``: the study of ``--profile`` (at ``--draws``, or its draw ``--draw`` alone),
+    or with ``--workers-only`` its Tier I checkpoint alone, under docs/results/<study>/."""
+    draw = getattr(args, "draw", None)
+    if draw is not None and args.draws is not None:
+        raise ValueError(f"`--draw` {draw} publishes one draw's study: drop `--draws` {args.draws}")
+    if draw is not None:
+        name = draw_label(args.profile, draw)
+    else:
+        name = study_name(args.profile, args.draws or profile_draws(args.profile, args.config))
     out = Path(args.out or Path("docs") / "results" / name)
+    if getattr(args, "workers_only", False):
+        workers = plan(args.profile, args.config, draw=draw or 0).workers
+        written = write_files(workers_files(workers), out)
+        print(f"results: the workers of {workers} -> {out}")
+        return written
+    results = Path(args.results or Path("results") / name)
     written = publish(results, out)
     size = sum(p.stat().st_size for p in written)
     print(f"results: {len(written)} files ({size / 1024:.0f} kB) from {results} -> {out}")

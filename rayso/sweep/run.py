@@ -56,7 +56,14 @@ from rayso.heuristics import tree as tree_mod
 from rayso.joint import train as joint
 from rayso.sweep.collect import collect, curves_in_storage, trial_point, trial_records
 from rayso.sweep.config import SweepPlan, TrialPoint, describe, plan, workers_fingerprint
-from rayso.sweep.draws import BackgroundWorkers, combine, draw_plans, finished, missing_workers
+from rayso.sweep.draws import (
+    BackgroundWorkers,
+    combine,
+    draw_plans,
+    finished,
+    missing_workers,
+    published_draw,
+)
 from rayso.sweep.ray_cluster import address_source, check_reachable, start_ray
 from rayso.sweep.trial import (
     CURVE_COLUMNS,
@@ -349,7 +356,8 @@ def merge_timings(previous: dict[str, Any] | None, run: dict[str, Any], kept_fig
     for grid, seconds in run.get("grids_s", {}).items():
         resumed = grid in before and before.get(grid) == now.get(grid)
         grids[grid] = round(grids.get(grid, 0.0) + seconds, 1) if resumed else seconds
-    merged = {**run, "grids_s": grids, "experiments": {**before, **now}}
+    keys = {**previous.get("study_keys", {}), **run.get("study_keys", {})}
+    merged = {**run, "grids_s": grids, "experiments": {**before, **now}, **({"study_keys": keys} if keys else {})}
     if kept_fig3_4 and "eval_fig3_4_s" in previous:
         merged["eval_fig3_4_s"] = previous["eval_fig3_4_s"]
     return {**merged, "runs": [*history, run]}
@@ -586,7 +594,13 @@ def run(
         timings_path,
         merge_timings(
             read_json(timings_path) if timings_path.is_file() else None,
-            {**timings, "grids_s": grid_wall, "experiments": record["experiments"], "total_s": record["wall_s"]},
+            {
+                **timings,
+                "grids_s": grid_wall,
+                "experiments": record["experiments"],
+                "study_keys": {g: p.study_key(g) for g in p.points},
+                "total_s": record["wall_s"],
+            },
             kept_fig3_4=bool(kept),
         ),
     )
@@ -651,6 +665,9 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     t0 = time.time()
     plans = draw_plans(args, lambda draw: make_plan(args, draw))
+    published: list[int] = []  # draws whose studies were published elsewhere and are taken as they are
+    if getattr(args, "published", None):
+        plans, published = take_published(plans, Path(args.published))
     for p in plans:
         print(describe(p), flush=True)
     address, source = address_source(args)
@@ -673,6 +690,10 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         for p in plans:
             if background is not None and p in missing:
                 background.wait(p)
+            if p.draw in published:
+                print(f"draw {p.draw}: its study is published at {p.results}; kept", flush=True)
+                kept.append(p.draw)
+                continue
             if len(plans) > 1 and finished(p):
                 print(f"draw {p.draw}: its study {p.results} has finished; kept", flush=True)
                 kept.append(p.draw)
@@ -691,13 +712,33 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         run_times = {"total_s": round(time.time() - t0, 1), "draws_trained": [p.draw for p in missing]}
         if background is not None:  # the draws' Tier I trained together: one time for all of them
             run_times["tier1_train_s"] = background.wall_s
-        write_combined(plans, {**run_times, "draws_kept": kept})
+        write_combined(plans, {**run_times, "draws_kept": kept, "draws_published": published})
     if errors:
         sys.stdout.flush()
         for line in errors:
             print(f"rayso sweep: error: {line}", file=sys.stderr, flush=True)
         raise SystemExit(1) from None
     return record
+
+
+def take_published(plans: list[SweepPlan], folder: Path) -> tuple[list[SweepPlan], list[int]]:
+    """``--published``: each draw whose study has not finished here, taken from ``folder`` where
+    ``rayso results`` published it (``rayso.sweep.draws.published_draw``): its study as it is, or
+    its workers alone, over which its study then runs. The plans, and the draws taken whole."""
+    if not folder.is_dir():
+        raise ValueError(f"`--published` folder `{folder}` does not exist")
+    out, whole = [], []
+    for p in plans:
+        found = None if finished(p) else published_draw(p, folder)
+        if found is None:
+            out.append(p)
+            continue
+        q, study = found
+        print(f"draw {p.draw}: {'its study' if study else 'its workers'} from {q.results if study else q.workers}")
+        out.append(q)
+        if study:
+            whole.append(p.draw)
+    return out, whole
 
 
 def claim_line(claim: dict, draws: int) -> str:

@@ -30,9 +30,9 @@ TABLES = ("summary.csv", "games.csv", "option_by_step.csv", "trial_games.csv")
 pytestmark = pytest.mark.slow
 
 
-def _run(config, env=None):
+def _run(config, env=None, *extra):
     return subprocess.run(
-        sweep_command(config, "tiny", "--draws", str(DRAWS)),
+        sweep_command(config, "tiny", "--draws", str(DRAWS), *extra),
         cwd=REPO,
         env={**sweep_env(), **(env or {})},
         capture_output=True,
@@ -121,3 +121,29 @@ def test_the_resumed_study_equals_an_uninterrupted_one(draws):
         a = root / "results" / f"tiny_draws{DRAWS}" / name
         b = clean_root / "results" / f"tiny_draws{DRAWS}" / name
         assert a.read_bytes() == b.read_bytes(), name
+
+
+def test_a_study_of_published_draws_equals_the_one_that_ran_them(draws, tmp_path):
+    """Each draw published on its own (``rayso results --draw K``), then ``--draws 3 --published``
+    on a machine that ran none of them: no draw is trained or run again, and the study of all
+    three is the one the runs wrote, table for table, with the same verdicts."""
+    root = draws[0]
+    config = root / "configs" / "sweep.yaml"
+    pub = tmp_path / "published"
+    for k, study in enumerate(["tiny", "tiny_draw1", "tiny_draw2"]):
+        args = ["results", "--profile", "tiny", "--config", str(config), "--draw", str(k)]
+        args += ["--results", str(root / "results" / study), "--out", str(pub / study)]
+        published = subprocess.run([*sweep_command(config)[:3], *args], cwd=REPO, capture_output=True, text=True)
+        assert published.returncode == 0, published.stderr[-3000:]
+    elsewhere = tmp_path / "elsewhere"
+    run = _run(write_tiny_config(elsewhere, None, tier1_overrides=TINY_TIER1), None, "--published", str(pub))
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    assert run.stdout.count("its study is published at") == DRAWS
+    assert "Tier I: training" not in run.stdout and not (elsewhere / "checkpoints").exists()
+    assert sorted(p.name for p in pub.iterdir()) == ["tiny", "tiny_draw1", "tiny_draw2"]  # only read
+    ours, theirs = elsewhere / "results" / f"tiny_draws{DRAWS}", root / "results" / f"tiny_draws{DRAWS}"
+    for name in TABLES:
+        assert (ours / name).read_bytes() == (theirs / name).read_bytes(), name
+    verdicts = lambda folder: [c["status"] for c in json.loads((folder / "heuristics.json").read_text())["claims"]]  # noqa: E731
+    assert verdicts(ours) == verdicts(theirs)
+    assert json.loads((ours / "timings.json").read_text())["runs"][-1]["draws_published"] == list(range(DRAWS))
