@@ -223,8 +223,10 @@ def main(args: argparse.Namespace) -> list[Path]:
     draw = getattr(args, "draw", None)
     if draw is not None and args.draws is not None:
         raise ValueError(f"`--draw` {draw} publishes one draw's study: drop `--draws` {args.draws}")
-    if draw is not None:
-        name = draw_label(args.profile, draw)
+    if getattr(args, "workers_only", False) and args.draws is not None:
+        raise ValueError(f"`--workers-only` publishes one draw's workers (`--draw`): drop `--draws` {args.draws}")
+    if draw is not None or getattr(args, "workers_only", False):
+        name = draw_label(args.profile, draw or 0)
     else:
         name = study_name(args.profile, args.draws or profile_draws(args.profile, args.config))
     out = Path(args.out or Path("docs") / "results" / name)

@@ -11,6 +11,7 @@ import dataclasses
 import json
 
 import pytest
+import yaml
 from support.sweep import make_tiny_workers, write_tiny_config
 
 from rayso.cli import main
@@ -104,6 +105,11 @@ def test_workers_only_publishes_the_checkpoint_beside_a_study_without_touching_i
     monkeypatch.chdir(tmp_path)
     argv = ["results", "--profile", "tiny", "--config", str(config), "--out", str(out), "--workers-only"]
     assert main(argv) == 0
+    raw = yaml.safe_load(config.read_text())
+    raw["defaults"]["tier1"]["draws"] = 3  # a profile of three draws: the workers are still draw 0's
+    config.write_text(yaml.safe_dump(raw))
+    assert main(["results", "--profile", "tiny", "--config", str(config), "--workers-only"]) == 0
+    assert (tmp_path / "docs" / "results" / "tiny" / "workers" / "workers.json").is_file()
     assert (out / "figures" / "fig3_scores.png").read_bytes() == b"png"
     assert load_workers(out / "workers").env.num_agents == 3
     published = json.loads((out / "tier1_eval.json").read_text())
