@@ -30,10 +30,11 @@
 # trials of 3,000 games, one grid after the other) runs each grid's 11 trials one setting each
 # (`--bundle-size 1`) at once on one of them. The scaling design at N = 24 (`quick_n24_relational`:
 # relational set workers and the set manager, three draws; docs/scaling.md's cost per stage): its
-# three Tier I draws train at once, one CPU each (about 40-50 min: 12,000 games at ~0.2 s, from
-# 0.14 s measured at N = 12), then each draw's study runs its grids' 11 settings at once (about
-# 5 min of training and 1 of evaluation per setting, ~1 GB of replay each): about 90 minutes on
-# one worker node, which three draws' Tier I and one grid at a time keep busy.
+# three Tier I draws train at once, one CPU each (about 40-60 min: 12,000 games took 1,860 s on
+# two threads at N = 24), then each draw's study runs its grids' 11 settings at once (about 12 min
+# of training at the 0.22-0.26 s a game measured at N = 24, and 1-2 of evaluation per setting,
+# ~1 GB of replay each), the draws' six grids one after the other: about 2.5 hours on one worker
+# node, which three draws' Tier I and one grid at a time keep busy; more nodes do not shorten it.
 cluster_name: rayso-paper
 
 max_workers: 3
