@@ -149,13 +149,7 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
         return files  # a published study's workers: named by the manifest, not copied
     # The study's workers, inference only (their actors, checksummed): a reader can evaluate
     # them or build a new study on them without training Tier I again.
-    with tempfile.TemporaryDirectory() as tmp:
-        exported = Path(tmp) / WORKERS_DIR
-        export_inference(workers, exported)
-        for f in sorted(exported.rglob("*")):
-            if f.is_file():
-                files[f"{WORKERS_DIR}/{f.relative_to(exported).as_posix()}"] = f.read_bytes()
-    return files
+    return {**files, **_inference_files(workers)}
 
 
 def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
@@ -207,14 +201,19 @@ def workers_files(workers: str | os.PathLike) -> dict[str, bytes]:
     evaluation = evaluation_file(workers)
     if not (workers / WORKERS_MANIFEST).is_file() or evaluation is None:
         raise ValueError(f"`{workers}` is no evaluated Tier I checkpoint (no {WORKERS_MANIFEST} or {TIER1_EVAL})")
-    files = {TIER1_EVAL: _portable_json(read_json(evaluation))}
+    return {TIER1_EVAL: _portable_json(read_json(evaluation)), **_inference_files(workers)}
+
+
+def _inference_files(workers: Path) -> dict[str, bytes]:
+    """``workers/``'s files of the Tier I checkpoint ``workers``, exported inference only."""
     with tempfile.TemporaryDirectory() as tmp:
         exported = Path(tmp) / WORKERS_DIR
         export_inference(workers, exported)
-        for f in sorted(exported.rglob("*")):
-            if f.is_file():
-                files[f"{WORKERS_DIR}/{f.relative_to(exported).as_posix()}"] = f.read_bytes()
-    return files
+        return {
+            f"{WORKERS_DIR}/{f.relative_to(exported).as_posix()}": f.read_bytes()
+            for f in sorted(exported.rglob("*"))
+            if f.is_file()
+        }
 
 
 def main(args: argparse.Namespace) -> list[Path]:

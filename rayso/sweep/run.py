@@ -734,7 +734,8 @@ def take_published(plans: list[SweepPlan], folder: Path) -> tuple[list[SweepPlan
             out.append(p)
             continue
         q, study = found
-        print(f"draw {p.draw}: {'its study' if study else 'its workers'} from {q.results if study else q.workers}")
+        source = f"its study from {q.results}" if study else f"its workers from {q.workers}"
+        print(f"draw {p.draw}: {source}", flush=True)
         out.append(q)
         if study:
             whole.append(p.draw)
