@@ -6,7 +6,8 @@ Each row is measured in this run, at 1 and at 2 torch threads:
     gemm bf16        the same product in bf16: the rate a bf16 update could approach at best
     Tier I update    ``StackedDDPGTorchLearner.update`` (RLlib's Learner.update) of the paper's
                      networks: 3 workers, critics [512, 512, 256], actors [256, 128], batch 256
-    Tier II update K ``StackedDQNTorchLearner.stacked_update`` of K members, Q [256, 128], batch 256
+    Tier II update K ``StackedDQNTorchLearner.stacked_update`` of K members of ``--tier2-profile``
+                     (default quick: Q [256, 128], batch 256)
 
 An update row gives ms per update at fp32 and bf16 (``precision``, design.md §2.6), bf16's
 speed-up over fp32, and its matmul GFLOP/s (torch's flop counter, forward and backward) as a
@@ -16,7 +17,10 @@ the best block is the one the least disturbed by other jobs, and alternation giv
 precisions the same load. The load average is printed beside the table. Writes ``--json``
 (default ``bench/precision.json``).
 
-    python bench/precision.py [--updates 20] [--repeats 5] [--members 1 8]
+    python bench/precision.py [--updates 20] [--repeats 5] [--members 1 8] [--tier2-profile quick]
+
+``--tier2-profile`` names the Tier II rows' tier2.yaml profile (e.g. ``quick_n24_set``: the set
+manager over 24 workers' views, random-init workers of that world).
 """
 
 from __future__ import annotations
@@ -121,10 +125,10 @@ def tier1_update(precision: str):
     return lambda: learner.update(batch=batch, timesteps=timesteps, _no_metrics_reduce=True)
 
 
-def tier2_update(precision: str, members: int):
-    """One stacked Tier II update of ``members`` quick-profile members at ``precision``."""
+def tier2_update(precision: str, members: int, profile: str = "quick"):
+    """One stacked Tier II update of ``members`` members of tier2.yaml's ``profile`` at ``precision``."""
     cfgs = [
-        Tier2Config.load("quick", overrides={"dqn": {"precision": precision}, "w": 1.0 + k, "seed": k})
+        Tier2Config.load(profile, overrides={"dqn": {"precision": precision}, "w": 1.0 + k, "seed": k})
         for k in range(members)
     ]
     learner = build_dqn_config(cfgs, RANDOM_INIT).build_learner()
@@ -151,6 +155,9 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=20, help="updates per timed block")
     parser.add_argument("--repeats", type=int, default=5, help="timed blocks; the best is kept")
     parser.add_argument("--members", type=int, nargs="+", default=[1, 8], help="Tier II stack sizes K")
+    parser.add_argument(
+        "--tier2-profile", default="quick", help="tier2.yaml profile of the Tier II rows (e.g. quick_n24_set)"
+    )
     parser.add_argument("--json", type=Path, default=DEFAULT_JSON)
     args = parser.parse_args()
     if not native_bf16():
@@ -164,9 +171,10 @@ def main() -> None:
 
     updates = {"Tier I update": {p: tier1_update(p) for p in PRECISIONS}}
     for k in args.members:
-        updates[f"Tier II update K={k}"] = {p: tier2_update(p, k) for p in PRECISIONS}
+        updates[f"Tier II update K={k}"] = {p: tier2_update(p, k, args.tier2_profile) for p in PRECISIONS}
     flops = {name: matmul_flops(fns["fp32"]) for name, fns in updates.items()}
     out = {"machine": platform.processor() or platform.machine(), "torch": torch.__version__, "threads": {}}
+    out["tier2_profile"] = args.tier2_profile
     out["load_average_before"] = os.getloadavg()[0]  # other jobs on the cores: read the ratios with it
     for t in THREADS:
         torch.set_num_threads(t)
