@@ -175,6 +175,21 @@ def test_stacked_workers_compute_the_frozen_actors(workers):
     assert not np.allclose(stacked(same)[:, 0], stacked(same)[:, 1])
 
 
+def test_workers_over_more_views_than_one_forward_takes_give_each_view_its_action():
+    import torch
+
+    from rayso.tier1.workers import FORWARD_ROWS
+
+    shared = FrozenWorkers.random_init(EnvConfig(), seed=5, shared=True)  # one module: B x N rows
+    worlds = FORWARD_ROWS // 3 + 50  # 3 workers a world: the rows span two forwards
+    obs = np.random.default_rng(1).normal(size=(worlds, 3, 14)).astype(np.float32)
+    (module,) = shared.modules.values()
+    with torch.no_grad():
+        whole = module.actor(torch.from_numpy(obs.reshape(-1, 14))).numpy().reshape(worlds, 3, 2)
+    # the same actions as one forward over every view (to the rounding of a matmul's batch size)
+    np.testing.assert_allclose(shared(obs), whole, atol=1e-6)
+
+
 def test_gymnasium_registry_makes_both_forms():
     register_manager_env()
     vec = gym.make_vec(
