@@ -31,8 +31,8 @@ from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
 
 # Rows per actor forward. Tier II plays K x 64 worlds of N workers in one step: at N = 24 and
 # K = 6 one forward over all 9,216 views spills the caches (a set worker expands each view into
-# its entities); in chunks of 512 rows the same actions, bit for bit, come 3x faster (Tier II's
-# sampling at N = 24, K = 6: 42 -> 29 ms a game per setting).
+# its entities); in chunks of 512 rows the same actions (the published set workers': bit for
+# bit) come 3x faster (Tier II's sampling at N = 24, K = 6: 42 -> 29 ms a game per setting).
 FORWARD_ROWS = 512
 
 
