@@ -755,7 +755,9 @@ def claim_line(claim: dict, draws: int) -> str:
     return f"claim {claim['id']}: {claim['status']} across {draws} draws" + (f": {numbers}" if numbers else "")
 
 
-DRAW_STAGES = ("total_s", "tier1_train_s", "grids_s", "eval_fig3_4_s")  # a draw's own timings.json, in the study's
+# A draw's own timings.json, in the study's: tier1_s is its Tier I stage (the training, when the
+# draw trained its workers in its own study), tier1_train_s its workers' training in a run of draws.
+DRAW_STAGES = ("total_s", "tier1_s", "tier1_train_s", "grids_s", "eval_fig3_4_s")
 
 
 def draw_timings(plans: list[SweepPlan]) -> list[dict[str, Any]]:

@@ -809,7 +809,13 @@ def test_the_study_of_all_draws_times_each_draw_by_its_own_timings(tmp_path):
     from rayso.common.io import write_json
     from rayso.sweep.run import draw_timings
 
-    own = {"total_s": 4000.0, "tier1_train_s": 1600.0, "grids_s": {"costs": 2300.0}, "report_s": 20.0}
+    own = {
+        "total_s": 4000.0,
+        "tier1_s": 1650.0,
+        "tier1_train_s": 1600.0,
+        "grids_s": {"costs": 2300.0},
+        "report_s": 20.0,
+    }
     (tmp_path / "paper").mkdir()
     write_json(tmp_path / "paper" / "timings.json", own)
     plans = [
@@ -817,6 +823,13 @@ def test_the_study_of_all_draws_times_each_draw_by_its_own_timings(tmp_path):
         SimpleNamespace(draw=1, results=tmp_path / "paper_draw1"),
     ]
     assert draw_timings(plans) == [
-        {"draw": 0, "study": "paper", "total_s": 4000.0, "tier1_train_s": 1600.0, "grids_s": {"costs": 2300.0}},
+        {
+            "draw": 0,
+            "study": "paper",
+            "total_s": 4000.0,
+            "tier1_s": 1650.0,
+            "tier1_train_s": 1600.0,
+            "grids_s": {"costs": 2300.0},
+        },
         {"draw": 1, "study": "paper_draw1"},
     ]
