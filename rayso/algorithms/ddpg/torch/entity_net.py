@@ -103,8 +103,9 @@ class EntityLayout:
         m_l, m_a = mask[..., :n_l], mask[..., n_l:]
         # Pairwise distances (..., L, A); a pair with an entity out of view is +inf, so it is never
         # a minimum and passes no gradient. The epsilon keeps the gradient of a zero distance finite.
-        # Per coordinate, not a sum over a last axis of 2: the same arithmetic, ~2.7x faster on the
-        # CPU at N = 24, where these N x L x A pairs per step are half of Tier II's worker forward.
+        # Per coordinate, not a sum over a last axis of 2: the same features bit for bit (their
+        # gradients to float rounding), ~2.7x faster on the CPU at N = 24, where these N x L x A
+        # pairs per step were half of Tier II's worker forward.
         gx = x[..., :n_l].unsqueeze(-1) - x[..., n_l:].unsqueeze(-2)
         gy = y[..., :n_l].unsqueeze(-1) - y[..., n_l:].unsqueeze(-2)
         dist = torch.sqrt(gx * gx + gy * gy + 1e-12)
