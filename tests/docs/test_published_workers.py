@@ -19,7 +19,8 @@ PUBLISHED = (
     *("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12"),
     *("quick_n6_set_draws3", "quick_n6_relational_draws3"),  # draw 0's workers of a study of three draws
     *("quick_n12_relational", "quick_n12_relational_draws3"),  # draw 0's study alone, and of three draws
-    # published before its study (`rayso results --workers-only`); its replay takes minutes on one core
+    # published before their studies (`rayso results --workers-only`); N = 24's replay takes minutes
+    "paper_n6",
     pytest.param("quick_n24_relational", marks=pytest.mark.slow),
 )
 
