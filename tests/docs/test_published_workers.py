@@ -18,11 +18,15 @@ DOCS = REPO / "docs" / "results"
 PUBLISHED = (
     *("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12"),
     *("quick_n6_set_draws3", "quick_n6_relational_draws3"),  # draw 0's workers of a study of three draws
-    *("quick_n12_relational", "quick_n12_relational_draws3"),  # draw 0's study alone, and of three draws
+    "quick_n12_relational",  # draw 0's study alone (the study of three draws publishes the same files)
     # published before their studies (`rayso results --workers-only`); N = 24's replay takes minutes
     "paper_n6",
     pytest.param("quick_n24_relational", marks=pytest.mark.slow),
 )
+
+
+# studies of several draws that publish the same draw 0 as a one-draw study above: (study, draw 0's)
+SAME_WORKERS = (("quick_n12_relational_draws3", "quick_n12_relational"),)
 
 
 @pytest.mark.parametrize("profile", PUBLISHED)
@@ -38,3 +42,16 @@ def test_published_workers_reproduce_their_resource_value_table(profile):
     manifest = json.loads((folder / "workers" / "workers.json").read_text())
     assert manifest["format"] == "inference" and manifest["training"]["fingerprint"]
     assert sum(f.stat().st_size for f in (folder / "workers").rglob("*") if f.is_file()) <= 3 * 2**20
+
+
+@pytest.mark.parametrize(("profile", "replayed"), SAME_WORKERS)
+def test_a_study_of_draws_publishes_the_replayed_workers_of_its_draw_0(profile, replayed):
+    """Its workers and their resource-value table are, byte for byte and key for key, those of a
+    folder whose replay is tested above."""
+    folder, other = DOCS / profile, DOCS / replayed
+    files = sorted(p.relative_to(folder) for p in (folder / "workers").rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(other) for p in (other / "workers").rglob("*") if p.is_file())
+    for f in files:
+        assert (folder / f).read_bytes() == (other / f).read_bytes(), f
+    tables = [json.loads((f / "tier1_eval.json").read_text())["resource_value"] for f in (folder, other)]
+    assert tables[0] == tables[1]
