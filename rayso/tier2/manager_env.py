@@ -383,6 +383,26 @@ class ManagerVectorEnv(gym.vector.VectorEnv):
         self._running = True
         return self._worlds.reset(self.world_seeds)
 
+    def get_state(self) -> dict[str, Any]:
+        """Between games (where a Tier II round leaves the worlds, new games begun): each world's
+        stream and the seeds of the games under way, from which ``set_state`` begins them again."""
+        if not self._running or self._rngs is None:
+            raise ValueError("the worlds' state is taken between games, once new games have begun")
+        return {"rngs": [g.bit_generator.state for g in self._rngs], "world_seeds": self.world_seeds.copy()}
+
+    def set_state(self, state: Mapping[str, Any]) -> np.ndarray:
+        """Begin again the games ``get_state`` saw begin: their first observation."""
+        rngs = []
+        for saved in state["rngs"]:
+            g = np.random.Generator(getattr(np.random, saved["bit_generator"])())
+            g.bit_generator.state = saved
+            rngs.append(g)
+        if len(rngs) != self.num_envs:
+            raise ValueError(f"the saved state holds {len(rngs)} worlds, this env {self.num_envs}")
+        self._rngs, self.world_seeds = rngs, np.asarray(state["world_seeds"]).copy()
+        self._running = True
+        return self._worlds.reset(self.world_seeds)
+
     def step(self, actions):
         n = self.num_envs
         if self._rngs is None:

@@ -70,6 +70,24 @@ class ManagerEnvRunner(SingleAgentEnvRunner):
         self._increase_sampled_metrics(steps, rounds * B)
         return out
 
+    def run_state(self) -> dict:
+        """Between rounds: each unit's exploration stream, the members' env steps (their epsilon's
+        timestep) and the worlds' games just begun (``ManagerVectorEnv.get_state``)."""
+        if self._needs_initial_reset:
+            raise ValueError("the runner's state is taken after its first round")
+        return {
+            "explore": [g.get_state() for g in self._explore],
+            "member_steps": self._member_steps,
+            "env": self.env.get_state(),
+        }
+
+    def load_run_state(self, state: dict) -> None:
+        for g, saved in zip(self._explore, state["explore"], strict=True):
+            g.set_state(saved)
+        self._member_steps = int(state["member_steps"])
+        self._obs = self.env.set_state(state["env"])
+        self._needs_initial_reset = False
+
     def _q_values(self, obs: np.ndarray) -> torch.Tensor:
         """(K*E, M, width) views -> (K, E, M, A) Q values of every unit."""
         p = self.plan

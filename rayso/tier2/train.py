@@ -19,9 +19,10 @@ import argparse
 import dataclasses
 import json
 import os
+import pickle
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +47,7 @@ from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import (
 )
 from rayso.algorithms.dqn.torch.stacked_q import linears
 from rayso.common.config import to_dict
-from rayso.common.io import write_json
+from rayso.common.io import atomic_write, write_json
 from rayso.tier2.config import Tier2Config
 from rayso.tier2.manager_env import (
     ENV_NAME,
@@ -294,22 +295,50 @@ class TrainOutcome:
     failed: dict[int, str]
 
 
+def save_run_state(path: str | os.PathLike, state: Mapping[str, Any]) -> Path:
+    """Write a run's state (``row["run_state"]()`` of ``train_members``) to ``path``, atomically."""
+
+    def dump(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            pickle.dump(dict(state), f, protocol=pickle.HIGHEST_PROTOCOL)
+
+    return atomic_write(path, dump)
+
+
+def load_run_state(path: str | os.PathLike) -> dict[str, Any]:
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
+def _members_key(cfgs: Sequence[Tier2Config], workers_path: str | os.PathLike) -> list:
+    """What a saved run state must have been trained on to be continued: the members' configs
+    and the workers."""
+    return [to_dict(c) for c in cfgs] + [str(workers_path)]
+
+
 def train_members(
     cfgs: Sequence[Tier2Config],
     workers_path: str | os.PathLike,
     out_dirs: Sequence[str | os.PathLike],
     progress: bool = False,
     on_result: Callable[[dict], None] | None = None,
+    resume: Mapping[str, Any] | None = None,
 ) -> TrainOutcome:
     """Train one manager per member of ``cfgs`` (same world, workers and DQN settings; own w,
     costs and seed) as one RLlib run; write member k to ``out_dirs[k]``. ``on_result`` gets one
-    row per iteration: games and env steps per member, each member's mean return (a list), and
-    ``manager(k)``, member k's manager as it stands.
-    Validates the members and the workers before anything starts."""
+    row per iteration: games and env steps per member, each member's mean return (a list),
+    ``manager(k)``, member k's manager as it stands, and ``run_state()``, the run's state as it
+    stands (``save_run_state`` writes it). ``resume``: such a state of a run of the same members
+    over the same workers, from which this run continues as that run would have (its later
+    iterations, weights and curve are the unstopped run's).
+    Validates the members, the workers and ``resume`` before anything starts."""
     cfgs = list(cfgs)
     check_members(cfgs)
     if len(out_dirs) != len(cfgs):
         raise ValueError(f"`out_dirs` holds {len(out_dirs)} folders for {len(cfgs)} members")
+    key = _members_key(cfgs, workers_path)
+    if resume is not None and resume.get("members") != key:
+        raise ValueError("`resume` is the state of a run of other members or workers than these")
     # Fail now, naming the checkpoint, not later inside RLlib.
     resolve_workers(workers_spec(workers_path), cfgs[0].env, cfgs[0].tier2.workers_seed)
     single_thread_torch()
@@ -319,6 +348,9 @@ def train_members(
     plan = stack_plan(cfgs)
     algo = build_dqn_config(cfgs, workers_path).build_algo()
     target, t0, curve = cfg.env_steps, time.time(), []
+    if resume is not None:
+        algo.load_run_state(resume["algo"])
+        t0, curve = t0 - float(resume["elapsed_s"]), list(resume["curve"])
     try:
         while algo.member_steps < target:
             result = algo.train()
@@ -326,7 +358,7 @@ def train_members(
             returns = [float(per_module.get(plan.member_modules(k)[0], float("nan"))) for k in range(K)]
             steps = algo.member_steps
             row = {
-                "iteration": int(result.get("training_iteration", len(curve) + 1)),
+                "iteration": len(curve) + 1,
                 "games": steps // cfg.env.max_steps,
                 "env_steps": steps,
                 "episode_return_mean": returns,
@@ -339,7 +371,11 @@ def train_members(
                 def manager(k: int):
                     return member_module(cfgs[k], [algo.learner.module[mid] for mid in plan.member_modules(k)])
 
-                on_result({**row, "training_iteration": row["iteration"], "manager": manager})
+                def run_state() -> dict[str, Any]:
+                    return {"members": key, "algo": algo.run_state(), "curve": list(curve),
+                            "elapsed_s": time.time() - t0}  # fmt: skip
+
+                on_result({**row, "training_iteration": row["iteration"], "manager": manager, "run_state": run_state})
             if progress:
                 print(
                     f"  iter {row['iteration']:4d}  games {row['games']:7d}/{cfg.tier2.games}  "

@@ -16,7 +16,7 @@ from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate, summarize
 from rayso.tier2.manager_env import resolve_workers
 from rayso.tier2.managers import load_learned, make_manager
-from rayso.tier2.train import check_members, train_members
+from rayso.tier2.train import check_members, load_run_state, save_run_state, train_members
 
 TINY = {
     "tier2": {"games": 60, "num_envs": 8},
@@ -100,3 +100,43 @@ def test_a_member_trains_as_it_trains_alone(tmp_path):
         np.testing.assert_allclose(np.asarray(a[key]), np.asarray(b[key]), rtol=1e-5, atol=1e-6, err_msg=key)
     c = RLModule.from_checkpoint(str(run.trained[0] / "manager")).get_state()
     assert not all(np.array_equal(np.asarray(a[k]), np.asarray(c[k])) for k in a)  # members differ
+
+
+class _Stop(Exception):
+    """Raised from ``on_result``: the run stops there, as a killed trial's would."""
+
+
+def test_a_run_stopped_between_iterations_continues_from_its_state_as_if_never_stopped(tmp_path):
+    """Two members, three iterations (600 games on 8 worlds each). Stopped after its first
+    iteration, its state saved and read back, a new run continues it: every later iteration's
+    returns, the update count and each member's final weights are those of the run never stopped
+    (bit for bit: the same worlds, exploration draws, replay samples and Adam steps). A member
+    stopped as non-finite stays stopped. A state of other members is refused."""
+    members = [_member(1.0, seed=0, tier2={**TINY["tier2"], "games": 600}),
+               _member(1e300, 10.0, 10.0, seed=1, tier2={**TINY["tier2"], "games": 600})]  # fmt: skip
+    whole_rows = []
+    whole = train_members(members, "greedy", [tmp_path / "whole0", tmp_path / "whole1"], on_result=whole_rows.append)
+    assert [r["games"] for r in whole_rows] == [200, 400, 600]
+
+    def stop_after_first(row):
+        save_run_state(tmp_path / "state.pkl", row["run_state"]())
+        raise _Stop
+
+    with pytest.raises(_Stop):
+        train_members(members, "greedy", [tmp_path / "cut0", tmp_path / "cut1"], on_result=stop_after_first)
+    state = load_run_state(tmp_path / "state.pkl")
+    rows = []
+    again = train_members(members, "greedy", [tmp_path / "again0", tmp_path / "again1"], on_result=rows.append,
+                          resume=state)  # fmt: skip
+    assert [r["iteration"] for r in rows] == [2, 3] and [r["games"] for r in rows] == [400, 600]
+    for a, b in zip(rows, whole_rows[1:]):
+        assert a["episode_return_mean"][0] == b["episode_return_mean"][0]
+    assert list(again.trained) == list(whole.trained) == [0] and again.failed == whole.failed
+    infos = [json.loads((out / "tier2.json").read_text()) for out in (again.trained[0], whole.trained[0])]
+    assert infos[0]["timers"]["updates"] == infos[1]["timers"]["updates"]
+    assert [r["games"] for r in infos[0]["curve"]] == [200, 400, 600]
+    a, b = (RLModule.from_checkpoint(str(out / "manager")).get_state() for out in (again.trained[0], whole.trained[0]))
+    for key in a:
+        assert torch.equal(torch.as_tensor(a[key]), torch.as_tensor(b[key])), key
+    with pytest.raises(ValueError, match="`resume` is the state of a run of other members"):
+        train_members(members[:1], "greedy", [tmp_path / "other"], resume=state)

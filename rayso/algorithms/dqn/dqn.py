@@ -49,6 +49,31 @@ class ManagerDQN(DQN):
         self.member_steps = 0  # env steps sampled per member
         self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
 
+    def run_state(self) -> dict:
+        """All the run's next iteration depends on, between iterations: the replays, the stacked
+        learner, the runner (exploration streams, the worlds' games just begun) and the counts.
+        ``load_run_state`` on a run built from the same config continues it exactly (the same
+        updates, the same weights as a run never stopped; tests/tier2/test_train.py)."""
+        return {
+            "member_steps": self.member_steps,
+            "replay_credit": self._replay_credit,
+            "timers": dict(self.timers),
+            "replays": [r.get_state() for r in self.replays.replays],
+            "learner": self.learner.run_state(),
+            "runner": self.env_runner_group.local_env_runner.run_state(),
+        }
+
+    def load_run_state(self, state: dict) -> None:
+        self.member_steps, self._replay_credit = int(state["member_steps"]), float(state["replay_credit"])
+        self.timers = dict(state["timers"])
+        for replay, saved in zip(self.replays.replays, state["replays"], strict=True):
+            replay.set_state(saved)
+        self.learner.load_run_state(state["learner"])
+        self.env_runner_group.local_env_runner.load_run_state(state["runner"])
+        self.env_runner_group.sync_weights(
+            from_worker_or_learner_group=self.learner_group, policies=list(self.plan.module_ids), inference_only=True
+        )
+
     @property
     def learner(self):
         """The local stacked Learner (Tier II runs its learner in the trainer's process)."""

@@ -198,6 +198,33 @@ class StackedDQNTorchLearner(DQNTorchLearner):
             self.last_update_ts_by_mid[mid] = timestep
             self.metrics.log_value((mid, LAST_TARGET_UPDATE_TS), timestep, reduce="max")
 
+    # -- a run stopped between iterations and resumed (ManagerDQN.run_state) --------------------
+    def run_state(self) -> dict[str, Any]:
+        """What the next update depends on: the stacked online and target tensors, Adam's moments,
+        the members still active (and why the others stopped), the update count and the target
+        copies' last stamps."""
+        return {
+            "params": [p.detach().clone() for p in self.params],
+            "targets": [t.detach().clone() for t in self.targets],
+            "optimizer": self.optimizer.state_dict(),
+            "active": self.active.clone(),
+            "failed": dict(self.failed),
+            "updates": self.updates,
+            "last_target_ts": {mid: self.last_update_ts_by_mid[mid] for mid in self.mids},
+        }
+
+    def load_run_state(self, state: Mapping[str, Any]) -> None:
+        """Continue from ``run_state()``: written into the stack's own tensors, which every
+        module's parameters view."""
+        with torch.no_grad():
+            torch._foreach_copy_(self.params, list(state["params"]))
+            torch._foreach_copy_(self.targets, list(state["targets"]))
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.active = state["active"].clone()
+        self.failed = dict(state["failed"])
+        self.updates = int(state["updates"])
+        self.last_update_ts_by_mid.update(state["last_target_ts"])
+
     def results(self) -> dict:
         """The learner's metrics since the last call (target updates, lr) and each member's
         mean loss over its updates since then."""
