@@ -20,6 +20,7 @@ so its late change is the team's, not the manager's alone.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import pandas as pd
@@ -91,7 +92,9 @@ def render(section: dict | None) -> list[str]:
     """Markdown lines of the section (none without curves)."""
     if not section:
         return []
-    span = lambda b: f"{b['mean']:+.2f} [{b['ci_low']:+.2f}, {b['ci_high']:+.2f}]"  # noqa: E731
+    # A grid of one trial has no CI: NaN in memory, null once the report's content is JSON.
+    num = lambda x: "n/a" if x is None or not math.isfinite(x) else f"{x:+.2f}"  # noqa: E731
+    span = lambda b: f"{num(b['mean'])} [{num(b['ci_low'])}, {num(b['ci_high'])}]"  # noqa: E731
     over = "its trials (t CI)" if section["draws"] == 1 else "draws and their trials (stratified bootstrap)"
     out = [
         "## Tier II budget: the end of the learning curves",

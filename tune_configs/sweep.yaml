@@ -92,11 +92,21 @@ defaults:
     # cost per setting at 0.59-0.61 of a one-setting trial for any K from 4 to 11, and 6 cuts
     # the grids of 11 and 33 settings into 2 and 6 bundles, which 2 at a time finish together.
     bundle_size: 6
+    # While a trial trains, it saves its run's whole state (replays, networks, Adam, exploration
+    # streams, worlds) in a Tune checkpoint at the first iteration this many seconds after it
+    # began or last saved; a trial stopped (a session's end, a lost node) and resumed continues
+    # from there, bit for bit the run never stopped. null = never: a trial cut short starts again
+    # from its first game. 900: a save or two in a paper-budget or N = 24 trial, at most one in a
+    # quick one; a save writes the replays (N = 6: 0.06 GB a setting, N = 24: 0.94 GB).
+    checkpoint_every_s: 900
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}
     # Fault injection for tests: {trial or bundle id: n} makes the first n attempts of it SIGKILL
     # their own process right after saving the trained managers.
     kill_attempts: {}
+    # Fault injection for tests: {trial or bundle id: n} makes the first n attempts of it SIGKILL
+    # their own process right after their first checkpoint of a run's state (checkpoint_every_s).
+    kill_in_training: {}
 
 profiles:
   # `make sweep`: the `quick` profiles of tier1.yaml and tier2.yaml (Tier II: 3,000 training games

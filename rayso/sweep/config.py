@@ -190,7 +190,9 @@ class TuneSettings:
     verbose: int = 1
     fail_attempts: dict[str, int] = field(default_factory=dict)
     kill_attempts: dict[str, int] = field(default_factory=dict)
+    kill_in_training: dict[str, int] = field(default_factory=dict)
     bundle_size: int = 1
+    checkpoint_every_s: float | None = None
 
     def __post_init__(self) -> None:
         require(self.cpus_per_trial > 0, "tune.cpus_per_trial", f"= {self.cpus_per_trial} must be > 0")
@@ -205,7 +207,12 @@ class TuneSettings:
             "tune.bundle_size",
             f"= {self.bundle_size!r} must be an integer >= 1",
         )
-        for key in ("fail_attempts", "kill_attempts"):
+        require(
+            self.checkpoint_every_s is None or self.checkpoint_every_s >= 0,
+            "tune.checkpoint_every_s",
+            f"= {self.checkpoint_every_s!r} must be >= 0 seconds, or null",
+        )
+        for key in ("fail_attempts", "kill_attempts", "kill_in_training"):
             for trial, n in getattr(self, key).items():
                 require(isinstance(n, int) and n >= 0, f"tune.{key}.{trial}", f"= {n!r} must be an integer >= 0")
 

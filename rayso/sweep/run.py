@@ -231,6 +231,8 @@ def param_space(p: SweepPlan, grid: str) -> dict[str, Any]:
         "inputs": p.trial_inputs(grid).to_config(),  # each trial's Tier II config, the workers, the games
         "fail_attempts": dict(p.config.tune.fail_attempts),
         "kill_attempts": dict(p.config.tune.kill_attempts),
+        "kill_in_training": dict(p.config.tune.kill_in_training),
+        "checkpoint_every_s": p.config.tune.checkpoint_every_s,
         "cpus": p.config.tune.cpus_per_trial,
     }
 

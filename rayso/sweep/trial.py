@@ -23,6 +23,11 @@ members, then raises ``MembersFailed`` naming each stopped one, so Tune marks it
 rerun of the sweep trains just those members (Tune's own retries, ``tune.max_failures``, do the
 same). ``tune.kill_attempts`` (tests only) makes the first n attempts of a trial SIGKILL their own
 process right after saving the trained managers: the retry must resume from that checkpoint.
+
+While it trains, a trial also reports, every ``tune.checkpoint_every_s`` (at an iteration's end),
+a checkpoint holding the run's whole state (``run_state.pkl``, ``rayso.tier2.train``); a trial
+restarted from it continues training from that iteration, as the run never stopped would have
+(``tune.kill_in_training``, tests only, SIGKILLs a trial right after its first such checkpoint).
 """
 
 from __future__ import annotations
@@ -73,6 +78,8 @@ TRIAL_KEYS = SUMMARY_COLUMNS[: SUMMARY_COLUMNS.index("manager")]  # grid, trial,
 OPTION_BY_STEP_COLUMNS = (*TRIAL_KEYS, "manager", "t", "option", "count")
 ATTEMPTS_FILE = ".rayso_attempts"
 KILL_MARKER = ".rayso_kills"  # attempts of tune.kill_attempts, in the trial's folder
+TRAINING_KILL_MARKER = ".rayso_training_kills"  # attempts of tune.kill_in_training
+RUN_STATE_FILE = "run_state.pkl"  # a training run's state, in a trial's checkpoints while it trains
 BUNDLE_FILE = "bundle.json"  # a bundle's members and its attempts, in its checkpoint
 TABLES = ("games.csv", "steps.csv", "summary.csv", "option_by_step.csv")
 # trial.json is written last, but Tune may persist the folder's files in any order.
@@ -338,6 +345,7 @@ def train_and_evaluate_members(
     workers_fingerprint: str | None = None,
     node: dict[str, Any] | None = None,
     record: Path | None = None,
+    run_state: Path | None = None,
 ) -> dict[str, str]:
     """Bring every member of ``points`` to ``finished`` or ``failed`` in its ``folders[trial]``,
     starting from what the folders already hold: the members without a manager (or stopped) train
@@ -347,7 +355,10 @@ def train_and_evaluate_members(
     called once the managers are saved; ``record`` (a bundle's ``bundle.json``) lists each
     attempt's trained and evaluated members. With ``workers_fingerprint`` the Tier I checkpoint is
     checked before training and before evaluation; ``node`` (where it runs) is recorded in each
-    ``trial.json``. Runs outside Tune too."""
+    ``trial.json``. ``run_state``: where the caller saves the training run's state
+    (``rayso.tier2.train.save_run_state``, with the ``trials`` it trains); a state found there,
+    of the members now to train, is continued (its games are recorded in the attempt) and the
+    file is removed once they are trained. Runs outside Tune too."""
     t0 = time.time()
     attempts = json.loads(record.read_text())["attempts"] if record is not None and record.is_file() else []
     attempt = {"trained": [], "evaluated": [], "failed": []}
@@ -377,11 +388,19 @@ def train_and_evaluate_members(
                 shutil.copytree(Path(workers_path) / JOINT_MANAGER, folders[t] / MANAGER_DIR)
             failed = {}
         else:
+            resume = None
+            if run_state is not None and run_state.is_file():
+                saved = tier2.load_run_state(run_state)
+                if saved.get("trials") == trained_ids:  # else the state of other members: not theirs
+                    resume = saved
+                    attempt["resumed_at_games"] = int(saved["curve"][-1]["games"])
             outcome = tier2.train_members(
                 [cfgs[t] for t in trained_ids], workers_path, [folders[t] / MANAGER_DIR for t in trained_ids],
-                on_result=progress,
+                on_result=progress, resume=resume,
             )  # fmt: skip
             failed = outcome.failed
+            if run_state is not None:
+                run_state.unlink(missing_ok=True)  # trained: the state is not carried further
         for k, t in enumerate(trained_ids):
             state[t] = "failed" if k in failed else "trained"
         attempt["trained"] = trained_ids
@@ -542,23 +561,39 @@ def run_trial(config: dict[str, Any]) -> None:
         maybe_fail(trial, config.get("fail_attempts") or {})
         torch.set_num_threads(max(1, int(config.get("cpus", 1))))
 
+        inputs = TrialInputs.from_config(config["inputs"]).only(members)
+        budget = inputs.configs[members[0]].tier2.games  # a run's members share it
+        every = config.get("checkpoint_every_s")
+        saved = {"at": time.monotonic(), "saves": 0}
+
         def on_result(iteration: int, row: Mapping[str, Any], trained: Sequence[str]) -> None:
             returns = dict(zip(trained, row["episode_return_mean"]))
             numbers = {f"train/{m}/episode_return_mean": float(r) for m, r in returns.items()} if bundled else {}
             numbers["train/episode_return_mean"] = float(np.mean(list(returns.values())))
             numbers.update({f"train/{k}": float(row[k]) for k in ("games", "env_steps", "time_s")})
-            tune.report({**numbers, "train/iterations": iteration})
+            numbers["train/iterations"] = iteration
+            due = every is not None and row["games"] < budget and time.monotonic() - saved["at"] >= every
+            if not due:
+                tune.report(numbers)
+                return
+            # The run's state in a checkpoint: a restart continues from this iteration.
+            tier2.save_run_state(out / RUN_STATE_FILE, {**row["run_state"](), "trials": list(trained)})
+            tune.report({**numbers, "train/state_saved": 1}, checkpoint=tune.Checkpoint.from_directory(str(out)))
+            saved["at"], saved["saves"] = time.monotonic(), saved["saves"] + 1
+            if saved["saves"] == 1:
+                kills = int((config.get("kill_in_training") or {}).get(trial, 0))
+                if count_attempt(TRAINING_KILL_MARKER) <= kills:
+                    os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash mid-training
 
         def on_trained() -> None:
             tune.report({"train/saved": 1}, checkpoint=tune.Checkpoint.from_directory(str(out)))
             if count_attempt(KILL_MARKER) <= int((config.get("kill_attempts") or {}).get(trial, 0)):
                 os.kill(os.getpid(), signal.SIGKILL)  # fault injection: a crash right after saving
 
-        inputs = TrialInputs.from_config(config["inputs"]).only(members)
         # Where it runs (node): the sweep's trial records (sweep.json) and a multi-node test read it.
         train_and_evaluate_members(
             points, inputs, folders, on_result=on_result, on_trained=on_trained, node=node_info(),
-            record=out / BUNDLE_FILE if bundled else None,
+            record=out / BUNDLE_FILE if bundled else None, run_state=out / RUN_STATE_FILE,
         )  # fmt: skip
         tune.report(
             {**trial_report(folders, bundled), "resumed_finished": 0},

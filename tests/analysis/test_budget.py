@@ -3,12 +3,15 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from analysis.budget import ENOUGH, SHORT, budget_section, render, trial_changes
 from rayso.common import stats
+from rayso.common.io import json_text
 
 
 def _curves(scores: dict[tuple[str, str], np.ndarray]) -> pd.DataFrame:
@@ -48,3 +51,12 @@ def test_still_falling_curves_are_short_and_flat_ones_enough():
 
 def test_a_study_without_curves_has_no_budget_section():
     assert budget_section([{"games": pd.DataFrame()}]) is None and render(None) == []
+
+
+def test_a_grid_of_one_trial_has_its_change_and_no_ci():
+    section = budget_section([{"curves": _curves({("c", "c_00"): np.array([9, 8, 7, 6.0])})}])
+    (row,) = [r for r in section["rows"] if r["grid"] == "c"]
+    assert row["late_change"]["mean"] == pytest.approx(-1.0) and not np.isfinite(row["late_change"]["ci_low"])
+    line = "| c | 1 | 1024 | -1.00 [n/a, n/a] | +3.00 [n/a, n/a] |"
+    assert line in "\n".join(render(section))
+    assert line in "\n".join(render(json.loads(json_text(section))))  # as the report reads it back

@@ -85,6 +85,9 @@ def write_tiny_config(
     profile="tiny",
     bundle_size=1,
     kill_attempts=None,
+    kill_in_training=None,
+    checkpoint_every_s=None,
+    grid_tier2=None,
     tier1_overrides=None,
     tier1_profile="quick",
     grids=("weight_ratio", "costs"),
@@ -92,7 +95,7 @@ def write_tiny_config(
     """``root/configs/sweep.yaml`` + grid YAMLs with one ``profile``; every output under ``root``.
     ``costs_w``: the w of the costs grid's trials. ``workers`` None: the sweep trains its own
     Tier I (``tier1_profile``, default quick, with ``tier1_overrides``) into the default folder;
-    ``grids``: the grids the sweep runs."""
+    ``grids``: the grids the sweep runs; ``grid_tier2``: grid -> its Tier II overrides."""
     cfg_dir = root / "configs"
     cfg_dir.mkdir(parents=True, exist_ok=True)
     sweep = {
@@ -116,6 +119,8 @@ def write_tiny_config(
                 "fail_attempts": dict(fail_attempts or {}),
                 **({"bundle_size": bundle_size} if bundle_size != 1 else {}),
                 **({"kill_attempts": dict(kill_attempts)} if kill_attempts else {}),
+                **({"kill_in_training": dict(kill_in_training)} if kill_in_training else {}),
+                "checkpoint_every_s": checkpoint_every_s,
             },
         },
         "profiles": {profile: {}},
@@ -125,6 +130,8 @@ def write_tiny_config(
         "weight_ratio": {"w": list(weights), "cost_pairs": [[0.2, 0.1]], "seeds": [0]},
         "costs": {"w": [costs_w], "cost_pairs": [list(p) for p in cost_pairs], "seeds": [0]},
     }
+    for name, tier2 in (grid_tier2 or {}).items():
+        grids[name]["tier2"] = tier2
     for name, grid in grids.items():
         (cfg_dir / f"{name}.yaml").write_text(yaml.safe_dump({"defaults": grid, "profiles": {profile: {}}}))
     return cfg_dir / "sweep.yaml"

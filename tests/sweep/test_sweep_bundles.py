@@ -6,6 +6,9 @@
    finishes. ``weight_ratio_bundle_01`` SIGKILLs its own process right after saving its trained
    managers (``tune.kill_attempts``); Tune's retry must evaluate them without training again.
    The costs grid is one bundle of one setting.
+   It trains two iterations with a checkpoint of its run's state after each
+   (``tune.checkpoint_every_s: 0``), and its first attempt SIGKILLs its process right after the
+   first (``tune.kill_in_training``): the retry must continue from that iteration.
 2. The same command again: it must train only the stopped member, and keep every finished one.
 
 Budget: about 2 minutes on 2 cores.
@@ -19,20 +22,25 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+import torch
+from ray.rllib.core.rl_module.rl_module import RLModule
 from support.sweep import TINY_EVAL_GAMES, make_tiny_workers, run_sweep, write_tiny_config
 
+from rayso.common.config import build
 from rayso.common.io import write_csv
 from rayso.env.config import EnvConfig
-from rayso.sweep.trial import FINISHED_FILES, TRIAL_FILE
+from rayso.sweep.trial import FINISHED_FILES, RUN_STATE_FILE, TRIAL_FILE
+from rayso.tier2.config import Tier2Config
 from rayso.tier2.evaluate import evaluate
 from rayso.tier2.manager_env import resolve_workers
-from rayso.tier2.managers import load_learned, make_manager
-from rayso.tier2.train import read_run_info
+from rayso.tier2.managers import MODULE_DIR, load_learned, make_manager
+from rayso.tier2.train import read_run_info, train_members
 
 WEIGHTS = (1.0, 1e300, 10.0, 100.0)
 STOPPED = "weight_ratio_01"
 FINISHED = ("weight_ratio_00", "weight_ratio_02", "weight_ratio_03", "costs_00")
 KILLED = "weight_ratio_bundle_01"
+KILLED_IN_TRAINING = "costs_bundle_00"
 
 
 def _bundle_dir(storage: Path, bundle: str) -> Path:
@@ -46,8 +54,9 @@ def sweep(tmp_path_factory):
     root = tmp_path_factory.mktemp("bundles")
     workers = make_tiny_workers(root / "tier1")
     config = write_tiny_config(
-        root, workers, weights=WEIGHTS, costs_w=2.0, bundle_size=2, kill_attempts={KILLED: 1}, max_failures=1
-    )
+        root, workers, weights=WEIGHTS, costs_w=2.0, bundle_size=2, kill_attempts={KILLED: 1}, max_failures=1,
+        kill_in_training={KILLED_IN_TRAINING: 1}, checkpoint_every_s=0, grid_tier2={"costs": {"tier2": {"games": 400}}},
+    )  # fmt: skip
     storage = root / "checkpoints" / "tiny" / "sweep"
     first = run_sweep(config)
     member_files = {
@@ -145,3 +154,23 @@ def test_a_rerun_trains_only_the_stopped_member(sweep):
         bundle = "weight_ratio_bundle_00" if member == "weight_ratio_00" else KILLED
         assert (_bundle_dir(sweep.storage, bundle) / member / TRIAL_FILE).read_bytes() == before
     assert f"trial `{STOPPED}` failed: stopped in its run" in sweep.second.stderr
+
+
+def test_a_bundle_killed_mid_training_continues_from_its_last_iteration(sweep, tmp_path):
+    """The retry continues the run from its first iteration's state: its record says so, the
+    manager's curve holds both iterations, and its weights are, bit for bit, those of the same
+    member trained here in one go."""
+    ckpt = _bundle_dir(sweep.storage, KILLED_IN_TRAINING)
+    (attempt,) = json.loads((ckpt / "bundle.json").read_text())["attempts"]  # the killed one recorded nothing
+    assert not (ckpt / RUN_STATE_FILE).exists()  # a trained run does not carry its state on
+    folder = ckpt / "costs_00"
+    run = read_run_info(folder / "manager")
+    info = json.loads((folder / TRIAL_FILE).read_text())
+    outcome = train_members([build(Tier2Config, run["config"])], info["workers"], [tmp_path / "alone"])
+    games = [row["games"] for row in read_run_info(outcome.trained[0])["curve"]]
+    assert len(games) == 2 and [row["games"] for row in run["curve"]] == games  # 13 rounds of 16 worlds each
+    assert attempt["resumed_at_games"] == games[0] and attempt["trained"] == ["costs_00"]
+    runs = (folder / "manager", outcome.trained[0])  # each a run's folder: tier2.json and its module
+    a, b = (RLModule.from_checkpoint(str(r / MODULE_DIR)).get_state() for r in runs)
+    for key in a:
+        assert torch.equal(torch.as_tensor(a[key]), torch.as_tensor(b[key])), key
