@@ -328,9 +328,10 @@ def train_members(
     costs and seed) as one RLlib run; write member k to ``out_dirs[k]``. ``on_result`` gets one
     row per iteration: games and env steps per member, each member's mean return (a list),
     ``manager(k)``, member k's manager as it stands, and ``run_state()``, the run's state as it
-    stands (``save_run_state`` writes it). ``resume``: such a state of a run of the same members
-    over the same workers, from which this run continues as that run would have (its later
-    iterations, weights and curve are the unstopped run's).
+    stands (``save_run_state`` writes it; its replays are views, valid until the next iteration).
+    ``resume``: such a state of a run of the same members over the same workers, from which
+    this run continues as that run would have (its later iterations, weights and curve are the
+    unstopped run's).
     Validates the members, the workers and ``resume`` before anything starts."""
     cfgs = list(cfgs)
     check_members(cfgs)

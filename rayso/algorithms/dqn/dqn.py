@@ -50,15 +50,16 @@ class ManagerDQN(DQN):
         self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py
 
     def run_state(self) -> dict:
-        """All the run's next iteration depends on, between iterations: the replays, the stacked
-        learner, the runner (exploration streams, the worlds' games just begun) and the counts.
+        """All the run's next iteration depends on, between iterations: the replays (views of
+        their rows: write the state out before the next iteration), the stacked learner, the
+        runner (exploration streams, the worlds' games just begun) and the counts.
         ``load_run_state`` on a run built from the same config continues it exactly (the same
         updates, the same weights as a run never stopped; tests/tier2/test_train.py)."""
         return {
             "member_steps": self.member_steps,
             "replay_credit": self._replay_credit,
             "timers": dict(self.timers),
-            "replays": [r.get_state() for r in self.replays.replays],
+            "replays": [r.get_state(copy=False) for r in self.replays.replays],
             "learner": self.learner.run_state(),
             "runner": self.env_runner_group.local_env_runner.run_state(),
         }

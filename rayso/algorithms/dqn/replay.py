@@ -65,10 +65,13 @@ class TransitionReplay:
 
     ARRAYS = ("obs", "next_obs", "actions", "rewards", "terminateds", "steps")
 
-    def get_state(self) -> dict:
+    def get_state(self, copy: bool = True) -> dict:
         """What a checkpoint needs: the filled rows only (until the ring wraps they are rows
-        0 .. size - 1), the ring's position and the sampler's state."""
-        arrays = {k: getattr(self, k)[: self.size].copy() for k in self.ARRAYS}
+        0 .. size - 1), the ring's position and the sampler's state. ``copy=False``: views of
+        the buffer's rows, for a caller that writes them out before the buffer changes (a
+        replay at N = 24 holds about a gigabyte)."""
+        rows = {k: getattr(self, k)[: self.size] for k in self.ARRAYS}
+        arrays = {k: v.copy() for k, v in rows.items()} if copy else rows
         return {"arrays": arrays, "size": self.size, "pos": self.pos, "rng": self.rng.bit_generator.state}
 
     def set_state(self, state: dict) -> None:
