@@ -180,6 +180,10 @@ profiles:
     extends: quick_n12_set           # the same design ...
     tier1: {profile: quick_n24_set}  # ... at N = L = 24
     tier2: {profile: quick_n24_set}  # ... at eight times the paper's prices
+    # One setting a trial: at N = 24 a bundle of six pays more per member than a setting alone,
+    # 61 ms against 48.5 ms an update (`python bench/precision.py --tier2-profile quick_n24_set
+    # --members 1 6`) and 29 against 26 ms of sampling a game (docs/scaling.md).
+    tune: {bundle_size: 1}           # ... one setting a trial
   # The same studies over set workers whose entities carry their relations (tier1.yaml's
   # quick_n6_relational: design.md §2.7), with the same set manager.
   quick_n6_relational:               # six workers
