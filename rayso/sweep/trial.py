@@ -388,15 +388,16 @@ def train_and_evaluate_members(
                 shutil.copytree(Path(workers_path) / JOINT_MANAGER, folders[t] / MANAGER_DIR)
             failed = {}
         else:
-            resume = None
+            resume, members = None, [cfgs[t] for t in trained_ids]
             if run_state is not None and run_state.is_file():
                 saved = tier2.load_run_state(run_state)
-                if saved.get("trials") == trained_ids:  # else the state of other members: not theirs
+                # Another run's state (other members, config or workers): these start afresh.
+                if saved.get("trials") == trained_ids and tier2.state_fits(saved, members, workers_path):
                     resume = saved
                     attempt["resumed_at_games"] = int(saved["curve"][-1]["games"])
             outcome = tier2.train_members(
-                [cfgs[t] for t in trained_ids], workers_path, [folders[t] / MANAGER_DIR for t in trained_ids],
-                on_result=progress, resume=resume,
+                members, workers_path, [folders[t] / MANAGER_DIR for t in trained_ids], on_result=progress,
+                resume=resume,
             )  # fmt: skip
             failed = outcome.failed
             if run_state is not None:

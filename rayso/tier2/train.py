@@ -316,6 +316,11 @@ def _members_key(cfgs: Sequence[Tier2Config], workers_path: str | os.PathLike) -
     return [to_dict(c) for c in cfgs] + [str(workers_path)]
 
 
+def state_fits(state: Mapping[str, Any], cfgs: Sequence[Tier2Config], workers_path: str | os.PathLike) -> bool:
+    """Whether ``state`` is that of a run of these members over these workers."""
+    return state.get("members") == _members_key(list(cfgs), workers_path)
+
+
 def train_members(
     cfgs: Sequence[Tier2Config],
     workers_path: str | os.PathLike,
@@ -338,7 +343,7 @@ def train_members(
     if len(out_dirs) != len(cfgs):
         raise ValueError(f"`out_dirs` holds {len(out_dirs)} folders for {len(cfgs)} members")
     key = _members_key(cfgs, workers_path)
-    if resume is not None and resume.get("members") != key:
+    if resume is not None and not state_fits(resume, cfgs, workers_path):
         raise ValueError("`resume` is the state of a run of other members or workers than these")
     # Fail now, naming the checkpoint, not later inside RLlib.
     resolve_workers(workers_spec(workers_path), cfgs[0].env, cfgs[0].tier2.workers_seed)
