@@ -33,7 +33,7 @@
 # three Tier I draws train at once, one CPU each (about 40-60 min: 12,000 games took 1,860 s on
 # two threads at N = 24), then each draw's study runs its grids' 11 settings at once (about 12 min
 # of training at the 0.22-0.26 s a game measured at N = 24, and 1-2 of evaluation per setting,
-# ~1 GB of replay each), the draws' six grids one after the other: about 2.5 hours on one worker
+# ~0.5 GB of replay each), the draws' six grids one after the other: about 2.5 hours on one worker
 # node, which three draws' Tier I and one grid at a time keep busy; more nodes do not shorten it.
 cluster_name: rayso-paper
 

@@ -97,7 +97,7 @@ defaults:
     # began or last saved; a trial stopped (a session's end, a lost node) and resumed continues
     # from there, bit for bit the run never stopped. null = never: a trial cut short starts again
     # from its first game. 900: a save or two in a paper-budget or N = 24 trial, at most one in a
-    # quick one; a save writes the replays (N = 6: 0.06 GB a setting, N = 24: 0.94 GB).
+    # quick one; a save writes the replays (N = 6: 0.03 GB a setting, N = 24: 0.48 GB).
     checkpoint_every_s: 900
     # Fault injection for tests: {trial id: n} makes the first n attempts of that trial raise.
     fail_attempts: {}

@@ -86,7 +86,9 @@ class JointDDPG(DDPG):
             raise ValueError("a joint run samples one round of games per training step: raise ddpg.updates_per_step")
         # Tier II's plan of one member (its reward scale), the manager's id and seed.
         plan = dataclasses.replace(stack_plan([cfg]), module_ids=(MANAGER_ID,), seeds=(seed,))
-        self.manager_replay = MemberReplays(plan, cfg.dqn.buffer_size, width, cfg.dqn.n_step, cfg.dqn.gamma)
+        self.manager_replay = MemberReplays(  # whole games: chunks of max_steps
+            plan, cfg.dqn.buffer_size, width, cfg.dqn.n_step, cfg.dqn.gamma, cfg.env.max_steps
+        )
         self.budget = config.budget()
         # Counters: rounds of games sampled, the manager's env steps and its updates.
         self.counts = {"rounds": 0, "manager_steps": 0, "manager_updates": 0}

@@ -83,7 +83,7 @@ def test_replay_state_holds_the_filled_rows_and_restores_the_same_samples():
     a = TransitionReplay(capacity=8, obs_dim=2, n_step=1, gamma=0.9, seed=1)
     a.add_chunk(np.full((4, 2), 1, np.float32), np.ones(3, np.int64), np.ones(3), terminated=False)
     state = a.get_state()
-    assert {k: len(v) for k, v in state["arrays"].items()} == dict.fromkeys(TransitionReplay.ARRAYS, 3)
+    assert {k: len(v) for k, v in state["arrays"].items()} == {**dict.fromkeys(TransitionReplay.ARRAYS, 3), "frames": 4}
     for more in (0, 2):  # then 2 more chunks: the ring wraps
         b = TransitionReplay(capacity=8, obs_dim=2, n_step=1, gamma=0.9, seed=7)
         b.set_state(a.get_state())
@@ -95,6 +95,63 @@ def test_replay_state_holds_the_filled_rows_and_restores_the_same_samples():
         for key in sa:
             np.testing.assert_array_equal(sa[key], sb[key])
     assert a.size == 8 and a.pos == 9 % 8
+
+
+class _TwoArrayReplay:
+    """The replay's definition, one observation and one bootstrap observation kept per transition
+    (as the replay stored them before it kept each observation once)."""
+
+    def __init__(self, capacity, obs_dim, n_step, gamma, seed):
+        self.capacity, self.n_step, self.gamma = capacity, n_step, gamma
+        self.cols = {k: np.zeros((capacity, obs_dim), np.float32) for k in ("obs", "new_obs")}
+        self.cols |= {"actions": np.zeros(capacity, np.int64), "rewards": np.zeros(capacity, np.float32)}
+        self.cols |= {"terminateds": np.zeros(capacity, bool), "n_step": np.zeros(capacity, np.float32)}
+        self.size = self.pos = 0
+        self.rng = np.random.default_rng(seed)
+
+    def add_chunk(self, obs, actions, rewards, terminated):
+        T, idx = len(actions), np.arange(len(actions))
+        end = np.minimum(idx + self.n_step, T)
+        ret = sum(np.where(idx + k < T, self.gamma**k * rewards[np.minimum(idx + k, T - 1)], 0.0)
+                  for k in range(self.n_step))  # fmt: skip
+        rows = {"obs": obs[:T], "new_obs": obs[end], "actions": actions, "rewards": ret,
+                "terminateds": terminated & (end == T), "n_step": end - idx}  # fmt: skip
+        for t in range(T):  # one transition at a time: the oldest goes first
+            for k, v in rows.items():
+                self.cols[k][self.pos] = v[t]
+            self.pos, self.size = (self.pos + 1) % self.capacity, min(self.size + 1, self.capacity)
+
+    def sample(self, batch_size):
+        i = self.rng.integers(0, self.size, batch_size)
+        return {k: v[i] for k, v in self.cols.items()} | {"weights": np.ones(batch_size, np.float32)}
+
+
+@pytest.mark.parametrize("chunk_len", [3, 7])
+def test_replay_keeps_each_observation_once_and_samples_what_two_arrays_would(chunk_len):
+    """Chunks of random lengths >= chunk_len (some longer than the ring), then of chunk_len
+    exactly (the most frames per transition), 3-step returns: every live transition's
+    observations and every batch equal, bit for bit, the one-transition-at-a-time definition's,
+    long after the rings wrap; the frames take capacity + (capacity - 1) // chunk_len + 1 rows
+    instead of 2 x capacity (one fewer overwrites a live transition's observation: tried)."""
+    rng = np.random.default_rng(0)
+    new = TransitionReplay(capacity=20, obs_dim=2, n_step=3, gamma=0.9, seed=4, chunk_len=chunk_len)
+    ref = _TwoArrayReplay(capacity=20, obs_dim=2, n_step=3, gamma=0.9, seed=4)
+    assert len(new.frames) == 20 + 19 // chunk_len + 1
+    for i in range(80):
+        T = int(rng.integers(chunk_len, 25)) if i < 40 else chunk_len
+        chunk = (rng.normal(size=(T + 1, 2)).astype(np.float32), rng.integers(0, 4, T), rng.normal(size=T))
+        terminated = bool(rng.integers(2))
+        for buf in (new, ref):
+            buf.add_chunk(*chunk, terminated=terminated)
+        for mine, theirs in ((new.obs, "obs"), (new.next_obs, "new_obs")):
+            np.testing.assert_array_equal(mine[: new.size], ref.cols[theirs][: ref.size], err_msg=theirs)
+        a, b = new.sample(16), ref.sample(16)
+        assert a.keys() == b.keys()
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key].astype(a[key].dtype), err_msg=key)
+    with pytest.raises(ValueError, match="shorter than this replay's `chunk_len`"):
+        new.add_chunk(np.zeros((chunk_len, 2), np.float32), np.zeros(chunk_len - 1, np.int64), np.zeros(chunk_len - 1),
+                      terminated=False)  # fmt: skip
 
 
 @pytest.mark.learning

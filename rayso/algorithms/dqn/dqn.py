@@ -41,10 +41,12 @@ class ManagerDQN(DQN):
     def setup(self, config) -> None:
         super().setup(config)
         self.plan = StackPlan.from_dict(config.env_config[PLAN_KEY])
-        width = self.env_runner.env.single_observation_space.shape[-1]
-        self.replays = MemberReplays(
-            self.plan, config.replay_buffer_config["capacity"], width, int(config.n_step), config.gamma
-        )
+        env = self.env_runner.env
+        width = env.single_observation_space.shape[-1]
+        self.replays = MemberReplays(  # the runner adds whole games: chunks of max_steps
+            self.plan, config.replay_buffer_config["capacity"], width, int(config.n_step), config.gamma,
+            env.config.max_steps,
+        )  # fmt: skip
         self._replay_credit = 0.0
         self.member_steps = 0  # env steps sampled per member
         self.timers = {"sample_s": 0.0, "update_s": 0.0, "updates": 0}  # bench/tier2_throughput.py

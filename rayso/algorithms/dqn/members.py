@@ -68,14 +68,15 @@ class Rollout:
 
 
 class MemberReplays:
-    """One ``TransitionReplay`` per unit (K * M, member-major), each seeded ``unit_seed``, and
-    the stacked batch of a run's update: ``batch_size`` transitions per module from its unit's
-    replay, or, for a shared network, drawn evenly from its member's M units' replays."""
+    """One ``TransitionReplay`` per unit (K * M, member-major), each seeded ``unit_seed`` and
+    taking chunks of at least ``chunk_len`` steps (a round's whole games), and the stacked batch
+    of a run's update: ``batch_size`` transitions per module from its unit's replay, or, for a
+    shared network, drawn evenly from its member's M units' replays."""
 
-    def __init__(self, plan: StackPlan, capacity: int, width: int, n_step: int, gamma: float):
+    def __init__(self, plan: StackPlan, capacity: int, width: int, n_step: int, gamma: float, chunk_len: int = 1):
         self.plan = plan
         seeds = [unit_seed(s, m) for s in plan.seeds for m in range(plan.units)]  # (K * M,)
-        self.replays = [TransitionReplay(capacity, width, n_step, gamma, s) for s in seeds]
+        self.replays = [TransitionReplay(capacity, width, n_step, gamma, s, chunk_len) for s in seeds]
 
     def add(self, rollout: Rollout) -> None:
         """Each world's games into its units' replays."""
