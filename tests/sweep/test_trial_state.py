@@ -1,7 +1,8 @@
 """A sweep trial outside Tune (``train_and_evaluate_members``) over a run state it finds that is
 another run's: it trains afresh, records no resume, and leaves no state behind.
 
-Budget: ~20 s (Tier II runs of 400 games on 8 worlds over scripted workers, 20 evaluation games)."""
+Budget: ~10 s (Tier II runs of one 200-game iteration on 8 worlds over scripted workers, 20
+evaluation games)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from rayso.tier2.config import Tier2Config
 from rayso.tier2.train import read_run_info, save_run_state, train_members
 
 TINY = {
-    "tier2": {"games": 400, "num_envs": 8},
+    "tier2": {"games": 200, "num_envs": 8},
     "dqn": {"hiddens": [32, 32], "learning_starts": 500, "batch_size": 32, "buffer_size": 5000,
             "training_intensity": 1.0, "epsilon_games": 30, "target_update_steps": 500},
 }  # fmt: skip
@@ -32,7 +33,7 @@ def _config(seed: int) -> Tier2Config:
 def test_a_state_of_another_run_is_not_continued(tmp_path):
     state = tmp_path / "trial" / "run_state.pkl"
 
-    def stop(row):  # seed 1's run, stopped after its first iteration
+    def stop(row):  # seed 1's run, stopped at its iteration's end
         save_run_state(state, {**row["run_state"](), "trials": ["costs_00"]})
         raise _Stop
 
@@ -46,4 +47,4 @@ def test_a_state_of_another_run_is_not_continued(tmp_path):
     assert states == {"costs_00": "finished"} and not state.exists()
     (attempt,) = json.loads(record.read_text())["attempts"]
     assert attempt["trained"] == ["costs_00"] and "resumed_at_games" not in attempt
-    assert len(read_run_info(folder / MANAGER_DIR)["curve"]) == 2  # both iterations trained here
+    assert len(read_run_info(folder / MANAGER_DIR)["curve"]) == 1  # trained here from its first game

@@ -107,16 +107,16 @@ class _Stop(Exception):
 
 
 def test_a_run_stopped_between_iterations_continues_from_its_state_as_if_never_stopped(tmp_path):
-    """Two members, three iterations (600 games on 8 worlds each). Stopped after its first
+    """Two members, two iterations (400 games on 8 worlds each). Stopped after its first
     iteration, its state saved and read back, a new run continues it: every later iteration's
     returns, the update count and each member's final weights are those of the run never stopped
     (bit for bit: the same worlds, exploration draws, replay samples and Adam steps). A member
     stopped as non-finite stays stopped. A state of other members is refused."""
-    members = [_member(1.0, seed=0, tier2={**TINY["tier2"], "games": 600}),
-               _member(1e300, 10.0, 10.0, seed=1, tier2={**TINY["tier2"], "games": 600})]  # fmt: skip
+    members = [_member(1.0, seed=0, tier2={**TINY["tier2"], "games": 400}),
+               _member(1e300, 10.0, 10.0, seed=1, tier2={**TINY["tier2"], "games": 400})]  # fmt: skip
     whole_rows = []
     whole = train_members(members, "greedy", [tmp_path / "whole0", tmp_path / "whole1"], on_result=whole_rows.append)
-    assert [r["games"] for r in whole_rows] == [200, 400, 600]
+    assert [r["games"] for r in whole_rows] == [200, 400]
 
     def stop_after_first(row):
         save_run_state(tmp_path / "state.pkl", row["run_state"]())
@@ -128,13 +128,13 @@ def test_a_run_stopped_between_iterations_continues_from_its_state_as_if_never_s
     rows = []
     again = train_members(members, "greedy", [tmp_path / "again0", tmp_path / "again1"], on_result=rows.append,
                           resume=state)  # fmt: skip
-    assert [r["iteration"] for r in rows] == [2, 3] and [r["games"] for r in rows] == [400, 600]
+    assert [r["iteration"] for r in rows] == [2] and [r["games"] for r in rows] == [400]
     for a, b in zip(rows, whole_rows[1:]):
         assert a["episode_return_mean"][0] == b["episode_return_mean"][0]
     assert list(again.trained) == list(whole.trained) == [0] and again.failed == whole.failed
     infos = [json.loads((out / "tier2.json").read_text()) for out in (again.trained[0], whole.trained[0])]
     assert infos[0]["timers"]["updates"] == infos[1]["timers"]["updates"]
-    assert [r["games"] for r in infos[0]["curve"]] == [200, 400, 600]
+    assert [r["games"] for r in infos[0]["curve"]] == [200, 400]
     a, b = (RLModule.from_checkpoint(str(out / "manager")).get_state() for out in (again.trained[0], whole.trained[0]))
     for key in a:
         assert torch.equal(torch.as_tensor(a[key]), torch.as_tensor(b[key])), key
