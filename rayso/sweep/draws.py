@@ -79,7 +79,7 @@ def published_draw(p: SweepPlan, folder: str | Path) -> tuple[SweepPlan, bool] |
     otherwise only its workers were, ``rayso results --workers-only``, and its study runs here).
     None when nothing of the draw is published there; ``ValueError`` naming the file when the
     published study is not ``p``'s (``published_mismatch``)."""
-    pub = Path(folder) / p.results.name
+    pub = Path(folder).resolve() / p.results.name  # absolute, as the trials (in their own folders) read it
     if not (pub / WORKERS_DIR / WORKERS_MANIFEST).is_file():
         return None
     workers = pub / WORKERS_DIR

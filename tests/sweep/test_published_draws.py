@@ -59,6 +59,15 @@ def test_published_workers_alone_leave_the_study_to_run_here(plans, tmp_path):
     assert not study and q.workers == pub / "workers" and q.results == p1.results
 
 
+def test_published_workers_named_relative_to_here_are_found_from_any_folder(plans, tmp_path, monkeypatch):
+    """Tune runs each trial in its own folder: a relative ``--published`` folder is resolved."""
+    _, (_, p1) = plans
+    pub = _publish(p1, tmp_path / "published", study=False)
+    monkeypatch.chdir(tmp_path)
+    q, _ = published_draw(p1, "published")
+    assert q.workers.is_absolute() and q.workers == pub / "workers"
+
+
 @pytest.mark.parametrize(
     ("change", "culprit"),
     [
