@@ -18,6 +18,7 @@ DOCS = REPO / "docs" / "results"
 PUBLISHED = (
     *("paper", "paper_rerun", "paper_maddpg", "quick", "quick_n6", "quick_n6_shared", "quick_n12"),
     *("quick_n6_set_draws3", "quick_n6_relational_draws3"),  # draw 0's workers of a study of three draws
+    *("quick_draws5", "quick_maddpg_draws5", "joint_quick_draws5"),  # draw 0's workers of a study of five
     "quick_n12_relational",  # draw 0's study alone (the study of three draws publishes the same files)
     # published before their studies (`rayso results --workers-only`); N = 24's replay takes minutes
     "paper_n6",
@@ -26,7 +27,19 @@ PUBLISHED = (
 
 
 # studies of several draws that publish the same draw 0 as a one-draw study above: (study, draw 0's)
-SAME_WORKERS = (("quick_n12_relational_draws3", "quick_n12_relational"),)
+SAME_WORKERS = (
+    ("quick_n12_relational_draws3", "quick_n12_relational"),
+    ("paper_draws3", "paper"),
+    *(("quick_draws10", "quick_draws5"), ("quick_m3_draws5", "quick_draws5")),
+    ("quick_maddpg_draws10", "quick_maddpg_draws5"),
+)
+
+
+def test_every_published_folder_of_workers_is_checked():
+    """A study published with its workers is replayed above or matched to one that is."""
+    named = {p.values[0] if hasattr(p, "values") else p for p in PUBLISHED} | {s for s, _ in SAME_WORKERS}
+    published = {f.parent.parent.name for f in DOCS.glob("*/workers/workers.json")}
+    assert published - named == set()
 
 
 @pytest.mark.parametrize("profile", PUBLISHED)
