@@ -461,8 +461,9 @@ def _workers_of(cfg: SweepConfig, path: Path, named: str | os.PathLike | None, d
     return (Path(other.checkpoints) / draw_label(source, draw) / "tier1").resolve()
 
 
-def describe(p: SweepPlan) -> str:
-    """The lines printed before anything starts."""
+def describe(p: SweepPlan, published: bool = False) -> str:
+    """The lines printed before anything starts; ``published``: the draw's study is taken as it
+    was published (``--published``), so nothing of it runs on Tune."""
     lines = [f"rayso sweep ({p.profile}): {p.num_trials} trials in {len(p.points)} grid(s)"]
     for name, pts in p.points.items():
         g = p.grids[name]
@@ -477,8 +478,11 @@ def describe(p: SweepPlan) -> str:
             f"(tune.bundle_size {p.config.tune.bundle_size})"
         )
     lines.append(f"  Tier I checkpoint: {p.workers}")
-    lines.append(f"  Tune storage: {p.storage_path}")
-    lines.append(f"  results: {p.results}")
+    if published:
+        lines.append(f"  results: {p.results}, as published (nothing runs)")
+    else:
+        lines.append(f"  Tune storage: {p.storage_path}")
+        lines.append(f"  results: {p.results}")
     return "\n".join(lines)
 
 

@@ -671,7 +671,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "published", None):
         plans, published = take_published(plans, Path(args.published))
     for p in plans:
-        print(describe(p), flush=True)
+        print(describe(p, published=p.draw in published), flush=True)
     address, source = address_source(args)
     if address:
         check_reachable(address, source, plans[0].config.ray.connect_timeout_s)

@@ -16,7 +16,7 @@ from support.sweep import make_tiny_workers, write_tiny_config
 
 from rayso.cli import main
 from rayso.common.io import write_json
-from rayso.sweep.config import plan
+from rayso.sweep.config import describe, plan
 from rayso.sweep.draws import draw_plans, published_draw
 from rayso.tier1.workers import load_workers
 
@@ -49,6 +49,8 @@ def test_a_published_study_is_taken_whole_and_its_workers_with_it(plans, tmp_pat
     pub = _publish(p1, folder)
     q, study = published_draw(p1, folder)
     assert study and q.results == pub and q.workers == pub / "workers" and q.draw == 1
+    shown = describe(q, published=True)  # what `rayso sweep` prints of it: no Tune storage it will not use
+    assert f"results: {pub}, as published" in shown and "Tune storage" not in shown
     assert published_draw(p0, folder) is None  # draw 0 is not published: it runs here
 
 
