@@ -36,14 +36,21 @@ def cost_pair_label(vision_cost: float, comm_cost: float) -> str:
     return f"c_v={vision_cost:g}, c_c={comm_cost:g}"
 
 
-def _over_seeds(g: pd.DataFrame, col: str) -> tuple[float, float, float, str]:
-    """(mean, CI low, CI high, kind) of ``col`` at one setting: the t CI over seeds, or with one
-    seed (or seeds that agree exactly) that trial's own CI columns ``<col>_ci_low/high``."""
-    if len(g) > 1 and g[col].nunique() > 1:
-        ci = stats.t_ci(g[col])
+def _mean(x: np.ndarray) -> float:
+    """pandas' skip-NaN mean, to the bit: NaN counted out, summed as zero."""
+    keep = ~np.isnan(x)
+    n = int(keep.sum())
+    return float(np.where(keep, x, 0.0).sum() / n) if n else float("nan")
+
+
+def _over_seeds(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[float, float, float, str]:
+    """(mean, CI low, CI high, kind) of one column at one setting (``x``, one value per seed):
+    the t CI over seeds, or with one seed (or seeds that agree exactly) the first trial's own CI
+    (``low``, ``high``: its ``<col>_ci_low/high``)."""
+    if len(x) > 1 and len(np.unique(x[~np.isnan(x)])) > 1:
+        ci = stats.t_ci(x)
         return ci.mean, ci.low, ci.high, ci.kind
-    row = g.iloc[0]
-    return float(row[col]), float(row[f"{col}_ci_low"]), float(row[f"{col}_ci_high"]), stats.BOOTSTRAP_KIND
+    return float(x[0]), float(low[0]), float(high[0]), stats.BOOTSTRAP_KIND
 
 
 def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
@@ -52,14 +59,24 @@ def aggregate_settings(summary: pd.DataFrame, grid: str) -> pd.DataFrame:
     the same way; ``seeds`` (how many trials were averaged).
     Rows are in plotting order: increasing w, or the cost pairs in ``COST_PAIRS`` order."""
     rows = summary[summary["grid"] == grid]
+    means = ("regret", "cost", *SHARE_COLUMNS, "iterations")
+    with_ci = [f"{c}{end}" for c in ("score", "diff_random") for end in ("", "_ci_low", "_ci_high")]
+    # the columns once as arrays: a setting's rows are then a take, not a frame per column
+    col = {c: rows[c].to_numpy(dtype=float) for c in (*means, *with_ci)}
+    keys = [rows[k].to_numpy() for k in (*SETTING_KEYS, "manager")]
+    groups = rows.groupby([*SETTING_KEYS, "manager"], sort=False).ngroup().to_numpy()
     out = []
-    for (w, cv, cc, manager), g in rows.groupby([*SETTING_KEYS, "manager"], sort=False):
-        n = len(g)
-        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager, "seeds": n}
-        for col in ("regret", "cost", *SHARE_COLUMNS, "iterations"):
-            row[col] = float(g[col].mean())
-        row["score"], row["score_ci_low"], row["score_ci_high"], row["err_kind"] = _over_seeds(g, "score")
-        row["diff_random"], row["diff_random_ci_low"], row["diff_random_ci_high"], _ = _over_seeds(g, "diff_random")
+    for k in range(groups.max() + 1 if len(groups) else 0):
+        pos = np.flatnonzero(groups == k)
+        w, cv, cc, manager = (v[pos[0]] for v in keys)
+        row = {"grid": grid, "w": w, "vision_cost": cv, "comm_cost": cc, "manager": manager, "seeds": len(pos)}
+        for c in means:
+            row[c] = _mean(col[c][pos])
+        for c in ("score", "diff_random"):
+            mean, low, high, kind = _over_seeds(*(col[f"{c}{end}"][pos] for end in ("", "_ci_low", "_ci_high")))
+            row[c], row[f"{c}_ci_low"], row[f"{c}_ci_high"] = mean, low, high
+            if c == "score":
+                row["err_kind"] = kind
         row["label"] = cost_pair_label(cv, cc) if grid == COSTS_GRID else f"w={w:.3g}"
         out.append(row)
     columns = [

@@ -179,6 +179,20 @@ def test_processing_numbers():
     assert np.allclose(renorm.sum(axis=1), 1)
 
 
+def test_a_setting_mean_skips_a_seed_that_recorded_nothing_as_pandas_does():
+    """A trial's NaN (a share it never recorded) is left out of its setting's mean, bit for bit
+    as pandas' ``mean`` leaves it; a column NaN for every seed stays NaN."""
+    summary = _summary(np.random.default_rng(3))
+    costs = summary["grid"] == "costs"
+    summary.loc[costs & (summary["seed"] == summary["seed"].min()), "regret"] = np.nan
+    summary.loc[costs, "share_vision"] = np.nan
+    agg = settings.aggregate_settings(summary, "costs")
+    expected = summary[costs].groupby(["vision_cost", "comm_cost", "manager"])["regret"].agg(lambda x: x.mean())
+    got = agg.set_index(["vision_cost", "comm_cost", "manager"])["regret"]
+    assert got.notna().all() and (got == expected.loc[got.index]).all()
+    assert agg["share_vision"].isna().all()
+
+
 def test_seeds_that_agree_exactly_keep_the_ci_over_games_not_a_zero_width_t_ci():
     # A real sweep's random manager: every training seed evaluates it on the same games, so its
     # three rows are equal and a t CI over them would have zero width.
