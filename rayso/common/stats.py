@@ -30,6 +30,7 @@ never pass.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable
 from typing import NamedTuple
@@ -252,6 +253,19 @@ def iqm(values) -> float:
     return float(sps.trim_mean(x, 0.25)) if len(x) else math.nan
 
 
+@functools.lru_cache(maxsize=4)
+def _draw_resamples(seed: int, n_resamples: int, d: int, games: tuple[int, ...]) -> tuple[np.ndarray, ...]:
+    """``across_draws``' resamples, drawn from one generator seeded with ``seed``: which of the
+    ``d`` draws fills each slot (R, D), then for each draw of ``games[i]`` games which of its
+    games fill its resample (R, games[i]). The same for every statistic over draws of the same
+    sizes, so drawn once (read-only, int32: the gather is faster than over int64)."""
+    rng = np.random.default_rng(seed)
+    out = [rng.integers(0, n, size=(n_resamples, n)).astype(np.int32) for n in (d, *games)]
+    for a in out:
+        a.setflags(write=False)
+    return tuple(out)
+
+
 def across_draws(
     values,
     games: list | None = None,
@@ -274,15 +288,15 @@ def across_draws(
             float(aggregate(x[keep])) if keep.any() else math.nan, math.nan, math.nan, int(keep.sum()), kind
         )
     x = x[keep]
-    rng = np.random.default_rng(seed)
     d = len(x)
-    picks = rng.integers(0, d, size=(n_resamples, d))  # (R, D): which draw fills each slot
     if games is None:
+        (picks,) = _draw_resamples(seed, n_resamples, d, ())
         samples = x[picks]  # (R, D)
     else:
         per_draw = [np.asarray(g, dtype=float) for g, k in zip(games, keep) if k]
+        picks, *rows = _draw_resamples(seed, n_resamples, d, tuple(len(g) for g in per_draw))
         # (D, R): each draw's mean over a resample of its own games
-        means = np.stack([g[rng.integers(0, len(g), size=(n_resamples, len(g)))].mean(axis=1) for g in per_draw])
+        means = np.stack([g[r].mean(axis=1) for g, r in zip(per_draw, rows)])
         samples = means[picks, np.arange(n_resamples)[:, None]]  # (R, D)
     stat = np.apply_along_axis(aggregate, 1, samples) if aggregate is not np.mean else samples.mean(axis=1)
     alpha = (1 - confidence) / 2

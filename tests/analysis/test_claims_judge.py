@@ -93,6 +93,25 @@ def test_across_draws_resamples_games_within_each_draw():
     assert with_games.kind == stats.DRAWS_GAMES_KIND
 
 
+def _across_draws_by_definition(values, games, n_resamples=stats.N_RESAMPLES, seed=stats.BOOTSTRAP_SEED):
+    """The stratified bootstrap as written out: one generator, the draws' slots, then each draw's games."""
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(values), size=(n_resamples, len(values)))
+    means = np.stack([g[rng.integers(0, len(g), size=(n_resamples, len(g)))].mean(axis=1) for g in games])
+    stat = means[picks, np.arange(n_resamples)[:, None]].mean(axis=1)
+    alpha = (1 - stats.CONFIDENCE) / 2
+    return tuple(np.quantile(stat, [alpha, 1 - alpha]))
+
+
+def test_across_draws_is_its_definition_for_draws_of_any_sizes_asked_in_any_order():
+    """Its resamples are drawn once per shape of draws; each shape gets its own (sizes in order)."""
+    rng = np.random.default_rng(4)
+    for sizes in ((200, 300, 400), (400, 300, 200), (200, 300, 400), (50, 50, 50, 50)):
+        games = [rng.normal(0.0, 3.0, n) for n in sizes]
+        got = stats.across_draws([g.mean() for g in games], games)
+        assert (got.low, got.high) == _across_draws_by_definition([g.mean() for g in games], games), sizes
+
+
 def test_one_claim_definition_serves_one_draw_and_many():
     """The same Claim judges one draw (its CI over games) and three copies of it (the CI over
     draws, degenerate when every draw is the same): the same verdict, the same mean."""
