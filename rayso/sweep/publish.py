@@ -10,7 +10,8 @@ is the Tier I checkpoint's training time, also when the sweep reused it). steps.
 decisions and the checkpoints stay out; absolute paths in the JSON records are made relative
 (``rayso.common.io.portable_path``). The study of several draws (``rayso sweep --draws``,
 ``<profile>_draws<K>``) is published as any study, with draw 0's workers, its
-``tier1_draws.csv`` and its per-game CSVs compressed (``PER_GAME``, as ``.csv.xz``); each draw's own study is
+``tier1_draws.csv`` and its per-game CSVs compressed (``PER_GAME``, as ``.csv.xz``; so are one
+draw's when plain they would not fit); each draw's own study is
 published on its own. Everything is read and checked before anything is written; a missing or
 incomplete folder, or an output over ``MAX_BYTES``, is refused.
 """
@@ -52,7 +53,7 @@ COPIED = (
 OPTIONAL = ("trial_games.csv", "units.csv", "curves.csv", TIER1_DRAWS_FILE)
 # A study of several draws publishes its per-game CSVs compressed, as <name>.csv.xz (pandas,
 # `rayso compare` and the figures read them as they are): at the quick grids they hold ~3.4 MB a
-# draw, ~0.35 MB compressed.
+# draw, ~0.35 MB compressed. So does one draw whose plain tables would not fit ``MAX_BYTES``.
 PER_GAME = ("games.csv", "option_by_step.csv", "trial_games.csv")
 IMAGE = re.compile(r"!\[([^\]]*)\]\(([^)]+)\)")
 
@@ -114,9 +115,9 @@ def _rewrite_images(report: str, figures: set[str], results: Path) -> str:
     return IMAGE.sub(fix, report)
 
 
-def collect(results: str | os.PathLike) -> dict[str, bytes]:
-    """The published folder's files (relative path -> content) from ``results``; ValueError
-    naming what is missing or unreadable."""
+def collect(results: str | os.PathLike, out: str | os.PathLike | None = None) -> dict[str, bytes]:
+    """The published folder's files (relative path -> content) from ``results``, to be written
+    under ``out``; ValueError naming what is missing or unreadable."""
     results = Path(results)
     if not results.is_dir():
         raise ValueError(f"results folder `{results}` does not exist")
@@ -132,10 +133,6 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
         raise ValueError(f"`{results / MANIFEST_FILE}` lacks {', '.join(lacking)}")
     workers, evaluation = _workers_dir(manifest, results)
     files = {name: (results / name).read_bytes() for name in (*COPIED, *OPTIONAL) if (results / name).is_file()}
-    if len(manifest.get("draws") or []) > 1:
-        for name in PER_GAME:
-            if name in files:
-                files[f"{name}{COMPRESSED}"] = lzma.compress(files.pop(name))
     # A published record names no machine's absolute paths.
     files[MANIFEST_FILE] = _portable_json(manifest)
     read_json(results / JSON_FILE), read_json(results / TRIALS_FILE)
@@ -145,16 +142,26 @@ def collect(results: str | os.PathLike) -> dict[str, bytes]:
     files.update({f"{TABLES_DIR}/{p.name}": p.read_bytes() for p in tables if p.suffix in (".csv", ".tex")})
     files[TIER1_EVAL] = _portable_json(read_json(evaluation))
     files[TIMINGS_FILE] = (json.dumps(_timings(results, manifest, workers, evaluation), indent=2) + "\n").encode()
-    if evaluation.parent != workers and len(manifest.get("draws") or []) <= 1:
-        return files  # a published study's workers: named by the manifest, not copied
-    # The study's workers, inference only (their actors, checksummed): a reader can evaluate
-    # them or build a new study on them without training Tier I again.
-    return {**files, **_inference_files(workers)}
+    several = len(manifest.get("draws") or []) > 1
+    # workers published before their study (`--workers-only`), in the folder the study goes to
+    own = out is not None and workers.resolve() == (Path(out) / WORKERS_DIR).resolve()
+    if several or own or evaluation.parent == workers:
+        # The study's workers, inference only (their actors, checksummed): a reader can evaluate
+        # them or build a new study on them without training Tier I again. (Another published
+        # study's workers are named by the manifest, not copied.)
+        files.update(_inference_files(workers))
+    # Compressed for several draws, or for one draw whose plain tables would not fit (a grid of
+    # many settings at N > 3: the paper's 44 at N = 6 play 7 MB of games).
+    if several or sum(len(b) for b in files.values()) > MAX_BYTES:
+        for name in PER_GAME:
+            if name in files:
+                files[f"{name}{COMPRESSED}"] = lzma.compress(files.pop(name))
+    return files
 
 
 def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
     """Write ``collect(results)`` under ``out`` (each file atomically; stale figures removed)."""
-    files = collect(results)
+    files = collect(results, out)
     written = write_files(files, out, ("figures", TABLES_DIR))
     for name in PER_GAME:  # a table published plain before and compressed now (or back): one copy
         for variant in (name, f"{name}{COMPRESSED}"):

@@ -20,7 +20,7 @@ from analysis.report import write_report
 from rayso.cli import main
 from rayso.common.io import write_json
 from rayso.sweep import publish as results_mod
-from rayso.tier1.workers import load_workers
+from rayso.tier1.workers import export_inference, load_workers
 
 PUBLISHED = {
     "report.md",
@@ -197,6 +197,35 @@ def test_an_output_over_the_size_limit_is_refused(repo, capsys, monkeypatch):
     assert _run() == 2
     assert "over the limit of 10000 bytes" in capsys.readouterr().err
     assert not (repo / "docs").exists()
+
+
+def test_one_draw_whose_plain_tables_would_not_fit_is_published_with_them_compressed(repo, monkeypatch):
+    res, out = repo / "results" / "planted", repo / "docs" / "results" / "planted"
+    rows = (f"weight_ratio,weight_ratio_00,{g},{1000000000 + g},55.0,5.0,60.0" for g in range(20_000))
+    (res / "trial_games.csv").write_text("grid,trial,game,seed,regret,cost,score\n" + "\n".join(rows) + "\n")
+    assert _run() == 0
+    plain = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    assert (out / "trial_games.csv").is_file()
+    monkeypatch.setattr(results_mod, "MAX_BYTES", plain - 1)  # the same study no longer fits plain
+    assert _run() == 0
+    for name in ("games.csv", "option_by_step.csv", "trial_games.csv"):
+        assert not (out / name).exists()
+        assert lzma.decompress((out / f"{name}.xz").read_bytes()) == (res / name).read_bytes()
+    assert load_results(out)["games"].equals(load_results(res)["games"])
+
+
+def test_a_study_over_workers_published_in_its_own_folder_keeps_them(repo):
+    """`rayso results --workers-only`, then the study over those workers (`--published`): its
+    publication into the same folder leaves the workers as they were."""
+    out = repo / "docs" / "results" / "planted"
+    export_inference(repo / "checkpoints" / "planted" / "tier1", out / "workers")
+    shutil.copy(repo / "checkpoints" / "planted" / "tier1" / "tier1_eval.json", out / "tier1_eval.json")
+    before = {f: f.read_bytes() for f in (out / "workers").rglob("*") if f.is_file()}
+    manifest = repo / "results" / "planted" / "manifest.json"
+    write_json(manifest, {**json.loads(manifest.read_text()), "workers_checkpoint": "docs/results/planted/workers"})
+    assert _run() == 0
+    assert {f: f.read_bytes() for f in (out / "workers").rglob("*") if f.is_file()} == before
+    assert any("actors" in str(f) for f in before)
 
 
 def test_results_names_the_study_at_the_profiles_draws(tmp_path):
