@@ -23,6 +23,7 @@ PUBLISHED = (
     # published before their studies (`rayso results --workers-only`); N = 24's replay takes minutes
     "paper_n6",
     pytest.param("quick_n24_relational", marks=pytest.mark.slow),
+    pytest.param("quick_n24_relational_draw1", marks=pytest.mark.slow),
 )
 
 
