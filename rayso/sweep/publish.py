@@ -160,7 +160,7 @@ def collect(results: str | os.PathLike, out: str | os.PathLike | None = None) ->
 
 
 def publish(results: str | os.PathLike, out: str | os.PathLike) -> list[Path]:
-    """Write ``collect(results)`` under ``out`` (each file atomically; stale figures removed)."""
+    """Write ``collect(results, out)`` under ``out`` (each file atomically; stale figures removed)."""
     files = collect(results, out)
     written = write_files(files, out, ("figures", TABLES_DIR))
     for name in PER_GAME:  # a table published plain before and compressed now (or back): one copy
