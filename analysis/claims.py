@@ -142,6 +142,37 @@ CLAIM_TEXT = {
 Tables = Mapping[str, pd.DataFrame]
 
 
+class _Draw(Mapping):
+    """One draw's tables, and the frames the claims derive from them, each derived once (claim 5
+    reads a grid's settings at each of its 22 settings)."""
+
+    def __init__(self, tables: Tables):
+        self._tables, self._derived = tables, {}
+
+    def __getitem__(self, name: str) -> pd.DataFrame:
+        return self._tables[name]
+
+    def __iter__(self):
+        return iter(self._tables)
+
+    def __len__(self) -> int:
+        return len(self._tables)
+
+    def derived(self, key: tuple, make: Callable[[], Any]) -> Any:
+        if key not in self._derived:
+            self._derived[key] = make()
+        return self._derived[key]
+
+
+def _derived(tables: Tables, key: tuple, make: Callable[[], Any]) -> Any:
+    return tables.derived(key, make) if isinstance(tables, _Draw) else make()
+
+
+def _settings(tables: Tables, grid: str) -> pd.DataFrame:
+    """``aggregate_settings`` of the draw's summary (read, never changed)."""
+    return _derived(tables, ("settings", grid), lambda: aggregate_settings(tables.get("summary"), grid))
+
+
 # ---------------------------------------------------------------- conditions and the judge
 
 
@@ -622,7 +653,10 @@ def _scale_label(scale: float) -> str:
 
 
 def _shares(tables: Tables, grid: str) -> pd.DataFrame:
-    table = shares_by_setting(tables.get("summary"), tables.get("option_by_step")).get(grid)
+    by_grid = _derived(
+        tables, ("shares",), lambda: shares_by_setting(tables.get("summary"), tables.get("option_by_step"))
+    )
+    table = by_grid.get(grid)
     if table is None:
         raise NoData(f"no {grid} shares (summary.csv / option_by_step.csv)")
     return table
@@ -681,7 +715,8 @@ def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables]
         bad = _setting_rows(_errored(tables.get("trials")), grid, w, pair)
         if len(bad):
             raise NoData(f"trial {', '.join(map(str, bad['trial']))} errored ({str(bad['error'].iloc[0])[:80]})", FAIL)
-        agg = aggregate_settings(_table(tables, "summary"), grid)
+        _table(tables, "summary")
+        agg = _settings(tables, grid)
         learned = _setting_rows(agg[agg["manager"] == "learned"], grid, w, pair)
         if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
             trials = tables.get("trials")
@@ -728,9 +763,9 @@ def _claim5_settings(tables: Tables, pairs) -> list[tuple]:
     """The 22 settings of the study, then any other setting the sweep ran or tried (an errored
     trial off the study's grid is named too)."""
     settings = [(WEIGHT_GRID, w, None) for w in CLAIM_W_GRID] + [(COSTS_GRID, None, p) for p in pairs]
-    summary, errored = tables.get("summary"), _errored(tables.get("trials"))
+    errored = _errored(tables.get("trials"))
     for grid in (WEIGHT_GRID, COSTS_GRID):
-        agg = aggregate_settings(summary, grid)
+        agg = _settings(tables, grid)
         seen = pd.concat(
             [
                 agg[agg["manager"] == "learned"][["w", "vision_cost", "comm_cost"]],
@@ -849,6 +884,7 @@ def judge_claims(draws: Sequence[Tables], ids: Sequence[int] = tuple(CLAIMS)) ->
     One draw is today's single study; several are judged by the across-draw CI."""
     if not draws:
         raise ValueError("no draws to judge")
+    draws = [_Draw(t) for t in draws]
     return [CLAIMS[i].judge(draws) for i in ids]
 
 

@@ -101,28 +101,29 @@ def bootstrap_ci(
     n, mean = len(x), float(x.mean())
     if np.ptp(x) <= 1e-12 * max(1.0, abs(mean)):
         return Interval(mean, mean, mean, n, BOOTSTRAP_KIND)
-    res = sps.bootstrap(
-        (x,),
-        np.mean,
-        confidence_level=confidence,
-        n_resamples=n_resamples,
-        method=BOOTSTRAP_METHOD,
-        vectorized=True,
-        random_state=np.random.default_rng(seed),
-    )
-    low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    if not (math.isfinite(low) and math.isfinite(high)):  # BCa can fail on near-degenerate data
+    low, high = _bootstrap_bounds(x.tobytes(), confidence, n_resamples, seed)
+    return Interval(mean, low, high, n, BOOTSTRAP_KIND)
+
+
+@functools.lru_cache(maxsize=256)
+def _bootstrap_bounds(data: bytes, confidence: float, n_resamples: int, seed: int) -> tuple[float, float]:
+    """``bootstrap_ci``'s bounds for the float64 values in ``data``. The claims read one draw's
+    games under several conditions, so the same values come back: they are resampled once."""
+    x = np.frombuffer(data, dtype=float)
+    for method in (BOOTSTRAP_METHOD, "percentile"):  # BCa can fail on near-degenerate data
         res = sps.bootstrap(
             (x,),
             np.mean,
             confidence_level=confidence,
             n_resamples=n_resamples,
-            method="percentile",
+            method=method,
             vectorized=True,
             random_state=np.random.default_rng(seed),
         )
         low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    return Interval(mean, low, high, n, BOOTSTRAP_KIND)
+        if math.isfinite(low) and math.isfinite(high):
+            break
+    return low, high
 
 
 def t_ci(values, *, confidence: float = CONFIDENCE) -> Interval:

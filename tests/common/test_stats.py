@@ -46,6 +46,23 @@ def test_stats_bootstrap_is_seeded_and_pairs_on_seed():
         rstats.paired(games.assign(seed=[1, 2, 3, 4, 5, 6, 7]), ["a", "b"])
 
 
+def test_a_bootstrap_asked_again_gives_scipys_bounds_for_the_values_it_is_given_now():
+    from rayso.common import stats as rstats
+
+    def scipy_bounds(x):
+        res = stats.bootstrap((x,), np.mean, n_resamples=rstats.N_RESAMPLES, method=rstats.BOOTSTRAP_METHOD,
+                              vectorized=True, random_state=np.random.default_rng(rstats.BOOTSTRAP_SEED))  # fmt: skip
+        return res.confidence_interval.low, res.confidence_interval.high
+
+    x = np.random.default_rng(2).normal(3.0, 2.0, 200)
+    first = rstats.bootstrap_ci(x)
+    assert first[1:3] == scipy_bounds(x)
+    assert rstats.bootstrap_ci(list(x)) == first  # the same values, however they come
+    x[:50] += 5.0  # the caller's array changed: its new values are resampled, not the old ones
+    assert rstats.bootstrap_ci(x)[1:3] == scipy_bounds(x) != first[1:3]
+    assert rstats.bootstrap_ci(x, confidence=0.5)[1:3] != rstats.bootstrap_ci(x)[1:3]
+
+
 def test_normal_half_width_is_z_sd_over_root_n():
     """Fig 3's error bars: 1.96 (the 95% normal z, to 1e-3) times the ddof-1 sd over sqrt(n)."""
     from rayso.common import stats as rstats
