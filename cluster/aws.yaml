@@ -31,10 +31,11 @@
 # (`--bundle-size 1`) at once on one of them. The scaling design at N = 24 (`quick_n24_relational`:
 # relational set workers and the set manager, three draws; docs/scaling.md's cost per stage): its
 # three Tier I draws train at once, one CPU each (about 40-60 min: 12,000 games took 1,860 s on
-# two threads at N = 24), then each draw's study runs its grids' 11 settings at once (about 12 min
-# of training at the 0.22-0.26 s a game measured at N = 24, and 1-2 of evaluation per setting,
-# ~0.5 GB of replay each), the draws' six grids one after the other: about 2.5 hours on one worker
-# node, which three draws' Tier I and one grid at a time keep busy; more nodes do not shorten it.
+# two threads at N = 24), then each draw's study runs its grids' 11 settings at once (7-8 min of
+# training at the 0.13-0.16 s a game measured in the N = 24 study's draw 1, and about 1 of
+# evaluation per setting, ~0.5 GB of replay each), the draws' six grids one after the other, each
+# draw's Figs 3-4 evaluation ~6 min: about 2 hours on one worker node, which three draws' Tier I
+# and one grid at a time keep busy; more nodes do not shorten it.
 cluster_name: rayso-paper
 
 max_workers: 3
