@@ -715,7 +715,7 @@ def _learned_minus_random(grid: str, w: float | None, pair) -> Callable[[Tables]
         bad = _setting_rows(_errored(tables.get("trials")), grid, w, pair)
         if len(bad):
             raise NoData(f"trial {', '.join(map(str, bad['trial']))} errored ({str(bad['error'].iloc[0])[:80]})", FAIL)
-        _table(tables, "summary")
+        _table(tables, "summary")  # NoData when the draw has none
         agg = _settings(tables, grid)
         learned = _setting_rows(agg[agg["manager"] == "learned"], grid, w, pair)
         if learned.empty or not math.isfinite(float(learned["diff_random"].iloc[0])):
