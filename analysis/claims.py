@@ -384,7 +384,8 @@ def _table(tables: Tables, name: str) -> pd.DataFrame:
 
 def _paired(tables: Tables, managers: Sequence[str], column: str) -> pd.DataFrame:
     games = _table(tables, "games")
-    missing = [m for m in managers if m not in set(games["manager"])]
+    played = _derived(tables, ("managers",), lambda: set(games["manager"].unique()))
+    missing = [m for m in managers if m not in played]
     if missing:
         raise NoData(f"games.csv lacks manager(s) {', '.join(missing)}")
     try:
@@ -742,8 +743,11 @@ def _paired_games(tables: Tables, grid: str, w: float | None, pair) -> np.ndarra
     if games is None or "manager" not in games or summary is None:
         return None
     trials = _setting_rows(summary[summary["manager"] == "learned"], grid, w, pair)["trial"].unique()
-    rows = games[games["trial"].isin(trials)]
-    wide = rows.pivot_table(index=["trial", "seed"], columns="manager", values="score")
+    # every trial's games pivoted once a draw; a manager none of these trials played drops out
+    every = _derived(
+        tables, ("trial_games",), lambda: games.pivot_table(index=["trial", "seed"], columns="manager", values="score")
+    )
+    wide = every[every.index.get_level_values("trial").isin(trials)].dropna(axis=1, how="all")
     if not {"learned", "random"} <= set(wide.columns) or wide.empty:
         return None
     diff = (wide["learned"] - wide["random"]).groupby(level="seed").mean()  # (games,) over the seeds
