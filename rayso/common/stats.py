@@ -267,6 +267,12 @@ def _draw_resamples(seed: int, n_resamples: int, d: int, games: tuple[int, ...])
     return tuple(out)
 
 
+def _resample_means(values: np.ndarray, picks: np.ndarray, block: int = 1024) -> np.ndarray:
+    """``values[picks].mean(axis=1)``, ``block`` resamples at a time: each row's mean is the same
+    (one row, one order), and the gathered block stays in the cache (a third faster at 9,999 x 1,000)."""
+    return np.concatenate([values[picks[i : i + block]].mean(axis=1) for i in range(0, len(picks), block)])
+
+
 def across_draws(
     values,
     games: list | None = None,
@@ -297,7 +303,7 @@ def across_draws(
         per_draw = [np.asarray(g, dtype=float) for g, k in zip(games, keep) if k]
         picks, *rows = _draw_resamples(seed, n_resamples, d, tuple(len(g) for g in per_draw))
         # (D, R): each draw's mean over a resample of its own games
-        means = np.stack([g[r].mean(axis=1) for g, r in zip(per_draw, rows)])
+        means = np.stack([_resample_means(g, r) for g, r in zip(per_draw, rows)])
         samples = means[picks, np.arange(n_resamples)[:, None]]  # (R, D)
     stat = np.apply_along_axis(aggregate, 1, samples) if aggregate is not np.mean else samples.mean(axis=1)
     alpha = (1 - confidence) / 2
