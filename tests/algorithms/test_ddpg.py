@@ -18,7 +18,7 @@ from ray.rllib.utils.metrics import NUM_ENV_STEPS_SAMPLED_LIFETIME
 from rayso.algorithms.ddpg import DDPGConfig
 from rayso.algorithms.ddpg.ddpg_learner import Q_CURR, QF_PREDS, QF_TARGET_NEXT
 from rayso.algorithms.ddpg.torch.ddpg_torch_learner import critic_target
-from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS, ACTIVATIONS
+from rayso.algorithms.ddpg.torch.default_ddpg_torch_rl_module import ACTIVATION_FUNCTIONS, ACTIVATIONS, activation_layer
 
 OBS_SPACE = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
 ACT_SPACE = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -224,9 +224,12 @@ def test_validate_names_the_bad_field(field, value):
 
 @pytest.mark.parametrize("name", sorted(ACTIVATIONS))
 def test_stacked_activation_computes_the_modules_layer(name):
-    """The function of each activation (what stacked nets run) is the RLModule's layer, to the bit."""
+    """The function of each activation (what stacked nets run) and the RLModule's layer compute
+    the activation itself, to the bit (ReLU's two run in place: each on its own copy)."""
     x = torch.linspace(-4.0, 4.0, 81)
-    torch.testing.assert_close(ACTIVATION_FUNCTIONS[name](x), ACTIVATIONS[name]()(x), rtol=0, atol=0)
+    expected = ACTIVATIONS[name]()(x)
+    torch.testing.assert_close(ACTIVATION_FUNCTIONS[name](x.clone()), expected, rtol=0, atol=0)
+    torch.testing.assert_close(activation_layer(name)(x.clone()), expected, rtol=0, atol=0)
     tiny_config(activation=name).validate()
 
 

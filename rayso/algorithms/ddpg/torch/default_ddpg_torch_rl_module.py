@@ -10,6 +10,7 @@ onto the env's Box bounds, so the actor is bounded to the action space by constr
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -31,13 +32,22 @@ from rayso.algorithms.ddpg.torch.entity_net import EntityLayout, EntityNet
 # The hidden activations DDPG offers (``DDPGConfig.activation``), by name, as layers; each name
 # is also its function in ``torch.nn.functional``, the form stacked (batched) nets run.
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
-ACTIVATION_FUNCTIONS = {name: getattr(F, name) for name in ACTIVATIONS}
+# ReLU runs in place on its Linear's fresh output: the same values and gradients (its backward
+# reads its output, the Linear's its input), without a second tensor of the layer's size. A set
+# worker's entity layer has B x N x (L + N - 1) rows; at N = 24 the out-of-place ReLU there cost
+# as much as the matmul before it.
+ACTIVATION_FUNCTIONS = {name: getattr(F, name) for name in ACTIVATIONS} | {"relu": torch.relu_}
+
+
+def activation_layer(name: str) -> nn.Module:
+    """The hidden activation ``name`` as a layer (ReLU in place, as ``ACTIVATION_FUNCTIONS``)."""
+    return nn.ReLU(inplace=True) if name == "relu" else ACTIVATIONS[name]()
 
 
 def mlp(in_dim: int, hiddens: list[int], out_dim: int, activation: str) -> nn.Sequential:
     layers: list[nn.Module] = []
     for size in hiddens:
-        layers += [nn.Linear(in_dim, size), ACTIVATIONS[activation]()]
+        layers += [nn.Linear(in_dim, size), activation_layer(activation)]
         in_dim = size
     layers.append(nn.Linear(in_dim, out_dim))
     return nn.Sequential(*layers)
@@ -54,7 +64,7 @@ class DefaultDDPGTorchRLModule(TorchRLModule, InferenceOnlyAPI, TargetNetworkAPI
         if cfg.get("encoder", "mlp") == "set":  # what it sees as sets of entities (entity_net)
             pool, features = cfg.get("entity_pool", "mean"), cfg.get("entity_features", "position")
             layout = EntityLayout.of(obs_dim, int(cfg["landmarks"]), pool, features)
-            act, entity = ACTIVATIONS[cfg["activation"]], list(cfg["entity_hiddens"])
+            act, entity = functools.partial(activation_layer, cfg["activation"]), list(cfg["entity_hiddens"])
             self.pi = EntityNet(layout, entity, list(cfg["actor_hiddens"]), self.action_dim, act)
             if not self.inference_only:
                 self.qf = EntityNet(layout, entity, list(cfg["critic_hiddens"]), 1, act, extra=self.action_dim)

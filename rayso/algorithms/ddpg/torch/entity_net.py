@@ -35,6 +35,7 @@ the stacked DDPG update and the stacked worker forward of Tier II.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -133,8 +134,8 @@ class EntityLayout:
         return torch.cat(out, dim=-1)
 
 
-def _mlp(in_dim: int, hiddens: list[int], out_dim: int | None, activation: type[nn.Module]) -> nn.Sequential:
-    """Linear + activation per hidden size, then a Linear to ``out_dim`` (None: no output layer)."""
+def _mlp(in_dim: int, hiddens: list[int], out_dim: int | None, activation: Callable[[], nn.Module]) -> nn.Sequential:
+    """Linear + ``activation()`` per hidden size, then a Linear to ``out_dim`` (None: no output layer)."""
     layers: list[nn.Module] = []
     for size in hiddens:
         layers += [nn.Linear(in_dim, size), activation()]
@@ -153,7 +154,7 @@ class EntityNet(nn.Module):
         entity_hiddens: list[int],
         hiddens: list[int],
         out: int,
-        activation: type[nn.Module],
+        activation: Callable[[], nn.Module],
         extra: int = 0,
     ) -> None:
         super().__init__()

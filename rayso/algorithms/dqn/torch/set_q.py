@@ -33,7 +33,7 @@ class WorkerSetEncoder(nn.Module):
         layers: list[nn.Module] = []
         d = width
         for h in hiddens:
-            layers += [nn.Linear(d, h), nn.ReLU()]
+            layers += [nn.Linear(d, h), nn.ReLU(inplace=True)]  # on the Linear's fresh output: the same values
             d = h
         self.workers, self.width = workers, width
         self.phi = nn.Sequential(*layers)
