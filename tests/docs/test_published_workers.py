@@ -24,6 +24,7 @@ PUBLISHED = (
     "paper_n6",
     pytest.param("quick_n24_relational", marks=pytest.mark.slow),
     pytest.param("quick_n24_relational_draw1", marks=pytest.mark.slow),
+    pytest.param("quick_n24_relational_draw2", marks=pytest.mark.slow),
 )
 
 
