@@ -31,6 +31,7 @@ PUBLISHED = (
 # studies of several draws that publish the same draw 0 as a one-draw study above: (study, draw 0's)
 SAME_WORKERS = (
     ("quick_n12_relational_draws3", "quick_n12_relational"),
+    ("quick_n24_relational_draws3", "quick_n24_relational"),
     ("paper_draws3", "paper"),
     *(("quick_draws10", "quick_draws5"), ("quick_m3_draws5", "quick_draws5")),
     ("quick_maddpg_draws10", "quick_maddpg_draws5"),
