@@ -195,6 +195,15 @@ profiles:
   quick_n24_relational:              # twenty-four workers
     extends: quick_n24_set           # the N = 24 set study ...
     tier1: {profile: quick_n24_relational}   # ... over relational set workers
+  # The same set manager over the scripted coordinating worker (tier1.yaml's quick_n*_coordinated):
+  # the manager alone, over workers to which vision and both are worth more than their price.
+  # Its draws are Tier II's (the script is the same at every draw).
+  quick_n6_coordinated:              # six workers
+    extends: quick_n6_set            # the N = 6 set study ...
+    tier1: {profile: quick_n6_coordinated}   # ... over the scripted coordinating workers
+  quick_n12_coordinated:             # twelve workers
+    extends: quick_n12_set           # the N = 12 set study ...
+    tier1: {profile: quick_n12_coordinated}  # ... over the scripted coordinating workers
   # Joint learning, the paper's counterpart (design.md §3.4): the quick workers and manager
   # trained together in one run per draw, at the quick study's budget, evaluated as the quick
   # study is at the one setting its manager learns (w = 1, the paper's costs); paired with

@@ -16,7 +16,9 @@ defaults:
     resource: both          # overridden by tier1.resources while training
   tier1:
     mode: two_tier          # `two_tier` (paper): workers alone, then a manager over them frozen;
-                            # `joint`: workers and a learning manager in one run (design.md §3.4)
+                            # `joint`: workers and a learning manager in one run (design.md §3.4);
+                            # `coordinated` / `greedy`: nothing trains, the workers are that
+                            # scripted policy (design.md §7), for studies of the manager alone
     resources: both         # resources while training: `both` (paper, free) or `random` per step
                             # (unused with mode joint: the learning manager grants them)
     shared: false           # true: all agents share one DDPG module (for large N); false: DTDE
@@ -127,6 +129,15 @@ profiles:
   quick_n24_relational:     # N = L = 24
     extends: quick_n24_set  # the N = 24 set module ...
     ddpg: {entity_features: relational}   # ... whose entities carry their relations
+  # The scripted coordinating worker (design.md §7) in the N = 6 and 12 worlds: to it every
+  # resource but communication is worth its N/3-scaled price. Studies over it measure the
+  # manager alone, over workers that turn a grant into lower regret.
+  quick_n6_coordinated:     # N = L = 6
+    extends: quick_n6_relational   # the N = 6 world ...
+    tier1: {mode: coordinated}     # ... and its scripted coordinating workers, untrained
+  quick_n12_coordinated:    # N = L = 12
+    extends: quick_n12_relational  # the N = 12 world ...
+    tier1: {mode: coordinated}     # ... and its scripted coordinating workers, untrained
   quick_maddpg:             # the earlier quick recipe with MADDPG's centralised critic
                             # (ddpg.centralised_critic): training reads all workers' (o, a);
                             # execution stays decentralised. Measured (1,000 held-out games, one

@@ -37,8 +37,9 @@ ADDED_KEYS = {
 @dataclass(frozen=True)
 class Tier1RunSettings:
     # `two_tier` (paper): the workers train alone, then a manager learns over them frozen;
-    # `joint`: the workers and a learning manager train together in one run (rayso.joint).
-    mode: Literal["two_tier", "joint"] = "two_tier"
+    # `joint`: the workers and a learning manager train together in one run (rayso.joint);
+    # `coordinated` or `greedy`: nothing trains, the workers are that script (rayso.tier1.scripted).
+    mode: Literal["two_tier", "joint", "coordinated", "greedy"] = "two_tier"
     resources: Literal["both", "random"] = "both"
     shared: bool = False
     games: int = 30_000
@@ -148,7 +149,7 @@ class Tier1Config:
             "needs tier1.shared: false (one critic per worker, each reading all workers)",
         )
         require(
-            self.tier1.mode == "two_tier" or self.ddpg.fast_path,
+            self.tier1.mode != "joint" or self.ddpg.fast_path,
             "ddpg.fast_path",
             "must be true with tier1.mode joint (its manager learns beside the flat replay)",
         )

@@ -36,6 +36,7 @@ from rayso.tier1.config import DDPGSettings, Tier1Config, record_differences, re
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_table, progress_fraction, resource_table
+from rayso.tier1.scripted import SCRIPTED
 from rayso.tier1.workers import load_workers, training_record, write_manifest
 
 ENV_NAME = "rayso_sos"
@@ -301,6 +302,8 @@ def train_draws(
         raise ValueError(f"{len(cfgs)} Tier I configs for {len(outs)} output folders")
     check_draws(cfgs)
     outs = [Path(o).resolve() for o in outs]
+    if cfgs[0].tier1.mode in SCRIPTED:  # nothing to train: each draw's folder names the script
+        return [_export_scripted(c, o) for c, o in zip(cfgs, outs)]
     many = len(cfgs) > 1
     cfg = cfgs[0]
     if many and not cfg.tier1.torch_threads:
@@ -367,11 +370,8 @@ def _export(
     if kind.extra is not None:
         kind.extra(algo, cfg, out, metrics)
     algo.stop()
-    workers = load_workers(out)
-    scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
     games_trained, env_steps = run_counters(metrics)
-    report = {
-        "config": to_dict(cfg),
+    run = {
         "games_trained": games_trained,
         "env_steps": env_steps,
         "wall_s": round(wall, 1),  # this invocation: training (or its resumed part), no export or evaluation
@@ -382,12 +382,33 @@ def _export(
         "torch_threads": threads,
         # The update's arithmetic, `auto` resolved (also in the manifest's training record).
         "precision": cfg.ddpg.resolved_precision()[0],
+    }
+    return _evaluate_export(cfg, out, run, tune_checkpoint=checkpoint)
+
+
+def _export_scripted(cfg: Tier1Config, out: Path) -> Path:
+    """The folder of scripted workers (``tier1.mode`` names the script): ``workers.json`` naming
+    it, with the training record a trained folder has, and its Tier I table. Nothing trains."""
+    record = cfg.training_record()
+    training = {"config": record, "fingerprint": record_fingerprint(record)}
+    write_manifest(out, cfg.env, {}, {}, training, script=cfg.tier1.mode)
+    return _evaluate_export(cfg, out, {"games_trained": 0, "env_steps": 0, "wall_s": 0.0, "train_s": 0.0})
+
+
+def _evaluate_export(cfg: Tier1Config, out: Path, run: dict, **extra) -> Path:
+    """Evaluate the workers exported to ``out`` on the held-out games and write ``tier1_eval.json``
+    (``run``: how they were trained), the mark of a finished export."""
+    workers = load_workers(out)
+    scores = evaluate_workers(workers, cfg.env, cfg.eval.games, cfg.eval.seed)
+    report = {
+        "config": to_dict(cfg),
+        **run,
         "eval_games": cfg.eval.games,
         "eval_seed": cfg.eval.seed,
         "mean_episode_regret": scores,
         "progress_random_to_reference": progress_fraction(scores),
         "resource_value": resource_table(workers, cfg.env, cfg.eval.games, cfg.eval.seed),
-        "tune_checkpoint": checkpoint,
+        **extra,
     }
     write_json(out / TIER1_EVAL, report)
     return out
@@ -395,6 +416,8 @@ def _export(
 
 def banner(profile: str, cfg: Tier1Config) -> str:
     """The run's first console line: what is trained, and how (shared or not, which critic)."""
+    if cfg.tier1.mode in SCRIPTED:
+        return f"Tier I ({profile}): {cfg.env.num_agents} scripted `{cfg.tier1.mode}` workers, nothing to train"
     critic = " with a centralised critic (MADDPG; execution decentralised)" if cfg.ddpg.centralised_critic else ""
     return (
         f"Tier I ({profile}): {cfg.env.num_agents} workers, {cfg.tier1.games} games x "

@@ -6,7 +6,8 @@ folder of published actors, ``actors.py``, has the same manifest with ``"format"
     {"env": {...EnvConfig...}, "policy_mapping": {"agent_0": "worker_0", ...},
      "modules": {"worker_0": "<path of the RLModule checkpoint, relative to <out>>", ...}}
 
-``load_workers(out)`` restores each module alone with ``RLModule.from_checkpoint`` (actor
+A folder of scripted workers (``tier1.mode: coordinated``) names its script (``"script"``) and
+holds no modules. ``load_workers(out)`` restores each module alone with ``RLModule.from_checkpoint`` (actor
 only, no critic) and maps agents to modules by the same policy mapping as in Tier I. The
 workers are then part of the manager's environment: one forward per module per step over
 all B worlds, never trained again.
@@ -28,6 +29,7 @@ from rayso.common.schema import WORKERS_MANIFEST as MANIFEST  # the checkpoint's
 from rayso.env.config import EnvConfig
 from rayso.tier1.actors import ACTORS_DIR, FORMAT, load_actors, save_actor
 from rayso.tier1.modules import module_ids, policy_mapping, worker_module_spec
+from rayso.tier1.scripted import CoordinatedWorkers, GreedyWorkers, scripted_workers
 
 # Rows per actor forward. Tier II plays K x 64 worlds of N workers in one step: at N = 24 and
 # K = 6 one forward over all 9,216 views spills the caches (a set worker expands each view into
@@ -81,13 +83,16 @@ def write_manifest(
     policy_mapping: Mapping[str, str],
     modules: Mapping[str, Path],
     training: Mapping | None = None,
+    script: str | None = None,
 ) -> Path:
     """``workers.json``: the env, which module plays which agent, where each module lies and, for
     a trained checkpoint, ``training``: the record of the config that trained it and its
-    fingerprint (``{"config": ..., "fingerprint": ...}``)."""
+    fingerprint (``{"config": ..., "fingerprint": ...}``). ``script``: the workers are that
+    scripted policy (``rayso.tier1.scripted``), with no modules."""
     out = Path(out)
     manifest = {
         "env": to_dict(env),
+        **({"script": script} if script else {}),
         "policy_mapping": dict(policy_mapping),
         "modules": {mid: str(Path(p).resolve().relative_to(out.resolve())) for mid, p in modules.items()},
     }
@@ -114,8 +119,9 @@ def training_record(path: str | Path) -> dict | None:
         return None
 
 
-def load_workers(path: str | Path) -> FrozenWorkers:
-    """Restore the frozen workers of a Tier I run folder (or fail naming what is wrong)."""
+def load_workers(path: str | Path) -> FrozenWorkers | GreedyWorkers | CoordinatedWorkers:
+    """Restore the frozen workers of a Tier I run folder, or the script it names (or fail naming
+    what is wrong)."""
     path = Path(path).resolve()  # RLlib restores modules from absolute paths only
     manifest = path / MANIFEST
     if not manifest.is_file():
@@ -123,11 +129,13 @@ def load_workers(path: str | Path) -> FrozenWorkers:
     try:
         data = json.loads(manifest.read_text())
         env = EnvConfig.from_dict(data["env"])
+        if data.get("script"):
+            return scripted_workers(data["script"], env)
         if data.get("format") == FORMAT:  # published actors (actors.py): checked file by file
             modules = load_actors(path, env, data["modules"])
         else:
             modules = {mid: RLModule.from_checkpoint(str(path / rel)) for mid, rel in data["modules"].items()}
-    except (KeyError, TypeError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
         raise ValueError(f"Tier I checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
     return FrozenWorkers(modules, data["policy_mapping"], env)
 
@@ -140,14 +148,16 @@ def export_inference(src: str | Path, out: str | Path) -> Path:
     if out == src:
         raise ValueError(f"`{out}` is the Tier I checkpoint itself; export its actors to another folder")
     workers = load_workers(src)
+    script = json.loads((src / MANIFEST).read_text()).get("script")
     modules = {}
-    for mid, module in workers.modules.items():
+    for mid, module in getattr(workers, "modules", {}).items():
         rel = f"{ACTORS_DIR}/{mid}.npz"
         modules[mid] = {"file": rel, **save_actor(module, out / rel)}
     manifest = {
         "format": FORMAT,
         "env": to_dict(workers.env),
-        "policy_mapping": workers.policy_mapping,
+        **({"script": script} if script else {}),
+        "policy_mapping": getattr(workers, "policy_mapping", {}),
         "modules": modules,
     }
     training = training_record(src)

@@ -41,17 +41,14 @@ from rayso.algorithms.dqn.members import PLAN_KEY
 from rayso.common.schema import OPTIONS
 from rayso.common.seeding import TRAIN_SEED_LIMIT, spawn_generators
 from rayso.env.config import EnvConfig
-from rayso.env.policies import masked_coordination_actions
 from rayso.env.vector import SoSVectorEnv
+from rayso.tier1.scripted import SCRIPTED, CoordinatedWorkers, GreedyWorkers, scripted_workers
 from rayso.tier1.workers import FrozenWorkers, load_workers
 from rayso.tier2.teams import Team
 
 ENV_NAME = "rayso_manager"  # Tune/RLlib registry name
 GYM_ID = "rayso/Manager-v0"  # gymnasium registry id (make / make_vec)
 RANDOM_INIT = "random_init"
-GREEDY = "greedy"  # scripted masked-observation workers (resource-sensitive, no training needed)
-COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md §7; rayso/env/policies.py)
-SCRIPTED = (GREEDY, COORDINATED)
 # Keys of the env config that are not EnvConfig fields.
 _EXTRA_KEYS = ("workers", "workers_seed", "num_envs", "members", "team", PLAN_KEY)
 
@@ -77,10 +74,8 @@ def resolve_workers(spec: Any, env: EnvConfig, seed: int = 0):
         workers = spec
     elif spec == RANDOM_INIT:
         return FrozenWorkers.random_init(env, seed=seed)
-    elif spec == GREEDY:
-        return GreedyWorkers(env)
-    elif spec == COORDINATED:
-        return CoordinatedWorkers(env)
+    elif spec in SCRIPTED:
+        return scripted_workers(spec, env)
     else:
         workers = load_workers(Path(spec).resolve())  # RLlib restores modules from absolute paths only
     differ = env.world_differences(workers.env)
@@ -154,44 +149,6 @@ class StackedWorkers:
                 if act is not None:
                     x = act(x)
             return torch.tanh(x).transpose(0, 1).numpy()  # (N, B, 2) -> (B, N, 2), DDPG's squash
-
-
-class GreedyWorkers:
-    """Scripted workers on their MASKED observation: each steers (PD law) to the nearest landmark
-    it can see, or toward the centre while it sees none. Vision and communication change what
-    they see, so unlike untrained actors they make the manager's choice matter; a stand-in for
-    trained workers in tests and smoke runs."""
-
-    K_P, K_D = 4.0, 1.0
-
-    def __init__(self, env: EnvConfig):
-        self.env = env
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        L = self.env.num_landmarks
-        vel, pos = obs[..., 0:2], obs[..., 2:4]
-        rel = obs[..., 4 : 4 + 2 * L].reshape(*obs.shape[:2], L, 2)  # (B, N, D) -> (B, N, L, 2)
-        dist = np.linalg.norm(rel, axis=-1)
-        dist[(rel == 0).all(axis=-1)] = np.inf  # masked landmark: zeros
-        near = dist.argmin(axis=-1)  # (B, N)
-        target = np.take_along_axis(rel, near[..., None, None], axis=2)[..., 0, :]
-        seen = np.isfinite(dist.min(axis=-1))[..., None]
-        target = np.where(seen, target, -pos)
-        return np.clip(self.K_P * target - self.K_D * vel, -1.0, 1.0).astype(np.float32)
-
-
-class CoordinatedWorkers:
-    """Scripted workers on their MASKED observation that coordinate (design.md §7): each solves the
-    landmark assignment among itself and the agents it sees over the landmarks it sees, and steers
-    (PD law) to its own landmark, or toward the centre while it sees none. The fair ceiling of a
-    learned worker: what vision and communication are worth to a worker that uses them."""
-
-    def __init__(self, env: EnvConfig):
-        self.env = env
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-
-        return masked_coordination_actions(obs, self.env).astype(np.float32)
 
 
 class ManagerWorlds:

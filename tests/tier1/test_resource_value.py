@@ -91,7 +91,8 @@ def test_table_rows_values_and_prices_on_spec_games():
 
 
 def test_coordinated_workers_resolve_for_tier2():
-    from rayso.tier2.manager_env import CoordinatedWorkers, resolve_workers
+    from rayso.tier1.scripted import CoordinatedWorkers
+    from rayso.tier2.manager_env import resolve_workers
     from rayso.tier2.train import workers_spec
 
     assert workers_spec("coordinated") == "coordinated"

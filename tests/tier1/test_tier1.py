@@ -191,7 +191,7 @@ def test_evaluation_orders_random_learned_reference():
     that `both` matters: reference < learned under `both` < learned under `none` < random, and
     the learned rows are these workers' own games (a rollout written out here)."""
     from rayso.env.vector import SoSVectorEnv
-    from rayso.tier2.manager_env import GreedyWorkers
+    from rayso.tier1.scripted import GreedyWorkers
 
     env = dataclasses.replace(EnvConfig(), base_vision=0.5)
     games, seed = 64, 500_000_000

@@ -26,13 +26,14 @@ from rayso.tier1.train import experiment_name
 TIMEOUT_S = 300
 # 1 env x 10 games per iteration (500 env steps), 40 iterations, a checkpoint every 3 iterations.
 EVERY = 3
-TINY = """\
-defaults:
-  tier1: {games: 400, num_envs: 1, checkpoint_games: 30, torch_threads: 1}
-  ddpg: {actor_hiddens: [16], critic_hiddens: [16], batch_size: 32, learning_starts: 100,
-         initial_random_steps: 50, updates_per_step: 0.05}
-  eval: {games: 4}
-profiles: {tiny: {}}
+# tier1.yaml (its defaults hold every key) with one more profile, `tiny`, appended to its
+# `profiles` (the file's last section).
+TINY = """
+  tiny:
+    tier1: {games: 400, num_envs: 1, checkpoint_games: 30, torch_threads: 1}
+    ddpg: {actor_hiddens: [16], critic_hiddens: [16], batch_size: 32, learning_starts: 100,
+           initial_random_steps: 50, updates_per_step: 0.05}
+    eval: {games: 4}
 """
 
 
@@ -63,7 +64,7 @@ def _results(trial: Path) -> list[dict]:
 @pytest.mark.slow
 def test_killed_tier1_resumes_from_its_latest_checkpoint(tmp_path):
     config = tmp_path / "tier1.yaml"
-    config.write_text(TINY)
+    config.write_text((REPO / "tune_configs" / "tier1.yaml").read_text().rstrip() + "\n" + TINY)
     out = tmp_path / "runs" / "a"
     cmd = [
         sys.executable,

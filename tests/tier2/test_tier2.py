@@ -170,8 +170,8 @@ def test_quick_dqn_beats_random_and_always_both(tmp_path):
 
     from rayso.common.schema import STATIC_MANAGERS
     from rayso.common.stats import paired_diff
+    from rayso.tier1.scripted import GREEDY, GreedyWorkers
     from rayso.tier2.evaluate import evaluate
-    from rayso.tier2.manager_env import GREEDY, GreedyWorkers
     from rayso.tier2.managers import make_manager
     from rayso.tier2.train import load_manager, train
 
