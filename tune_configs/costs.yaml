@@ -55,6 +55,7 @@ profiles:
   quick_n12_relational: {extends: quick_n12_set}       # ... at N = 12 ...
   quick_n24_relational: {extends: quick_n24_set}       # ... and at N = 24
   quick_n6_coordinated: {extends: quick_n6_set}        # the same over the scripted coordinating workers
+  quick_n6_coordinated_10k: {extends: quick_n6_set}    # ... with a manager of 10,000 games
   quick_n12_coordinated: {extends: quick_n12_set}      # ... at N = 12
   # The paper's study: 3 seeds per pair, 33 trials.
   paper: {}

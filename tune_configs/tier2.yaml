@@ -91,6 +91,10 @@ profiles:
   quick_n12_set:           # N = 12
     extends: quick_n12     # the quick_n12 world and prices ...
     dqn: {encoder: set, head_hiddens: [128], reward_scale: per_worker}   # ... and the set manager
+  quick_n6_set_10k:        # the N = 6 set manager at 10,000 games, a third of the paper's budget:
+    extends: quick_n6_set  # over the scripted coordinating workers (w = 1, one seed each) 3,000
+    tier2: {games: 10000}  # games leave it behind always-both by 4.4 [2.3, 6.4], 10,000 put it
+    dqn: {epsilon_games: 5000}   # ahead by 5.1 and 6.5 (two seeds), 30,000 by 9.1 (docs/scaling.md)
   quick_n24_set:           # N = 24
     extends: quick_n12_set # the set manager ...
     env:                   # ... in the quick_n24_set workers' world

@@ -44,6 +44,7 @@ profiles:
   quick_n12_relational: {extends: quick_n12_set}       # ... at N = 12 ...
   quick_n24_relational: {extends: quick_n24_set}       # ... and at N = 24
   quick_n6_coordinated: {extends: quick_n6_set}        # the same over the scripted coordinating workers
+  quick_n6_coordinated_10k: {extends: quick_n6_set}    # ... with a manager of 10,000 games
   quick_n12_coordinated: {extends: quick_n12_set}      # ... at N = 12
   # Joint learning (sweep.yaml's joint_quick): its manager's one setting, w = 1.
   joint_quick: {extends: quick, w_logspace: null, w: [1.0], note: "w = 1, the joint manager's setting"}
