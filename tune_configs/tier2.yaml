@@ -123,3 +123,6 @@ profiles:
       arena: 1.41421356    # sqrt(6 / 3) (must match their checkpoint)
       vision_cost: 0.4     # 2 x the paper's 0.2
       comm_cost: 0.2       # 2 x the paper's 0.1
+  paper_n6_set:            # the scaling design's set manager at the paper's budget and recipe
+    extends: paper_n6      # (30,000 games, its learning rate and exploration) in the N = 6 world
+    dqn: {encoder: set, head_hiddens: [128], reward_scale: per_worker}   # ... the set manager
