@@ -6,6 +6,7 @@ resources are worth to them.
     env_runner.py     the batched multi-agent EnvRunner that samples the training games
     train.py          the Tune run, the export, ``rayso train-workers``
     workers.py        FrozenWorkers: the trained actors as one numpy-in numpy-out policy
+    scripted.py       the scripted workers (greedy, coordinated), and Tier I folders that name one
     actors.py         inference-only workers on disk: each actor as checksummed plain arrays
     resource_value.py what each static option is worth to a set of workers
 """
