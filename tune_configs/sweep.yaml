@@ -201,6 +201,9 @@ profiles:
   quick_n6_coordinated:              # six workers
     extends: quick_n6_set            # the N = 6 set study ...
     tier1: {profile: quick_n6_coordinated}   # ... over the scripted coordinating workers
+    # One setting a trial: a bundle of six over these workers paid 49 ms a Tier II game per
+    # setting, two bundles on 2 cores, against 21 ms for a setting alone.
+    tune: {bundle_size: 1}           # ... one setting a trial
   quick_n6_coordinated_10k:          # the same at N = 6 ...
     extends: quick_n6_coordinated    # ... with the manager trained for 10,000 games, where the
     tier2: {profile: quick_n6_set_10k}   # quick 3,000 leave it behind always-both
