@@ -275,7 +275,18 @@ def run_grid(p: SweepPlan, grid: str, verbose: bool = False):
                 checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
             ),
         )
-    return tuner.fit()
+    return stop_if_interrupted(grid, tuner.fit())
+
+
+def stop_if_interrupted(grid: str, results):
+    """``results`` (Tune's ``ResultGrid``), or ``KeyboardInterrupt`` if a trial neither finished
+    nor failed: Tune took the Ctrl-C, saved the experiment and returned. The study stops there,
+    before any later grid or draw and before its tables and report are rewritten, so that the
+    same command resumes it."""
+    if results.num_terminated + results.num_errors < len(results):
+        print(f"{grid}: interrupted; run the same command again to resume it", flush=True)
+        raise KeyboardInterrupt
+    return results
 
 
 def tensorboard_command(p: SweepPlan) -> str:
