@@ -99,3 +99,9 @@ def test_the_workers_column_names_the_set_workers_pooling_and_features():
     assert scaling._workers({"ddpg": {"encoder": "set"}}) == "shared, sets (mean)"
     relational = {"ddpg": {"encoder": "set", "entity_pool": "mean", "entity_features": "relational"}}
     assert scaling._workers(relational) == "shared, sets (mean, relational)"
+
+
+def test_the_workers_column_names_a_script_whatever_its_profile_trains_otherwise():
+    scripted = {"tier1": {"mode": "coordinated", "shared": True}, "ddpg": {"encoder": "set"}}
+    assert scaling._workers(scripted) == "scripted (coordinated)"
+    assert scaling._workers({"tier1": {"mode": "two_tier", "shared": True}}) == "shared"
