@@ -6,11 +6,11 @@ folder of published actors, ``actors.py``, has the same manifest with ``"format"
     {"env": {...EnvConfig...}, "policy_mapping": {"agent_0": "worker_0", ...},
      "modules": {"worker_0": "<path of the RLModule checkpoint, relative to <out>>", ...}}
 
-A folder of scripted workers (``tier1.mode: coordinated``) names its script (``"script"``) and
-holds no modules. ``load_workers(out)`` restores each module alone with ``RLModule.from_checkpoint`` (actor
+``load_workers(out)`` restores each module alone with ``RLModule.from_checkpoint`` (actor
 only, no critic) and maps agents to modules by the same policy mapping as in Tier I. The
 workers are then part of the manager's environment: one forward per module per step over
-all B worlds, never trained again.
+all B worlds, never trained again. A folder of scripted workers (``tier1.mode: coordinated``)
+names its script (``"script"``) and holds no modules; ``load_workers`` returns the script.
 """
 
 from __future__ import annotations
@@ -129,14 +129,20 @@ def load_workers(path: str | Path) -> FrozenWorkers | GreedyWorkers | Coordinate
     try:
         data = json.loads(manifest.read_text())
         env = EnvConfig.from_dict(data["env"])
-        if data.get("script"):
-            return scripted_workers(data["script"], env)
-        if data.get("format") == FORMAT:  # published actors (actors.py): checked file by file
+        script = data.get("script")
+        if script:
+            modules = {}
+        elif data.get("format") == FORMAT:  # published actors (actors.py): checked file by file
             modules = load_actors(path, env, data["modules"])
         else:
             modules = {mid: RLModule.from_checkpoint(str(path / rel)) for mid, rel in data["modules"].items()}
-    except (KeyError, TypeError, ValueError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
+    except (KeyError, TypeError, json.JSONDecodeError, OSError, RuntimeError, EOFError) as err:
         raise ValueError(f"Tier I checkpoint `{path}` is corrupt: {type(err).__name__}: {err}") from None
+    if script:
+        try:
+            return scripted_workers(script, env)
+        except ValueError as err:
+            raise ValueError(f"Tier I checkpoint `{path}`: {err}") from None
     return FrozenWorkers(modules, data["policy_mapping"], env)
 
 

@@ -75,3 +75,10 @@ def test_an_unknown_script_is_refused_by_name():
 def test_the_banner_says_nothing_trains():
     line = banner("quick_n6_coordinated", Tier1Config.load("quick_n6_coordinated"))
     assert line == "Tier I (quick_n6_coordinated): 6 scripted `coordinated` workers, nothing to train"
+
+
+def test_a_folder_naming_an_unknown_script_is_refused_naming_the_folder(folders, tmp_path):
+    manifest = json.loads((folders[0] / WORKERS_MANIFEST).read_text())
+    (tmp_path / WORKERS_MANIFEST).write_text(json.dumps({**manifest, "script": "oracle"}))
+    with pytest.raises(ValueError, match=f"`{tmp_path}`: unknown scripted workers `oracle`"):
+        load_workers(tmp_path)
