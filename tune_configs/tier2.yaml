@@ -95,6 +95,10 @@ profiles:
     extends: quick_n6_set  # over the scripted coordinating workers (w = 1, one seed each) 3,000
     tier2: {games: 10000}  # games leave it behind always-both by 4.4 [2.3, 6.4], 10,000 put it
     dqn: {epsilon_games: 5000}   # ahead by 5.1 and 6.5 (two seeds), 30,000 by 9.1 (docs/scaling.md)
+  quick_n12_set_10k:       # the same at N = 12
+    extends: quick_n12_set # the N = 12 set manager ...
+    tier2: {games: 10000}  # ... at 10,000 games
+    dqn: {epsilon_games: 5000}   # ... exploring over the first half
   quick_n24_set:           # N = 24
     extends: quick_n12_set # the set manager ...
     env:                   # ... in the quick_n24_set workers' world
@@ -126,3 +130,11 @@ profiles:
   paper_n6_set:            # the scaling design's set manager at the paper's budget and recipe
     extends: paper_n6      # (30,000 games, its learning rate and exploration) in the N = 6 world
     dqn: {encoder: set, head_hiddens: [128], reward_scale: per_worker}   # ... the set manager
+  paper_n12_set:           # the same at N = 12
+    extends: paper_n6_set  # the set manager at the paper's budget and recipe ...
+    env:                   # ... in the N = 12 world and its prices
+      num_agents: 12       # (must match their checkpoint)
+      num_landmarks: 12    # (must match their checkpoint)
+      arena: 2.0           # sqrt(12 / 3) (must match their checkpoint)
+      vision_cost: 0.8     # 4 x the paper's 0.2
+      comm_cost: 0.4       # 4 x the paper's 0.1
