@@ -25,6 +25,8 @@ PUBLISHED = (
     pytest.param("quick_n24_relational", marks=pytest.mark.slow),
     pytest.param("quick_n24_relational_draw1", marks=pytest.mark.slow),
     pytest.param("quick_n24_relational_draw2", marks=pytest.mark.slow),
+    # the scripted coordinating worker (a folder that names its script); its replay takes a minute
+    pytest.param("quick_n6_coordinated_10k", marks=pytest.mark.slow),
 )
 
 
