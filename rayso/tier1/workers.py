@@ -154,7 +154,8 @@ def export_inference(src: str | Path, out: str | Path) -> Path:
     if out == src:
         raise ValueError(f"`{out}` is the Tier I checkpoint itself; export its actors to another folder")
     workers = load_workers(src)
-    script = json.loads((src / MANIFEST).read_text()).get("script")
+    source = json.loads((src / MANIFEST).read_text())  # read by load_workers above: it parses
+    script, training = source.get("script"), source.get("training")
     modules = {}
     for mid, module in getattr(workers, "modules", {}).items():
         rel = f"{ACTORS_DIR}/{mid}.npz"
@@ -166,7 +167,6 @@ def export_inference(src: str | Path, out: str | Path) -> Path:
         "policy_mapping": getattr(workers, "policy_mapping", {}),
         "modules": modules,
     }
-    training = training_record(src)
     if training is not None:
         manifest["training"] = training
     return write_json(out / MANIFEST, manifest)
