@@ -33,7 +33,7 @@ from analysis import figures as figs
 from analysis.report import load_trials
 from analysis.tier1_section import across_draws, tier1_section
 from rayso.common.schema import MANIFEST_FILE, OPTIONS, STATIC_MANAGERS, TRIALS_FILE
-from rayso.tier1.scripted import SCRIPTED
+from rayso.tier1.scripted import SCRIPTED, workers_name
 
 RESOURCES = OPTIONS[1:]  # vision, comm, both
 MANAGERS = ("learned", *STATIC_MANAGERS, "random")
@@ -44,7 +44,7 @@ def _workers(config: dict) -> str:
     """How a study's workers are built, in the words of its Tier I config."""
     tier1, ddpg = config.get("tier1", {}), config.get("ddpg", {})
     if tier1.get("mode") in SCRIPTED:
-        return f"scripted ({tier1['mode']})"
+        return workers_name(tier1["mode"])
     if ddpg.get("encoder") == "set":
         pool, features = ddpg.get("entity_pool") or "mean", ddpg.get("entity_features") or "position"
         return f"shared, sets ({pool}{', relational' if features == 'relational' else ''})"

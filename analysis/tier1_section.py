@@ -26,6 +26,7 @@ from analysis.draws import DRAW
 from rayso.common.io import csv_file, display_path, recorded_folder
 from rayso.common.schema import MANIFEST_FILE, OPTIONS, TIER1_DRAWS_FILE
 from rayso.tier1.resource_value import TIER1_EVAL, evaluation_file, format_table, repriced
+from rayso.tier1.scripted import workers_name
 from rayso.tier1.workers import MANIFEST
 
 
@@ -38,6 +39,13 @@ def _evaluation_path(results: Path, workers: str | os.PathLike | None) -> Path |
         return None
     folder = recorded_folder(workers, results, TIER1_EVAL) or recorded_folder(workers, results, MANIFEST)
     return evaluation_file(folder) if folder is not None else None
+
+
+def tier1_workers_name(evaluation: dict) -> str:
+    """The name of the workers' row of a ``tier1_eval.json`` (its Tier I config's mode)."""
+    config = evaluation.get("config")
+    tier1 = config.get("tier1") if isinstance(config, dict) else None
+    return workers_name(tier1.get("mode", "") if isinstance(tier1, dict) else "")
 
 
 def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
@@ -53,12 +61,14 @@ def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
     if path is None:
         return None
     try:
-        table = json.loads(path.read_text()).get("resource_value")
+        evaluation = json.loads(path.read_text())
+        table = evaluation.get("resource_value")
     except (OSError, json.JSONDecodeError, AttributeError):
         return None
     if not table or "rows" not in table:
         return None
-    return {"source": display_path(path), **repriced(table, manifest.get("env"))}
+    workers = tier1_workers_name(evaluation)
+    return {"source": display_path(path), "workers": workers, **repriced(table, manifest.get("env"))}
 
 
 def across_draws(results: str | os.PathLike, section: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -113,7 +123,7 @@ def render(section: dict[str, Any] | None) -> list[str]:
         + (f" `95% CI` rows: {section['ci']} of the row above (values paired per game)." if section.get("ci") else ""),
         "",
     ]
-    return out + [format_table(section, markdown=True), ""]
+    return out + [format_table(section, markdown=True, workers=section.get("workers", "learned")), ""]
 
 
 def render_across(across: dict[str, Any] | None) -> list[str]:

@@ -141,8 +141,9 @@ def mean_regret(row: Mapping) -> float:
     return float(np.mean([row["regret"][o] for o in OPTIONS]))
 
 
-def format_table(table: Mapping, markdown: bool = False) -> str:
-    """The table as aligned text (or a markdown table): regret per option, value beside price."""
+def format_table(table: Mapping, markdown: bool = False, workers: str = "learned") -> str:
+    """The table as aligned text (or a markdown table): regret per option, value beside price;
+    ``workers``: the name of the workers' row (``rayso.tier1.scripted.workers_name``)."""
     head = ["workers", *[f"regret {o}" for o in OPTIONS], *[f"value {o}" for o in OPTIONS[1:]]]
     price = table["price"]
     lines = []
@@ -152,7 +153,11 @@ def format_table(table: Mapping, markdown: bool = False) -> str:
     span = lambda ci: f"[{ci[0]:.1f}, {ci[1]:.1f}]"  # noqa: E731
     for name, row in ((n, table["rows"][n]) for n in names):
         body.append(
-            [name, *[f"{row['regret'][o]:.1f}" for o in OPTIONS], *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]]]
+            [
+                workers if name == "learned" else name,
+                *[f"{row['regret'][o]:.1f}" for o in OPTIONS],
+                *[f"{row['value'][o]:+.1f}" for o in OPTIONS[1:]],
+            ]
         )
         if "regret_ci" in row:  # the row's 95% CIs over games, beneath it
             body.append(

@@ -19,6 +19,11 @@ COORDINATED = "coordinated"  # scripted masked coordinating workers (design.md Â
 SCRIPTED = (GREEDY, COORDINATED)
 
 
+def workers_name(mode: str) -> str:
+    """How tables name the workers of a Tier I mode: ``learned``, or ``scripted (coordinated)``."""
+    return f"scripted ({mode})" if mode in SCRIPTED else "learned"
+
+
 class GreedyWorkers:
     """Scripted workers on their MASKED observation: each steers (PD law) to the nearest landmark
     it can see, or toward the centre while it sees none. Vision and communication change what

@@ -36,7 +36,7 @@ from rayso.tier1.config import DDPGSettings, Tier1Config, record_differences, re
 from rayso.tier1.env_runner import SoSEnvRunner
 from rayso.tier1.modules import _map_agent_to_worker, _map_all_to_worker, module_ids, policy_mapping
 from rayso.tier1.resource_value import TIER1_EVAL, evaluate_workers, format_table, progress_fraction, resource_table
-from rayso.tier1.scripted import SCRIPTED
+from rayso.tier1.scripted import SCRIPTED, workers_name
 from rayso.tier1.workers import load_workers, training_record, write_manifest
 
 ENV_NAME = "rayso_sos"
@@ -457,5 +457,5 @@ def main(args: argparse.Namespace) -> None:
         f"value = regret(none) - regret(option), price = max_steps x cost"
         + (f"; 95% CI rows: {rv['ci']}, values paired per game" if rv.get("ci") else "")
     )
-    print(format_table(rv))
+    print(format_table(rv, workers=workers_name(cfg.tier1.mode)))
     print(f"workers checkpoint: {out.resolve()}")

@@ -13,7 +13,7 @@ from analysis.budget import budget_section, render
 from analysis.claims import judge_claims
 from analysis.draws import split
 from analysis.report import _clean, _managers_table, claims_table, load_trials, managers_table
-from analysis.tier1_section import across_draws, render_across
+from analysis.tier1_section import across_draws, render_across, tier1_workers_name
 from rayso.tier1.resource_value import format_table, repriced
 
 GUARDED = {"claim": "claims", "manager": "Fig 3", "workers": "resource-value"}  # first header cells
@@ -64,10 +64,11 @@ def _recompute(folder: Path) -> dict[str, list[str]]:
     per_draw = split(tables)
     claims = [c.to_dict() for c in judge_claims(per_draw)]
     out = [claims_table(_clean(claims)), managers_table(_clean(_managers_table(per_draw[0]["games"])))]
-    tier1 = json.loads((folder / "tier1_eval.json").read_text()).get("resource_value")
+    evaluation = json.loads((folder / "tier1_eval.json").read_text())
+    tier1 = evaluation.get("resource_value")
     if tier1 and "rows" in tier1:
         env = json.loads((folder / "manifest.json").read_text()).get("env")
-        out.append(format_table(repriced(tier1, env), markdown=True))
+        out.append(format_table(repriced(tier1, env), markdown=True, workers=tier1_workers_name(evaluation)))
         across = [line for line in render_across(across_draws(folder, repriced(tier1, env))) if line.startswith("|")]
         if across:  # a study of several draws: its workers across the draws
             out.append("\n".join(across))

@@ -57,6 +57,17 @@ def test_its_tier1_table_is_the_coordinated_row_at_no_training(folders):
     assert rows["learned"]["value"]["both"] > 0  # the script uses what it is granted
 
 
+def test_the_report_names_its_workers_row_by_the_script(folders, tmp_path):
+    """The report's Tier I table calls the workers' row by what they are: nothing was learned."""
+    from analysis.tier1_section import render, tier1_section
+
+    (tmp_path / "manifest.json").write_text(json.dumps({"workers_checkpoint": str(folders[0])}))
+    lines = "\n".join(render(tier1_section(tmp_path))).splitlines()
+    rows = [line.split(" | ")[0] for line in lines if line.startswith("| ")]
+    assert rows[1:4:2] == ["| scripted (coordinated)", "| coordinated"], rows
+    assert "| learned" not in rows
+
+
 def test_the_inference_export_keeps_the_script(folders, tmp_path):
     export_inference(folders[0], tmp_path / "published")
     manifest = json.loads((tmp_path / "published" / WORKERS_MANIFEST).read_text())
