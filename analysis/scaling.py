@@ -13,8 +13,8 @@ tables, one row per study in the order given, each study read as its report read
   mean over draws (``analysis.across.managers_table``), and claim 1's deciding number, learned -
   the best static scheme or random, with its CI (over draws and games for several draws, over
   games for one).
-- **claims**: each claim's verdict (``analysis.claims.judge_claims``: across draws for several),
-  and for several draws how many draws pass it when judged alone (the same function on one draw).
+- **claims**: each claim's verdict as the study's report judged it (its ``heuristics.json``:
+  across draws for several), and for several draws how many draws pass it judged alone.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from analysis import across
 from analysis import claims as claims_mod
 from analysis import draws as draws_mod
 from analysis import figures as figs
-from analysis.report import load_trials
+from analysis.report import JSON_FILE, load_trials
 from analysis.tier1_section import across_draws, tier1_section
 from rayso.common.schema import MANIFEST_FILE, OPTIONS, STATIC_MANAGERS, TRIALS_FILE
 from rayso.tier1.scripted import SCRIPTED, workers_name
@@ -86,14 +86,17 @@ def study(folder: str | Path) -> dict[str, Any]:
             row["over_coordinated"] = learned["both"] / coordinated["both"] if "both" in coordinated else None
     scores = across.managers_table(per_draw).set_index("manager")["score"]
     row["scores"] = {m: float(scores[m]) for m in MANAGERS if m in scores.index}
-    judged = claims_mod.judge_claims(per_draw)
-    row["claims"] = {c.claim_id: c.status for c in judged}
-    best = judged[0].details.get("conditions", {}).get(CLAIM1, {})
+    # The claims as the study's report judged them (its heuristics.json; the docs tests check
+    # the report against the study's CSVs), each draw alone too for several.
+    heuristics = json.loads((folder / JSON_FILE).read_text())
+    judged = heuristics["claims"]
+    row["claims"] = {c["id"]: c["status"] for c in judged}
+    best = judged[0]["details"].get("conditions", {}).get(CLAIM1, {})
     row["claim1"] = {k: best[k] for k in ("mean", "ci_low", "ci_high")} if "mean" in best else None
     if len(per_draw) > 1:
-        alone = [claims_mod.judge_claims([d]) for d in per_draw]
-        passing = [sum(a[i].status == claims_mod.PASS for a in alone) for i in range(len(judged))]
-        row["draws_passing"] = {c.claim_id: n for c, n in zip(judged, passing)}
+        alone = heuristics["claims_per_draw"]
+        passing = [sum(a[i] == claims_mod.PASS for a in alone) for i in range(len(judged))]
+        row["draws_passing"] = {c["id"]: n for c, n in zip(judged, passing)}
     return row
 
 

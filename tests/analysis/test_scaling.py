@@ -1,5 +1,6 @@
-"""analysis.scaling: each table's row follows from a planted study's own files, one draw and
-several, and a folder that is not a study is named in a one-line error."""
+"""analysis.scaling: each table's row follows from a planted study's own files (its claims from
+the report written over them), one draw and several, and a folder that is not a study is named
+in a one-line error."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 from support.synthetic import make_draws, make_games, make_option_by_step, make_steps, make_summary, with_default_steps
 
 from analysis import scaling
+from analysis.report import write_report
 from rayso.common.io import write_csv
 from rayso.common.schema import TIER1_DRAWS_FILE
 
@@ -31,9 +33,16 @@ def _plant(folder, draws: int = 1, shift: float = 0.0):
     for name, frame in study.items():
         write_csv(folder / f"{name}.csv", frame)
     (folder / "manifest.json").write_text(json.dumps({"env": ENV}))
-    values = {o: REGRET["none"] - REGRET[o] for o in REGRET}
-    rows = {"learned": {"regret": REGRET, "value": values}, "coordinated": {"regret": COORDINATED}}
-    table = {"price": {"none": 0.0, "vision": 10.0, "comm": 5.0, "both": 15.0}, "rows": rows}
+    rows = {
+        name: {"regret": r, "value": {o: r["none"] - r[o] for o in r}}
+        for name, r in (("learned", REGRET), ("coordinated", COORDINATED))
+    }
+    table = {
+        "games": 1000,
+        "seed": 10**9,
+        "price": {"none": 0.0, "vision": 10.0, "comm": 5.0, "both": 15.0},
+        "rows": rows,
+    }
     (folder / "tier1_eval.json").write_text(json.dumps({"config": CONFIG, "resource_value": table}))
     if draws > 1:
         tier1 = []
@@ -41,6 +50,7 @@ def _plant(folder, draws: int = 1, shift: float = 0.0):
             regret = {**REGRET, "vision": REGRET["vision"] - 5 * d}
             tier1 += [{"draw": d, "option": o, "regret": r, "value": regret["none"] - r} for o, r in regret.items()]
         write_csv(folder / TIER1_DRAWS_FILE, pd.DataFrame(tier1))
+    write_report(folder, draw_figures=False)  # its claims judged, as a sweep's report judges them
     return games
 
 

@@ -2,7 +2,8 @@
 published studies it names, prints the page's tables line for line. A hand edit of a number, or
 a study republished without its page, fails.
 
-Budget: ~4 s per one-draw study (its claims judged with their bootstrap CIs).
+Budget: ~1 s per study (its tables read; its claims are its report's, which
+``test_results_docs`` checks against the study's CSVs).
 """
 
 from __future__ import annotations
