@@ -26,7 +26,7 @@ BOTH_CORES = (
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    if not getattr(config.option, "loadgroup", False):  # what xdist sets in its workers, which collect
+    if config.getoption("dist", "no") != "loadgroup":
         return
     for item in items:
         path = item.nodeid.split("::")[0]
