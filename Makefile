@@ -22,12 +22,11 @@ $(VENV)/.installed: pyproject.toml
 
 # The fast tests (CI); `make test-all` adds the learning tests and the long end-to-end runs
 # (marks `learning` and `slow`). Two pytest workers, one test file each at a time (a file's
-# module fixtures, such as a tiny sweep, are built once), in collection order; the files that
-# use both cores on their own run one after another on one worker (tests/conftest.py). The
-# tests run one torch thread each, so two keep both cores busy. `make test PYTEST_WORKERS=0`
-# runs them in one process. pytest exits 5 when it collects nothing, and make fails on it.
+# module fixtures, such as a tiny sweep, are built once): the tests run one torch thread each,
+# so two keep both cores busy. `make test PYTEST_WORKERS=0` runs them in one process.
+# pytest exits 5 when it collects nothing, and make fails on it.
 PYTEST_WORKERS ?= 2
-PYTEST := $(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 -n $(PYTEST_WORKERS) --dist loadgroup --no-loadscope-reorder
+PYTEST := $(BIN)/python -m pytest -q -p no:cacheprovider --durations=15 -n $(PYTEST_WORKERS) --dist loadfile
 
 test: install
 	$(PYTEST) -m "not slow and not learning" tests
