@@ -49,7 +49,8 @@ def tier1_workers_name(evaluation: dict) -> str:
 
 
 def tier1_section(results: str | os.PathLike) -> dict[str, Any] | None:
-    """``{"source", "games", "seed", "price", "rows"}`` or None (no manifest / no table)."""
+    """``{"source", "workers", "games", "seed", "price", "rows"}`` or None (no manifest / no table);
+    ``workers`` names the workers' row (``tier1_workers_name``)."""
     results = Path(results)
     try:
         manifest = json.loads((results / MANIFEST_FILE).read_text())
