@@ -99,9 +99,9 @@ profiles:
     extends: quick_n12_set # the N = 12 set manager ...
     tier2: {games: 10000}  # ... at 10,000 games
     dqn: {epsilon_games: 5000}   # ... exploring over the first half
-  quick_n12_set_10k_n3:    # the N = 12 set manager at 10,000 games with 3-step returns: over the
-    extends: quick_n12_set_10k   # coordinating worker (w = 1, one seed) it closes part of the gap
-    dqn: {n_step: 3}       # to always-both left by 1-step targets (docs/scaling.md)
+  quick_n12_set_10k_n3:    # the N = 12 set manager at 10,000 games with 3-step returns; over the
+    extends: quick_n12_set_10k   # coordinating worker (w = 1, one seed each) learned - always-both
+    dqn: {n_step: 3}       # is +2.86 at n = 3, +6.21 at 1, +10.62 at 5 (docs/scaling.md)
   quick_n12_set_10k_n5:    # the same with 5-step returns
     extends: quick_n12_set_10k   # the N = 12 set manager at 10,000 games ...
     dqn: {n_step: 5}       # ... whose targets look five steps ahead
