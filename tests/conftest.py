@@ -1,9 +1,12 @@
 """Shared fixtures. `ray_local`: a small local Ray (2 CPUs, no dashboard) for the tests of one
-module, shut down after it: other modules check that nothing started Ray, or start their own."""
+module, shut down after it: other modules check that nothing started Ray, or start their own.
+A Ray that a module's code started on its own (``train_members`` starts one and keeps it for its
+next call) is shut down after that module too, so no module sees another's."""
 
 from __future__ import annotations
 
 import os
+import sys
 
 import pytest
 
@@ -16,6 +19,14 @@ def pytest_configure(config):
     import torch
 
     torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _ray_ends_with_its_module():
+    yield
+    ray = sys.modules.get("ray")  # a module that never imported Ray started none
+    if ray is not None and ray.is_initialized():
+        ray.shutdown()
 
 
 @pytest.fixture(scope="module")

@@ -29,6 +29,9 @@ defaults:
     encoder: mlp           # the Q network's input: `mlp`, one MLP over the workers' concatenated
                            # views (paper), or `set`, the hiddens over each worker's view averaged
                            # over the workers (the same Q for every order of the workers)
+    pool: mean             # with `set`: how the workers' embeddings are pooled, `mean`, or
+                           # `mean_max`, the mean beside the per-feature max (the head reads twice
+                           # the width): a max keeps the one worker a mean over many dilutes
     head_hiddens: []       # hidden layers between the encoder (the average, with `set`) and the output
     reward_scale: team     # what the learner is paid: the team's reward (paper), or `per_worker`,
                            # divided by N (its scale does not grow with N); scores are unchanged
@@ -102,6 +105,9 @@ profiles:
   quick_n12_set_10k_n3:    # the N = 12 set manager at 10,000 games with 3-step returns; over the
     extends: quick_n12_set_10k   # coordinating worker (w = 1, one seed each) learned - always-both
     dqn: {n_step: 3}       # is +2.86 at n = 3, +6.21 at 1, +10.62 at 5 (docs/scaling.md)
+  quick_n12_set_10k_max:   # the N = 12 set manager at 10,000 games pooling [mean, max] over its
+    extends: quick_n12_set_10k   # workers
+    dqn: {pool: mean_max}  # ... so that one worker short of sight is not averaged away
   quick_n12_set_10k_n5:    # the same with 5-step returns
     extends: quick_n12_set_10k   # the N = 12 set manager at 10,000 games ...
     dqn: {n_step: 5}       # ... whose targets look five steps ahead

@@ -48,6 +48,7 @@ class Tier2RunSettings:
 class DQNSettings:
     hiddens: tuple[int, ...] = (256, 128)
     encoder: Literal["mlp", "set"] = "mlp"
+    pool: Literal["mean", "mean_max"] = "mean"
     head_hiddens: tuple[int, ...] = ()
     reward_scale: Literal["team", "per_worker"] = "team"
     lr: float = 1e-4
@@ -132,6 +133,11 @@ class Tier2Config:
         )
         set_encoder = self.dqn.encoder == "set"
         require(not (self.dqn.dueling and set_encoder), "dqn.dueling", "is not supported with a set encoder")
+        require(
+            set_encoder or self.dqn.pool == "mean",
+            "dqn.pool",
+            "pools the workers of a set encoder (`dqn.encoder: set`)",
+        )
 
     @property
     def team(self) -> Team:

@@ -38,7 +38,7 @@ from ray.rllib.policy.policy import PolicySpec
 
 from rayso.algorithms.dqn.dqn import ManagerDQN
 from rayso.algorithms.dqn.members import PLAN_KEY, StackPlan
-from rayso.algorithms.dqn.torch.set_q import WORKERS_KEY, SetDQNTorchRLModule
+from rayso.algorithms.dqn.torch.set_q import POOL_KEY, WORKERS_KEY, SetDQNTorchRLModule
 from rayso.algorithms.dqn.torch.stacked_dqn_torch_learner import (
     INIT_SEEDS,
     PRECISION,
@@ -264,7 +264,7 @@ def manager_module_spec(cfg: Tier2Config, inference_only: bool = True, obs_dim: 
     )
     if cfg.dqn.encoder == "set":  # the workers as a set (rayso.algorithms.dqn.torch.set_q)
         spec.module_class = SetDQNTorchRLModule
-        spec.model_config = {**spec.model_config, WORKERS_KEY: cfg.env.num_agents}
+        spec.model_config = {**spec.model_config, WORKERS_KEY: cfg.env.num_agents, POOL_KEY: cfg.dqn.pool}
     return spec
 
 

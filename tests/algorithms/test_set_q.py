@@ -40,9 +40,10 @@ def _q(module, obs: torch.Tensor) -> torch.Tensor:
         return module.compute_q_values({"obs": obs})["qf_preds"]
 
 
-def test_permuting_the_workers_leaves_the_q_values_unchanged():
-    module = _module(head_hiddens=[8])
-    assert isinstance(module, SetDQNTorchRLModule)
+@pytest.mark.parametrize("pool", ["mean", "mean_max"])
+def test_permuting_the_workers_leaves_the_q_values_unchanged(pool):
+    module = _module(head_hiddens=[8], pool=pool)
+    assert isinstance(module, SetDQNTorchRLModule) and module.encoder.pool == pool
     obs = torch.randn(64, module.observation_space.shape[0])
     q = _q(module, obs)
     for order in ([5, 4, 3, 2, 1, 0], [1, 2, 0, 3, 5, 4]):
@@ -52,12 +53,13 @@ def test_permuting_the_workers_leaves_the_q_values_unchanged():
     assert not torch.allclose(_q(mlp, _permuted(obs, [5, 4, 3, 2, 1, 0])), _q(mlp, obs), atol=1e-3)
 
 
-def test_the_stacked_forward_is_each_modules_forward_and_invariant_too():
+@pytest.mark.parametrize("pool", ["mean", "mean_max"])
+def test_the_stacked_forward_is_each_modules_forward_and_invariant_too(pool):
     """K = 3 set modules stacked: each member's slice of the stacked Q values is its own module's
     Q values, for any order of the workers."""
-    modules = [_module(seed=k, head_hiddens=[8]) for k in range(3)]
+    modules = [_module(seed=k, head_hiddens=[8], pool=pool) for k in range(3)]
     stack = stack_modules(modules, trainable=False)
-    assert stack.pool == (N, 2)  # N workers, pooled after the encoder's two layers
+    assert stack.pool == (N, 2, pool)  # N workers, pooled after the encoder's two layers
     obs = torch.randn(3, 40, modules[0].observation_space.shape[0])
     q = stacked_q(stack, obs)
     for k, module in enumerate(modules):
@@ -69,10 +71,25 @@ def test_the_stacked_forward_is_each_modules_forward_and_invariant_too():
 def test_set_and_mlp_managers_are_not_stacked_together():
     with pytest.raises(ValueError, match="must pool the same workers"):
         stack_modules([_module(), _module("mlp", hiddens=[32, 16])], trainable=False)
+    with pytest.raises(ValueError, match="must pool the same workers"):
+        stack_modules([_module(), _module(pool="mean_max")], trainable=False)
 
 
-def test_the_module_round_trips_through_its_checkpoint(tmp_path):
-    module = _module(head_hiddens=[8])
+def test_mean_max_pools_the_workers_mean_beside_their_max():
+    """``dqn.pool: mean_max``: the latent is [mean, max] over the workers of ``phi``'s output,
+    and the head reads its 2h values (the mean pool: h)."""
+    flat = torch.randn(4, N * _module().observation_space.shape[0] // N)
+    for pool, width in (("mean", 16), ("mean_max", 32)):
+        module = _module(pool=pool)
+        x = module.encoder.phi(flat.view(4, N, -1))
+        expected = x.mean(dim=-2) if pool == "mean" else torch.cat([x.mean(dim=-2), x.amax(dim=-2)], dim=-1)
+        torch.testing.assert_close(module.encoder({"obs": flat})["encoder_out"], expected)
+        assert expected.shape == (4, width) and _q(module, flat).shape == (4, 4)
+
+
+@pytest.mark.parametrize("pool", ["mean", "mean_max"])
+def test_the_module_round_trips_through_its_checkpoint(tmp_path, pool):
+    module = _module(head_hiddens=[8], pool=pool)
     module.save_to_path(str(tmp_path / "manager"))
     learned = load_learned(tmp_path)
     assert isinstance(learned.module, SetDQNTorchRLModule)
@@ -100,6 +117,8 @@ def test_rewards_per_worker_are_stored_divided_by_n():
         ({"dqn": {"encoder": "set"}, "tier2": {"groups": [[0, 1], [2]]}}, "`dqn.encoder` = set reads all the workers"),
         ({"dqn": {"reward_scale": "mean"}}, "`dqn.reward_scale` = 'mean' must be one of 'team', 'per_worker'"),
         ({"dqn": {"head_hiddens": [0]}}, "`dqn.head_hiddens` must be a list of positive sizes"),
+        ({"dqn": {"pool": "mean_max"}}, "`dqn.pool` pools the workers of a set encoder"),
+        ({"dqn": {"encoder": "set", "pool": "max"}}, "`dqn.pool` = 'max' must be one of 'mean', 'mean_max'"),
     ],
 )
 def test_what_the_set_manager_cannot_do_is_refused_by_key(overrides, needle):

@@ -23,10 +23,10 @@ from rayso.tier2.train import build_dqn_config, dqn_training, manager_module_spe
 K, UPDATES, EVERY, TARGET_STEPS = 3, 30, 10, 100  # env steps per update; a target copy every 10 updates
 
 
-def _cfgs(grad_clip: float = 10.0, encoder: str = "mlp") -> list[Tier2Config]:
+def _cfgs(grad_clip: float = 10.0, encoder: str = "mlp", pool: str = "mean") -> list[Tier2Config]:
     dqn = {"target_update_steps": TARGET_STEPS, "hiddens": [64, 32], "grad_clip": grad_clip, "encoder": encoder}
     if encoder == "set":
-        dqn["head_hiddens"] = [16]  # a layer after the pooling
+        dqn.update(head_hiddens=[16], pool=pool)  # a layer after the pooling
     return [Tier2Config.load("quick", overrides={"dqn": dqn, "w": 1.0 + k, "seed": k}) for k in range(K)]
 
 
@@ -81,10 +81,13 @@ def _params(module) -> dict[str, torch.Tensor]:
 
 # 10: Tier II's, not reached here (norms ~0.2-0.4); 0.25: some members clip, in the same steps as others do not
 # mlp: the paper's manager; set: the workers as a set (set_q), pooled between the stacked layers (its
-# gradient norms are smaller: 0.05 clips some of its steps)
-@pytest.mark.parametrize(("grad_clip", "encoder"), [(10.0, "mlp"), (0.25, "mlp"), (0.05, "set")])
-def test_member_k_takes_rllibs_dqn_update(grad_clip, encoder):
-    cfgs = _cfgs(grad_clip, encoder)
+# gradient norms are smaller: 0.05 clips some of its steps; its mean beside its max, 0.1)
+@pytest.mark.parametrize(
+    ("grad_clip", "encoder", "pool"),
+    [(10.0, "mlp", "mean"), (0.25, "mlp", "mean"), (0.05, "set", "mean"), (0.1, "set", "mean_max")],
+)
+def test_member_k_takes_rllibs_dqn_update(grad_clip, encoder, pool):
+    cfgs = _cfgs(grad_clip, encoder, pool)
     stacked = _stacked(cfgs)
     mids = stacked.mids
     rllib = [_rllib(cfg, stacked.module[mid].get_state()) for cfg, mid in zip(cfgs, mids)]

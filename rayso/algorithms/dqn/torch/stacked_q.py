@@ -34,11 +34,11 @@ Layers = list[tuple[torch.Tensor, torch.Tensor]]  # per layer: weight (K, out, i
 
 @dataclass
 class StackedQ:
-    """The K networks' layers, stacked; ``pool``: (N workers, encoder layers) when each network
-    pools its workers after that many layers (``set_q``), else None."""
+    """The K networks' layers, stacked; ``pool``: (N workers, encoder layers, how) when each
+    network pools its workers after that many layers (``set_q``), else None."""
 
     layers: Layers
-    pool: tuple[int, int] | None = None
+    pool: tuple[int, int, str] | None = None
 
     def tensors(self) -> list[torch.Tensor]:
         return [t for layer in self.layers for t in layer]
@@ -91,7 +91,7 @@ def stacked_q(stack: StackedQ, obs: torch.Tensor, hidden: torch.dtype = torch.fl
     (and a set network's pooling after its encoder); ``hidden``: the dtype of the hidden layers'
     matmuls (``rayso.algorithms.precision``)."""
     x, last, layers = obs, len(stack.layers) - 1, stack.layers
-    workers, encoder_layers = stack.pool or (1, -1)
+    workers, encoder_layers, pool = stack.pool or (1, -1, "mean")
     if stack.pool:
         k, batch, width = obs.shape
         x = obs.reshape(k, batch * workers, width // workers)  # each worker's slice, one row each
@@ -104,7 +104,7 @@ def stacked_q(stack: StackedQ, obs: torch.Tensor, hidden: torch.dtype = torch.fl
             # needs its inputs, not its output.
             x = torch.baddbmm(b.to(hidden), x.to(hidden), w.to(hidden).transpose(1, 2)).relu_()
             if j == encoder_layers - 1:
-                x = pooled(x.float(), workers)  # the mean over the workers, in fp32
+                x = pooled(x.float(), workers, pool)  # over the workers, in fp32
         else:
             # fp32 island: the Q values. A Q near -40 in bf16 is resolved only to 0.25, coarser
             # than the TD errors and the gaps between options it ranks (design.md §2.6).
