@@ -551,7 +551,7 @@ def compare(
 
 def main(args: argparse.Namespace) -> list[Path]:
     out = args.out or Path("results") / f"compare_{Path(args.a).name}_{Path(args.b).name}"
-    written = compare(args.a, args.b, out, getattr(args, "draw", None))
+    written = compare(args.a, args.b, out, args.draw)
     for p in written:
         print(p)
     return written

@@ -675,7 +675,7 @@ def write_report(
 def main(args: argparse.Namespace) -> tuple[Path, Path]:
     """``rayso heuristics``: build the report from whatever ``args.results`` (default
     ``results/<profile>``) holds; draws the figures it links to."""
-    results = Path(args.results) if getattr(args, "results", None) else Path("results") / args.profile
+    results = Path(args.results) if args.results else Path("results") / args.profile
     report, data = write_report(results)
     print(report)
     print(data)

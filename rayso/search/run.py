@@ -123,7 +123,7 @@ def main(args: argparse.Namespace) -> None:
 
     search = load_search(args.config)  # ValueError -> one line, exit 2 (rayso.cli)
     raw = load_yaml(args.config)
-    if getattr(args, "time_budget_s", None) is not None:
+    if args.time_budget_s is not None:
         require(args.time_budget_s >= 0, "--time-budget-s", f"must be >= 0, got {args.time_budget_s}")
         search = dataclasses.replace(
             search, settings=dataclasses.replace(search.settings, time_budget_s=args.time_budget_s)
@@ -132,7 +132,7 @@ def main(args: argparse.Namespace) -> None:
         search,
         raw,
         address=args.address or os.environ.get("RAY_ADDRESS"),
-        report_only=getattr(args, "report_only", False),
+        report_only=args.report_only,
     )
     s = search.settings
     out = search.results_dir

@@ -18,7 +18,6 @@ draws' tables.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import shutil
 import threading
@@ -53,10 +52,10 @@ RECORD_FILE = "sweep.json"  # results/<draw's study>/: the run's record, written
 DRAW0_FILES = (TIER1_EVAL, DECISIONS_FILE, TREE_FILE, TREE_FIT_FILE)
 
 
-def draw_plans(args: argparse.Namespace, make: Callable[[int], SweepPlan]) -> list[SweepPlan]:
-    """One plan per training draw: ``--draws`` (alias ``--seeds``) over the config's ``tier1.draws``;
-    ``--draw K`` alone: draw K's study by itself (``<profile>_draw<K>``), no study across draws."""
-    n, only = getattr(args, "draws", None), getattr(args, "draw", None)
+def draw_plans(n: int | None, only: int | None, make: Callable[[int], SweepPlan]) -> list[SweepPlan]:
+    """One plan per training draw: ``n`` (``--draws``, alias ``--seeds``) over the config's
+    ``tier1.draws``; ``only`` (``--draw K``) alone: draw K's study by itself (``<profile>_draw<K>``),
+    no study across draws."""
     if only is not None:
         if n is not None:
             raise ValueError(f"`--draw` {only} runs one draw's study alone: drop `--draws` {n}")

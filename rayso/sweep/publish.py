@@ -226,17 +226,17 @@ def _inference_files(workers: Path) -> dict[str, bytes]:
 def main(args: argparse.Namespace) -> list[Path]:
     """``rayso results``: the study of ``--profile`` (at ``--draws``, or its draw ``--draw`` alone),
     or with ``--workers-only`` its Tier I checkpoint alone, under docs/results/<study>/."""
-    draw = getattr(args, "draw", None)
+    draw = args.draw
     if draw is not None and args.draws is not None:
         raise ValueError(f"`--draw` {draw} publishes one draw's study: drop `--draws` {args.draws}")
-    if getattr(args, "workers_only", False) and args.draws is not None:
+    if args.workers_only and args.draws is not None:
         raise ValueError(f"`--workers-only` publishes one draw's workers (`--draw`): drop `--draws` {args.draws}")
-    if draw is not None or getattr(args, "workers_only", False):
+    if draw is not None or args.workers_only:
         name = draw_label(args.profile, draw or 0)
     else:
         name = study_name(args.profile, args.draws or profile_draws(args.profile, args.config))
     out = Path(args.out or Path("docs") / "results" / name)
-    if getattr(args, "workers_only", False):
+    if args.workers_only:
         workers = plan(args.profile, args.config, draw=draw or 0).workers
         written = write_files(workers_files(workers), out)
         print(f"results: the workers of {workers} -> {out}")

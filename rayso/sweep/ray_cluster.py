@@ -3,7 +3,6 @@ a refusal named in one line), or start a local Ray with the dashboard on loopbac
 
 from __future__ import annotations
 
-import argparse
 import os
 import socket
 
@@ -12,9 +11,10 @@ import ray
 from rayso.sweep.config import SweepPlan
 
 
-def address_source(args: argparse.Namespace) -> tuple[str | None, str]:
-    if getattr(args, "address", None):
-        return args.address, "--address"
+def address_source(address: str | None) -> tuple[str | None, str]:
+    """The cluster to join and where it was named: ``--address``, else ``$RAY_ADDRESS``, else none."""
+    if address:
+        return address, "--address"
     if os.environ.get("RAY_ADDRESS"):
         return os.environ["RAY_ADDRESS"], "RAY_ADDRESS"
     return None, ""

@@ -672,25 +672,25 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     study run."""
     # Our trials checkpoint once each; Tune's warning about frequent experiment snapshots is noise.
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
-    if not getattr(args, "verbose", False):
+    if not args.verbose:
         # Tune's legacy console is silent at verbosity 0; its new one still prints a box per
         # experiment and a TensorBoard hint at a driver-side staging folder. rayso prints its own.
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     t0 = time.time()
-    plans = draw_plans(args, lambda draw: make_plan(args, draw))
+    plans = draw_plans(args.draws, args.draw, lambda draw: make_plan(args, draw))
     published: list[int] = []  # draws whose studies were published elsewhere and are taken as they are
-    if getattr(args, "published", None):
+    if args.published:
         plans, published = take_published(plans, Path(args.published))
     for p in plans:
         print(describe(p, published=p.draw in published), flush=True)
-    address, source = address_source(args)
+    address, source = address_source(args.address)
     if address:
         check_reachable(address, source, plans[0].config.ray.connect_timeout_s)
     for p in plans:
         validate(p)
     errors: list[str] = []
     record: dict[str, Any] = {}
-    verbose = bool(getattr(args, "verbose", False))
+    verbose = args.verbose
     missing = missing_workers(plans) if len(plans) > 1 else []
     # Several missing draws train at once on one Ray, and each draw's study runs on it as soon as
     # its workers are out; one missing draw trains its own in its study, as a one-draw study does.
@@ -809,13 +809,13 @@ def make_plan(args: argparse.Namespace, draw: int = 0) -> SweepPlan:
         with_concurrency(
             plan(
                 args.profile,
-                getattr(args, "config", None),
-                getattr(args, "grids", None),
-                getattr(args, "storage_path", None),
-                getattr(args, "workers", None),
+                args.config,
+                args.grids,
+                args.storage_path,
+                args.workers,
                 draw=draw,
             ),
-            getattr(args, "max_concurrent_trials", None),
+            args.max_concurrent_trials,
         ),
-        getattr(args, "bundle_size", None),
+        args.bundle_size,
     )

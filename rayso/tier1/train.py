@@ -436,7 +436,7 @@ def main(args: argparse.Namespace) -> None:
     out = Path(args.out or Path("checkpoints") / args.profile / "tier1")
     print(banner(args.profile, cfg))
 
-    verbose = bool(getattr(args, "verbose", False))
+    verbose = args.verbose
     if not verbose:
         os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")  # Tune's legacy console: silent at 0
     train(cfg, out, verbose=1 if verbose else 0, callbacks=[GamesProgress(cfg.tier1.games, cfg.env.max_steps)])

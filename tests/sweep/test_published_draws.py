@@ -6,7 +6,6 @@ workers alone. The end-to-end run is in test_sweep_draws.py (slow); these check 
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 
@@ -90,11 +89,11 @@ def test_a_published_study_of_other_trials_is_refused_naming_the_file(plans, tmp
 def test_draw_alone_is_that_draws_study_and_excludes_draws(plans):
     config, _ = plans
     make = lambda k: plan("tiny", config, draw=k)  # noqa: E731
-    (only,) = draw_plans(argparse.Namespace(draws=None, draw=2), make)
+    (only,) = draw_plans(None, 2, make)
     assert only.draw == 2 and only.results.name == "tiny_draw2"
-    assert [p.draw for p in draw_plans(argparse.Namespace(draws=2, draw=None), make)] == [0, 1]
+    assert [p.draw for p in draw_plans(2, None, make)] == [0, 1]
     with pytest.raises(ValueError, match="`--draw` 1 runs one draw's study alone: drop `--draws` 2"):
-        draw_plans(argparse.Namespace(draws=2, draw=1), make)
+        draw_plans(2, 1, make)
 
 
 def test_the_study_key_ignores_where_the_workers_lie_and_the_experiment_name_does_not(plans, tmp_path):
