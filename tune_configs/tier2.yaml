@@ -106,8 +106,8 @@ profiles:
     extends: quick_n12_set_10k   # coordinating worker (w = 1, one seed each) learned - always-both
     dqn: {n_step: 3}       # is +2.86 at n = 3, +6.21 at 1, +10.62 at 5 (docs/scaling.md)
   quick_n12_set_10k_max:   # the N = 12 set manager at 10,000 games pooling [mean, max] over its
-    extends: quick_n12_set_10k   # workers
-    dqn: {pool: mean_max}  # ... so that one worker short of sight is not averaged away
+    extends: quick_n12_set_10k   # workers; learned - always-both +2.79 at seed 0, +19.86 at seed 1
+    dqn: {pool: mean_max}  # (docs/scaling.md): one worker short of sight is not averaged away
   quick_n12_set_10k_n5:    # the same with 5-step returns
     extends: quick_n12_set_10k   # the N = 12 set manager at 10,000 games ...
     dqn: {n_step: 5}       # ... whose targets look five steps ahead
