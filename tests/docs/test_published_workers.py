@@ -34,6 +34,7 @@ PUBLISHED = (
 SAME_WORKERS = (
     ("quick_n12_relational_draws3", "quick_n12_relational"),
     ("quick_n24_relational_draws3", "quick_n24_relational"),
+    ("quick_n6_coordinated_10k_draws3", "quick_n6_coordinated_10k"),
     ("paper_draws3", "paper"),
     *(("quick_draws10", "quick_draws5"), ("quick_m3_draws5", "quick_draws5")),
     ("quick_maddpg_draws10", "quick_maddpg_draws5"),
