@@ -78,7 +78,7 @@ def test_set_and_mlp_managers_are_not_stacked_together():
 def test_mean_max_pools_the_workers_mean_beside_their_max():
     """``dqn.pool: mean_max``: the latent is [mean, max] over the workers of ``phi``'s output,
     and the head reads its 2h values (the mean pool: h)."""
-    flat = torch.randn(4, N * _module().observation_space.shape[0] // N)
+    flat = torch.randn(4, _module().observation_space.shape[0])
     for pool, width in (("mean", 16), ("mean_max", 32)):
         module = _module(pool=pool)
         x = module.encoder.phi(flat.view(4, N, -1))
