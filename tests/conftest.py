@@ -1,7 +1,7 @@
 """Shared fixtures. `ray_local`: a small local Ray (2 CPUs, no dashboard) for the tests of one
-module, shut down after it: other modules check that nothing started Ray, or start their own.
-A Ray that a module's code started on its own (``train_members`` starts one and keeps it for its
-next call) is shut down after that module too, so no module sees another's."""
+module. Any Ray running when a module ends, `ray_local`'s or one the module's code started on its
+own (``train_members`` starts one and keeps it for its next call), is shut down then: other
+modules check that nothing started Ray, or start their own."""
 
 from __future__ import annotations
 
@@ -35,5 +35,4 @@ def ray_local():
 
     if not ray.is_initialized():
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    yield ray
-    ray.shutdown()
+    yield ray  # shut down with its module (`_ray_ends_with_its_module`)

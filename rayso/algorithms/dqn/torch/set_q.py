@@ -90,7 +90,7 @@ def set_pool(net: nn.Module) -> tuple[int, int, str] | None:
     return encoder.workers, sum(isinstance(m, nn.Linear) for m in encoder.phi), encoder.pool
 
 
-def pooled(x: torch.Tensor, workers: int, pool: str = "mean") -> torch.Tensor:
+def pooled(x: torch.Tensor, workers: int, pool: str) -> torch.Tensor:
     """(K, B * N, h) -> (K, B, h), or (K, B, 2h) with "mean_max": each sample's N workers
     pooled (``stacked_q``)."""
     k, bn, h = x.shape
